@@ -1,0 +1,1 @@
+"""companion: MAVLink flight companion for fixed-wing UAVs (Maillot et al., hal-00847812)."""
