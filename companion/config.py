@@ -1,0 +1,621 @@
+"""The one configuration schema: frozen dataclasses, strict loading (issue 6 "Configuration").
+
+Every key is declared once, as a dataclass field whose metadata holds its unit, minimum,
+maximum, allowed choices and a one-line description. That metadata drives validation
+(:func:`parse_config`) and the reference table (:func:`reference_markdown`, docs/config.md).
+Unknown keys and out-of-range values raise :class:`ConfigError` naming the key path, the
+value and the allowed range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
+
+import yaml
+
+Profile = Literal["ardupilot", "px4"]
+Model = Literal["hale", "male"]
+TargetSource = Literal["global_position_int", "follow_target"]
+Law = Literal["time-optimal", "lyapunov2d", "lyapunov3d"]
+Direction = Literal["ccw", "cw"]
+Style = Literal["rates", "waypoints", "autopilot-loiter"]
+WaypointMessage = Literal["do_reposition", "mission_item_int"]
+LogLevel = Literal["DEBUG", "INFO", "WARNING", "ERROR"]
+RadiusChoice = Literal["min", "auto"]
+
+GRAVITY_M_S2 = 9.80665
+
+
+class ConfigError(ValueError):
+    """A refused configuration: the message names the key path, the value and the allowed range."""
+
+
+def _meta(
+    doc: str,
+    *,
+    unit: str = "",
+    lo: float | None = None,
+    hi: float | None = None,
+) -> dict[str, Any]:
+    """A schema entry's metadata: what validation and docs/config.md read."""
+    return {"doc": doc, "unit": unit, "lo": lo, "hi": hi}
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """The MAVLink connection to the autopilot (DESIGN.md "Identity on the link")."""
+
+    autopilot: str = field(
+        default="udpin:127.0.0.1:14550",
+        metadata=_meta(
+            "pymavlink connection string: udpin:/udpout:/tcp:HOST:PORT or serial DEVICE,BAUD"
+        ),
+    )
+    autopilot_sysid: int | None = field(
+        default=None,
+        metadata=_meta(
+            "autopilot system id to pin; null = latch when exactly one autopilot is heard",
+            lo=1,
+            hi=255,
+        ),
+    )
+    autopilot_compid: int = field(
+        default=1, metadata=_meta("autopilot component id to pin", lo=1, hi=255)
+    )
+    source_compid: int = field(
+        default=191,
+        metadata=_meta("our component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER)", lo=1, hi=255),
+    )
+    heartbeat_timeout_s: float = field(
+        default=3.0,
+        metadata=_meta(
+            "autopilot heartbeat silence after which the link counts as lost",
+            unit="s",
+            lo=0.5,
+            hi=60.0,
+        ),
+    )
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """The airframe: speed, turning limits, autopilot profile (DESIGN.md "Scaling")."""
+
+    profile: Profile = field(
+        default="ardupilot", metadata=_meta("autopilot firmware: ardupilot (Plane) or px4")
+    )
+    model: Model = field(
+        default="hale",
+        metadata=_meta("hale: planar Dubins model (§2.1); male: 3D model on SO(3) (§2.2)"),
+    )
+    airspeed_m_s: float = field(
+        default=20.0, metadata=_meta("cruise airspeed V", unit="m/s", lo=3.0, hi=100.0)
+    )
+    r_min_m: float = field(
+        default=60.0,
+        metadata=_meta(
+            "minimum turning radius r_min at V (u_max = V / r_min)", unit="m", lo=5.0, hi=5000.0
+        ),
+    )
+    roll_limit_deg: float = field(
+        default=45.0,
+        metadata=_meta(
+            "bank limit; r_min must be flyable within it: V^2 / (g tan limit) <= r_min",
+            unit="deg",
+            lo=5.0,
+            hi=80.0,
+        ),
+    )
+    roll_rate_max_rad_s: float = field(
+        default=0.2,
+        metadata=_meta("male: roll-rate bound u1_max of eq. 2.5", unit="rad/s", lo=0.01, hi=5.0),
+    )
+    pitch_rate_max_rad_s: float = field(
+        default=0.2,
+        metadata=_meta("male: pitch-rate bound u2_max of eq. 2.5", unit="rad/s", lo=0.01, hi=5.0),
+    )
+
+    @property
+    def turn_rate_max_rad_s(self) -> float:
+        """u_max = V / r_min (DESIGN.md "Scaling")."""
+        return self.airspeed_m_s / self.r_min_m
+
+    @property
+    def rate_limits_rad_s(self) -> tuple[float, float, float]:
+        """(u1_max, u2_max, u3_max) of eq. 2.5; the yaw-rate bound is V / r_min."""
+        return (self.roll_rate_max_rad_s, self.pitch_rate_max_rad_s, self.turn_rate_max_rad_s)
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    """Where the target comes from and how long it is believed (issue 6 "Target input")."""
+
+    source: TargetSource = field(
+        default="global_position_int",
+        metadata=_meta("message carrying the target: global_position_int or follow_target"),
+    )
+    sysid: int = field(
+        default=2,
+        metadata=_meta("target's system id (only this id may move the target)", lo=1, hi=255),
+    )
+    compid: int | None = field(
+        default=None, metadata=_meta("target's component id; null = any", lo=0, hi=255)
+    )
+    link: str | None = field(
+        default=None,
+        metadata=_meta(
+            "separate pymavlink connection string for the target; null = the autopilot link"
+        ),
+    )
+    lost_after_s: float = field(
+        default=2.0,
+        metadata=_meta("no target report for this long: PREDICTING", unit="s", lo=0.1, hi=60.0),
+    )
+    pos_std_m: float = field(
+        default=3.0,
+        metadata=_meta(
+            "standard deviation of one target position report", unit="m", lo=0.01, hi=1000.0
+        ),
+    )
+    max_predict_std_m: float = field(
+        default=30.0,
+        metadata=_meta(
+            "while PREDICTING, orbit the prediction until its position std exceeds this: HOLDING",
+            unit="m",
+            lo=0.1,
+            hi=10000.0,
+        ),
+    )
+
+
+@dataclass(frozen=True)
+class GuidanceConfig:
+    """The law, the circle and the §4.2 tracking-loop parameters."""
+
+    law: Law = field(
+        default="time-optimal",
+        metadata=_meta("time-optimal (§3), lyapunov2d (eq. 2.4), lyapunov3d (§2.2)"),
+    )
+    radius: RadiusChoice | float = field(
+        default="min",
+        metadata=_meta(
+            "orbit radius: min = r_min; auto = r_min (1 + v/V)^2 + margin; or metres >= r_min",
+            unit="m",
+        ),
+    )
+    radius_margin_m: float = field(
+        default=5.0,
+        metadata=_meta("auto: added to the smallest flyable radius", unit="m", lo=0.0, hi=1000.0),
+    )
+    radius_hysteresis_m: float = field(
+        default=5.0,
+        metadata=_meta(
+            "auto: the radius only moves when the wanted value differs by more than this",
+            unit="m",
+            lo=0.0,
+            hi=1000.0,
+        ),
+    )
+    radius_smoothing_s: float = field(
+        default=10.0,
+        metadata=_meta(
+            "auto: time constant of the low-pass on the estimated speeds",
+            unit="s",
+            lo=0.0,
+            hi=600.0,
+        ),
+    )
+    direction: Direction = field(
+        default="ccw", metadata=_meta("orbit direction seen from above (ccw is the paper's C)")
+    )
+    a_rad_s: float = field(
+        default=0.1,
+        metadata=_meta(
+            "lyapunov laws: gain a of eq. 2.4 / a3 of eq. 2.11 (paper: 0.1 at unit speed)",
+            unit="rad/s",
+            lo=1e-4,
+            hi=10.0,
+        ),
+    )
+    eps_m: float = field(
+        default=10.0,
+        metadata=_meta(
+            "lyapunov laws: band width eps of eq. 2.4 / 2.11; also the t* band",
+            unit="m",
+            lo=0.01,
+            hi=1000.0,
+        ),
+    )
+    sigma: float = field(
+        default=1.0, metadata=_meta("lyapunov3d: weight sigma of eq. 2.8", lo=1e-3, hi=100.0)
+    )
+    height_above_target_m: float = field(
+        default=100.0,
+        metadata=_meta(
+            "lyapunov3d: the circle lies this high above the target", unit="m", lo=0.0, hi=5000.0
+        ),
+    )
+    altitude_m: float | None = field(
+        default=None,
+        metadata=_meta(
+            "2D laws: circle altitude (ENU up from the origin); null = altitude at engagement",
+            unit="m",
+            lo=-500.0,
+            hi=20000.0,
+        ),
+    )
+    tstar_horizon_s: float = field(
+        default=300.0,
+        metadata=_meta(
+            "lyapunov laws: forward-simulation horizon for t* (§4.2 STEP 1)",
+            unit="s",
+            lo=1.0,
+            hi=3600.0,
+        ),
+    )
+    tstar_iterations: int = field(
+        default=4,
+        metadata=_meta(
+            "fixed-point iterations solving t* and z(t + t*) together (§4.2 STEP 2)", lo=1, hi=50
+        ),
+    )
+    tstar_tol_s: float = field(
+        default=0.05, metadata=_meta("fixed-point tolerance on t*", unit="s", lo=1e-4, hi=10.0)
+    )
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    """How setpoints reach the autopilot (DESIGN.md "How the autopilots take commands")."""
+
+    style: Style = field(
+        default="rates",
+        metadata=_meta("rates, waypoints (carrot on the planned path), autopilot-loiter"),
+    )
+    rate_hz: float = field(
+        default=20.0, metadata=_meta("control-step rate (§4.2 STEP 4)", unit="Hz", lo=10.0, hi=50.0)
+    )
+    lookahead_s: float = field(
+        default=3.0,
+        metadata=_meta(
+            "waypoints: carrot this far ahead in time on the planned path",
+            unit="s",
+            lo=0.1,
+            hi=60.0,
+        ),
+    )
+    lookahead_m: float | None = field(
+        default=None,
+        metadata=_meta(
+            "waypoints: carrot this far ahead in distance (overrides lookahead_s)",
+            unit="m",
+            lo=1.0,
+            hi=5000.0,
+        ),
+    )
+    ardupilot_waypoint_message: WaypointMessage = field(
+        default="do_reposition",
+        metadata=_meta(
+            "ardupilot waypoints: COMMAND_INT DO_REPOSITION or MISSION_ITEM_INT current=2"
+        ),
+    )
+    command_period_s: float = field(
+        default=1.0,
+        metadata=_meta(
+            "command-style setpoints (DO_REPOSITION, DO_ORBIT) are re-sent at most this often",
+            unit="s",
+            lo=0.02,
+            hi=10.0,
+        ),
+    )
+
+
+@dataclass(frozen=True)
+class OriginConfig:
+    """The mission's tangent-plane origin (WGS84); absent: the autopilot's HOME_POSITION."""
+
+    lat_deg: float = field(
+        default=0.0, metadata=_meta("origin latitude", unit="deg", lo=-90.0, hi=90.0)
+    )
+    lon_deg: float = field(
+        default=0.0, metadata=_meta("origin longitude", unit="deg", lo=-180.0, hi=180.0)
+    )
+    alt_m: float = field(
+        default=0.0, metadata=_meta("origin altitude (AMSL)", unit="m", lo=-500.0, hi=10000.0)
+    )
+
+
+@dataclass(frozen=True)
+class LogConfig:
+    """Logs and the low-rate telemetry to the ground station."""
+
+    dir: str | None = field(
+        default=None, metadata=_meta("log directory (companion.tlog, steps.csv); null = no files")
+    )
+    named_value_rate_hz: float = field(
+        default=1.0,
+        metadata=_meta(
+            "NAMED_VALUE_FLOAT (radial_err, t_star) rate; 0 = off", unit="Hz", lo=0.0, hi=10.0
+        ),
+    )
+    level: LogLevel = field(
+        default="INFO", metadata=_meta("log level: DEBUG, INFO, WARNING, ERROR")
+    )
+
+
+@dataclass(frozen=True)
+class Config:
+    """The whole configuration; ``origin`` is None when the section is absent."""
+
+    link: LinkConfig = field(default_factory=LinkConfig)
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    target: TargetConfig = field(default_factory=TargetConfig)
+    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
+    origin: OriginConfig | None = None
+    log: LogConfig = field(default_factory=LogConfig)
+
+
+SECTIONS: dict[str, type] = {
+    "link": LinkConfig,
+    "vehicle": VehicleConfig,
+    "target": TargetConfig,
+    "guidance": GuidanceConfig,
+    "output": OutputConfig,
+    "origin": OriginConfig,
+    "log": LogConfig,
+}
+
+
+@dataclass(frozen=True)
+class KeySpec:
+    """One row of the reference table."""
+
+    path: str
+    type_text: str
+    default: Any
+    unit: str
+    lo: float | None
+    hi: float | None
+    choices: tuple[str, ...]
+    doc: str
+
+
+def _split_type(tp: Any) -> tuple[bool, list[Any]]:
+    """(None allowed, the other alternatives) of a field's annotation."""
+    origin = get_origin(tp)
+    alts = list(get_args(tp)) if origin is Union or origin is types.UnionType else [tp]
+    optional = type(None) in alts
+    return optional, [a for a in alts if a is not type(None)]
+
+
+def _choices(alts: list[Any]) -> tuple[str, ...]:
+    out: list[str] = []
+    for a in alts:
+        if get_origin(a) is Literal:
+            out.extend(str(c) for c in get_args(a))
+    return tuple(out)
+
+
+def _type_text(optional: bool, alts: list[Any]) -> str:
+    parts: list[str] = []
+    for a in alts:
+        if get_origin(a) is Literal:
+            parts.append(" \\| ".join(f"`{c}`" for c in get_args(a)))
+        else:
+            parts.append(a.__name__)
+    if optional:
+        parts.append("null")
+    return " \\| ".join(parts)
+
+
+def key_specs() -> list[KeySpec]:
+    """Every key of the schema, in file order (drives validation docs and docs/config.md)."""
+    specs: list[KeySpec] = []
+    for name, cls in SECTIONS.items():
+        hints = get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            optional, alts = _split_type(hints[f.name])
+            specs.append(
+                KeySpec(
+                    path=f"{name}.{f.name}",
+                    type_text=_type_text(optional, alts),
+                    default=f.default,
+                    unit=f.metadata["unit"],
+                    lo=f.metadata["lo"],
+                    hi=f.metadata["hi"],
+                    choices=_choices(alts),
+                    doc=f.metadata["doc"],
+                )
+            )
+    return specs
+
+
+def _range_text(lo: float | None, hi: float | None, unit: str) -> str:
+    u = f" {unit}" if unit else ""
+    return f"[{lo:g}, {hi:g}]{u}" if lo is not None and hi is not None else "any"
+
+
+def _check_number(
+    path: str, value: Any, kind: type, lo: float | None, hi: float | None, unit: str
+) -> float | int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(
+            f"{path} = {value!r} must be a {kind.__name__} in {_range_text(lo, hi, unit)}"
+        )
+    if kind is int and not isinstance(value, int):
+        raise ConfigError(f"{path} = {value!r} must be an integer in {_range_text(lo, hi, unit)}")
+    if not math.isfinite(float(value)):
+        raise ConfigError(f"{path} = {value!r} must be finite, allowed {_range_text(lo, hi, unit)}")
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        raise ConfigError(
+            f"{path} = {value!r} is out of range: allowed {_range_text(lo, hi, unit)}"
+        )
+    return int(value) if kind is int else float(value)
+
+
+def _check_value(path: str, value: Any, tp: Any, meta: Mapping[str, Any]) -> Any:
+    optional, alts = _split_type(tp)
+    lo, hi, unit = meta["lo"], meta["hi"], meta["unit"]
+    if value is None:
+        if optional:
+            return None
+        raise ConfigError(
+            f"{path} = null is not allowed: give a value ({_allowed(alts, lo, hi, unit)})"
+        )
+    choices = _choices(alts)
+    if isinstance(value, str):
+        if value in choices:
+            return value
+        if str in alts:
+            if not value:
+                raise ConfigError(f"{path} = '' must be a non-empty string")
+            return value
+        raise ConfigError(f"{path} = {value!r} is not allowed: {_allowed(alts, lo, hi, unit)}")
+    numeric = [a for a in alts if a in (int, float)]
+    if numeric:
+        return _check_number(path, value, numeric[0], lo, hi, unit)
+    raise ConfigError(f"{path} = {value!r} is not allowed: {_allowed(alts, lo, hi, unit)}")
+
+
+def _allowed(alts: list[Any], lo: float | None, hi: float | None, unit: str) -> str:
+    parts = [repr(c) for c in _choices(alts)]
+    if str in alts:
+        parts.append("a string")
+    for a in alts:
+        if a in (int, float):
+            parts.append(
+                f"a{'n integer' if a is int else ' number'} in {_range_text(lo, hi, unit)}"
+            )
+    return "allowed " + " or ".join(parts)
+
+
+def _parse_section(name: str, cls: type, data: Any) -> Any:
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{name} must be a mapping of keys, got {data!r}")
+    hints = get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = [k for k in data if k not in fields]
+    if unknown:
+        raise ConfigError(
+            f"unknown key {name}.{unknown[0]} (value {data[unknown[0]]!r}); "
+            f"allowed keys in {name}: {', '.join(fields)}"
+        )
+    kwargs = {
+        k: _check_value(f"{name}.{k}", v, hints[k], fields[k].metadata) for k, v in data.items()
+    }
+    return cls(**kwargs)
+
+
+def _cross_checks(cfg: Config) -> None:
+    """Constraints between keys (DESIGN.md "Physical limits worth knowing")."""
+    v = cfg.vehicle
+    r_bank_m = v.airspeed_m_s**2 / (GRAVITY_M_S2 * math.tan(math.radians(v.roll_limit_deg)))
+    if v.r_min_m < r_bank_m:
+        raise ConfigError(
+            f"vehicle.r_min_m = {v.r_min_m!r} is not flyable within vehicle.roll_limit_deg = "
+            f"{v.roll_limit_deg!r} at vehicle.airspeed_m_s = {v.airspeed_m_s!r}: allowed "
+            f"[{r_bank_m:.1f}, 5000] m"
+        )
+    g = cfg.guidance
+    if not isinstance(g.radius, str) and g.radius < v.r_min_m:
+        raise ConfigError(
+            f"guidance.radius = {g.radius!r} is below vehicle.r_min_m: allowed 'min', 'auto' "
+            f"or a number in [{v.r_min_m:g}, 100000] m"
+        )
+    if not isinstance(g.radius, str) and g.radius > 100000.0:
+        raise ConfigError(
+            f"guidance.radius = {g.radius!r} is out of range: allowed 'min', 'auto' or a number "
+            f"in [{v.r_min_m:g}, 100000] m"
+        )
+    if g.law == "lyapunov3d" and v.model != "male":
+        raise ConfigError(
+            f"guidance.law = 'lyapunov3d' needs vehicle.model = 'male' (got {v.model!r}); "
+            f"allowed laws for 'hale': 'time-optimal', 'lyapunov2d'"
+        )
+    if cfg.link.source_compid == cfg.link.autopilot_compid:
+        raise ConfigError(
+            f"link.source_compid = {cfg.link.source_compid!r} equals link.autopilot_compid: "
+            f"allowed any other value in [1, 255] (191 = onboard computer)"
+        )
+
+
+def parse_config(data: Mapping[str, Any] | None, source: str = "<dict>") -> Config:
+    """Validate a mapping (e.g. parsed YAML) into a :class:`Config`; refusals name the key path."""
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{source}: the top level must be a mapping of sections, got {data!r}")
+    unknown = [k for k in data if k not in SECTIONS]
+    if unknown:
+        raise ConfigError(
+            f"{source}: unknown key {unknown[0]} (value {data[unknown[0]]!r}); "
+            f"allowed sections: {', '.join(SECTIONS)}"
+        )
+    kwargs = {name: _parse_section(name, SECTIONS[name], value) for name, value in data.items()}
+    try:
+        cfg = Config(**kwargs)
+        _cross_checks(cfg)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+    return cfg
+
+
+def load_config(path: str | Path) -> Config:
+    """Read a YAML file (``yaml.safe_load``) and validate it with :func:`parse_config`."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read the config file: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: not valid YAML: {exc}") from None
+    return parse_config(data, source=str(p))
+
+
+def to_mapping(cfg: Config) -> dict[str, Any]:
+    """The config as plain data (round-trips through :func:`parse_config`)."""
+    out = dataclasses.asdict(cfg)
+    if out["origin"] is None:
+        del out["origin"]
+    return out
+
+
+def reference_markdown() -> str:
+    """docs/config.md: every key with its type, unit, default, minimum, maximum."""
+    lines = [
+        "# Configuration reference",
+        "",
+        "Generated from `companion/config.py` (`python -m companion.config > docs/config.md`).",
+        "One YAML file with the sections below; every key is optional and takes its default.",
+        "Unknown keys and out-of-range values are refused at start-up (`companion check-config`).",
+        "The `origin` section is optional: without it the autopilot's HOME_POSITION is used.",
+        "",
+        "Cross-key rules: `vehicle.r_min_m` >= V^2 / (g tan `vehicle.roll_limit_deg`);",
+        "a numeric `guidance.radius` >= `vehicle.r_min_m`;",
+        "`lyapunov3d` needs `vehicle.model: male`;",
+        "`link.source_compid` != `link.autopilot_compid`.",
+        "",
+        "| key | type | unit | default | min | max | meaning |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for s in key_specs():
+        default = "null" if s.default is None else f"`{s.default}`"
+        lo = "" if s.lo is None else f"{s.lo:g}"
+        hi = "" if s.hi is None else f"{s.hi:g}"
+        lines.append(
+            f"| `{s.path}` | {s.type_text} | {s.unit} | {default} | {lo} | {hi} | {s.doc} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    print(reference_markdown(), end="")
