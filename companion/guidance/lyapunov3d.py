@@ -1,0 +1,166 @@
+"""Paper §2.2: the smooth Lyapunov-LaSalle body-rate law on R^3 x SO(3) (eq. 2.5-2.11).
+
+Model (eq. 2.5): X' = V R e1, R' = R hat(u), X in ENU relative to the circle's centre, R body
+(FLU) to ENU, u the FLU body rates. With X_tilde = R^T X and X_bar = X_tilde - (0, -R_c, 0), in
+nondimensional units (lengths / r_min, times x V / r_min, so V = 1 and the yaw bound is 1),
+the Lyapunov function of eq. 2.8 is
+
+    V = sigma/2 |X_bar|^2 + 2 + tr(R J3 R^T J3) = sigma/2 |X_bar|^2 + 2 (1 - R33)
+
+and V' = sigma x_bar1 (1 - R_c u3) + u1 xi1 + u2 xi2 with
+xi1 = sigma R_c x_bar3 - tr(R J2 R^T J3) = sigma R_c x_bar3 + 2 R32 and
+xi2 = tr(R J1 R^T J3) = -2 R31. The law takes (eq. 2.9-2.11)
+k1 = -u1max tanh(xi1), k2 = -u2max tanh(xi2) (smooth, saturated, sign opposite to xi), and
+k3 = the 2D k-bar of eq. 2.4 in x_bar1 (lyapunov2d.kbar_nd): a far inside, V/R_c on the circle.
+
+C1 (level, circle altitude) is the stable limit cycle; C2 (inverted, R33 = -1) is invariant but
+unstable (Theorem 2.6). ``sigma`` weighs |X_bar| measured in units of r_min (the paper's example
+has r_min = 2 length units, so its sigma = 1 is sigma = 4 here). The yaw bound is V / radius_m,
+which must not exceed the yaw rate limit. ``a_rad_s`` and ``eps_m`` are as in lyapunov2d.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from companion.geometry.so3 import is_rotation, orthonormality_error
+from companion.guidance.lyapunov2d import kbar_nd
+from companion.validation import circle_radius, finite, finite_array, positive
+
+# Orthonormality demanded of R: MAVLink attitude quaternions are float32, whose rotation
+# matrices are orthonormal to about 1e-7 only.
+ROTATION_TOL = 1e-5
+
+
+@dataclass(frozen=True)
+class Law3D:
+    """Validated parameters of the 3D law, nondimensional except ``radius_m``, ``speed_m_s``."""
+
+    radius_m: float
+    speed_m_s: float
+    circle_nd: float  # R_c / r_min
+    u1_nd: float  # roll-rate bound x r_min / V
+    u2_nd: float  # pitch-rate bound x r_min / V
+    a_nd: float
+    eps_nd: float
+    sigma: float
+
+    @property
+    def time_scale_s(self) -> float:
+        """r_min / V: one nondimensional time unit, in seconds."""
+        return self.radius_m / self.speed_m_s
+
+
+def law_3d(
+    *,
+    radius_m: float,
+    speed_m_s: float,
+    rate_limits_rad_s: ArrayLike,
+    sigma: float,
+    eps_m: float,
+    a_rad_s: float,
+    circle_radius_m: float | None = None,
+) -> Law3D:
+    """Check the parameters of eq. 2.8-2.11 and scale them to nondimensional units."""
+    r = positive("radius_m", radius_m)
+    v = positive("speed_m_s", speed_m_s)
+    big_r = circle_radius(r, circle_radius_m)
+    lim = finite_array("rate_limits_rad_s", rate_limits_rad_s, (3,))
+    if not np.all(lim > 0.0):
+        raise ValueError(f"rate_limits_rad_s must all be > 0, got {rate_limits_rad_s!r}")
+    u_max = v / r
+    if lim[2] < u_max * (1.0 - 1e-12):
+        raise ValueError(
+            f"rate_limits_rad_s[2] (yaw) must be >= speed_m_s / radius_m = {u_max!r} so that "
+            f"the minimum-radius circle is flyable, got {rate_limits_rad_s!r}"
+        )
+    sig = positive("sigma", sigma)
+    eps = positive("eps_m", eps_m)
+    a = finite("a_rad_s", a_rad_s)
+    u_circle = v / big_r
+    if not -u_max <= a < u_circle:
+        raise ValueError(
+            f"a_rad_s must satisfy -speed/radius ({-u_max!r}) <= a_rad_s < speed/circle radius "
+            f"({u_circle!r}), got {a_rad_s!r}"
+        )
+    return Law3D(
+        r, v, big_r / r, float(lim[0]) / u_max, float(lim[1]) / u_max, a / u_max, eps / r, sig
+    )
+
+
+def rates_nd(
+    law: Law3D, xb1: float, xb3: float, r31: float, r32: float
+) -> tuple[float, float, float]:
+    """Eq. 2.9-2.11 in nondimensional units: (k1, k2, k3) from x_bar1, x_bar3, R31, R32."""
+    xi1 = law.sigma * law.circle_nd * xb3 + 2.0 * r32
+    xi2 = -2.0 * r31
+    k1 = -law.u1_nd * math.tanh(xi1)
+    k2 = -law.u2_nd * math.tanh(xi2)
+    k3 = kbar_nd(xb1, law.a_nd, law.eps_nd, 1.0 / law.circle_nd)
+    return k1, k2, k3
+
+
+def _checked_state(
+    pos_m: ArrayLike, r: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    p = finite_array("pos_m", pos_m, (3,))
+    m = finite_array("R", r, (3, 3))
+    if not is_rotation(m, ROTATION_TOL):
+        raise ValueError(
+            f"R must be a rotation matrix (max|R^T R - I| <= {ROTATION_TOL}, det > 0), got "
+            f"{m.tolist()!r} with max|R^T R - I| = {orthonormality_error(m):.3g} and "
+            f"det = {float(np.linalg.det(m)):.6g}"
+        )
+    return p, m
+
+
+def body_rates(
+    pos_m: ArrayLike,
+    R: ArrayLike,
+    *,
+    radius_m: float,
+    speed_m_s: float,
+    rate_limits_rad_s: ArrayLike,
+    sigma: float,
+    eps_m: float,
+    a_rad_s: float,
+    circle_radius_m: float | None = None,
+) -> NDArray[np.float64]:
+    """FLU body rates (3,) in rad/s of eq. 2.9-2.11 at ``pos_m`` (ENU from centre), attitude ``R``.
+
+    Each |u_i| stays below its rate limit (yaw: below V / radius_m); on C1 u = (0, 0, V/R_c).
+    """
+    law = law_3d(
+        radius_m=radius_m,
+        speed_m_s=speed_m_s,
+        rate_limits_rad_s=rate_limits_rad_s,
+        sigma=sigma,
+        eps_m=eps_m,
+        a_rad_s=a_rad_s,
+        circle_radius_m=circle_radius_m,
+    )
+    p, m = _checked_state(pos_m, R)
+    xt = m.T @ p / law.radius_m
+    k = rates_nd(law, float(xt[0]), float(xt[2]), float(m[2, 0]), float(m[2, 1]))
+    return np.array(k, dtype=np.float64) / law.time_scale_s
+
+
+def lyapunov_3d(
+    pos_m: ArrayLike,
+    R: ArrayLike,
+    *,
+    radius_m: float,
+    sigma: float,
+    circle_radius_m: float | None = None,
+) -> float:
+    """V of eq. 2.8 (nondimensional): sigma/2 |X_bar / r_min|^2 + 2 (1 - R33); zero on C1."""
+    r = positive("radius_m", radius_m)
+    big_r = circle_radius(r, circle_radius_m)
+    sig = positive("sigma", sigma)
+    p, m = _checked_state(pos_m, R)
+    xb = m.T @ p / r + np.array([0.0, big_r / r, 0.0])
+    return 0.5 * sig * float(xb @ xb) + 2.0 * (1.0 - float(m[2, 2]))

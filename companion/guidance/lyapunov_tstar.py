@@ -1,0 +1,176 @@
+"""Paper §4.2 STEP 1 for the Lyapunov laws: t*, the time the closed loop needs to reach C's band.
+
+The law (eq. 2.4, or eq. 2.9-2.11 in 3D) is flown forward from the given state with its control
+held over each step of ``dt_s`` and the step integrated exactly (a circular arc in 2D; the
+exponential map and the left Jacobian of SO(3) in 3D), in nondimensional scalar arithmetic, until
+the vehicle is within ``eps_m`` of the circle: | |(x, y)| - R | < eps (3D: and |altitude| < eps).
+The crossing inside the last step is interpolated linearly. Returns math.inf if it does not
+happen within ``horizon_s``; 0.0 if the start is already inside the band.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numpy.typing import ArrayLike
+
+from companion.guidance.lyapunov2d import kbar_nd, law_2d
+from companion.guidance.lyapunov3d import _checked_state, law_3d, rates_nd
+from companion.validation import finite, positive
+
+
+def _sinc(x: float) -> float:
+    if abs(x) < 1e-4:
+        return 1.0 - x * x / 6.0
+    return math.sin(x) / x
+
+
+def _entry_time(t_prev: float, h: float, e_prev: float, e_now: float, eps: float) -> float:
+    """Linear interpolation of the time the band error e crosses eps within the last step."""
+    frac = (e_prev - eps) / (e_prev - e_now) if e_prev > e_now else 1.0
+    return t_prev + h * min(max(frac, 0.0), 1.0)
+
+
+def time_to_band_2d(
+    x_m: float,
+    y_m: float,
+    theta_rad: float,
+    *,
+    radius_m: float,
+    speed_m_s: float,
+    a_rad_s: float,
+    eps_m: float,
+    direction: str = "ccw",
+    circle_radius_m: float | None = None,
+    dt_s: float = 0.1,
+    horizon_s: float = 600.0,
+) -> float:
+    """Seconds until the 2D closed loop of eq. 2.4 is within ``eps_m`` of the circle, or inf."""
+    law = law_2d(
+        radius_m=radius_m,
+        speed_m_s=speed_m_s,
+        a_rad_s=a_rad_s,
+        eps_m=eps_m,
+        direction=direction,
+        circle_radius_m=circle_radius_m,
+    )
+    ts = law.time_scale_s
+    h = positive("dt_s", dt_s) / ts
+    t_end = positive("horizon_s", horizon_s) / ts
+    s = law.sign
+    x = finite("x_m", x_m) / law.radius_m
+    y = s * finite("y_m", y_m) / law.radius_m
+    th = s * finite("theta_rad", theta_rad)
+    a, eps, uc, rc = law.a_nd, law.eps_nd, law.u_circle_nd, law.circle_nd
+
+    e = abs(math.hypot(x, y) - rc)
+    if e < eps:
+        return 0.0
+    c, sn = math.cos(th), math.sin(th)
+    n_steps = math.ceil(t_end / h)
+    for i in range(n_steps):
+        u = kbar_nd(c * x + sn * y, a, eps, uc)
+        d = u * h
+        mid = th + 0.5 * d
+        f = h * _sinc(0.5 * d)
+        x += f * math.cos(mid)
+        y += f * math.sin(mid)
+        th += d
+        c, sn = math.cos(th), math.sin(th)
+        e_now = abs(math.hypot(x, y) - rc)
+        if e_now < eps:
+            return min(_entry_time(i * h, h, e, e_now, eps), t_end) * ts
+        e = e_now
+    return math.inf
+
+
+def time_to_band_3d(
+    pos_m: ArrayLike,
+    R: ArrayLike,
+    *,
+    radius_m: float,
+    speed_m_s: float,
+    rate_limits_rad_s: ArrayLike,
+    sigma: float,
+    eps_m: float,
+    a_rad_s: float,
+    circle_radius_m: float | None = None,
+    dt_s: float = 0.1,
+    horizon_s: float = 600.0,
+) -> float:
+    """Seconds until the 3D closed loop of eq. 2.9-2.11 is within ``eps_m`` of C1's band, or inf.
+
+    Band: horizontal distance within eps of R_c and altitude within eps of the circle's.
+    """
+    law = law_3d(
+        radius_m=radius_m,
+        speed_m_s=speed_m_s,
+        rate_limits_rad_s=rate_limits_rad_s,
+        sigma=sigma,
+        eps_m=eps_m,
+        a_rad_s=a_rad_s,
+        circle_radius_m=circle_radius_m,
+    )
+    p, m = _checked_state(pos_m, R)
+    ts = law.time_scale_s
+    h = positive("dt_s", dt_s) / ts
+    t_end = positive("horizon_s", horizon_s) / ts
+    eps, rc = law.eps_nd, law.circle_nd
+    x1, x2, x3 = (float(v) / law.radius_m for v in p)
+    r11, r12, r13 = (float(v) for v in m[0])
+    r21, r22, r23 = (float(v) for v in m[1])
+    r31, r32, r33 = (float(v) for v in m[2])
+
+    e = max(abs(math.hypot(x1, x2) - rc), abs(x3))
+    if e < eps:
+        return 0.0
+    n_steps = math.ceil(t_end / h)
+    for i in range(n_steps):
+        xb1 = r11 * x1 + r21 * x2 + r31 * x3
+        xb3 = r13 * x1 + r23 * x2 + r33 * x3
+        k1, k2, k3 = rates_nd(law, xb1, xb3, r31, r32)
+        w1, w2, w3 = k1 * h, k2 * h, k3 * h
+        t2 = w1 * w1 + w2 * w2 + w3 * w3
+        t = math.sqrt(t2)
+        if t < 1e-4:
+            ca, cb, cc = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0
+        else:
+            st = math.sin(t)
+            ca, cb, cc = st / t, (1.0 - math.cos(t)) / t2, (t - st) / (t2 * t)
+        # body-frame displacement h Jl(w) e1 = h (e1 + cb w x e1 + cc w x (w x e1))
+        d1 = h * (1.0 + cc * (w1 * w1 - t2))
+        d2 = h * (cb * w3 + cc * w1 * w2)
+        d3 = h * (-cb * w2 + cc * w1 * w3)
+        x1 += r11 * d1 + r12 * d2 + r13 * d3
+        x2 += r21 * d1 + r22 * d2 + r23 * d3
+        x3 += r31 * d1 + r32 * d2 + r33 * d3
+        # E = exp(hat w) = I + ca hat(w) + cb (w w^T - t2 I); R <- R E
+        e11 = 1.0 + cb * (w1 * w1 - t2)
+        e22 = 1.0 + cb * (w2 * w2 - t2)
+        e33 = 1.0 + cb * (w3 * w3 - t2)
+        e12 = -ca * w3 + cb * w1 * w2
+        e21 = ca * w3 + cb * w1 * w2
+        e13 = ca * w2 + cb * w1 * w3
+        e31 = -ca * w2 + cb * w1 * w3
+        e23 = -ca * w1 + cb * w2 * w3
+        e32 = ca * w1 + cb * w2 * w3
+        r11, r12, r13 = (
+            r11 * e11 + r12 * e21 + r13 * e31,
+            r11 * e12 + r12 * e22 + r13 * e32,
+            r11 * e13 + r12 * e23 + r13 * e33,
+        )
+        r21, r22, r23 = (
+            r21 * e11 + r22 * e21 + r23 * e31,
+            r21 * e12 + r22 * e22 + r23 * e32,
+            r21 * e13 + r22 * e23 + r23 * e33,
+        )
+        r31, r32, r33 = (
+            r31 * e11 + r32 * e21 + r33 * e31,
+            r31 * e12 + r32 * e22 + r33 * e32,
+            r31 * e13 + r32 * e23 + r33 * e33,
+        )
+        e_now = max(abs(math.hypot(x1, x2) - rc), abs(x3))
+        if e_now < eps:
+            return min(_entry_time(i * h, h, e, e_now, eps), t_end) * ts
+        e = e_now
+    return math.inf
