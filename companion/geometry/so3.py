@@ -15,9 +15,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from companion.validation import finite_array
 
-# Below this angle (rad) the Rodrigues coefficients use their Taylor series: the closed forms
-# lose all digits to cancellation there.
-_SMALL_ANGLE_RAD = 1e-4
+# Below this angle (rad) (t - sin t) / t^3 uses its Taylor series (truncation error < 2e-16
+# there); the closed form loses digits to cancellation at small angles.
+_SERIES_ANGLE_RAD = 0.5
 
 
 def hat(w: ArrayLike) -> NDArray[np.float64]:
@@ -27,13 +27,25 @@ def hat(w: ArrayLike) -> NDArray[np.float64]:
 
 
 def rodrigues_coefficients(angle_rad: float) -> tuple[float, float, float]:
-    """(sin t / t, (1 - cos t) / t^2, (t - sin t) / t^3) at t = ``angle_rad`` >= 0, exact near 0."""
+    """(sin t / t, (1 - cos t) / t^2, (t - sin t) / t^3) at t = ``angle_rad`` >= 0, to rounding.
+
+    (1 - cos t) / t^2 is evaluated as sinc(t/2)^2 / 2, which has no cancellation.
+    """
     t = angle_rad
-    if t < _SMALL_ANGLE_RAD:
+    half = 0.5 * t
+    sinc_half = 1.0 - half * half / 6.0 if half < 1e-4 else math.sin(half) / half
+    a = 1.0 - t * t / 6.0 if t < 1e-4 else math.sin(t) / t
+    b = 0.5 * sinc_half * sinc_half
+    if t < _SERIES_ANGLE_RAD:
         t2 = t * t
-        return 1.0 - t2 / 6.0, 0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0
-    s = math.sin(t)
-    return s / t, (1.0 - math.cos(t)) / (t * t), (t - s) / (t * t * t)
+        c = 1.0 / 6.0 + t2 * (
+            -1.0 / 120.0
+            + t2
+            * (1.0 / 5040.0 + t2 * (-1.0 / 362880.0 + t2 * (1.0 / 39916800.0 - t2 / 6227020800.0)))
+        )
+    else:
+        c = (t - math.sin(t)) / (t * t * t)
+    return a, b, c
 
 
 def exp_so3(w: ArrayLike) -> NDArray[np.float64]:

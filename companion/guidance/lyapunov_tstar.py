@@ -14,6 +14,7 @@ import math
 
 from numpy.typing import ArrayLike
 
+from companion.geometry.so3 import rodrigues_coefficients
 from companion.guidance.lyapunov2d import kbar_nd, law_2d
 from companion.guidance.lyapunov3d import _checked_state, law_3d, rates_nd
 from companion.validation import finite, positive
@@ -131,12 +132,7 @@ def time_to_band_3d(
         k1, k2, k3 = rates_nd(law, xb1, xb3, r31, r32)
         w1, w2, w3 = k1 * h, k2 * h, k3 * h
         t2 = w1 * w1 + w2 * w2 + w3 * w3
-        t = math.sqrt(t2)
-        if t < 1e-4:
-            ca, cb, cc = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0
-        else:
-            st = math.sin(t)
-            ca, cb, cc = st / t, (1.0 - math.cos(t)) / t2, (t - st) / (t2 * t)
+        ca, cb, cc = rodrigues_coefficients(math.sqrt(t2))
         # body-frame displacement h Jl(w) e1 = h (e1 + cb w x e1 + cc w x (w x e1))
         d1 = h * (1.0 + cc * (w1 * w1 - t2))
         d2 = h * (cb * w3 + cc * w1 * w2)
