@@ -1,0 +1,130 @@
+"""One pymavlink connection, MAVLink 2 from the first byte (DESIGN.md "Identity on the link").
+
+pymavlink speaks MAVLink 1 until it hears MAVLink 2 unless ``MAVLINK20`` is in the environment
+when the dialect is loaded, and its default source ids (255, 0) impersonate a ground station;
+both are set here explicitly. Every packet sent or received is handed to ``on_packet`` (raw
+bytes, sent flag) so the daemon can write the tlog. A connection that fails (a serial device
+unplugged, a TCP peer gone) is reopened by :meth:`reopen`; UDP just keeps listening.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["MAVLINK20"] = "1"
+
+import contextlib
+import logging
+import time
+from collections.abc import Callable
+from typing import Any
+
+from pymavlink import mavutil
+
+_log = logging.getLogger(__name__)
+
+PacketHook = Callable[[bytes, bool], None]
+MAVLINK2_MAGIC = 0xFD
+
+
+class MavConnection:
+    """A non-blocking pymavlink connection with our identity (sysid, compid 191)."""
+
+    def __init__(
+        self,
+        connstr: str,
+        *,
+        source_system: int,
+        source_component: int = 191,
+        on_packet: PacketHook | None = None,
+        name: str = "autopilot",
+    ) -> None:
+        if not connstr:
+            raise ValueError(f"connstr must be a pymavlink connection string, got {connstr!r}")
+        self.connstr = connstr
+        self.name = name
+        self.source_system = source_system
+        self.source_component = source_component
+        self.on_packet = on_packet
+        self.conn: Any = None
+        self.failures = 0
+        self.sent = 0
+        self.received = 0
+        self.open()
+
+    def open(self) -> None:
+        """Open (or reopen) the pymavlink connection in MAVLink 2."""
+        os.environ["MAVLINK20"] = "1"
+        kwargs: dict[str, Any] = {
+            "source_system": self.source_system,
+            "source_component": self.source_component,
+            "dialect": "ardupilotmega",
+            "autoreconnect": True,
+        }
+        self.conn = mavutil.mavlink_connection(self.connstr, **kwargs)
+        if float(self.conn.WIRE_PROTOCOL_VERSION) < 2.0:
+            raise RuntimeError(f"{self.connstr}: pymavlink did not load the MAVLink 2 dialect")
+        self.conn.mav.robust_parsing = True
+
+    def reopen(self) -> None:
+        """Close and open again after a failure (serial unplugged, TCP reset)."""
+        self.close()
+        self.open()
+
+    def set_source_system(self, sysid: int) -> None:
+        """Take the vehicle's system id once the autopilot is latched."""
+        self.source_system = sysid
+        self.conn.mav.srcSystem = sysid
+        self.conn.source_system = sysid
+
+    def fileno(self) -> int | None:
+        fd = getattr(self.conn, "fd", None)
+        return fd if isinstance(fd, int) and fd >= 0 else None
+
+    def recv_all(self, limit: int = 1000) -> list[Any]:
+        """Every message waiting now (never blocks); BAD_DATA is dropped."""
+        out: list[Any] = []
+        for _ in range(limit):
+            try:
+                msg = self.conn.recv_msg()
+            except (OSError, ValueError) as exc:
+                self._failed(exc)
+                break
+            if msg is None:
+                break
+            if msg.get_type() == "BAD_DATA":
+                continue
+            self.received += 1
+            if self.on_packet is not None:
+                buf = msg.get_msgbuf()
+                if buf:
+                    self.on_packet(bytes(buf), False)
+            out.append(msg)
+        return out
+
+    def send(self, msg: Any) -> bytes:
+        """Pack with our ids, write, hand the bytes to ``on_packet``; return the bytes."""
+        try:
+            self.conn.mav.send(msg)
+        except OSError as exc:
+            self._failed(exc)
+            return b""
+        buf = bytes(msg.get_msgbuf())
+        self.sent += 1
+        if self.on_packet is not None:
+            self.on_packet(buf, True)
+        return buf
+
+    def _failed(self, exc: Exception) -> None:
+        self.failures += 1
+        _log.warning("%s link %s failed: %s; reopening", self.name, self.connstr, exc)
+        time.sleep(0.2)  # do not spin on a dead device
+        try:
+            self.reopen()
+        except (OSError, ValueError) as exc2:
+            _log.warning("%s link %s reopen failed: %s", self.name, self.connstr, exc2)
+
+    def close(self) -> None:
+        if self.conn is not None:
+            with contextlib.suppress(OSError):
+                self.conn.close()

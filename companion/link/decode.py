@@ -1,0 +1,245 @@
+"""MAVLink messages -> core_types (DESIGN.md "Conventions": NED/FRD, degE7, mm, cm/s, cdeg -> SI).
+
+The decoder holds the little state decoding needs: the latest attitude and airspeed (joined to
+each GLOBAL_POSITION_INT), the vehicle clock, the pinned autopilot and the target filter. It
+never reads a clock itself: every call carries the arrival time (monotonic seconds).
+Messages that would poison the core (lat = lon = 0, non-finite fields) are refused and counted.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from companion.core_types import AutopilotStatus, TargetSample, VehicleSample
+from companion.geometry.frames import (
+    euler_ned_to_quat,
+    ned_to_enu,
+    quat_ned_frd_to_body_to_enu,
+    yaw_ned_to_heading,
+)
+from companion.geometry.geodesy import LocalFrame
+from companion.link.clock import VehicleClock
+from companion.link.identity import AutopilotPin, TargetFilter
+from companion.link.modes import decode_heartbeat, engage_mode
+
+FOLLOW_TARGET_POS = 1  # est_capabilities bit 0: position
+FOLLOW_TARGET_VEL = 2  # est_capabilities bit 1: velocity
+_UINT16_MAX = 65535
+# An attitude older than this (vehicle s) is not joined to a position report.
+_ATTITUDE_MAX_AGE_S = 1.0
+
+
+@dataclass(frozen=True)
+class LinkEvent:
+    """Something the daemon loop must act on: "heartbeat", "reboot", "latched", "home"."""
+
+    kind: str
+    sysid: int = 0
+    compid: int = 0
+    detail: Any = None
+
+
+Decoded = VehicleSample | TargetSample | AutopilotStatus | LinkEvent
+
+
+def _finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+def _msg_ids(msg: Any) -> tuple[int, int]:
+    return int(msg.get_srcSystem()), int(msg.get_srcComponent())
+
+
+class LinkDecoder:
+    """Decode messages from the autopilot link (and the optional target link)."""
+
+    def __init__(
+        self,
+        *,
+        profile: str,
+        style: str,
+        pin: AutopilotPin,
+        target: TargetFilter,
+        target_source: str,
+        frame: LocalFrame | None,
+        default_airspeed_m_s: float,
+        clock: VehicleClock | None = None,
+    ) -> None:
+        self.profile = profile
+        self.engage_mode = engage_mode(profile, style)
+        self.pin = pin
+        self.target = target
+        self.target_source = target_source
+        self.frame = frame
+        self.default_airspeed_m_s = default_airspeed_m_s
+        self.clock = clock if clock is not None else VehicleClock()
+        self.rejected: Counter[str] = Counter()
+        self.home: tuple[float, float, float] | None = None  # lat_deg, lon_deg, alt_m
+        self._yaw_ned_rad: float | None = None
+        self._body_to_enu: np.ndarray | None = None
+        self._attitude_t_s = -math.inf
+        self._airspeed_m_s: float | None = None
+        self.last_vehicle: VehicleSample | None = None
+        self.last_time_boot_ms = 0
+
+    def handle(self, msg: Any, mono_s: float, *, from_target_link: bool = False) -> list[Decoded]:
+        """Decode one message that arrived at ``mono_s``; unknown or foreign ones give []."""
+        mtype = msg.get_type()
+        sysid, compid = _msg_ids(msg)
+        if mtype in ("GLOBAL_POSITION_INT", "FOLLOW_TARGET") and self.target.accepts(sysid, compid):
+            return self._target(msg, mtype, mono_s)
+        if from_target_link:
+            return []
+        if mtype == "HEARTBEAT":
+            return self._heartbeat(msg, sysid, compid, mono_s)
+        if not self.pin.is_pinned(sysid, compid):
+            if mtype in ("GLOBAL_POSITION_INT", "ATTITUDE", "HEARTBEAT"):
+                self.rejected["foreign_" + mtype.lower()] += 1
+            return []
+        events: list[Decoded] = []
+        t_boot = getattr(msg, "time_boot_ms", None)
+        if t_boot is not None:
+            if self.clock.observe(int(t_boot), mono_s):
+                events.append(LinkEvent("reboot", sysid, compid))
+            self.last_time_boot_ms = int(t_boot)
+        if mtype == "GLOBAL_POSITION_INT":
+            events.extend(self._vehicle_position(msg))
+        elif mtype == "ATTITUDE":
+            self._attitude_euler(msg)
+        elif mtype == "ATTITUDE_QUATERNION":
+            self._attitude_quaternion(msg)
+        elif mtype == "VFR_HUD":
+            if _finite(msg.airspeed) and msg.airspeed >= 0.0:
+                self._airspeed_m_s = float(msg.airspeed)
+            else:
+                self.rejected["nonfinite_vfr_hud"] += 1
+        elif mtype == "HOME_POSITION":
+            events.extend(self._home(msg, sysid, compid))
+        return events
+
+    # -- autopilot ------------------------------------------------------------------------
+    def _heartbeat(self, msg: Any, sysid: int, compid: int, mono_s: float) -> list[Decoded]:
+        was_pinned = self.pin.pinned is not None
+        if not self.pin.offer_heartbeat(sysid, compid, msg.autopilot, msg.type, mono_s):
+            return []
+        events: list[Decoded] = []
+        if not was_pinned:
+            events.append(LinkEvent("latched", sysid, compid))
+        events.append(LinkEvent("heartbeat", sysid, compid))
+        if self.clock.started:
+            hb = decode_heartbeat(self.profile, msg.base_mode, msg.custom_mode)
+            events.append(
+                AutopilotStatus(
+                    t_s=self.clock.now(mono_s),
+                    armed=hb.armed,
+                    mode=hb.mode,
+                    in_engage_mode=hb.mode == self.engage_mode,
+                )
+            )
+        return events
+
+    def _home(self, msg: Any, sysid: int, compid: int) -> list[Decoded]:
+        lat, lon, alt = msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3
+        if not _finite(lat, lon, alt) or (msg.latitude == 0 and msg.longitude == 0):
+            self.rejected["bad_home_position"] += 1
+            return []
+        self.home = (lat, lon, alt)
+        return [LinkEvent("home", sysid, compid, self.home)]
+
+    def _attitude_euler(self, msg: Any) -> None:
+        if not _finite(msg.roll, msg.pitch, msg.yaw):
+            self.rejected["nonfinite_attitude"] += 1
+            return
+        q = euler_ned_to_quat(msg.roll, msg.pitch, msg.yaw)
+        self._body_to_enu = quat_ned_frd_to_body_to_enu(q)
+        self._yaw_ned_rad = float(msg.yaw)
+        self._attitude_t_s = self.clock.vehicle_time(msg.time_boot_ms)
+
+    def _attitude_quaternion(self, msg: Any) -> None:
+        q = (msg.q1, msg.q2, msg.q3, msg.q4)
+        if not _finite(*q) or math.sqrt(sum(c * c for c in q)) < 1e-6:
+            self.rejected["nonfinite_attitude_quaternion"] += 1
+            return
+        r = quat_ned_frd_to_body_to_enu(q)
+        self._body_to_enu = r
+        # The FLU x axis in ENU gives the nose's heading directly.
+        self._yaw_ned_rad = math.atan2(float(r[0, 0]), float(r[1, 0]))
+        self._attitude_t_s = self.clock.vehicle_time(msg.time_boot_ms)
+
+    def _vehicle_position(self, msg: Any) -> list[Decoded]:
+        if self.frame is None:
+            self.rejected["vehicle_before_origin"] += 1
+            return []
+        lat, lon, alt = msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3
+        if msg.lat == 0 and msg.lon == 0:
+            self.rejected["vehicle_lat_lon_zero"] += 1
+            return []
+        vel_ned = (msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01)
+        if not _finite(lat, lon, alt, *vel_ned):
+            self.rejected["vehicle_nonfinite"] += 1
+            return []
+        t_s = self.clock.vehicle_time(msg.time_boot_ms)
+        pos = self.frame.to_enu(lat, lon, alt)
+        vel = ned_to_enu(vel_ned)
+        fresh_att = t_s - self._attitude_t_s <= _ATTITUDE_MAX_AGE_S
+        if fresh_att and self._yaw_ned_rad is not None:
+            heading = yaw_ned_to_heading(self._yaw_ned_rad)
+        elif msg.hdg != _UINT16_MAX:
+            heading = yaw_ned_to_heading(math.radians(msg.hdg * 0.01))
+        else:
+            heading = math.atan2(float(vel[1]), float(vel[0]))
+        airspeed = self._airspeed_m_s
+        if airspeed is None:
+            airspeed = self.default_airspeed_m_s
+        sample = VehicleSample(
+            t_s=t_s,
+            pos_enu_m=pos,
+            vel_enu_m_s=vel,
+            heading_rad=heading,
+            airspeed_m_s=airspeed,
+            body_to_enu=self._body_to_enu if fresh_att else None,
+        )
+        self.last_vehicle = sample
+        return [sample]
+
+    # -- target ---------------------------------------------------------------------------
+    def _target(self, msg: Any, mtype: str, mono_s: float) -> list[Decoded]:
+        if mtype == "GLOBAL_POSITION_INT" and self.target_source != "global_position_int":
+            return []
+        if mtype == "FOLLOW_TARGET" and self.target_source != "follow_target":
+            return []
+        if self.frame is None or not self.clock.started:
+            self.rejected["target_before_vehicle_time"] += 1
+            return []
+        vel_ned: tuple[float, float, float] | None
+        if mtype == "GLOBAL_POSITION_INT":
+            lat_e7, lon_e7 = msg.lat, msg.lon
+            alt = msg.alt * 1e-3
+            vel_ned = (msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01)
+        else:
+            if not msg.est_capabilities & FOLLOW_TARGET_POS:
+                self.rejected["follow_target_no_position"] += 1
+                return []
+            lat_e7, lon_e7 = msg.lat, msg.lon
+            alt = float(msg.alt)
+            vel_ned = (
+                (float(msg.vel[0]), float(msg.vel[1]), float(msg.vel[2]))
+                if msg.est_capabilities & FOLLOW_TARGET_VEL
+                else None
+            )
+        if lat_e7 == 0 and lon_e7 == 0:
+            self.rejected["target_lat_lon_zero"] += 1
+            return []
+        lat, lon = lat_e7 * 1e-7, lon_e7 * 1e-7
+        if not _finite(lat, lon, alt, *(vel_ned or ())):
+            self.rejected["target_nonfinite"] += 1
+            return []
+        pos = self.frame.to_enu(lat, lon, alt)
+        vel = None if vel_ned is None else ned_to_enu(vel_ned)
+        # The target's own stamps come from another clock: its arrival, in vehicle time, is used.
+        return [TargetSample(t_s=self.clock.now(mono_s), pos_enu_m=pos, vel_enu_m_s=vel)]

@@ -1,0 +1,63 @@
+"""What the daemon asks of the autopilot, and its own HEARTBEAT (DESIGN.md "Identity on the link").
+
+Streams are asked for with MAV_CMD_SET_MESSAGE_INTERVAL (both firmwares) and, for ArduPilot,
+also REQUEST_DATA_STREAM (older ArduPilot and SR* stream groups). These, HOME_POSITION requests
+and the heartbeat are the only non-setpoint messages the daemon sends: it never arms, never
+changes modes, never sends PARAM_SET.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_REQUEST_MESSAGE = 512
+MAV_TYPE_ONBOARD_CONTROLLER = 18
+MAV_AUTOPILOT_INVALID = 8
+MAV_STATE_ACTIVE = 4
+
+MSG_ATTITUDE = 30
+MSG_ATTITUDE_QUATERNION = 31
+MSG_GLOBAL_POSITION_INT = 33
+MSG_VFR_HUD = 74
+MSG_HOME_POSITION = 242
+
+# REQUEST_DATA_STREAM groups (ArduPilot): POSITION carries GLOBAL_POSITION_INT, EXTRA1 ATTITUDE,
+# EXTRA2 VFR_HUD.
+_DATA_STREAM_POSITION = 6
+_DATA_STREAM_EXTRA1 = 10
+_DATA_STREAM_EXTRA2 = 11
+
+
+def heartbeat_message() -> Any:
+    """HEARTBEAT of an onboard controller: MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID."""
+    return mav2.MAVLink_heartbeat_message(
+        MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, 0, 0, MAV_STATE_ACTIVE, 3
+    )
+
+
+def _command_long(target: tuple[int, int], command: int, *params: float) -> Any:
+    p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+    return mav2.MAVLink_command_long_message(target[0], target[1], command, 0, *p)
+
+
+def stream_requests(profile: str, target: tuple[int, int], rate_hz: float) -> list[Any]:
+    """Ask for position, attitude and airspeed at ``rate_hz`` and HOME_POSITION at 0.5 Hz."""
+    if not rate_hz > 0.0:
+        raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
+    interval_us = float(round(1e6 / rate_hz))
+    msgs = [
+        _command_long(target, MAV_CMD_SET_MESSAGE_INTERVAL, float(mid), interval_us)
+        for mid in (MSG_GLOBAL_POSITION_INT, MSG_ATTITUDE, MSG_VFR_HUD)
+    ]
+    msgs.append(_command_long(target, MAV_CMD_SET_MESSAGE_INTERVAL, float(MSG_HOME_POSITION), 2e6))
+    msgs.append(_command_long(target, MAV_CMD_REQUEST_MESSAGE, float(MSG_HOME_POSITION)))
+    if profile == "ardupilot":
+        hz = max(1, min(round(rate_hz), 65535))
+        msgs.extend(
+            mav2.MAVLink_request_data_stream_message(target[0], target[1], stream, hz, 1)
+            for stream in (_DATA_STREAM_POSITION, _DATA_STREAM_EXTRA1, _DATA_STREAM_EXTRA2)
+        )
+    return msgs
