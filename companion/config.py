@@ -539,6 +539,11 @@ def _cross_checks(cfg: Config) -> None:
             f"guidance.law = 'lyapunov3d' needs vehicle.model = 'male' (got {v.model!r}); "
             f"allowed laws for 'hale': 'time-optimal', 'lyapunov2d'"
         )
+    if g.law == "lyapunov3d" and g.direction != "ccw":
+        raise ConfigError(
+            f"guidance.direction = {g.direction!r} is not available with guidance.law = "
+            f"'lyapunov3d' (eq. 2.8-2.11 are written for C, counter-clockwise): allowed 'ccw'"
+        )
     if cfg.link.source_compid == cfg.link.autopilot_compid:
         raise ConfigError(
             f"link.source_compid = {cfg.link.source_compid!r} equals link.autopilot_compid: "
@@ -601,7 +606,7 @@ def reference_markdown() -> str:
         "",
         "Cross-key rules: `vehicle.r_min_m` >= V^2 / (g tan `vehicle.roll_limit_deg`);",
         "a numeric `guidance.radius` >= `vehicle.r_min_m`;",
-        "`lyapunov3d` needs `vehicle.model: male`;",
+        "`lyapunov3d` needs `vehicle.model: male` and `guidance.direction: ccw`;",
         "`link.source_compid` != `link.autopilot_compid`.",
         "",
         "| key | type | unit | default | min | max | meaning |",

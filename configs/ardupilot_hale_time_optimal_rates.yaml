@@ -1,0 +1,27 @@
+# ArduPlane, HALE (planar Dubins model), the paper's time-optimal synthesis, rate setpoints.
+# SET_ATTITUDE_TARGET roll = atan(V w / g), streamed in GUIDED only. Keys: docs/config.md.
+link:
+  autopilot: "udpin:127.0.0.1:14550"
+  autopilot_sysid: 1
+  heartbeat_timeout_s: 3.0
+vehicle:
+  profile: ardupilot
+  model: hale
+  airspeed_m_s: 20.0
+  r_min_m: 80.0
+  roll_limit_deg: 45.0
+target:
+  source: global_position_int
+  sysid: 2
+  lost_after_s: 2.0
+  pos_std_m: 3.0
+  max_predict_std_m: 30.0
+guidance:
+  law: time-optimal
+  radius: min
+  direction: ccw
+output:
+  style: rates
+  rate_hz: 20
+log:
+  named_value_rate_hz: 1.0

@@ -1,0 +1,163 @@
+"""Config schema (issue 6 "Configuration"): strict loading, refusals that name key/value/range."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+
+from companion import config as cfgmod
+from companion.config import Config, ConfigError, key_specs, load_config, parse_config, to_mapping
+
+ROOT = Path(__file__).resolve().parents[2]
+SHIPPED = sorted(p for p in (ROOT / "configs").glob("*.yaml"))
+
+
+def test_defaults_are_valid_and_round_trip() -> None:
+    c = parse_config({})
+    assert c == Config()
+    assert parse_config(to_mapping(c)) == c
+
+
+def test_round_trip_through_yaml_with_every_section(tmp_path: Path) -> None:
+    data = {
+        "link": {"autopilot": "tcp:127.0.0.1:5760", "autopilot_sysid": 7},
+        "vehicle": {"profile": "px4", "model": "male", "airspeed_m_s": 25, "r_min_m": 90.0},
+        "target": {"source": "follow_target", "sysid": 9, "compid": 1, "link": "udpin:0.0.0.0:1"},
+        "guidance": {"law": "lyapunov3d", "radius": 120, "eps_m": 4.5},
+        "output": {"style": "waypoints", "rate_hz": 50, "lookahead_m": 80.0},
+        "origin": {"lat_deg": -35.36, "lon_deg": 149.16, "alt_m": 584.0},
+        "log": {"dir": "/var/log/companion", "named_value_rate_hz": 2.0, "level": "DEBUG"},
+    }
+    p = tmp_path / "c.yaml"
+    p.write_text(yaml.safe_dump(data))
+    c = load_config(p)
+    assert c.vehicle.airspeed_m_s == 25.0 and isinstance(c.vehicle.airspeed_m_s, float)
+    assert c.guidance.radius == 120.0 and c.origin is not None and c.origin.alt_m == 584.0
+    assert c.vehicle.rate_limits_rad_s[2] == pytest.approx(25.0 / 90.0)
+    p2 = tmp_path / "c2.yaml"
+    p2.write_text(yaml.safe_dump(to_mapping(c)))
+    assert load_config(p2) == c
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        c.vehicle.airspeed_m_s = 3.0  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
+def test_every_shipped_config_loads(path: Path) -> None:
+    c = load_config(path)
+    assert isinstance(c, Config)
+
+
+def test_the_required_configs_are_shipped() -> None:
+    names = {p.name for p in SHIPPED}
+    for n in (
+        "ardupilot_hale_time_optimal_rates.yaml",
+        "ardupilot_hale_waypoints.yaml",
+        "ardupilot_hale_autopilot_loiter.yaml",
+        "px4_hale_rates.yaml",
+        "px4_male_lyapunov3d.yaml",
+        "px4_hale_autopilot_loiter.yaml",
+    ):
+        assert n in names
+
+
+def _numeric_specs() -> list[cfgmod.KeySpec]:
+    return [s for s in key_specs() if s.lo is not None and s.hi is not None]
+
+
+def _with(path: str, value: object) -> dict[str, dict[str, object]]:
+    section, key = path.split(".")
+    return {section: {key: value}}
+
+
+@pytest.mark.parametrize("spec", _numeric_specs(), ids=lambda s: s.path)
+def test_out_of_range_refusal_names_key_value_and_range(spec: cfgmod.KeySpec) -> None:
+    assert spec.lo is not None and spec.hi is not None
+    for bad in (spec.lo - 1.0, spec.hi + 1.0):
+        if spec.type_text.startswith("int"):
+            bad = int(bad)
+        with pytest.raises(ConfigError) as exc:
+            parse_config(_with(spec.path, bad))
+        msg = str(exc.value)
+        assert spec.path in msg and repr(bad) in msg
+        assert f"[{spec.lo:g}, {spec.hi:g}]" in msg
+
+
+@pytest.mark.parametrize("spec", _numeric_specs(), ids=lambda s: s.path)
+def test_range_ends_are_accepted(spec: cfgmod.KeySpec) -> None:
+    # Ends that are valid on their own (cross-key rules are tested separately).
+    for ok in (spec.lo, spec.hi):
+        data = _with(spec.path, int(ok) if spec.type_text.startswith("int") else ok)  # type: ignore[arg-type]
+        try:
+            parse_config(data)
+        except ConfigError as e:
+            # only a cross-key rule may refuse a range end, and then it names another key too
+            keys = set(re.findall(r"\b[a-z]+\.[a-z_0-9]+\b", str(e)))
+            assert keys - {spec.path}, str(e)
+
+
+@pytest.mark.parametrize(
+    ("data", "needles"),
+    [
+        ({"guidance": {"nope": 1}}, ["guidance.nope", "1", "allowed keys"]),
+        ({"wat": {}}, ["wat", "allowed sections"]),
+        ({"guidance": {"law": "pid"}}, ["guidance.law", "'pid'", "'time-optimal'"]),
+        ({"output": {"style": "Rates"}}, ["output.style", "'Rates'", "'autopilot-loiter'"]),
+        ({"guidance": {"radius": "big"}}, ["guidance.radius", "'big'", "'min'", "'auto'"]),
+        ({"guidance": {"radius": 10}}, ["guidance.radius", "10", "vehicle.r_min_m", "[60"]),
+        ({"vehicle": {"airspeed_m_s": "fast"}}, ["vehicle.airspeed_m_s", "'fast'", "[3, 100]"]),
+        ({"vehicle": {"airspeed_m_s": True}}, ["vehicle.airspeed_m_s", "True"]),
+        ({"vehicle": {"airspeed_m_s": float("nan")}}, ["vehicle.airspeed_m_s", "nan"]),
+        ({"link": {"autopilot_sysid": 1.5}}, ["link.autopilot_sysid", "1.5", "integer"]),
+        ({"target": {"lost_after_s": None}}, ["target.lost_after_s", "null"]),
+        ({"link": {"autopilot": ""}}, ["link.autopilot", "''"]),
+        ({"vehicle": {"r_min_m": 10.0}}, ["vehicle.r_min_m", "10.0", "roll_limit_deg"]),
+        ({"guidance": {"law": "lyapunov3d"}}, ["guidance.law", "vehicle.model", "'hale'"]),
+        (
+            {"vehicle": {"model": "male"}, "guidance": {"law": "lyapunov3d", "direction": "cw"}},
+            ["guidance.direction", "'cw'", "'ccw'"],
+        ),
+        ({"link": {"source_compid": 1}}, ["link.source_compid", "1"]),
+        ({"guidance": []}, ["guidance", "mapping"]),
+    ],
+)
+def test_refusals_name_the_key_and_value(data: dict[str, object], needles: list[str]) -> None:
+    with pytest.raises(ConfigError) as exc:
+        parse_config(data, source="x.yaml")
+    msg = str(exc.value)
+    for n in needles:
+        assert n in msg, (n, msg)
+
+
+def test_load_config_refuses_bad_yaml_and_missing_file(tmp_path: Path) -> None:
+    p = tmp_path / "bad.yaml"
+    p.write_text("guidance: [unclosed\n")
+    with pytest.raises(ConfigError, match=r"bad\.yaml"):
+        load_config(p)
+    with pytest.raises(ConfigError, match=r"missing\.yaml"):
+        load_config(tmp_path / "missing.yaml")
+    p.write_text("!!python/object/apply:os.system ['true']\n")  # safe_load refuses tags
+    with pytest.raises(ConfigError):
+        load_config(p)
+
+
+def test_every_key_has_unit_doc_default_and_bounds_where_numeric() -> None:
+    for s in key_specs():
+        assert s.doc, s.path
+        numeric = not s.choices and ("float" in s.type_text or "int" in s.type_text)
+        if numeric and s.path != "guidance.radius":
+            assert s.lo is not None and s.hi is not None, s.path
+            if s.default is not None:
+                assert s.lo <= s.default <= s.hi, s.path
+        if s.path.endswith(("_m", "_s", "_m_s", "_hz", "_deg", "_rad_s")):
+            assert s.unit, s.path
+
+
+def test_docs_config_md_lists_every_key_and_is_current() -> None:
+    text = (ROOT / "docs" / "config.md").read_text(encoding="utf-8")
+    for s in key_specs():
+        assert f"`{s.path}`" in text, s.path
+    assert text == cfgmod.reference_markdown()
