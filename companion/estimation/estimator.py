@@ -1,0 +1,316 @@
+"""``TargetEstimator``: where the target will be at t + t* (paper §4.2 STEP 2, eq. 4.1).
+
+It wraps one Dubins EKF ``Track`` and guards it against what real links deliver: non-finite
+fields, duplicated and out-of-order samples, teleports (chi-square gate on the innovation; after a
+sustained run of rejected samples that agree with each other, a reset on that new track, as
+ArduPilot's EKF resets to GPS when its innovations stay outside the gate past its retry time),
+and source reboots (time jumps backwards: reset). Every refused sample is counted by reason.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import numpy as np
+import scipy.stats  # type: ignore[import-untyped]
+from numpy.typing import ArrayLike, NDArray
+
+from companion import validation
+from companion.estimation import dubins_model as dm
+from companion.estimation.track import Track, Tuning
+
+Array = NDArray[np.float64]
+
+REJECTION_REASONS = (
+    "non_finite",
+    "duplicate",
+    "out_of_order",
+    "gate",
+    "reset_backwards",
+    "reset_glitch",
+)
+
+
+@dataclass(frozen=True)
+class TargetPrediction:
+    """The target at ``t_s``: ENU position/velocity, their covariances, and the Dubins state."""
+
+    t_s: float
+    pos_enu_m: Array  # (3,)
+    vel_enu_m_s: Array  # (3,)
+    pos_cov_m2: Array  # (3, 3)
+    vel_cov_m2_s2: Array  # (3, 3)
+    speed_m_s: float  # horizontal, >= 0
+    speed_std_m_s: float
+    heading_rad: float  # ENU, from East, CCW; meaningful only when heading_known
+    turn_rate_rad_s: float
+    heading_known: bool  # False while the target is (nearly) stationary or not yet seen moving
+
+
+class TargetEstimator:
+    """EKF on the extended Dubins model, state (z1, z2, z3, theta, u1, u2, u3) of eq. 4.1.
+
+    Parameters (SI units)
+    ---------------------
+    pos_std_m, alt_std_m : horizontal / vertical position noise of a sample (alt defaults to pos).
+    vel_std_m_s, climb_std_m_s : horizontal / vertical velocity noise when velocity is sent.
+    q_speed_m2_s3, q_climb_m2_s3, q_turn_rad2_s3 : PSDs of the u1, u2, u3 random walks
+        (``dubins_model`` docstring).
+    turn_hold_s : forecasts hold the estimated turn rate this long, then go straight (None: the
+        paper's model, the turn is held for the whole horizon). Covariances always follow the
+        paper's model, so the turn-rate uncertainty keeps growing the predicted covariance.
+    speed_stop_m_s : below this speed the heading is treated as unobservable.
+    gate_prob : chi-square gate probability on the innovation.
+    glitch_reset_s, glitch_reset_samples : after rejected samples that agree with each other for
+        at least this long and this many, reset on them.
+    backwards_reset_s : a sample older than the newest one by more than this resets (reboot);
+        so does a run of ``glitch_reset_samples`` consecutive out-of-order samples.
+    """
+
+    def __init__(
+        self,
+        pos_std_m: float = 3.0,
+        *,
+        alt_std_m: float | None = None,
+        vel_std_m_s: float = 0.5,
+        climb_std_m_s: float | None = None,
+        q_speed_m2_s3: float = 0.5,
+        q_climb_m2_s3: float = 0.05,
+        q_turn_rad2_s3: float = 1e-3,
+        init_speed_std_m_s: float = 30.0,
+        init_turn_std_rad_s: float = 0.1,
+        turn_rate_max_rad_s: float = 1.0,
+        turn_std_max_rad_s: float = 0.5,
+        speed_max_m_s: float = 100.0,
+        speed_stop_m_s: float = 0.5,
+        zero_turn_std_rad_s: float = 0.01,
+        turn_hold_s: float | None = None,
+        gate_prob: float = 0.9999,
+        glitch_reset_s: float = 3.0,
+        glitch_reset_samples: int = 5,
+        backwards_reset_s: float = 5.0,
+    ) -> None:
+        pos = validation.positive("pos_std_m", pos_std_m)
+        alt = pos if alt_std_m is None else validation.positive("alt_std_m", alt_std_m)
+        vel = validation.positive("vel_std_m_s", vel_std_m_s)
+        climb = (
+            vel if climb_std_m_s is None else validation.positive("climb_std_m_s", climb_std_m_s)
+        )
+        prob = validation.finite("gate_prob", gate_prob)
+        if not 0.5 < prob < 1.0:
+            raise ValueError(f"gate_prob must be in (0.5, 1), got {gate_prob!r}")
+        if turn_hold_s is not None:
+            validation.positive("turn_hold_s", turn_hold_s)
+        if int(glitch_reset_samples) != glitch_reset_samples or glitch_reset_samples < 2:
+            raise ValueError(
+                f"glitch_reset_samples must be an integer >= 2, got {glitch_reset_samples!r}"
+            )
+        self._tun = Tuning(
+            pos_var_m2=pos**2,
+            alt_var_m2=alt**2,
+            vel_var_m2_s2=vel**2,
+            climb_var_m2_s2=climb**2,
+            q_speed=validation.positive("q_speed_m2_s3", q_speed_m2_s3),
+            q_climb=validation.positive("q_climb_m2_s3", q_climb_m2_s3),
+            q_turn=validation.positive("q_turn_rad2_s3", q_turn_rad2_s3),
+            init_speed_std_m_s=validation.positive("init_speed_std_m_s", init_speed_std_m_s),
+            init_turn_std_rad_s=validation.positive("init_turn_std_rad_s", init_turn_std_rad_s),
+            turn_rate_max_rad_s=validation.positive("turn_rate_max_rad_s", turn_rate_max_rad_s),
+            speed_max_m_s=validation.positive("speed_max_m_s", speed_max_m_s),
+            turn_std_max_rad_s=validation.positive("turn_std_max_rad_s", turn_std_max_rad_s),
+            speed_stop_m_s=validation.positive("speed_stop_m_s", speed_stop_m_s),
+            zero_turn_std_rad_s=validation.positive("zero_turn_std_rad_s", zero_turn_std_rad_s),
+            gate_chi2_pos=float(scipy.stats.chi2.ppf(prob, 3)),
+            gate_chi2_pos_vel=float(scipy.stats.chi2.ppf(prob, 6)),
+            turn_hold_s=turn_hold_s,
+        )
+        self._glitch_reset_s = validation.positive("glitch_reset_s", glitch_reset_s)
+        self._glitch_reset_samples = int(glitch_reset_samples)
+        self._backwards_reset_s = validation.positive("backwards_reset_s", backwards_reset_s)
+        self._counts = dict.fromkeys(REJECTION_REASONS, 0)
+        self.rejections: Mapping[str, int] = MappingProxyType(self._counts)
+        self._track: Track | None = None
+        self._candidate: Track | None = None
+        self._last_seen_t_s: float | None = None
+        self._out_of_order_run = 0
+
+    # -- state -----------------------------------------------------------------------------
+
+    @property
+    def initialised(self) -> bool:
+        return self._track is not None
+
+    @property
+    def last_update_t_s(self) -> float | None:
+        """Time of the newest sample the filter used (None before the first)."""
+        return None if self._track is None else self._track.t_s
+
+    @property
+    def state(self) -> Array:
+        """A copy of the EKF state (z1, z2, z3, theta, u1, u2, u3) at ``last_update_t_s``."""
+        if self._track is None:
+            raise ValueError("state: the estimator has no accepted sample yet")
+        return np.array(self._track.ekf.x, dtype=np.float64)
+
+    @property
+    def covariance(self) -> Array:
+        """A copy of the EKF covariance (7, 7) at ``last_update_t_s``."""
+        if self._track is None:
+            raise ValueError("covariance: the estimator has no accepted sample yet")
+        return np.array(self._track.ekf.P, dtype=np.float64)
+
+    @property
+    def process_noise_psd(self) -> tuple[float, float, float]:
+        """(q_speed m^2/s^3, q_climb m^2/s^3, q_turn rad^2/s^3) of the u1, u2, u3 random walks."""
+        return self._tun.q_speed, self._tun.q_climb, self._tun.q_turn
+
+    def reset(self) -> None:
+        """Forget the target (rejection counts are kept: they are link statistics)."""
+        self._track = None
+        self._candidate = None
+        self._last_seen_t_s = None
+        self._out_of_order_run = 0
+
+    # -- update ----------------------------------------------------------------------------
+
+    def update(
+        self, t_s: float, pos_enu_m: ArrayLike, vel_enu_m_s: ArrayLike | None = None
+    ) -> bool:
+        """Fuse one target sample (vehicle time ``t_s``, ENU m, ENU m/s); True if it was used.
+
+        Non-finite values are refused and counted; a wrong shape raises ``ValueError``.
+        """
+        pos = _as_vec3("pos_enu_m", pos_enu_m)
+        vel = None if vel_enu_m_s is None else _as_vec3("vel_enu_m_s", vel_enu_m_s)
+        try:
+            t = float(t_s)
+        except (TypeError, ValueError):
+            raise ValueError(f"t_s must be a number, got {t_s!r}") from None
+        if not (
+            math.isfinite(t)
+            and np.all(np.isfinite(pos))
+            and (vel is None or np.all(np.isfinite(vel)))
+        ):
+            self._counts["non_finite"] += 1
+            return False
+        last = self._last_seen_t_s
+        if last is not None and t <= last:
+            if t == last:
+                self._counts["duplicate"] += 1
+                return False
+            self._out_of_order_run += 1
+            if (
+                last - t <= self._backwards_reset_s
+                and self._out_of_order_run < self._glitch_reset_samples
+            ):
+                self._counts["out_of_order"] += 1
+                return False
+            self._counts["reset_backwards"] += 1
+            self.reset()
+        self._out_of_order_run = 0
+        self._last_seen_t_s = t
+        track = self._track
+        if track is None:
+            self._track = Track(self._tun, t, pos, vel)
+            return True
+        if track.innovation_d2(t, pos, vel) <= track.gate(vel is not None):
+            track.correct(t, pos, vel)
+            self._candidate = None
+            return True
+        self._counts["gate"] += 1
+        return self._follow_candidate(t, pos, vel)
+
+    def _follow_candidate(self, t: float, pos: Array, vel: Array | None) -> bool:
+        """Grow a second track on the rejected samples; adopt it once it is sustained."""
+        cand = self._candidate
+        if cand is None or cand.innovation_d2(t, pos, vel) > cand.gate(vel is not None):
+            self._candidate = Track(self._tun, t, pos, vel)
+            return False
+        cand.correct(t, pos, vel)
+        if cand.n_used >= self._glitch_reset_samples and t - cand.t_first_s >= self._glitch_reset_s:
+            self._track, self._candidate = cand, None
+            self._counts["reset_glitch"] += 1
+            return True
+        return False
+
+    # -- predict ---------------------------------------------------------------------------
+
+    def predict(self, t_s: float) -> TargetPrediction:
+        """The target at ``t_s`` (>= ``last_update_t_s``); the filter is not changed."""
+        track = self._track
+        if track is None:
+            raise ValueError(
+                "predict: the estimator has no accepted sample yet (check initialised)"
+            )
+        t = validation.finite("t_s", t_s)
+        if t < track.t_s:
+            raise ValueError(f"t_s must be >= last_update_t_s ({track.t_s!r}), got {t_s!r}")
+        return forecast(track, t)
+
+
+def forecast(track: Track, t_s: float) -> TargetPrediction:
+    """Forecast of ``track`` at ``t_s``: the Dubins arc (turn held ``turn_hold_s``, then straight).
+
+    While the heading is unobservable the horizontal part comes from the constant-velocity
+    filter, whose covariance does not pretend to know the direction of motion.
+    """
+    tun = track.tun
+    h = t_s - track.t_s
+    x, p = track.ekf.x, track.ekf.P
+    h1 = h if tun.turn_hold_s is None else min(h, tun.turn_hold_s)
+    f1 = dm.jacobian(x, h1)
+    x1 = dm.propagate(x, h1)
+    p1 = f1 @ p @ f1.T + dm.process_noise(x, h1, track.ekf.q)
+    if h1 < h:
+        xs = x1.copy()
+        xs[dm.IU3] = 0.0
+        f2 = dm.jacobian(xs, h - h1)
+        x1 = dm.propagate(xs, h - h1)
+        p1 = f2 @ p1 @ f2.T + dm.process_noise(xs, h - h1, track.ekf.q)
+    th, v = float(x1[dm.ITH]), float(x1[dm.IU1])
+    c, s = math.cos(th), math.sin(th)
+    jv = np.zeros((3, dm.STATE_DIM))
+    jv[0, dm.ITH], jv[0, dm.IU1] = -v * s, c
+    jv[1, dm.ITH], jv[1, dm.IU1] = v * c, s
+    jv[2, dm.IU2] = 1.0
+    pos = x1[:3].copy()
+    vel = np.array([v * c, v * s, x1[dm.IU2]])
+    pos_cov = p1[:3, :3].copy()
+    vel_cov = jv @ p1 @ jv.T
+    if not track.heading_known:
+        cpos, cvel, ccov = track.cv.forecast(t_s - track.cv.t_s)
+        pos[:2], vel[:2] = cpos, cvel
+        pos_cov[:2, :] = 0.0
+        pos_cov[:, :2] = 0.0
+        pos_cov[0, 0] = pos_cov[1, 1] = ccov[0, 0]
+        vel_cov[:2, :] = 0.0
+        vel_cov[:, :2] = 0.0
+        vel_cov[0, 0] = vel_cov[1, 1] = ccov[1, 1]
+    speed = float(np.hypot(vel[0], vel[1]))
+    return TargetPrediction(
+        t_s=t_s,
+        pos_enu_m=pos,
+        vel_enu_m_s=vel,
+        pos_cov_m2=0.5 * (pos_cov + pos_cov.T),
+        vel_cov_m2_s2=0.5 * (vel_cov + vel_cov.T),
+        speed_m_s=speed,
+        speed_std_m_s=math.sqrt(max(float(p1[dm.IU1, dm.IU1]), 0.0))
+        if track.heading_known
+        else math.sqrt(float(vel_cov[0, 0])),
+        heading_rad=th,
+        turn_rate_rad_s=float(x1[dm.IU3]),
+        heading_known=track.heading_known,
+    )
+
+
+def _as_vec3(name: str, value: ArrayLike) -> Array:
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be 3 numbers (ENU), got {value!r}") from None
+    if a.shape != (3,):
+        raise ValueError(f"{name} must have shape (3,), got shape {a.shape}")
+    return a

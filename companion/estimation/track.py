@@ -1,0 +1,253 @@
+"""One EKF track on the extended Dubins model (paper §4.2, eq. 4.1), built on filterpy.
+
+filterpy's ``ExtendedKalmanFilter.predict`` is linear; ``DubinsEkf`` overrides the state
+propagation with the exact arc of eq. 4.1 and rebuilds F and Q(dt) every step, then uses
+filterpy's Joseph-form ``update``. ``Track`` adds what a real target needs around it: the
+heading seed from a constant-velocity filter while the target is (nearly) stationary, bounds on
+the unobservable turn rate and heading, and the innovation gate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+from numpy.typing import NDArray
+
+from companion.estimation import dubins_model as dm
+from companion.estimation.cv_seed import HorizontalCv
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Tuning:
+    """Every knob of the estimator, SI units (see ``TargetEstimator`` for the meaning)."""
+
+    pos_var_m2: float
+    alt_var_m2: float
+    vel_var_m2_s2: float
+    climb_var_m2_s2: float
+    q_speed: float
+    q_climb: float
+    q_turn: float
+    init_speed_std_m_s: float
+    init_turn_std_rad_s: float
+    turn_rate_max_rad_s: float
+    speed_max_m_s: float
+    turn_std_max_rad_s: float
+    speed_stop_m_s: float
+    zero_turn_std_rad_s: float
+    gate_chi2_pos: float
+    gate_chi2_pos_vel: float
+    turn_hold_s: float | None
+
+
+class DubinsEkf(ExtendedKalmanFilter):
+    """filterpy EKF predicting with the exact flow of eq. 4.1 and Q(dt) from its noise model."""
+
+    def __init__(self, q: tuple[float, float, float]) -> None:
+        super().__init__(dim_x=dm.STATE_DIM, dim_z=3)
+        self.q = q
+        self.x = np.zeros(dm.STATE_DIM)
+        self._dt_s = 0.0
+
+    def predict_x(self, u: object = 0) -> None:
+        self.x = dm.propagate(self.x, self._dt_s)
+
+    def predict_dt(self, dt_s: float, f: Array | None = None, q: Array | None = None) -> None:
+        """Propagate over ``dt_s``: F, Q rebuilt at the current state, then filterpy's predict.
+
+        ``f`` and ``q`` may be handed in when the caller already built them at this state.
+        """
+        self._dt_s = dt_s
+        self.F = dm.jacobian(self.x, dt_s) if f is None else f
+        self.Q = dm.process_noise(self.x, dt_s, self.q) if q is None else q
+        super().predict()
+
+
+def measurement(x: Array, with_vel: bool) -> Array:
+    """h(x): ENU position, and ENU velocity (u1 cos theta, u1 sin theta, u2) when measured."""
+    if not with_vel:
+        return x[:3].copy()
+    th, v = x[dm.ITH], x[dm.IU1]
+    return np.array([x[0], x[1], x[2], v * math.cos(th), v * math.sin(th), x[dm.IU2]])
+
+
+def measurement_jacobian(x: Array, with_vel: bool) -> Array:
+    """dh/dx for ``measurement``."""
+    h = np.zeros((6 if with_vel else 3, dm.STATE_DIM))
+    h[0, 0] = h[1, 1] = h[2, 2] = 1.0
+    if with_vel:
+        th, v = x[dm.ITH], x[dm.IU1]
+        c, s = math.cos(th), math.sin(th)
+        h[3, dm.ITH], h[3, dm.IU1] = -v * s, c
+        h[4, dm.ITH], h[4, dm.IU1] = v * c, s
+        h[5, dm.IU2] = 1.0
+    return h
+
+
+def bound_variances(p: Array, caps: dict[int, float]) -> Array:
+    """Scale rows/columns so that ``p[i, i] <= caps[i]``; D P D keeps P positive definite."""
+    d = np.ones(p.shape[0])
+    for i, cap in caps.items():
+        if p[i, i] > cap:
+            d[i] = math.sqrt(cap / p[i, i])
+    return p * np.outer(d, d)
+
+
+class Track:
+    """An initialised Dubins EKF plus its constant-velocity heading seed."""
+
+    def __init__(self, tun: Tuning, t_s: float, pos_m: Array, vel_m_s: Array | None) -> None:
+        self.tun = tun
+        self.ekf = DubinsEkf((tun.q_speed, tun.q_climb, tun.q_turn))
+        self.t_s = t_s
+        self.n_used = 1
+        self.t_first_s = t_s
+        self.cv = HorizontalCv(
+            t_s,
+            pos_m,
+            vel_m_s,
+            tun.pos_var_m2,
+            tun.vel_var_m2_s2,
+            tun.init_speed_std_m_s**2,
+            tun.q_speed,
+        )
+        x = np.zeros(dm.STATE_DIM)
+        x[:3] = pos_m
+        p = np.diag(
+            [
+                tun.pos_var_m2,
+                tun.pos_var_m2,
+                tun.alt_var_m2,
+                math.pi**2,
+                tun.init_speed_std_m_s**2,
+                tun.init_speed_std_m_s**2,
+                tun.init_turn_std_rad_s**2,
+            ]
+        )
+        self.heading_known = False
+        self._pending: tuple[float, Array, Array] | None = None
+        if vel_m_s is not None:
+            x[dm.IU2] = vel_m_s[2]
+            p[dm.IU2, dm.IU2] = tun.climb_var_m2_s2
+        self.ekf.x, self.ekf.P = x, p
+        if vel_m_s is not None:
+            self._seed_heading(vel_m_s[:2], tun.vel_var_m2_s2)
+
+    # -- propagation -------------------------------------------------------------------------
+
+    def prior(self, t_s: float) -> tuple[Array, Array]:
+        """State and covariance at ``t_s`` (>= self.t_s) without changing the track."""
+        dt = t_s - self.t_s
+        x, p = self.ekf.x, self.ekf.P
+        f = dm.jacobian(x, dt)
+        q = dm.process_noise(x, dt, self.ekf.q)
+        self._pending = (t_s, f, q)  # correct() at the same time reuses them
+        return dm.propagate(x, dt), f @ p @ f.T + q
+
+    def innovation_d2(self, t_s: float, pos_m: Array, vel_m_s: Array | None) -> float:
+        """Squared Mahalanobis distance of a sample against the prior at its time."""
+        x, p = self.prior(t_s)
+        with_vel = vel_m_s is not None
+        h = measurement_jacobian(x, with_vel)
+        z = pos_m if vel_m_s is None else np.concatenate([pos_m, vel_m_s])
+        y = z - measurement(x, with_vel)
+        s = h @ p @ h.T + self._r(with_vel)
+        return float(y @ np.linalg.solve(s, y))
+
+    def gate(self, with_vel: bool) -> float:
+        return self.tun.gate_chi2_pos_vel if with_vel else self.tun.gate_chi2_pos
+
+    def _r(self, with_vel: bool) -> Array:
+        t = self.tun
+        if with_vel:
+            v, c = t.vel_var_m2_s2, t.climb_var_m2_s2
+            return np.diag([t.pos_var_m2, t.pos_var_m2, t.alt_var_m2, v, v, c])
+        return np.diag([t.pos_var_m2, t.pos_var_m2, t.alt_var_m2])
+
+    # -- correction --------------------------------------------------------------------------
+
+    def correct(self, t_s: float, pos_m: Array, vel_m_s: Array | None) -> None:
+        """Predict to ``t_s`` and fuse the sample (the caller has gated it)."""
+        with_vel = vel_m_s is not None
+        pending, self._pending = self._pending, None
+        if pending is not None and pending[0] == t_s:
+            self.ekf.predict_dt(t_s - self.t_s, pending[1], pending[2])
+        else:
+            self.ekf.predict_dt(t_s - self.t_s)
+        z = pos_m if vel_m_s is None else np.concatenate([pos_m, vel_m_s])
+        self.ekf.update(
+            z,
+            lambda x: measurement_jacobian(x, with_vel),
+            lambda x: measurement(x, with_vel),
+            R=self._r(with_vel),
+        )
+        self.cv.update(t_s, pos_m, vel_m_s, self.tun.pos_var_m2, self.tun.vel_var_m2_s2)
+        self.t_s = t_s
+        self.n_used += 1
+        self._regularise()
+
+    def _regularise(self) -> None:
+        """Keep the state physical and the unobservable parts bounded (u1 ~ 0: no heading)."""
+        t = self.tun
+        x = self.ekf.x
+        if x[dm.IU1] < -t.speed_stop_m_s:
+            # Moving backwards along theta is the same motion as forwards along theta + pi.
+            x[dm.ITH] += math.pi
+            x[dm.IU1] = -x[dm.IU1]
+            j = np.ones(dm.STATE_DIM)
+            j[dm.IU1] = -1.0
+            self.ekf.P = self.ekf.P * np.outer(j, j)
+        if abs(x[dm.IU1]) < t.speed_stop_m_s:
+            self.heading_known = False
+        if not self.heading_known:
+            cv_speed = self.cv.speed_m_s
+            cv_std = math.sqrt(self.cv.vel_var_m2_s2)
+            if cv_speed > max(2.0 * t.speed_stop_m_s, 3.0 * cv_std):
+                self._seed_heading(self.cv.vel, self.cv.vel_var_m2_s2)
+            else:
+                # Pseudo-measurement u3 = 0: a stopped target does not spin its heading.
+                h = np.zeros((1, dm.STATE_DIM))
+                h[0, dm.IU3] = 1.0
+                self.ekf.update(
+                    np.zeros(1),
+                    lambda _x: h,
+                    lambda xx: xx[dm.IU3 : dm.IU3 + 1],
+                    R=np.array([[t.zero_turn_std_rad_s**2]]),
+                )
+        x = self.ekf.x
+        x[dm.ITH] = dm.wrap_angle(float(x[dm.ITH]))
+        x[dm.IU3] = min(max(x[dm.IU3], -t.turn_rate_max_rad_s), t.turn_rate_max_rad_s)
+        x[dm.IU1] = min(x[dm.IU1], t.speed_max_m_s)
+        p = bound_variances(
+            self.ekf.P,
+            {
+                dm.ITH: math.pi**2,
+                dm.IU3: t.turn_std_max_rad_s**2,
+                dm.IU1: t.init_speed_std_m_s**2,
+                dm.IU2: t.init_speed_std_m_s**2,
+            },
+        )
+        self.ekf.P = 0.5 * (p + p.T)
+
+    def _seed_heading(self, vel_h_m_s: Array, vel_var_m2_s2: float) -> None:
+        """Set (theta, u1, u3) from a horizontal velocity (polar transform of its covariance)."""
+        t = self.tun
+        speed = float(np.hypot(vel_h_m_s[0], vel_h_m_s[1]))
+        if speed < t.speed_stop_m_s:
+            return
+        x, p = self.ekf.x, self.ekf.P
+        x[dm.ITH] = math.atan2(vel_h_m_s[1], vel_h_m_s[0])
+        x[dm.IU1] = speed
+        x[dm.IU3] = 0.0
+        for i in (dm.ITH, dm.IU1, dm.IU3):
+            p[i, :] = 0.0
+            p[:, i] = 0.0
+        p[dm.ITH, dm.ITH] = min(vel_var_m2_s2 / speed**2, math.pi**2)
+        p[dm.IU1, dm.IU1] = vel_var_m2_s2
+        p[dm.IU3, dm.IU3] = t.init_turn_std_rad_s**2
+        self.heading_known = True
