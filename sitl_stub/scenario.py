@@ -389,7 +389,7 @@ def _vehicle(data: Any, path: str, source: str, origin: Origin, index: int) -> V
     if r_min < r_bank * (1.0 - 1e-9):
         raise r.fail(
             "r_min_m",
-            r_min,
+            r.data["r_min_m"],
             f">= {r_bank:.2f} m, the tightest turn roll_limit_deg = {roll_limit:g} allows at "
             f"airspeed {airspeed:g} m/s and turn_efficiency {eff:g}"
             " (raise roll_limit_deg or omit r_min_m to derive it)",
@@ -697,8 +697,9 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
     for i, v in enumerate(vehicles):
         if steady >= v.airspeed_m_s:
             raise ScenarioError(
-                f"{source}: wind = ({wind.east_m_s!r}, {wind.north_m_s!r}) m/s: allowed a steady"
-                f" wind speed below vehicles[{i}].airspeed_m_s = {v.airspeed_m_s:g}"
+                f"{source}: wind.east_m_s/wind.north_m_s = ({wind.east_m_s!r},"
+                f" {wind.north_m_s!r}): allowed a steady wind speed below"
+                f" vehicles[{i}].airspeed_m_s = {v.airspeed_m_s:g}"
             )
     faults = _faults(r.raw("faults", {}), source, duration_s, by_id)
     r.finish()
