@@ -21,6 +21,8 @@ from typing import Any
 
 from pymavlink import mavutil
 
+from companion.link.guard import check_outgoing
+
 _log = logging.getLogger(__name__)
 
 PacketHook = Callable[[bytes, bool], None]
@@ -103,7 +105,12 @@ class MavConnection:
         return out
 
     def send(self, msg: Any) -> bytes:
-        """Pack with our ids, write, hand the bytes to ``on_packet``; return the bytes."""
+        """Pack with our ids, write, hand the bytes to ``on_packet``; return the bytes.
+
+        Refuses (:class:`~companion.link.guard.ForbiddenMessage`) arming, mode and parameter
+        messages.
+        """
+        check_outgoing(msg)
         try:
             self.conn.mav.send(msg)
         except OSError as exc:

@@ -86,6 +86,7 @@ class LinkDecoder:
         self._airspeed_m_s: float | None = None
         self.last_vehicle: VehicleSample | None = None
         self.last_time_boot_ms = 0
+        self.first_fix: tuple[float, float, float] | None = None  # a fallback origin
 
     def handle(self, msg: Any, mono_s: float, *, from_target_link: bool = False) -> list[Decoded]:
         """Decode one message that arrived at ``mono_s``; unknown or foreign ones give []."""
@@ -172,16 +173,18 @@ class LinkDecoder:
         self._attitude_t_s = self.clock.vehicle_time(msg.time_boot_ms)
 
     def _vehicle_position(self, msg: Any) -> list[Decoded]:
-        if self.frame is None:
-            self.rejected["vehicle_before_origin"] += 1
-            return []
         lat, lon, alt = msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3
         if msg.lat == 0 and msg.lon == 0:
             self.rejected["vehicle_lat_lon_zero"] += 1
             return []
         vel_ned = (msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01)
-        if not _finite(lat, lon, alt, *vel_ned):
+        if not _finite(lat, lon, alt, *vel_ned) or abs(lat) > 90.0 or abs(lon) > 180.0:
             self.rejected["vehicle_nonfinite"] += 1
+            return []
+        if self.first_fix is None:
+            self.first_fix = (lat, lon, alt)
+        if self.frame is None:
+            self.rejected["vehicle_before_origin"] += 1
             return []
         t_s = self.clock.vehicle_time(msg.time_boot_ms)
         pos = self.frame.to_enu(lat, lon, alt)
@@ -236,7 +239,7 @@ class LinkDecoder:
             self.rejected["target_lat_lon_zero"] += 1
             return []
         lat, lon = lat_e7 * 1e-7, lon_e7 * 1e-7
-        if not _finite(lat, lon, alt, *(vel_ned or ())):
+        if not _finite(lat, lon, alt, *(vel_ned or ())) or abs(lat) > 90.0 or abs(lon) > 180.0:
             self.rejected["target_nonfinite"] += 1
             return []
         pos = self.frame.to_enu(lat, lon, alt)

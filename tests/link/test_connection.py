@@ -1,0 +1,54 @@
+"""The pymavlink connection speaks MAVLink 2 from its first byte, with our ids (191)."""
+
+from __future__ import annotations
+
+import select
+import socket
+
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+from companion.link.connection import MAVLINK2_MAGIC, MavConnection
+from companion.link.requests import heartbeat_message
+
+
+def _recv(sock: socket.socket, timeout_s: float = 2.0) -> bytes:
+    r, _, _ = select.select([sock], [], [], timeout_s)
+    assert r, "nothing arrived"
+    return sock.recvfrom(65535)[0]
+
+
+def test_first_byte_is_mavlink2_and_ids_are_ours() -> None:
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    peer.bind(("127.0.0.1", 0))
+    port = peer.getsockname()[1]
+    packets: list[tuple[bytes, bool]] = []
+    conn = MavConnection(
+        f"udpout:127.0.0.1:{port}",
+        source_system=42,
+        on_packet=lambda raw, sent: packets.append((raw, sent)),
+    )
+    try:
+        sent = conn.send(heartbeat_message())
+        data = _recv(peer)
+        assert data[0] == MAVLINK2_MAGIC
+        assert data == sent and packets == [(sent, True)]
+        msg = mav2.MAVLink(None).parse_buffer(data)[0]
+        assert (msg.get_srcSystem(), msg.get_srcComponent()) == (42, 191)
+        assert msg.type == 18 and msg.autopilot == 8  # onboard controller, not an autopilot
+        # The vehicle's sysid, once latched, is used from then on.
+        conn.set_source_system(7)
+        conn.send(heartbeat_message())
+        msg = mav2.MAVLink(None).parse_buffer(_recv(peer))[0]
+        assert msg.get_srcSystem() == 7
+        # Received packets reach the hook too, raw.
+        addr = ("127.0.0.1", conn.conn.port.getsockname()[1])
+        enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+        raw = mav2.MAVLink_heartbeat_message(1, 3, 128, 15, 4, 3).pack(enc)
+        peer.sendto(raw, addr)
+        select.select([conn.conn.port], [], [], 2.0)
+        got = conn.recv_all()
+        assert [m.get_type() for m in got] == ["HEARTBEAT"]
+        assert packets[-1] == (raw, False)
+    finally:
+        conn.close()
+        peer.close()

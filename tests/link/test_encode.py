@@ -1,0 +1,302 @@
+"""Encoding setpoints per profile and style (DESIGN.md "How the autopilots take commands")."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.core_types import (
+    LoiterSetpoint,
+    RateSetpoint,
+    StatusText,
+    SupervisionState,
+    VehicleSample,
+    WaypointSetpoint,
+)
+from companion.geometry.frames import quat_to_euler_ned
+from companion.geometry.geodesy import LocalFrame
+from companion.link.encode import (
+    GRAVITY_M_S2,
+    SetpointEncoder,
+    named_value_message,
+    statustext_messages,
+)
+from companion.link.guard import ForbiddenMessage, check_outgoing, forbidden_reason
+
+from .helpers import wire
+
+FRAME = LocalFrame(-35.36, 149.16, 600.0)
+TRACK = SupervisionState.TRACKING
+
+
+def enc(profile: str, style: str = "rates", **kw: object) -> SetpointEncoder:
+    return SetpointEncoder(
+        profile=profile,
+        style=style,
+        frame=FRAME,
+        target_system=1,
+        target_component=1,
+        airspeed_m_s=20.0,
+        roll_limit_deg=60.0,
+        **kw,  # type: ignore[arg-type]
+    )
+
+
+def vehicle(heading: float = 0.3, body_to_enu: np.ndarray | None = None) -> VehicleSample:
+    return VehicleSample(
+        t_s=1.0,
+        pos_enu_m=np.zeros(3),
+        vel_enu_m_s=np.array([20.0, 0, 0]),
+        heading_rad=heading,
+        airspeed_m_s=22.0,
+        body_to_enu=body_to_enu,
+    )
+
+
+def one(msgs: list[object]) -> object:
+    assert len(msgs) == 1
+    m = wire(msgs[0], sysid=1, compid=191)
+    assert forbidden_reason(m) is None
+    return m
+
+
+@pytest.mark.parametrize("w", [0.2, -0.15, 0.0])
+def test_ardupilot_rates_bank_angle(w: float) -> None:
+    m = one(
+        enc("ardupilot").encode(
+            RateSetpoint(w), state=TRACK, t_s=1, time_boot_ms=1000, vehicle=vehicle()
+        )
+    )
+    assert m.get_type() == "SET_ATTITUDE_TARGET"
+    assert m.type_mask & 0x07 == 0x07  # body rates ignored: Plane reads q only
+    assert not m.type_mask & 0x80
+    roll, pitch, yaw = quat_to_euler_ned(m.q)
+    # positive turn rate = left turn = left wing down = negative FRD roll; V from the vehicle
+    assert roll == pytest.approx(-math.atan(22.0 * w / GRAVITY_M_S2), abs=1e-6)
+    assert pitch == pytest.approx(0.0, abs=1e-6)
+    assert yaw == pytest.approx(math.pi / 2 - 0.3, abs=1e-6)
+
+
+def test_ardupilot_rates_roll_clipped_to_limit() -> None:
+    m = one(
+        enc("ardupilot").encode(
+            RateSetpoint(5.0), state=TRACK, t_s=1, time_boot_ms=1, vehicle=vehicle()
+        )
+    )
+    assert quat_to_euler_ned(m.q)[0] == pytest.approx(-math.radians(60.0), abs=1e-6)
+
+
+def test_px4_rates_body_rates_frd() -> None:
+    sp = RateSetpoint(0.1, body_rates_flu_rad_s=np.array([0.05, 0.02, 0.1]))
+    m = one(enc("px4").encode(sp, state=TRACK, t_s=1, time_boot_ms=1, vehicle=vehicle()))
+    assert m.get_type() == "SET_ATTITUDE_TARGET" and m.type_mask == 0x80
+    assert (m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate) == pytest.approx(
+        (0.05, -0.02, -0.1)
+    )
+    assert 0.0 < m.thrust <= 1.0
+
+
+def test_px4_rates_2d_turn_rate_seen_in_the_banked_body() -> None:
+    # Banked 30 deg right (FRD roll +), level heading east: FLU->ENU = Rx(roll).
+    c, s = math.cos(0.5), math.sin(0.5)
+    r = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    m = one(
+        enc("px4").encode(
+            RateSetpoint(-0.2), state=TRACK, t_s=1, time_boot_ms=1, vehicle=vehicle(body_to_enu=r)
+        )
+    )
+    flu = r.T @ np.array([0, 0, -0.2])
+    assert (m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate) == pytest.approx(
+        (flu[0], -flu[1], -flu[2])
+    )
+    # A right turn: positive FRD yaw rate.
+    assert m.body_yaw_rate > 0
+
+
+def test_ardupilot_waypoint_do_reposition_round_trip_and_no_mode_change() -> None:
+    e = enc("ardupilot", "waypoints", command_period_s=1.0)
+    p = np.array([500.0, -250.0, 120.0])
+    m = one(e.encode(WaypointSetpoint(p), state=TRACK, t_s=10.0, time_boot_ms=1, vehicle=None))
+    assert m.get_type() == "COMMAND_INT" and m.command == 192 and m.frame == 0
+    assert m.param2 == 0.0  # never MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+    back = FRAME.to_enu(m.x * 1e-7, m.y * 1e-7, m.z)
+    assert np.allclose(back, p, atol=0.1)
+    # re-sent at most every command_period_s, with the same altitude despite 0.5 m of jitter
+    assert (
+        e.encode(
+            WaypointSetpoint(p + np.array([5, 0, 0.5])),
+            state=TRACK,
+            t_s=10.5,
+            time_boot_ms=1,
+            vehicle=None,
+        )
+        == []
+    )
+    m2 = one(
+        e.encode(
+            WaypointSetpoint(p + np.array([30, 0, 0.5])),
+            state=TRACK,
+            t_s=11.0,
+            time_boot_ms=1,
+            vehicle=None,
+        )
+    )
+    assert m2.z == m.z and m2.x == m.x
+    assert m2.y != m.y
+
+
+def test_ardupilot_waypoint_mission_item_current_2() -> None:
+    e = enc("ardupilot", "waypoints", ardupilot_waypoint_message="mission_item_int")
+    m = one(
+        e.encode(
+            WaypointSetpoint(np.array([10.0, 20.0, 100.0])),
+            state=TRACK,
+            t_s=0,
+            time_boot_ms=1,
+            vehicle=None,
+        )
+    )
+    assert m.get_type() == "MISSION_ITEM_INT" and m.current == 2 and m.command == 16
+
+
+def test_px4_waypoint_position_target_every_step() -> None:
+    e = enc("px4", "waypoints")
+    p = np.array([-100.0, 300.0, 80.0])
+    for k in range(3):
+        m = one(
+            e.encode(WaypointSetpoint(p), state=TRACK, t_s=k * 0.05, time_boot_ms=k, vehicle=None)
+        )
+        assert m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT"
+        assert m.type_mask == 0x0DF8 and m.coordinate_frame == 5
+        assert np.allclose(FRAME.to_enu(m.lat_int * 1e-7, m.lon_int * 1e-7, m.alt), p, atol=0.1)
+
+
+@pytest.mark.parametrize("ccw", [True, False])
+def test_ardupilot_loiter_radius_and_direction(ccw: bool) -> None:
+    e = enc("ardupilot", "autopilot-loiter")
+    m = one(
+        e.encode(
+            LoiterSetpoint(np.array([0.0, 0.0, 100.0]), 75.0, ccw),
+            state=TRACK,
+            t_s=0,
+            time_boot_ms=1,
+            vehicle=None,
+        )
+    )
+    assert m.command == 192 and m.param3 == 75.0 and m.param2 == 0.0
+    assert (m.param4 != 0) == ccw
+
+
+@pytest.mark.parametrize("ccw", [True, False])
+def test_px4_orbit_sign_is_direction(ccw: bool) -> None:
+    e = enc("px4", "autopilot-loiter")
+    m = one(
+        e.encode(
+            LoiterSetpoint(np.array([0.0, 0.0, 100.0]), 75.0, ccw),
+            state=TRACK,
+            t_s=0,
+            time_boot_ms=1,
+            vehicle=None,
+        )
+    )
+    assert m.get_type() == "COMMAND_INT" and m.command == 34
+    assert m.param1 == (-75.0 if ccw else 75.0)  # positive: clockwise
+
+
+def test_loiter_resent_only_when_centre_moves() -> None:
+    e = enc("ardupilot", "autopilot-loiter", command_period_s=0.5)
+    c = np.array([0.0, 0.0, 100.0])
+    assert (
+        len(
+            e.encode(
+                LoiterSetpoint(c, 80.0, True), state=TRACK, t_s=0.0, time_boot_ms=1, vehicle=None
+            )
+        )
+        == 1
+    )
+    assert (
+        e.encode(
+            LoiterSetpoint(c + np.array([0.3, 0, 0]), 80.0, True),
+            state=TRACK,
+            t_s=1.0,
+            time_boot_ms=1,
+            vehicle=None,
+        )
+        == []
+    )
+    assert (
+        e.encode(
+            LoiterSetpoint(c + np.array([5, 0, 0]), 80.0, True),
+            state=TRACK,
+            t_s=1.2,
+            time_boot_ms=1,
+            vehicle=None,
+        )
+        != []
+    )
+    assert (
+        e.encode(
+            LoiterSetpoint(c + np.array([9, 0, 0]), 80.0, True),
+            state=TRACK,
+            t_s=1.3,
+            time_boot_ms=1,
+            vehicle=None,
+        )
+        == []
+    )
+
+
+def test_px4_holding_streams_a_position_target() -> None:
+    e = enc("px4", "rates")
+    m = one(
+        e.encode(
+            LoiterSetpoint(np.array([1.0, 2.0, 100.0]), 80.0, True),
+            state=SupervisionState.HOLDING,
+            t_s=0,
+            time_boot_ms=1,
+            vehicle=None,
+        )
+    )
+    assert m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT"
+
+
+def test_none_sends_nothing_and_resets() -> None:
+    e = enc("ardupilot", "waypoints", command_period_s=5.0)
+    p = WaypointSetpoint(np.array([0.0, 0.0, 100.0]))
+    assert e.encode(p, state=TRACK, t_s=0, time_boot_ms=1, vehicle=None)
+    assert (
+        e.encode(None, state=SupervisionState.DISENGAGED, t_s=0.1, time_boot_ms=1, vehicle=None)
+        == []
+    )
+    assert e.encode(p, state=TRACK, t_s=0.2, time_boot_ms=1, vehicle=None)  # fresh engagement
+
+
+def test_statustext_and_named_value() -> None:
+    (m,) = statustext_messages(StatusText(4, "target lost"))
+    m = wire(m)
+    assert m.severity == 4 and m.text == "target lost"
+    long = statustext_messages(StatusText(6, "x" * 120))
+    assert len(long) == 3 and len({wire(c).id for c in long}) == 1
+    nv = wire(named_value_message("radial_err", 3.25, 1234))
+    assert nv.name == "radial_err" and nv.value == pytest.approx(3.25) and nv.time_boot_ms == 1234
+    with pytest.raises(ValueError, match="name"):
+        named_value_message("much_too_long", 1.0, 0)
+
+
+def test_guard_refuses_arm_mode_param() -> None:
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    arm = mav2.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+    mode = mav2.MAVLink_command_int_message(1, 1, 0, 176, 0, 0, 1, 15, 0, 0, 0, 0, 0)
+    repo = mav2.MAVLink_command_int_message(1, 1, 0, 192, 0, 0, -1, 1, 0, 0, 1, 1, 100)
+    for m in (
+        arm,
+        mode,
+        repo,
+        mav2.MAVLink_set_mode_message(1, 1, 15),
+        mav2.MAVLink_param_set_message(1, 1, b"FOO", 1.0, 9),
+    ):
+        with pytest.raises(ForbiddenMessage):
+            check_outgoing(m)
