@@ -1,0 +1,38 @@
+# `companion demo`: ArduPlane-like HALE aircraft over a convoy (configs/scenarios/demo_convoy.yaml).
+# The paper's time-optimal synthesis (§3) toward the predicted circle C_{t+t*} (§4.2), streamed as
+# rate setpoints (SET_ATTITUDE_TARGET bank angle) in GUIDED. The demo overrides link.autopilot
+# (a free local port), origin (the scenario's) and log.dir (its output directory) in the copy it
+# writes next to the logs. Keys: docs/config.md.
+link:
+  autopilot: "udpin:127.0.0.1:14550"
+  autopilot_sysid: 1
+  heartbeat_timeout_s: 3.0
+vehicle:
+  profile: ardupilot
+  model: hale
+  airspeed_m_s: 20.0
+  r_min_m: 80.0
+  roll_limit_deg: 45.0
+target:
+  source: global_position_int
+  sysid: 2
+  lost_after_s: 2.0
+  pos_std_m: 2.0
+  max_predict_std_m: 30.0
+guidance:
+  law: time-optimal
+  # A target driving at 5 m/s under a 4 m/s wind: the exact r_min circle is not flyable
+  # (DESIGN.md "Physical limits"); auto = r_min (1 + v/V)^2 + margin.
+  radius: auto
+  radius_margin_m: 5.0
+  direction: ccw
+output:
+  style: rates
+  rate_hz: 20
+origin:
+  lat_deg: -35.363262
+  lon_deg: 149.165237
+  alt_m: 584.0
+log:
+  named_value_rate_hz: 1.0
+  level: INFO

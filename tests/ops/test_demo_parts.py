@@ -1,0 +1,76 @@
+"""The demo's pieces that need no simulator: prepared files, steps.csv tailing, refusals."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import pytest
+import yaml
+
+from companion.app import demo
+
+
+def test_prepare_wires_port_origin_duration_and_pilot_switch(tmp_path: Path) -> None:
+    scenario_src = demo.find_file(demo.DEFAULT_SCENARIO)
+    config_src = demo.find_file(demo.DEFAULT_CONFIG)
+    prep = demo.prepare(tmp_path, scenario_src, config_src, duration_s=120.0, port=40123)
+    scenario = yaml.safe_load(prep.scenario.read_text())
+    config = yaml.safe_load(prep.config.read_text())
+    src = yaml.safe_load(scenario_src.read_text())
+    assert scenario["vehicles"][0]["endpoint"] == "udpout:127.0.0.1:40123"
+    assert config["link"]["autopilot"] == "udpin:127.0.0.1:40123"
+    assert scenario["duration_s"] == 120.0
+    assert config["origin"] == {
+        "lat_deg": src["origin_lat_deg"],
+        "lon_deg": src["origin_lon_deg"],
+        "alt_m": src["origin_alt_m"],
+    }
+    assert config["log"]["dir"] == str(tmp_path)
+    switch = scenario["faults"]["mode_changes"][-1]
+    assert switch == {"t_s": demo.ENGAGE_AT_S, "sysid": prep.sysid, "mode": "GUIDED"}
+    # The simulator's own strict loader accepts what the demo wrote.
+    from sitl_stub.scenario import load_scenario
+
+    assert load_scenario(prep.scenario).duration_s == 120.0
+
+
+def test_prepare_refuses_a_bad_config(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("vehicle:\n  airspeed_m_s: -3\n")
+    with pytest.raises(demo.DemoError, match="airspeed_m_s"):
+        demo.prepare(tmp_path, demo.find_file(demo.DEFAULT_SCENARIO), bad, 60.0, 40000)
+
+
+def test_step_tail_returns_only_complete_new_rows(tmp_path: Path) -> None:
+    path = tmp_path / "steps.csv"
+    tail = demo.StepTail(path)
+    assert tail.rows() == []  # not written yet
+    path.write_text("t_s,state,radial_error_m\n0.0,DISENGAGED,\n0.05,TRA")
+    assert tail.rows() == [{"t_s": "0.0", "state": "DISENGAGED", "radial_error_m": ""}]
+    with open(path, "a") as f:
+        f.write("CKING,12.5\n0.1,TRACKING,11.0\n")
+    assert [r["radial_error_m"] for r in tail.rows()] == ["12.5", "11.0"]
+    assert tail.rows() == []
+
+
+def test_progress_lines_without_a_terminal() -> None:
+    out = io.StringIO()
+    p = demo.Progress(out)
+    rows = [
+        {"t_s": "0", "state": "DISENGAGED", "radial_error_m": "", "circle_radius_m": ""},
+        {"t_s": "10", "state": "TRACKING", "radial_error_m": "300", "circle_radius_m": "130"},
+        {"t_s": "40", "state": "TRACKING", "radial_error_m": "4.0", "circle_radius_m": "130"},
+    ]
+    for r in rows:
+        p.show(r)
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 2  # t = 10 s is within PROGRESS_EVERY_S of t = 0
+    assert "waiting for the pilot" in lines[0]
+    assert "orbiting" in lines[1] and "4.0 m" in lines[1] and "R 130 m" in lines[1]
+
+
+def test_missing_scenario_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc = demo.main(["--scenario", str(tmp_path / "nope.yaml"), "--out-dir", str(tmp_path)])
+    assert rc == 2
+    assert "nope.yaml" in capsys.readouterr().err
