@@ -56,7 +56,7 @@ def time_to_band_2d(
         circle_radius_m=circle_radius_m,
     )
     ts = law.time_scale_s
-    h = positive("dt_s", dt_s) / ts
+    h_max = positive("dt_s", dt_s) / ts
     t_end = positive("horizon_s", horizon_s) / ts
     s = law.sign
     x = finite("x_m", x_m) / law.radius_m
@@ -68,8 +68,9 @@ def time_to_band_2d(
     if e < eps:
         return 0.0
     c, sn = math.cos(th), math.sin(th)
-    n_steps = math.ceil(t_end / h)
-    for i in range(n_steps):
+    t = 0.0
+    while t < t_end:
+        h = min(h_max, t_end - t)  # the last step ends exactly at the horizon
         u = kbar_nd(c * x + sn * y, a, eps, uc)
         d = u * h
         mid = th + 0.5 * d
@@ -80,8 +81,9 @@ def time_to_band_2d(
         c, sn = math.cos(th), math.sin(th)
         e_now = abs(math.hypot(x, y) - rc)
         if e_now < eps:
-            return min(_entry_time(i * h, h, e, e_now, eps), t_end) * ts
+            return _entry_time(t, h, e, e_now, eps) * ts
         e = e_now
+        t += h
     return math.inf
 
 
@@ -114,7 +116,7 @@ def time_to_band_3d(
     )
     p, m = _checked_state(pos_m, R)
     ts = law.time_scale_s
-    h = positive("dt_s", dt_s) / ts
+    h_max = positive("dt_s", dt_s) / ts
     t_end = positive("horizon_s", horizon_s) / ts
     eps, rc = law.eps_nd, law.circle_nd
     x1, x2, x3 = (float(v) / law.radius_m for v in p)
@@ -125,8 +127,9 @@ def time_to_band_3d(
     e = max(abs(math.hypot(x1, x2) - rc), abs(x3))
     if e < eps:
         return 0.0
-    n_steps = math.ceil(t_end / h)
-    for i in range(n_steps):
+    t = 0.0
+    while t < t_end:
+        h = min(h_max, t_end - t)  # the last step ends exactly at the horizon
         xb1 = r11 * x1 + r21 * x2 + r31 * x3
         xb3 = r13 * x1 + r23 * x2 + r33 * x3
         k1, k2, k3 = rates_nd(law, xb1, xb3, r31, r32)
@@ -167,6 +170,7 @@ def time_to_band_3d(
         )
         e_now = max(abs(math.hypot(x1, x2) - rc), abs(x3))
         if e_now < eps:
-            return min(_entry_time(i * h, h, e, e_now, eps), t_end) * ts
+            return _entry_time(t, h, e, e_now, eps) * ts
         e = e_now
+        t += h
     return math.inf

@@ -1,0 +1,181 @@
+"""Paper §4.2 STEP 1 for the Lyapunov laws: t* against an independent event-located integration."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from companion.geometry.so3 import exp_so3, hat
+from companion.guidance.lyapunov2d import turn_rate
+from companion.guidance.lyapunov3d import body_rates
+from companion.guidance.lyapunov_tstar import time_to_band_2d, time_to_band_3d
+
+RNG = np.random.default_rng(5)
+
+
+def _law2(ratio: float) -> dict:
+    r, v = 50.0, 15.0
+    big_r = ratio * r
+    return dict(
+        radius_m=r, speed_m_s=v, a_rad_s=0.2 * v / big_r, eps_m=0.3 * big_r, circle_radius_m=big_r
+    )
+
+
+LAW3 = dict(
+    radius_m=2.0,
+    speed_m_s=1.0,
+    rate_limits_rad_s=(0.1, 0.1, 0.5),
+    sigma=1.0,
+    a_rad_s=0.1,
+    eps_m=1.0,
+)
+
+
+def _reference_2d(law: dict, start: tuple[float, float, float], horizon: float) -> float:
+    big_r, eps, v = law["circle_radius_m"], law["eps_m"], law["speed_m_s"]
+
+    def rhs(_t: float, s: np.ndarray) -> list[float]:
+        return [v * math.cos(s[2]), v * math.sin(s[2]), turn_rate(s[0], s[1], s[2], **law)]
+
+    def band(_t: float, s: np.ndarray) -> float:
+        return abs(math.hypot(s[0], s[1]) - big_r) - eps
+
+    band.terminal = True  # type: ignore[attr-defined]
+    band.direction = -1  # type: ignore[attr-defined]
+    sol = solve_ivp(
+        rhs, (0, horizon), list(start), method="DOP853", events=band, rtol=1e-10, atol=1e-9
+    )
+    return float(sol.t_events[0][0]) if sol.t_events[0].size else math.inf
+
+
+def _random_start_2d(big_r: float) -> tuple[float, float, float]:
+    rho = big_r * float(RNG.choice([RNG.uniform(0.0, 0.6), RNG.uniform(1.5, 12.0)]))
+    ang = float(RNG.uniform(-math.pi, math.pi))
+    return rho * math.cos(ang), rho * math.sin(ang), float(RNG.uniform(-math.pi, math.pi))
+
+
+@pytest.mark.parametrize("ratio", [1.0, 2.0, 4.0])
+def test_2d_agrees_with_event_located_integration(ratio: float) -> None:
+    law = _law2(ratio)
+    ts = law["radius_m"] / law["speed_m_s"]  # one nondimensional time unit
+    for _ in range(6):
+        start = _random_start_2d(law["circle_radius_m"])
+        ref = _reference_2d(law, start, 600.0)
+        fine = time_to_band_2d(*start, **law, dt_s=0.01 * ts)
+        coarse = time_to_band_2d(*start, **law)
+        assert math.isfinite(ref)
+        # the law is held over each step: first order in dt
+        assert fine == pytest.approx(ref, abs=0.05 * ts + 2e-3 * ref)
+        assert coarse == pytest.approx(ref, abs=0.5 * ts + 2e-2 * ref)
+
+
+@pytest.mark.parametrize("ratio", [1.0, 3.0])
+def test_2d_is_never_faster_than_flying_straight_at_the_band(ratio: float) -> None:
+    law = _law2(ratio)
+    big_r, eps, v = law["circle_radius_m"], law["eps_m"], law["speed_m_s"]
+    for _ in range(100):
+        x, y, th = _random_start_2d(big_r)
+        gap = abs(math.hypot(x, y) - big_r) - eps
+        t = time_to_band_2d(x, y, th, **law)
+        if gap < 0:
+            assert t == 0.0
+        else:
+            assert t >= gap / v * (1 - 1e-9)
+            assert time_to_band_2d(x, y, th, **law, horizon_s=0.99 * gap / v) == math.inf
+
+
+def test_2d_on_the_circle_is_zero_and_cw_is_the_mirror() -> None:
+    law = _law2(2.0)
+    big_r = law["circle_radius_m"]
+    assert time_to_band_2d(big_r, 0.0, math.pi / 2, **law) == 0.0
+    for _ in range(20):
+        x, y, th = _random_start_2d(big_r)
+        assert time_to_band_2d(x, -y, -th, **law, direction="cw") == pytest.approx(
+            time_to_band_2d(x, y, th, **law), rel=1e-12
+        )
+
+
+def test_2d_scales_with_length_and_speed() -> None:
+    base = dict(radius_m=1.0, speed_m_s=1.0, a_rad_s=0.15, eps_m=0.4, circle_radius_m=1.3)
+    length, speed = 120.0, 25.0
+    scaled = dict(
+        radius_m=length,
+        speed_m_s=speed,
+        a_rad_s=0.15 * speed / length,
+        eps_m=0.4 * length,
+        circle_radius_m=1.3 * length,
+    )
+    for _ in range(10):
+        x, y, th = _random_start_2d(1.3)
+        t = time_to_band_2d(x, y, th, **base, dt_s=0.05, horizon_s=300.0)
+        t_scaled = time_to_band_2d(
+            x * length,
+            y * length,
+            th,
+            **scaled,
+            dt_s=0.05 * length / speed,
+            horizon_s=300.0 * length / speed,
+        )
+        assert t_scaled == pytest.approx(t * length / speed, rel=1e-9)
+
+
+def _reference_3d(law: dict, x0: np.ndarray, r0: np.ndarray, horizon: float) -> float:
+    big_r, eps, v = law.get("circle_radius_m") or law["radius_m"], law["eps_m"], law["speed_m_s"]
+
+    def rhs(_t: float, s: np.ndarray) -> np.ndarray:
+        u_, _, vt = np.linalg.svd(s[3:].reshape(3, 3))
+        rot = u_ @ vt
+        w = body_rates(s[:3], rot, **law)
+        return np.concatenate([v * rot[:, 0], (rot @ hat(w)).ravel()])
+
+    def band(_t: float, s: np.ndarray) -> float:
+        return max(abs(math.hypot(s[0], s[1]) - big_r), abs(s[2])) - eps
+
+    band.terminal = True  # type: ignore[attr-defined]
+    band.direction = -1  # type: ignore[attr-defined]
+    s0 = np.concatenate([x0, r0.ravel()])
+    sol = solve_ivp(rhs, (0, horizon), s0, method="DOP853", events=band, rtol=1e-9, atol=1e-9)
+    return float(sol.t_events[0][0]) if sol.t_events[0].size else math.inf
+
+
+@pytest.mark.parametrize(
+    "x0, w0",
+    [((50.0, 20.0, 20.0), (0.0, 0.0, 0.0)), ((-6.0, 3.0, -4.0), (0.3, -0.2, 2.0))],
+)
+def test_3d_agrees_with_event_located_integration(x0: tuple, w0: tuple) -> None:
+    p, r = np.array(x0), exp_so3(w0)
+    ref = _reference_3d(LAW3, p, r, 400.0)
+    assert math.isfinite(ref)
+    assert time_to_band_3d(p, r, **LAW3, dt_s=0.01) == pytest.approx(ref, abs=0.05 + 2e-3 * ref)
+    assert time_to_band_3d(p, r, **LAW3) == pytest.approx(ref, abs=0.5 + 2e-2 * ref)
+
+
+def test_3d_lower_bound_zero_on_c1_and_horizon() -> None:
+    assert time_to_band_3d(np.array([0.0, -2.0, 0.0]), np.eye(3), **LAW3) == 0.0
+    # horizontally on the circle but too high: not in the band
+    p = np.array([0.0, -2.0, 10.0])
+    t = time_to_band_3d(p, np.eye(3), **LAW3)
+    assert t >= 9.0 / LAW3["speed_m_s"]
+    assert time_to_band_3d(p, np.eye(3), **LAW3, horizon_s=8.9) == math.inf
+
+
+@pytest.mark.parametrize("name, value", [("dt_s", 0.0), ("dt_s", math.nan), ("horizon_s", -1.0)])
+def test_bad_step_or_horizon_raises(name: str, value: float) -> None:
+    with pytest.raises(ValueError, match=name):
+        time_to_band_2d(10.0, 0.0, 0.0, **_law2(1.0), **{name: value})
+    with pytest.raises(ValueError, match=name):
+        time_to_band_3d(np.ones(3), np.eye(3), **LAW3, **{name: value})
+
+
+def test_bad_state_raises() -> None:
+    with pytest.raises(ValueError, match="x_m"):
+        time_to_band_2d(math.nan, 0.0, 0.0, **_law2(1.0))
+    with pytest.raises(ValueError, match="direction"):
+        time_to_band_2d(1.0, 0.0, 0.0, **_law2(1.0), direction="up")
+    with pytest.raises(ValueError, match="R"):
+        time_to_band_3d(np.ones(3), np.eye(3) * 2.0, **LAW3)
+    with pytest.raises(ValueError, match="pos_m"):
+        time_to_band_3d(np.ones(2), np.eye(3), **LAW3)
