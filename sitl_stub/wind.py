@@ -44,23 +44,30 @@ class OUProcess:
         self._rng = rng
         self._chunk = 1024
         first = self.mean + std * rng.standard_normal(self.mean.shape)
-        self._values = first[np.newaxis, :]
+        self._buf = np.empty((self._chunk, self.mean.size))
+        self._buf[0] = first
+        self._n = 1
 
     def _extend(self, n_needed: int) -> None:
-        while self._values.shape[0] < n_needed:
-            noise = self._rng.standard_normal((self._chunk, self.mean.size))
-            gain = self.std * math.sqrt(1.0 - self._rho**2)
-            out = np.empty((self._chunk, self.mean.size))
-            x = self._values[-1] - self.mean
+        gain = self.std * math.sqrt(1.0 - self._rho**2)
+        while self._n < n_needed:
+            if self._n + self._chunk > self._buf.shape[0]:
+                grown = np.empty((2 * self._buf.shape[0] + self._chunk, self.mean.size))
+                grown[: self._n] = self._buf[: self._n]
+                self._buf = grown
+            noise = self._rng.standard_normal((self._chunk, self.mean.size)) * gain
+            out = self._buf[self._n : self._n + self._chunk]
+            x = self._buf[self._n - 1] - self.mean
             for i in range(self._chunk):
-                x = x * self._rho + gain * noise[i]
+                x = x * self._rho + noise[i]
                 out[i] = x
-            self._values = np.vstack([self._values, out + self.mean])
+            out += self.mean
+            self._n += self._chunk
 
     def grid_values(self, n: int) -> FloatArray:
         """The first ``n`` grid samples, shape (n, dim)."""
         self._extend(n)
-        return self._values[:n]
+        return self._buf[:n]
 
     def value(self, t_s: float) -> FloatArray:
         """Linear interpolation of the grid at ``t_s`` >= 0."""
@@ -69,7 +76,7 @@ class OUProcess:
         k = int(t_s // self.dt_s)
         frac = t_s / self.dt_s - k
         self._extend(k + 2)
-        out: FloatArray = (1.0 - frac) * self._values[k] + frac * self._values[k + 1]
+        out: FloatArray = (1.0 - frac) * self._buf[k] + frac * self._buf[k + 1]
         return out
 
 
