@@ -1,0 +1,268 @@
+"""ArduPlane as a companion meets it (DESIGN.md "How the autopilots take commands").
+
+Mirrors ArduPlane's GCS_MAVLink_Plane / mode_guided behaviour:
+
+- HEARTBEAT: MAV_AUTOPILOT_ARDUPILOTMEGA, custom_mode = the Plane mode number, base_mode as
+  GCS_MAVLINK_Plane::base_mode() builds it (stick mixing on: MANUAL_INPUT set in every mode).
+- GUIDED (15) only: SET_ATTITUDE_TARGET forces roll/pitch from q (body rates ignored) for
+  GUIDED_TIMEOUT, after which the plane loiters at the guided point again; COMMAND_INT
+  DO_REPOSITION (param3 radius > 0 applied, param4 != 0 counter-clockwise) and MISSION_ITEM_INT
+  current=2 move the guided point. Outside GUIDED they are refused (COMMAND_ACK FAILED,
+  MISSION_ACK MAV_MISSION_ERROR) unless DO_REPOSITION carries the CHANGE_MODE flag, which
+  switches to GUIDED as the firmware does.
+- loiter: the L1 law of :class:`sitl_stub.nav.L1Loiter` (no integral term), so the flown circle
+  is larger than the commanded one when the airframe turns less than asked.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+from sitl_stub.autopilot.common import (
+    ACCEPTED,
+    DENIED,
+    FAILED,
+    UNSUPPORTED,
+    Autopilot,
+    Cmd,
+    Demand,
+    finite,
+)
+from sitl_stub.mav import MAV
+from sitl_stub.nav import L1Loiter
+from sitl_stub.vehicles import VehicleTruth
+
+# ArduPlane Mode::Number for the modes the stub flies.
+MODE_NUMBERS: dict[str, int] = {
+    "MANUAL": 0,
+    "CIRCLE": 1,
+    "STABILIZE": 2,
+    "FBWA": 5,
+    "FBWB": 6,
+    "CRUISE": 7,
+    "AUTO": 10,
+    "RTL": 11,
+    "LOITER": 12,
+    "GUIDED": 15,
+}
+_MODE_NAMES = {v: k for k, v in MODE_NUMBERS.items()}
+_ATTITUDE_IGNORE = 0x80
+# NAVL1_PERIOD: ArduPlane's default is 17 s; 18 s reproduces the three loiter radii measured in
+# ArduPlane SITL (40 -> 60.5, 60 -> 78, 100 -> 116 m) within 4 % with turn_efficiency 0.75.
+NAVL1_PERIOD_S = 18.0
+NAVL1_DAMPING = 0.75
+
+
+def roll_pitch_of_quaternion(q: Any) -> tuple[float, float]:
+    """Roll and pitch (rad) of a NED/FRD attitude quaternion (w, x, y, z)."""
+    w, x, y, z = (float(c) for c in q)
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    return roll, pitch
+
+
+class ArduPlane(Autopilot):
+    """The ``ardupilot`` profile."""
+
+    autopilot_id: ClassVar[int] = MAV.MAV_AUTOPILOT_ARDUPILOTMEGA
+    profile: ClassVar[str] = "ardupilot"
+    modes: ClassVar[tuple[str, ...]] = tuple(MODE_NUMBERS)
+    # Stub defaults (ArduPilot's SRx_ defaults are per port); every one is settable.
+    default_rates_hz: ClassVar[dict[str, float]] = {
+        "HEARTBEAT": 1.0,
+        "SYS_STATUS": 1.0,
+        "GLOBAL_POSITION_INT": 10.0,
+        "ATTITUDE": 10.0,
+        "LOCAL_POSITION_NED": 10.0,
+        "VFR_HUD": 4.0,
+        "SYSTEM_TIME": 1.0,
+        "WIND": 1.0,
+        "HOME_POSITION": 0.2,
+    }
+
+    def on_reboot(self) -> None:
+        self._forced: tuple[float, float] | None = None
+        self._forced_t_s = -math.inf
+        self._guided_radius_m: float | None = None
+        self._guided_ccw = False
+        self._guided_wp: tuple[float, float] | None = None
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.on_reboot()
+
+    def make_loiter(self, centre_en_m: tuple[float, float], radius_m: float, ccw: bool) -> L1Loiter:
+        return L1Loiter(centre_en_m, radius_m, ccw, NAVL1_PERIOD_S, NAVL1_DAMPING)
+
+    def heartbeat_mode(self) -> tuple[int, int]:
+        f = MAV
+        if self.mode == "MANUAL":
+            base = f.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        elif self.mode in ("STABILIZE", "FBWA", "FBWB", "CRUISE"):
+            base = f.MAV_MODE_FLAG_STABILIZE_ENABLED
+        else:
+            base = f.MAV_MODE_FLAG_GUIDED_ENABLED | f.MAV_MODE_FLAG_STABILIZE_ENABLED
+        if self.mode != "MANUAL":
+            base |= f.MAV_MODE_FLAG_STABILIZE_ENABLED
+        base |= f.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | f.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        return base, MODE_NUMBERS[self.mode]
+
+    def mode_from_set_mode(self, base_mode: float, custom: float, sub: float) -> str | None:
+        if not finite(custom) or custom != int(custom):
+            return None
+        return _MODE_NAMES.get(int(custom))
+
+    def flight_sw_version(self) -> int:
+        return (4 << 24) | (5 << 16) | (7 << 8) | 255  # 4.5.7 official
+
+    def params(self) -> dict[str, float]:
+        return {
+            "SYSID_THISMAV": float(self.sysid),
+            "WP_LOITER_RAD": self.spec.wp_loiter_radius_m,
+            "RTL_RADIUS": 0.0,
+            "ROLL_LIMIT_DEG": self.spec.roll_limit_deg,
+            "NAVL1_PERIOD": NAVL1_PERIOD_S,
+            "NAVL1_DAMPING": NAVL1_DAMPING,
+            "GUID_TIMEOUT": self.spec.guided_timeout_s,
+        }
+
+    # ----- modes ----------------------------------------------------------------------------------
+    def enter_mode(self, name: str, t_s: float, truth: VehicleTruth) -> None:
+        self.mode = name
+        self._forced = None
+        radius = abs(self.spec.wp_loiter_radius_m)
+        ccw = self.spec.wp_loiter_radius_m < 0.0  # WP_LOITER_RAD < 0 loiters counter-clockwise
+        if name in ("MANUAL", "STABILIZE", "FBWA", "FBWB", "CRUISE"):
+            self.hold_bank(0.0)  # sticks centred: wings level
+        elif name == "CIRCLE":
+            self.hold_bank(self.roll_limit_rad / 3.0)  # ModeCircle: nav_roll = roll_limit / 3
+        elif name in ("RTL", "AUTO"):
+            # RTL_RADIUS 0 -> WP_LOITER_RAD; AUTO without a mission ends in the same loiter at home.
+            self.loiter_at((self.home_enu_m[0], self.home_enu_m[1]), radius, ccw)
+        elif name == "LOITER":
+            self.loiter_at(self.here(truth), radius, ccw)
+        elif name == "GUIDED":
+            self._guided_radius_m = None
+            self._guided_ccw = ccw
+            self._guided_wp = self.here(truth)
+            self.loiter_at(self._guided_wp, radius, ccw)
+
+    def _apply_guided(self) -> None:
+        assert self._guided_wp is not None
+        radius = self._guided_radius_m or abs(self.spec.wp_loiter_radius_m)
+        self.loiter_at(self._guided_wp, radius, self._guided_ccw)
+
+    # ----- companion input ------------------------------------------------------------------------
+    def guided_demand(self, t_s: float, truth: VehicleTruth, dt_s: float) -> Demand | None:
+        if self.mode != "GUIDED" or self._forced is None:
+            return None
+        if t_s - self._forced_t_s > self.spec.guided_timeout_s:
+            self._forced = None  # GUIDED_TIMEOUT: back to the loiter at the last guided point
+            self.last_command = "guided timeout"
+            return None
+        return Demand(self._forced[0], self._forced[1])
+
+    def profile_message(self, msg: Any, t_s: float, truth: VehicleTruth) -> bool:
+        kind = msg.get_type()
+        if kind == "SET_ATTITUDE_TARGET":
+            self._attitude_target(msg, t_s)
+        elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            self._mission_item(msg, kind == "MISSION_ITEM_INT", t_s, truth)
+        elif kind == "REQUEST_DATA_STREAM":
+            self.request_data_stream(msg, t_s)
+        elif kind == "SET_POSITION_TARGET_GLOBAL_INT":
+            self.last_command = "SET_POSITION_TARGET_GLOBAL_INT (altitude only on Plane)"
+        else:
+            return False
+        return True
+
+    def _attitude_target(self, msg: Any, t_s: float) -> None:
+        if self.mode != "GUIDED":
+            self.counters["ignored_messages"] += 1  # Plane only takes it in GUIDED; no ack exists
+            return
+        if msg.type_mask & _ATTITUDE_IGNORE:
+            self.counters["ignored_messages"] += 1  # rates only: Plane ignores body rates
+            return
+        if not finite(*(float(c) for c in msg.q)):
+            self.counters["nan_fields"] += 1
+            return
+        norm = math.sqrt(sum(float(c) ** 2 for c in msg.q))
+        if norm < 1e-6:
+            self.counters["nan_fields"] += 1
+            return
+        self._forced = roll_pitch_of_quaternion([float(c) / norm for c in msg.q])
+        self._forced_t_s = t_s
+        self.last_command = "SET_ATTITUDE_TARGET"
+
+    def _mission_item(self, msg: Any, is_int: bool, t_s: float, truth: VehicleTruth) -> None:
+        src_sys, src_comp = msg.get_srcSystem(), msg.get_srcComponent()
+        mission_type = getattr(msg, "mission_type", 0)
+
+        def reply(result: int) -> None:
+            self.queue(MAV.MAVLink_mission_ack_message(src_sys, src_comp, result, mission_type))
+
+        self.last_command = f"{msg.get_type()} current={msg.current}"
+        if msg.current == 3:
+            reply(MAV.MAV_MISSION_ACCEPTED)  # altitude change: the HALE model keeps its altitude
+            return
+        if msg.current != 2:
+            reply(MAV.MAV_MISSION_ERROR)  # no upload transaction open
+            self.counters["refused_commands"] += 1
+            return
+        lat, lon = (msg.x * 1e-7, msg.y * 1e-7) if is_int else (msg.x, msg.y)
+        if not finite(lat, lon) or abs(lat) > 90.0 or abs(lon) > 180.0:
+            self.counters["nan_fields"] += 1
+            reply(MAV.MAV_MISSION_INVALID_PARAM5_X)
+            return
+        if self.mode != "GUIDED":
+            self.counters["refused_commands"] += 1
+            reply(MAV.MAV_MISSION_ERROR)  # handle_guided_request fails outside GUIDED
+            return
+        self._guided_wp = self.en_of(lat, lon)
+        self._forced = None
+        self._apply_guided()
+        reply(MAV.MAV_MISSION_ACCEPTED)
+
+    def profile_command(self, cmd: Cmd, t_s: float, truth: VehicleTruth) -> int | None:
+        c = cmd.command
+        if c == MAV.MAV_CMD_DO_REPOSITION:
+            return self._reposition(cmd, t_s, truth)
+        if c in (MAV.MAV_CMD_GUIDED_CHANGE_SPEED, MAV.MAV_CMD_GUIDED_CHANGE_ALTITUDE):
+            return ACCEPTED if self.mode == "GUIDED" else FAILED
+        if c == MAV.MAV_CMD_DO_CHANGE_SPEED:
+            return ACCEPTED if self.mode in ("GUIDED", "AUTO") else FAILED
+        if c == MAV.MAV_CMD_DO_CHANGE_ALTITUDE:
+            return ACCEPTED
+        if c == MAV.MAV_CMD_NAV_LOITER_UNLIM:
+            self.set_mode("LOITER", t_s, truth, "command")
+            return ACCEPTED
+        if c == MAV.MAV_CMD_MISSION_START:
+            self.set_mode("AUTO", t_s, truth, "command")
+            return ACCEPTED
+        if c == MAV.MAV_CMD_DO_ORBIT:
+            return UNSUPPORTED
+        return None
+
+    def _reposition(self, cmd: Cmd, t_s: float, truth: VehicleTruth) -> int:
+        lat, lon = cmd.lat_lon_deg()
+        if not finite(lat, lon):
+            self.counters["nan_fields"] += 1
+            return DENIED
+        if abs(lat) > 90.0 or abs(lon) > 180.0:
+            return DENIED
+        change_mode = finite(cmd.p2) and int(cmd.p2) & MAV.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+        if not (change_mode or self.mode == "GUIDED"):
+            return FAILED
+        if self.mode != "GUIDED":
+            self.set_mode("GUIDED", t_s, truth, "DO_REPOSITION CHANGE_MODE")
+        self._guided_wp = self.en_of(lat, lon)
+        self._guided_ccw = finite(cmd.p4) and cmd.p4 != 0.0
+        if finite(cmd.p3) and cmd.p3 > 0.0:
+            self._guided_radius_m = cmd.p3
+        self._forced = None
+        self._apply_guided()
+        self.last_command = (
+            f"DO_REPOSITION {lat:.7f},{lon:.7f} r={cmd.p3:g} {'ccw' if self._guided_ccw else 'cw'}"
+        )
+        return ACCEPTED

@@ -1,0 +1,289 @@
+"""PX4 (fixed wing, v1.16) as a companion meets it (DESIGN.md "How the autopilots take commands").
+
+- HEARTBEAT: MAV_AUTOPILOT_PX4, custom_mode packs the main mode in bits 16-23 and the sub mode in
+  bits 24-31 (px4_custom_mode union); base_mode flags as PX4's commander reports them.
+- OFFBOARD (main 6) is entered only if setpoints have streamed above 2 Hz for
+  ``OFFBOARD_MIN_STREAM_S``; an earlier request is acked ACCEPTED and the mode stays (measured on
+  PX4 v1.16 SITL). In OFFBOARD: SET_ATTITUDE_TARGET body rates (type_mask 0x80) or attitude,
+  SET_POSITION_TARGET_GLOBAL_INT / _LOCAL_NED flown as go-to-point (loiter bits 0x3000 dropped,
+  so it circles over the point at its tightest turn). After COM_OF_LOSS_T without a setpoint it
+  falls back to HOLD.
+- HOLD (AUTO.LOITER): loiter at NAV_LOITER_RAD (positive = clockwise); MAV_CMD_DO_ORBIT
+  (param1 radius, sign = direction, positive clockwise; x/y centre) re-centres it. The orbit
+  controller has an integral term: it converges to the commanded circle (0.7 m RMS measured).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from sitl_stub.autopilot.ardupilot import roll_pitch_of_quaternion
+from sitl_stub.autopilot.common import (
+    ACCEPTED,
+    DENIED,
+    TEMPORARILY_REJECTED,
+    Autopilot,
+    Cmd,
+    Demand,
+    finite,
+)
+from sitl_stub.mav import MAV
+from sitl_stub.nav import L1Loiter, course_bank, goto_bank
+from sitl_stub.vehicles import VehicleTruth
+
+MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO, MAIN_OFFBOARD, MAIN_STABILIZED = 1, 2, 3, 4, 6, 7
+SUB_LOITER, SUB_MISSION, SUB_RTL = 3, 4, 5
+MODE_CODES: dict[str, tuple[int, int]] = {
+    "MANUAL": (MAIN_MANUAL, 0),
+    "ALTCTL": (MAIN_ALTCTL, 0),
+    "POSCTL": (MAIN_POSCTL, 0),
+    "STABILIZED": (MAIN_STABILIZED, 0),
+    "OFFBOARD": (MAIN_OFFBOARD, 0),
+    "HOLD": (MAIN_AUTO, SUB_LOITER),
+    "MISSION": (MAIN_AUTO, SUB_MISSION),
+    "RTL": (MAIN_AUTO, SUB_RTL),
+}
+_MODE_BY_CODE = {v: k for k, v in MODE_CODES.items()}
+OFFBOARD_MIN_STREAM_S = 2.0  # PX4 docs: "more than a second"; 1.5 s was refused on v1.16 SITL
+STREAM_MAX_GAP_S = 0.5  # above 2 Hz
+ORBIT_INTEGRAL_GAIN = 0.01
+_POS_IGNORE = 0x7
+_VEL_IGNORE = 0x38
+_ATT_IGNORE = 0x80
+_GLOBAL_FRAMES = (0, 3, 10, 5, 6, 11)
+_INT32_MAX = 2**31 - 1
+
+
+def custom_mode_of(main: int, sub: int) -> int:
+    """px4_custom_mode: main mode in bits 16-23, sub mode in bits 24-31."""
+    return (main << 16) | (sub << 24)
+
+
+@dataclass(frozen=True)
+class _Setpoint:
+    kind: str  # "rates" | "attitude" | "point" | "course"
+    a: float = 0.0
+    b: float = 0.0
+    c: float = 0.0
+
+
+class Px4(Autopilot):
+    """The ``px4`` profile."""
+
+    autopilot_id: ClassVar[int] = MAV.MAV_AUTOPILOT_PX4
+    profile: ClassVar[str] = "px4"
+    modes: ClassVar[tuple[str, ...]] = tuple(MODE_CODES)
+    default_rates_hz: ClassVar[dict[str, float]] = {
+        "HEARTBEAT": 1.0,
+        "SYS_STATUS": 1.0,
+        "GLOBAL_POSITION_INT": 5.0,
+        "ATTITUDE": 20.0,
+        "LOCAL_POSITION_NED": 1.0,
+        "VFR_HUD": 4.0,
+        "SYSTEM_TIME": 1.0,
+        "HOME_POSITION": 0.5,
+    }
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.on_reboot()
+
+    def on_reboot(self) -> None:
+        self._sp: _Setpoint | None = None
+        self._sp_t_s = -math.inf
+        self._stream_start_s = math.inf
+
+    def make_loiter(self, centre_en_m: tuple[float, float], radius_m: float, ccw: bool) -> L1Loiter:
+        return L1Loiter(centre_en_m, radius_m, ccw, integral_gain=ORBIT_INTEGRAL_GAIN)
+
+    def heartbeat_mode(self) -> tuple[int, int]:
+        f = MAV
+        main, sub = MODE_CODES[self.mode]
+        if main == MAIN_MANUAL:
+            base = f.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        elif main in (MAIN_STABILIZED, MAIN_ALTCTL):
+            base = f.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | f.MAV_MODE_FLAG_STABILIZE_ENABLED
+        elif main == MAIN_POSCTL:
+            base = (
+                f.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+                | f.MAV_MODE_FLAG_STABILIZE_ENABLED
+                | f.MAV_MODE_FLAG_GUIDED_ENABLED
+            )
+        else:
+            base = (
+                f.MAV_MODE_FLAG_AUTO_ENABLED
+                | f.MAV_MODE_FLAG_STABILIZE_ENABLED
+                | f.MAV_MODE_FLAG_GUIDED_ENABLED
+            )
+        return base | f.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode_of(main, sub)
+
+    def mode_from_set_mode(self, base_mode: float, custom: float, sub: float) -> str | None:
+        if math.isnan(sub):  # SET_MODE message: packed custom_mode
+            if not finite(custom):
+                return None
+            packed = int(custom)
+            main, sub_i = (packed >> 16) & 0xFF, (packed >> 24) & 0xFF
+        else:  # DO_SET_MODE: param2 main, param3 sub
+            if not finite(custom, sub):
+                return None
+            main, sub_i = int(custom), int(sub)
+        if main == MAIN_AUTO and sub_i == 0:
+            sub_i = SUB_LOITER
+        return _MODE_BY_CODE.get((main, sub_i))
+
+    def flight_sw_version(self) -> int:
+        return (1 << 24) | (16 << 16) | (0 << 8) | 255  # v1.16.0 release
+
+    def params(self) -> dict[str, float]:
+        return {
+            "MAV_SYS_ID": float(self.sysid),
+            "NAV_LOITER_RAD": self.spec.wp_loiter_radius_m,
+            "COM_OF_LOSS_T": self.spec.com_of_loss_t_s,
+            "FW_R_LIM": self.spec.roll_limit_deg,
+        }
+
+    # ----- modes ----------------------------------------------------------------------------------
+    def offboard_available(self, t_s: float) -> bool:
+        """Setpoints above 2 Hz, unbroken for OFFBOARD_MIN_STREAM_S (PX4's proof of life)."""
+        fresh = t_s - self._sp_t_s <= STREAM_MAX_GAP_S
+        return fresh and t_s - self._stream_start_s >= OFFBOARD_MIN_STREAM_S
+
+    def _apply_mode_request(self, name: str | None, t_s: float, truth: VehicleTruth) -> int:
+        if name is None:
+            self.counters["refused_commands"] += 1
+            return DENIED
+        if name == "OFFBOARD" and not self.offboard_available(t_s):
+            # v1.16: accepted on the wire, mode unchanged; read the mode from HEARTBEAT.
+            self.last_command = "mode OFFBOARD requested (no setpoint stream yet)"
+            return ACCEPTED
+        self.set_mode(name, t_s, truth, "command")
+        return ACCEPTED
+
+    def enter_mode(self, name: str, t_s: float, truth: VehicleTruth) -> None:
+        self.mode = name
+        radius = abs(self.spec.wp_loiter_radius_m)
+        ccw = self.spec.wp_loiter_radius_m < 0.0  # NAV_LOITER_RAD > 0 is clockwise
+        if name in ("MANUAL", "STABILIZED", "ALTCTL", "POSCTL"):
+            self.hold_bank(0.0)
+        elif name in ("HOLD", "MISSION"):
+            # MISSION without an uploaded mission holds where it is.
+            self.loiter_at(self.here(truth), radius, ccw)
+        elif name == "RTL":
+            self.loiter_at((self.home_enu_m[0], self.home_enu_m[1]), radius, ccw)
+        elif name == "OFFBOARD" and self._loiter is None and self._bank_hold_rad is None:
+            self.hold_bank(0.0)
+
+    def tick(self, t_s: float, truth: VehicleTruth) -> None:
+        if self.mode == "OFFBOARD" and t_s - self._sp_t_s > self.spec.com_of_loss_t_s:
+            self.set_mode("HOLD", t_s, truth, "offboard loss COM_OF_LOSS_T")
+
+    def guided_demand(self, t_s: float, truth: VehicleTruth, dt_s: float) -> Demand | None:
+        if self.mode != "OFFBOARD" or self._sp is None:
+            return None
+        sp = self._sp
+        if sp.kind == "rates":
+            return Demand(rates_frd_rad_s=(sp.a, sp.b, sp.c))
+        if sp.kind == "attitude":
+            return Demand(sp.a, sp.b)
+        if sp.kind == "point":
+            return Demand(goto_bank(truth, (sp.a, sp.b), self.roll_limit_rad))
+        return Demand(course_bank(truth, sp.a, self.roll_limit_rad))
+
+    # ----- companion input ------------------------------------------------------------------------
+    def _setpoint(self, sp: _Setpoint, t_s: float, what: str) -> None:
+        if t_s - self._sp_t_s > STREAM_MAX_GAP_S:
+            self._stream_start_s = t_s
+        self._sp_t_s = t_s
+        self._sp = sp
+        self.last_command = what
+
+    def profile_message(self, msg: Any, t_s: float, truth: VehicleTruth) -> bool:
+        kind = msg.get_type()
+        if kind == "SET_ATTITUDE_TARGET":
+            if msg.type_mask & _ATT_IGNORE:
+                rates = [
+                    0.0 if msg.type_mask & bit else float(v)
+                    for bit, v in ((1, msg.body_roll_rate), (2, msg.body_pitch_rate),
+                                   (4, msg.body_yaw_rate))
+                ]  # fmt: skip
+                if not finite(*rates):
+                    self.counters["nan_fields"] += 1
+                    return True
+                self._setpoint(_Setpoint("rates", *rates), t_s, "SET_ATTITUDE_TARGET rates")
+            else:
+                q = [float(c) for c in msg.q]
+                norm = math.sqrt(sum(c * c for c in q)) if finite(*q) else 0.0
+                if norm < 1e-6:
+                    self.counters["nan_fields"] += 1
+                    return True
+                roll, pitch = roll_pitch_of_quaternion([c / norm for c in q])
+                self._setpoint(_Setpoint("attitude", roll, pitch), t_s, "SET_ATTITUDE_TARGET q")
+            return True
+        if kind in ("SET_POSITION_TARGET_GLOBAL_INT", "SET_POSITION_TARGET_LOCAL_NED"):
+            self._position_target(msg, kind, t_s)
+            return True
+        return False
+
+    def _position_target(self, msg: Any, kind: str, t_s: float) -> None:
+        mask = msg.type_mask & ~0x3000  # v1.16's receiver drops the loiter bits
+        if kind == "SET_POSITION_TARGET_GLOBAL_INT":
+            if msg.coordinate_frame not in _GLOBAL_FRAMES:
+                self.counters["ignored_messages"] += 1
+                return
+        elif msg.coordinate_frame != MAV.MAV_FRAME_LOCAL_NED:
+            self.counters["ignored_messages"] += 1
+            return
+        if not mask & _POS_IGNORE:
+            if kind == "SET_POSITION_TARGET_GLOBAL_INT":
+                lat, lon = msg.lat_int * 1e-7, msg.lon_int * 1e-7
+                if abs(lat) > 90.0 or abs(lon) > 180.0:
+                    self.counters["nan_fields"] += 1
+                    return
+                e, n = self.en_of(lat, lon)
+            else:
+                if not finite(msg.x, msg.y):
+                    self.counters["nan_fields"] += 1
+                    return
+                e, n = msg.y + self.home_enu_m[0], msg.x + self.home_enu_m[1]
+            self._setpoint(_Setpoint("point", e, n), t_s, f"{kind} point")
+        elif not mask & _VEL_IGNORE:
+            if not finite(msg.vx, msg.vy) or math.hypot(msg.vx, msg.vy) < 1e-3:
+                self.counters["nan_fields"] += 1
+                return
+            course = math.atan2(msg.vx, msg.vy)  # NED (vx north, vy east) -> ENU course
+            self._setpoint(_Setpoint("course", course), t_s, f"{kind} velocity")
+        else:
+            self.counters["ignored_messages"] += 1
+
+    def profile_command(self, cmd: Cmd, t_s: float, truth: VehicleTruth) -> int | None:
+        if cmd.command == MAV.MAV_CMD_DO_ORBIT:
+            return self._orbit(cmd, t_s, truth)
+        if cmd.command == MAV.MAV_CMD_DO_REPOSITION:
+            lat, lon = cmd.lat_lon_deg()
+            if not finite(lat, lon) or abs(lat) > 90.0 or abs(lon) > 180.0:
+                self.counters["nan_fields"] += 1
+                return DENIED
+            self.set_mode("HOLD", t_s, truth, "DO_REPOSITION")  # navigator repositions in HOLD
+            radius = cmd.p3 if finite(cmd.p3) and cmd.p3 > 0.0 else self.spec.wp_loiter_radius_m
+            assert self._loiter is not None
+            self._loiter.retarget(self.en_of(lat, lon), abs(radius), self._loiter.ccw)
+            return ACCEPTED
+        return None
+
+    def _orbit(self, cmd: Cmd, t_s: float, truth: VehicleTruth) -> int:
+        if self.mode != "HOLD":
+            return TEMPORARILY_REJECTED
+        radius = cmd.p1 if finite(cmd.p1) and cmd.p1 != 0.0 else self.spec.wp_loiter_radius_m
+        unset = (cmd.is_int and int(cmd.x) == _INT32_MAX) or not finite(cmd.x, cmd.y)
+        if unset:
+            centre = self._loiter.centre_en_m if self._loiter is not None else self.here(truth)
+        else:
+            lat, lon = cmd.lat_lon_deg()
+            if abs(lat) > 90.0 or abs(lon) > 180.0:
+                return DENIED
+            centre = self.en_of(lat, lon)
+        self.loiter_at(centre, abs(radius), ccw=radius < 0.0)  # positive radius: clockwise
+        self.last_command = f"DO_ORBIT r={radius:g}"
+        return ACCEPTED

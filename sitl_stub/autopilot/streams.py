@@ -1,0 +1,81 @@
+"""Telemetry stream scheduler: per-message intervals in autopilot (boot) time.
+
+Rates follow MAV_CMD_SET_MESSAGE_INTERVAL semantics: interval_us > 0 sets the period, 0 restores
+the profile default, -1 stops the stream. ArduPilot's REQUEST_DATA_STREAM groups map onto the
+same table (``STREAM_GROUPS``, after ArduPlane's GCS_MAVLink stream lists).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+# MAV_DATA_STREAM id -> messages of that group the stub streams (ArduPlane's ap_message groups).
+STREAM_GROUPS: Mapping[int, tuple[str, ...]] = {
+    2: ("SYS_STATUS",),  # EXTENDED_STATUS
+    6: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),  # POSITION
+    10: ("ATTITUDE",),  # EXTRA1
+    11: ("VFR_HUD",),  # EXTRA2
+    12: ("SYSTEM_TIME", "WIND"),  # EXTRA3
+}
+
+
+class Streams:
+    """Which message is due when; ``max_rate_hz`` caps every stream (the physics rate)."""
+
+    def __init__(self, defaults_hz: Mapping[str, float], max_rate_hz: float) -> None:
+        self._defaults = dict(defaults_hz)
+        self._max_rate_hz = max_rate_hz
+        self._interval_s: dict[str, float | None] = {}
+        self._next_s: dict[str, float] = {}
+        self.reset(0.0)
+
+    def reset(self, t_s: float) -> None:
+        """Back to the profile defaults (after a reboot)."""
+        self._interval_s = {}
+        self._next_s = {}
+        for name, hz in self._defaults.items():
+            self._set(name, hz, t_s)
+
+    def known(self, name: str) -> bool:
+        return name in self._defaults
+
+    def _set(self, name: str, hz: float | None, t_s: float) -> None:
+        if hz is None or hz <= 0.0:
+            self._interval_s[name] = None
+            self._next_s.pop(name, None)
+            return
+        hz = min(hz, self._max_rate_hz)
+        self._interval_s[name] = 1.0 / hz
+        self._next_s[name] = t_s
+
+    def set_interval_us(self, name: str, interval_us: float, t_s: float) -> None:
+        """SET_MESSAGE_INTERVAL: > 0 period in us, 0 default, -1 off."""
+        if not math.isfinite(interval_us):
+            raise ValueError(f"interval_us must be finite, got {interval_us!r}")
+        if interval_us == 0:
+            self._set(name, self._defaults.get(name), t_s)
+        elif interval_us < 0:
+            self._set(name, None, t_s)
+        else:
+            self._set(name, 1e6 / interval_us, t_s)
+
+    def set_rate_hz(self, name: str, hz: float, t_s: float) -> None:
+        self._set(name, hz, t_s)
+
+    def interval_us(self, name: str) -> int:
+        """MESSAGE_INTERVAL reply: period in us, -1 if stopped."""
+        period = self._interval_s.get(name)
+        return -1 if period is None else round(period * 1e6)
+
+    def due(self, t_s: float) -> list[str]:
+        """Messages to send at ``t_s``; a stream that fell behind restarts from now."""
+        out = []
+        for name, next_s in self._next_s.items():
+            if t_s + 1e-9 >= next_s:
+                out.append(name)
+                period = self._interval_s[name]
+                assert period is not None
+                nxt = next_s + period
+                self._next_s[name] = nxt if nxt > t_s else t_s + period
+        return out

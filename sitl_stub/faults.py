@@ -1,0 +1,87 @@
+"""The scenario's fault schedule applied to one vehicle's link and autopilot (issue 5, faults).
+
+- link drop windows: nothing in, nothing out (a radio out of range);
+- duplicate_prob: a frame is sent twice; reorder_prob: a frame is held back and sent after the
+  next one (both only on the vehicle -> client direction, where a radio or router does it);
+- mode changes and reboots at scripted times, each fired once.
+
+Deterministic: the draws come from the runner's seeded Generator, one pair per frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sitl_stub.scenario import FaultSpec, ModeChange, Reboot
+
+
+class LinkFaults:
+    """Fault filter for one vehicle's link."""
+
+    def __init__(self, faults: FaultSpec, rng: np.random.Generator) -> None:
+        self.faults = faults
+        self._rng = rng
+        self._held: bytes | None = None
+        self.dropped_out = 0
+        self.dropped_in = 0
+        self.duplicated = 0
+        self.reordered = 0
+
+    def link_up(self, t_s: float) -> bool:
+        return not any(w.start_s <= t_s < w.end_s for w in self.faults.link_drops)
+
+    def incoming(self, t_s: float, n_messages: int) -> bool:
+        """True if messages received at ``t_s`` reach the autopilot."""
+        if self.link_up(t_s):
+            return True
+        self.dropped_in += n_messages
+        return False
+
+    def outgoing(self, t_s: float, frames: list[bytes]) -> list[bytes]:
+        """Frames that leave at ``t_s`` after drops, duplicates and reordering."""
+        if not self.link_up(t_s):
+            self.dropped_out += len(frames)
+            if self._held is not None:
+                self.dropped_out += 1
+                self._held = None
+            return []
+        dup_p, reo_p = self.faults.duplicate_prob, self.faults.reorder_prob
+        if dup_p <= 0.0 and reo_p <= 0.0:
+            return frames
+        out: list[bytes] = []
+        for frame in frames:
+            u_dup, u_reo = self._rng.random(2)
+            copies = 2 if u_dup < dup_p else 1
+            self.duplicated += copies - 1
+            if self._held is None and u_reo < reo_p:
+                self._held = frame
+                self.reordered += 1
+                continue
+            out.extend([frame] * copies)
+            if self._held is not None:
+                out.append(self._held)
+                self._held = None
+        return out
+
+
+class EventSchedule:
+    """Scripted pilot mode changes and reboots for one system id, in time order."""
+
+    def __init__(self, faults: FaultSpec, sysid: int) -> None:
+        self._modes: list[ModeChange] = sorted(
+            (m for m in faults.mode_changes if m.sysid == sysid), key=lambda m: m.t_s
+        )
+        self._reboots: list[Reboot] = sorted(
+            (r for r in faults.reboots if r.sysid == sysid), key=lambda r: r.t_s
+        )
+
+    def due(self, t_s: float) -> tuple[list[str], bool]:
+        """(modes to switch to, whether to reboot) for events with time <= ``t_s`` not yet fired."""
+        modes = []
+        while self._modes and self._modes[0].t_s <= t_s + 1e-9:
+            modes.append(self._modes.pop(0).mode)
+        reboot = False
+        while self._reboots and self._reboots[0].t_s <= t_s + 1e-9:
+            self._reboots.pop(0)
+            reboot = True
+        return modes, reboot

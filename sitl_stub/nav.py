@@ -1,0 +1,146 @@
+"""Lateral navigation controllers the emulated autopilots fly with (ENU, metres, seconds).
+
+Each controller turns the true state into a bank demand (rad, > 0 right wing down, the
+aviation sense of :mod:`sitl_stub.vehicles`). They are written from the published behaviour of
+the firmware, not copied:
+
+- :class:`L1Loiter`: ArduPlane's L1 loiter (Park, Deyst & How's L1 law as AP_L1_Control uses
+  it): a capture phase steering at the centre, then a circle phase with centripetal feed-forward
+  v_t^2 / rho plus a PD term on the radial error. It has no integral term, so a plane that turns
+  less than asked (turn efficiency < 1) settles *outside* the commanded circle: with ArduPlane's
+  default NAVL1_PERIOD and the 0.75 efficiency of ArduPlane SITL's plane model, 60 m becomes
+  ~78 m, as measured in real SITL (DESIGN.md).
+- with ``integral_gain`` > 0 the same law removes the steady radial error, as PX4's NPFG orbit
+  does (PX4 SITL: 0.7 m RMS around a fixed point).
+- :func:`goto_bank`: PX4's go-to-point for fixed wing in OFFBOARD: steer the course at the
+  point with the bank saturating at the limit, so once over the point it keeps circling it at
+  its tightest turn.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sitl_stub.vehicles import VehicleTruth, wrap_pi
+
+G_M_S2 = 9.80665
+FloatArray = NDArray[np.float64]
+
+
+def bank_for_left_accel(accel_left_m_s2: float, roll_limit_rad: float) -> float:
+    """Coordinated-turn bank for a lateral acceleration (> 0 to the left), clipped to the limit."""
+    bank = -math.atan(accel_left_m_s2 / G_M_S2)
+    return max(-roll_limit_rad, min(roll_limit_rad, bank))
+
+
+@dataclass
+class L1Loiter:
+    """Loiter on the circle (centre_en_m, radius_m), counter-clockwise if ``ccw``.
+
+    ``period_s`` and ``damping`` are NAVL1_PERIOD and NAVL1_DAMPING (ArduPlane defaults 17, 0.75).
+    """
+
+    centre_en_m: tuple[float, float]
+    radius_m: float
+    ccw: bool = False
+    period_s: float = 17.0
+    damping: float = 0.75
+    integral_gain: float = 0.0
+    _integral_m_s: float = field(default=0.0, repr=False)
+
+    def retarget(self, centre_en_m: tuple[float, float], radius_m: float, ccw: bool) -> None:
+        """Move the circle; the integral state is kept (the error it cancels is the vehicle's)."""
+        self.centre_en_m = centre_en_m
+        self.radius_m = radius_m
+        self.ccw = ccw
+
+    def radial_error_m(self, truth: VehicleTruth) -> float:
+        de = float(truth.pos_enu_m[0]) - self.centre_en_m[0]
+        dn = float(truth.pos_enu_m[1]) - self.centre_en_m[1]
+        return math.hypot(de, dn) - self.radius_m
+
+    def bank(self, truth: VehicleTruth, roll_limit_rad: float, dt_s: float) -> float:
+        d = 1.0 if self.ccw else -1.0
+        ve, vn = float(truth.vel_enu_m_s[0]), float(truth.vel_enu_m_s[1])
+        speed = max(math.hypot(ve, vn), 1.0)
+        de = float(truth.pos_enu_m[0]) - self.centre_en_m[0]
+        dn = float(truth.pos_enu_m[1]) - self.centre_en_m[1]
+        rho = math.hypot(de, dn)
+        if rho < 1e-6:
+            ue, un = -vn / speed, ve / speed  # over the centre: any outward direction will do
+        else:
+            ue, un = de / rho, dn / rho
+        omega = 2.0 * math.pi / self.period_s
+        kx, kv = omega * omega, 2.0 * self.damping * omega
+        k_l1 = 4.0 * self.damping * self.damping
+        l1_m = self.damping * self.period_s * speed / math.pi
+        err = rho - self.radius_m
+        v_radial = ve * ue + vn * un  # > 0 moving away from the centre
+        v_tangent = d * (ue * vn - un * ve)  # > 0 moving round in the commanded direction
+        # Capture: L1 pursuit of the centre, |Nu| <= pi/2 (AP_L1_Control::update_loiter).
+        nu = wrap_pi(math.atan2(-un, -ue) - math.atan2(vn, ve))
+        nu = max(-0.5 * math.pi, min(0.5 * math.pi, nu))
+        acc_cap = k_l1 * speed * speed / l1_m * math.sin(nu)  # > 0 left
+        pd = kx * err + kv * v_radial
+        if v_radial < 0.0 and v_tangent < 0.0:
+            pd = max(pd, 0.0)  # flying the wrong way round: never steer further out
+        if self.integral_gain > 0.0 and abs(err) < 0.5 * self.radius_m:
+            self._integral_m_s += err * dt_s
+            self._integral_m_s = max(-50.0, min(50.0, self._integral_m_s))
+            pd += self.integral_gain * self._integral_m_s
+        centripetal = v_tangent * v_tangent / max(0.5 * self.radius_m, rho)
+        acc_circ = d * (pd + centripetal)
+        acc = acc_cap if err > 0.0 and d * acc_cap < d * acc_circ else acc_circ
+        return bank_for_left_accel(acc, roll_limit_rad)
+
+
+def goto_bank(
+    truth: VehicleTruth, point_en_m: tuple[float, float], roll_limit_rad: float, gain: float = 2.0
+) -> float:
+    """Steer the ground course at a point; the bank saturates at the limit (PX4 OFFBOARD)."""
+    de = point_en_m[0] - float(truth.pos_enu_m[0])
+    dn = point_en_m[1] - float(truth.pos_enu_m[1])
+    ve, vn = float(truth.vel_enu_m_s[0]), float(truth.vel_enu_m_s[1])
+    course_err = wrap_pi(math.atan2(dn, de) - math.atan2(vn, ve))  # > 0: point is to the left
+    speed = max(math.hypot(ve, vn), 1.0)
+    return bank_for_left_accel(gain * speed * course_err, roll_limit_rad)
+
+
+def course_bank(
+    truth: VehicleTruth, course_rad: float, roll_limit_rad: float, gain: float = 2.0
+) -> float:
+    """Steer the ground course (ENU, from East CCW) to ``course_rad``."""
+    ve, vn = float(truth.vel_enu_m_s[0]), float(truth.vel_enu_m_s[1])
+    err = wrap_pi(course_rad - math.atan2(vn, ve))
+    return bank_for_left_accel(gain * max(math.hypot(ve, vn), 1.0) * err, roll_limit_rad)
+
+
+def bank_for_turn_rate(turn_rate_left_rad_s: float, airspeed_m_s: float) -> float:
+    """phi = atan(V w / g) with the aviation sign (a left turn banks left, phi < 0)."""
+    return -math.atan(airspeed_m_s * turn_rate_left_rad_s / G_M_S2)
+
+
+def attitude_rates_flu(
+    truth: VehicleTruth, bank_rad: float, pitch_rad: float, time_constant_s: float = 0.5
+) -> FloatArray:
+    """Body rates (FLU) flying a coordinated turn at ``bank_rad`` and holding ``pitch_rad``.
+
+    The feed-forward is the coordinated-turn rate R^T (0, 0, w); roll and pitch errors are
+    closed with a first-order loop of ``time_constant_s`` (the MALE model takes rates, eq. 2.5).
+    """
+    w_up = -G_M_S2 * math.tan(bank_rad) / max(truth.airspeed_m_s, 1.0)
+    r = truth.body_to_enu
+    rates = r.T @ np.array([0.0, 0.0, w_up])
+    k = 1.0 / time_constant_s
+    rates[0] += k * wrap_pi(bank_rad - truth.roll_rad)
+    rates[1] -= k * (pitch_rad - truth.pitch_rad)  # nose up is a negative rotation about +y (left)
+    return rates
+
+
+def turn_rate_of_body_rates(truth: VehicleTruth, rates_flu_rad_s: FloatArray) -> float:
+    """World-vertical component of a body-rate vector (> 0 turns left)."""
+    return float((truth.body_to_enu @ np.asarray(rates_flu_rad_s, dtype=float))[2])
