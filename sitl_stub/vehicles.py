@@ -85,10 +85,16 @@ def attitude_matrix(heading_rad: float, pitch_rad: float, roll_rad: float) -> Fl
     ch, sh = math.cos(heading_rad), math.sin(heading_rad)
     cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
     cr, sr = math.cos(roll_rad), math.sin(roll_rad)
-    rz = np.array([[ch, -sh, 0.0], [sh, ch, 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[cp, 0.0, -sp], [0.0, 1.0, 0.0], [sp, 0.0, cp]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    return rz @ ry @ rx
+    # Rows of Ry(-pitch) Rx(roll), then rotated by Rz(heading).
+    a = (cp, -sp * sr, -sp * cr)
+    b = (0.0, cr, -sr)
+    return np.array(
+        [
+            [ch * a[0] - sh * b[0], ch * a[1] - sh * b[1], ch * a[2] - sh * b[2]],
+            [sh * a[0] + ch * b[0], sh * a[1] + ch * b[1], sh * a[2] + ch * b[2]],
+            [sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 def euler_from_matrix(r: FloatArray) -> tuple[float, float, float]:
@@ -161,7 +167,8 @@ class HaleVehicle:
             w = self.turn_rate_for_bank(cmd)
         half = 0.5 * w * dt_s
         # Exact arc: integral of V (cos, sin)(psi0 + w s) ds = V dt sinc(w dt/2) (cos, sin)(mid).
-        chord = self.spec.airspeed_m_s * dt_s * float(np.sinc(half / math.pi))
+        sinc = math.sin(half) / half if abs(half) > 1e-6 else 1.0 - half * half / 6.0
+        chord = self.spec.airspeed_m_s * dt_s * sinc
         mid = self._heading + half
         self._pos[0] += chord * math.cos(mid) + wind[0] * dt_s
         self._pos[1] += chord * math.sin(mid) + wind[1] * dt_s
@@ -177,7 +184,9 @@ class HaleVehicle:
         air = np.array([v * math.cos(self._heading), v * math.sin(self._heading), 0.0])
         ground = air + np.array([self._wind[0], self._wind[1], 0.0])
         r = attitude_matrix(self._heading, 0.0, self._bank)
-        rates = r.T @ np.array([0.0, 0.0, self._turn_rate]) + np.array([self._bank_rate, 0, 0])
+        # Body rates of a level turn: R^T (0, 0, turn rate) plus the roll rate.
+        rates = r[2, :] * self._turn_rate
+        rates[0] += self._bank_rate
         return VehicleTruth(
             t_s=self._t_s,
             pos_enu_m=self._pos.copy(),

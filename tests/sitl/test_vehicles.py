@@ -197,6 +197,11 @@ def test_male_rates_clipped_per_axis() -> None:
 
 def test_attitude_conventions() -> None:
     r = attitude_matrix(0.3, 0.2, 0.4)
+    # Against the product of elementary rotations (exp of the axis generators).
+    rz = expm_so3(np.array([0.0, 0.0, 0.3]))
+    ry = expm_so3(np.array([0.0, -0.2, 0.0]))
+    rx = expm_so3(np.array([0.4, 0.0, 0.0]))
+    np.testing.assert_allclose(r, rz @ ry @ rx, atol=1e-15)
     assert euler_from_matrix(r) == pytest.approx((0.3, 0.2, 0.4))
     assert r[2, 1] > 0  # positive roll: right wing down, so the left (body y) wing goes up
     assert r[2, 0] > 0  # positive pitch: nose up
