@@ -1,0 +1,474 @@
+"""The daemon loop (issue 6 "The loop"): sockets, clock and signals around the pure core.
+
+One iteration: wait for a packet or the next step; decode what arrived into the core; every
+``1 / output.rate_hz`` of *vehicle* time call ``core.step`` and send what it decided; then the
+housekeeping (our HEARTBEAT at 1 Hz, systemd's watchdog, stream requests, link-loss checks).
+A step is taken as soon as a fresh vehicle position arrives if it is due within half a period,
+so a setpoint leaves right after the state it answers. The heartbeat and the watchdog are only
+sent from here: a stuck loop stops both. Setpoint None sends nothing at all.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import select
+import signal
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from pathlib import Path
+from types import FrameType
+from typing import Any, Protocol
+
+from companion.app.steplog import StepLog
+from companion.config import Config
+from companion.core_types import (
+    AutopilotStatus,
+    CoreOutput,
+    SupervisionState,
+    TargetSample,
+    VehicleSample,
+)
+from companion.geometry.geodesy import LocalFrame
+from companion.link.connection import MavConnection
+from companion.link.decode import LinkDecoder, LinkEvent
+from companion.link.encode import SetpointEncoder, named_value_message, statustext_messages
+from companion.link.identity import AutopilotPin, TargetFilter
+from companion.link.requests import heartbeat_message, stream_requests
+
+_log = logging.getLogger("companion.daemon")
+
+HEARTBEAT_PERIOD_S = 1.0
+STREAM_RETRY_S = 5.0
+HOME_WAIT_S = 5.0
+_MAX_WAIT_S = 0.05
+
+
+class Core(Protocol):
+    """What the loop needs of companion.core.CompanionCore."""
+
+    def on_vehicle(self, s: VehicleSample) -> None: ...
+    def on_target(self, s: TargetSample) -> None: ...
+    def on_autopilot_status(self, s: AutopilotStatus) -> None: ...
+    def on_link(self, connected: bool, t_s: float) -> None: ...
+    def step(self, t_s: float) -> CoreOutput: ...
+
+
+class Notifier(Protocol):
+    watchdog_interval_s: float | None
+
+    def ready(self, status: str = "") -> None: ...
+    def watchdog(self) -> None: ...
+    def stopping(self) -> None: ...
+    def status(self, text: str) -> None: ...
+
+
+def _default_core(config: Config) -> Core:
+    from companion.core import CompanionCore
+
+    core: Core = CompanionCore(config)
+    return core
+
+
+class Daemon:
+    """One run of the companion against one autopilot link (and an optional target link)."""
+
+    def __init__(
+        self,
+        config: Config,
+        *,
+        log_dir: str | Path | None = None,
+        notifier: Notifier | None = None,
+        core_factory: Callable[[Config], Core] = _default_core,
+        monotonic: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.config = config
+        self.notifier = notifier
+        self._mono = monotonic
+        self.core = core_factory(config)
+        log_dir = log_dir if log_dir is not None else config.log.dir
+        self.log_dir = Path(log_dir) if log_dir is not None else None
+        self._tlog: Any = None
+        self._steplog: StepLog | None = None
+        link, tgt = config.link, config.target
+        self.decoder = LinkDecoder(
+            profile=config.vehicle.profile,
+            style=config.output.style,
+            pin=AutopilotPin(
+                link.autopilot_sysid, link.autopilot_compid, exclude_sysids=frozenset({tgt.sysid})
+            ),
+            target=TargetFilter(tgt.sysid, tgt.compid),
+            target_source=tgt.source,
+            frame=(
+                LocalFrame(config.origin.lat_deg, config.origin.lon_deg, config.origin.alt_m)
+                if config.origin is not None
+                else None
+            ),
+            default_airspeed_m_s=config.vehicle.airspeed_m_s,
+        )
+        self.encoder: SetpointEncoder | None = None
+        self.autopilot: MavConnection | None = None
+        self.target_link: MavConnection | None = None
+        self.period_s = 1.0 / config.output.rate_hz
+        self.state: SupervisionState | None = None
+        self.steps = 0
+        self.latency_s: deque[float] = deque(maxlen=200_000)
+        self._stop = threading.Event()
+        self._next_step_t: float | None = None
+        self._fresh_arrival: float | None = None  # perf_counter of an unanswered vehicle sample
+        self._last_hb_rx_mono: float | None = None
+        self._last_hb_tx_mono = -math.inf
+        self._last_watchdog_mono = -math.inf
+        self._last_stream_req_mono = -math.inf
+        self._last_vehicle_mono = -math.inf
+        self._first_fix_mono: float | None = None
+        self._link_lost = False
+        self._ready = False
+        self._mode: str | None = None
+
+    # -- lifecycle --------------------------------------------------------------------------
+    def stop(self) -> None:
+        """Ask the loop to end (signal handlers and tests call this)."""
+        self._stop.set()
+
+    def open(self) -> None:
+        """Open the logs and the connections."""
+        if self.log_dir is not None:
+            from companion.app.tlog import TlogWriter
+
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            self._tlog = TlogWriter(self.log_dir / "companion.tlog")
+            self._steplog = StepLog(self.log_dir / "steps.csv")
+        sysid = self.config.link.autopilot_sysid or 1
+        self.autopilot = MavConnection(
+            self.config.link.autopilot,
+            source_system=sysid,
+            source_component=self.config.link.source_compid,
+            on_packet=self._on_packet,
+            name="autopilot",
+        )
+        if self.config.target.link:
+            self.target_link = MavConnection(
+                self.config.target.link,
+                source_system=sysid,
+                source_component=self.config.link.source_compid,
+                on_packet=self._on_packet,
+                name="target",
+            )
+        _log.info(
+            "connected %s (profile %s, style %s, law %s, %.0f Hz)%s",
+            self.config.link.autopilot,
+            self.config.vehicle.profile,
+            self.config.output.style,
+            self.config.guidance.law,
+            self.config.output.rate_hz,
+            f"; target link {self.config.target.link}" if self.target_link else "",
+        )
+
+    def close(self) -> None:
+        for conn in (self.autopilot, self.target_link):
+            if conn is not None:
+                conn.close()
+        if self._tlog is not None:
+            self._tlog.close()
+            self._tlog = None
+        if self._steplog is not None:
+            self._steplog.close()
+            self._steplog = None
+
+    def run(self, stop_event: threading.Event | None = None) -> int:
+        """Loop until stopped; 0 on a clean stop."""
+        if stop_event is not None:
+            self._stop = stop_event
+        self.open()
+        try:
+            while not self._stop.is_set():
+                self.iterate()
+        finally:
+            # Streaming has stopped (no step runs after the loop): the autopilot's own
+            # timeout takes over. Only then tell systemd.
+            if self.notifier is not None:
+                self.notifier.stopping()
+            self._log_summary()
+            self.close()
+        return 0
+
+    # -- one iteration ----------------------------------------------------------------------
+    def iterate(self) -> None:
+        self._wait(self._wait_s())
+        mono = self._mono()
+        self._poll(mono)
+        self._check_link(mono)
+        self._maybe_step(mono)
+        self._housekeeping(mono)
+
+    def _fds(self) -> list[int]:
+        fds = []
+        for conn in (self.autopilot, self.target_link):
+            fd = conn.fileno() if conn is not None else None
+            if fd is not None:
+                fds.append(fd)
+        return fds
+
+    def _wait_s(self) -> float:
+        wait = _MAX_WAIT_S
+        clock = self.decoder.clock
+        if self._next_step_t is not None and clock.started:
+            wait = min(wait, clock.mono_at(self._next_step_t) - self._mono())
+        return max(0.0, wait)
+
+    def _wait(self, timeout_s: float) -> None:
+        fds = self._fds()
+        if not fds:
+            time.sleep(timeout_s)
+            return
+        try:
+            select.select(fds, [], [], timeout_s)
+        except InterruptedError:
+            pass
+        except (OSError, ValueError):
+            time.sleep(min(timeout_s, 0.01))  # a connection being reopened
+
+    def _poll(self, mono: float) -> None:
+        assert self.autopilot is not None
+        for msg in self.autopilot.recv_all():
+            self._dispatch(self.decoder.handle(msg, mono), mono)
+        if self.target_link is not None:
+            for msg in self.target_link.recv_all():
+                self._dispatch(self.decoder.handle(msg, mono, from_target_link=True), mono)
+
+    def _dispatch(self, events: list[Any], mono: float) -> None:
+        for ev in events:
+            if isinstance(ev, VehicleSample):
+                self.core.on_vehicle(ev)
+                self._fresh_arrival = time.perf_counter()
+                self._last_vehicle_mono = mono
+            elif isinstance(ev, TargetSample):
+                self.core.on_target(ev)
+            elif isinstance(ev, AutopilotStatus):
+                if ev.mode != self._mode:
+                    _log.info("autopilot mode %s (armed=%s)", ev.mode, ev.armed)
+                    self._mode = ev.mode
+                self.core.on_autopilot_status(ev)
+            elif isinstance(ev, LinkEvent):
+                self._link_event(ev, mono)
+        if self.decoder.first_fix is not None and self._first_fix_mono is None:
+            self._first_fix_mono = mono
+
+    def _link_event(self, ev: LinkEvent, mono: float) -> None:
+        assert self.autopilot is not None
+        if ev.kind == "latched":
+            _log.info("autopilot latched: sysid %d compid %d", ev.sysid, ev.compid)
+        elif ev.kind == "heartbeat":
+            first = self._last_hb_rx_mono is None
+            self._last_hb_rx_mono = mono
+            if first:
+                self.autopilot.set_source_system(ev.sysid)
+                if self.target_link is not None:
+                    self.target_link.set_source_system(ev.sysid)
+                _log.info("first heartbeat from autopilot %d/%d", ev.sysid, ev.compid)
+                self._request_streams(mono)
+                self._send(heartbeat_message())
+                self._last_hb_tx_mono = mono
+                if self.notifier is not None and not self._ready:
+                    self.notifier.ready(f"autopilot {ev.sysid}/{ev.compid} heard")
+                self._ready = True
+            elif self._link_lost:
+                self._link_lost = False
+                _log.warning("autopilot link regained")
+                if self.decoder.clock.started:
+                    self.core.on_link(True, self.decoder.clock.now(mono))
+                self._request_streams(mono)
+                if self.notifier is not None:
+                    self.notifier.status("autopilot link regained")
+        elif ev.kind == "reboot":
+            _log.warning("autopilot reboot detected (time_boot_ms went backwards)")
+            self._request_streams(mono)
+        elif ev.kind == "home" and self.decoder.frame is None:
+            self._set_origin(*ev.detail, source="HOME_POSITION")
+
+    def _set_origin(self, lat: float, lon: float, alt: float, *, source: str) -> None:
+        self.decoder.frame = LocalFrame(lat, lon, alt)
+        _log.info("mission origin from %s: %.7f %.7f %.1f m", source, lat, lon, alt)
+
+    def _check_link(self, mono: float) -> None:
+        if self._last_hb_rx_mono is None or self._link_lost:
+            return
+        if mono - self._last_hb_rx_mono > self.config.link.heartbeat_timeout_s:
+            self._link_lost = True
+            _log.warning(
+                "autopilot link lost: no heartbeat for %.1f s", mono - self._last_hb_rx_mono
+            )
+            if self.decoder.clock.started:
+                self.core.on_link(False, self.decoder.clock.now(mono))
+            if self.notifier is not None:
+                self.notifier.status("autopilot link lost")
+
+    def _ensure_encoder(self) -> SetpointEncoder | None:
+        if self.encoder is None and self.decoder.frame is not None:
+            pinned = self.decoder.pin.pinned
+            if pinned is None:
+                return None
+            out = self.config.output
+            self.encoder = SetpointEncoder(
+                profile=self.config.vehicle.profile,
+                style=out.style,
+                frame=self.decoder.frame,
+                target_system=pinned[0],
+                target_component=pinned[1],
+                airspeed_m_s=self.config.vehicle.airspeed_m_s,
+                roll_limit_deg=self.config.vehicle.roll_limit_deg,
+                ardupilot_waypoint_message=out.ardupilot_waypoint_message,
+                command_period_s=out.command_period_s,
+            )
+        return self.encoder
+
+    def _maybe_step(self, mono: float) -> None:
+        clock = self.decoder.clock
+        if not clock.started or self._ensure_encoder() is None:
+            return
+        t = clock.now(mono)
+        if self._next_step_t is None:
+            self._next_step_t = t
+        due = t >= self._next_step_t or (
+            self._fresh_arrival is not None and t >= self._next_step_t - 0.5 * self.period_s
+        )
+        if not due:
+            return
+        self._step(t)
+        self._next_step_t += self.period_s
+        if self._next_step_t < t:
+            self._next_step_t = t + self.period_s  # fell behind: do not burst to catch up
+
+    def _time_boot_ms(self, t_s: float) -> int:
+        last = self.decoder.last_time_boot_ms
+        dt = t_s - self.decoder.clock.vehicle_time(last)
+        return max(0, min(2**32 - 1, int(last + max(0.0, dt) * 1000.0)))
+
+    def _step(self, t: float) -> None:
+        assert self.encoder is not None
+        out = self.core.step(t)
+        if out.state != self.state:
+            _log.info(
+                "supervision %s -> %s", self.state.value if self.state else "-", out.state.value
+            )
+            self.state = out.state
+        boot_ms = self._time_boot_ms(t)
+        msgs = self.encoder.encode(
+            out.setpoint,
+            state=out.state,
+            t_s=t,
+            time_boot_ms=boot_ms,
+            vehicle=self.decoder.last_vehicle,
+        )
+        for m in msgs:
+            self._send(m)
+        if msgs and self._fresh_arrival is not None:
+            self.latency_s.append(time.perf_counter() - self._fresh_arrival)
+        self._fresh_arrival = None
+        for st in out.status_texts:
+            _log.log(_severity_level(st.severity), "status: %s", st.text)
+            for m in statustext_messages(st):
+                self._send(m)
+        for name, value in out.named_values:
+            if math.isfinite(value):
+                self._send(named_value_message(name, value, boot_ms))
+        if self._steplog is not None and out.log_row:
+            self._steplog.write(out.log_row)
+        self.steps += 1
+
+    def _housekeeping(self, mono: float) -> None:
+        # With a configured sysid our identity is known from the start, so an udpout link
+        # can announce itself first; a latched one waits to hear the autopilot.
+        known = self._last_hb_rx_mono is not None or self.config.link.autopilot_sysid is not None
+        if known and mono - self._last_hb_tx_mono >= HEARTBEAT_PERIOD_S:
+            self._send(heartbeat_message())
+            self._last_hb_tx_mono = mono
+        interval = self.notifier.watchdog_interval_s if self.notifier is not None else None
+        if interval and mono - self._last_watchdog_mono >= interval:
+            assert self.notifier is not None
+            self.notifier.watchdog()
+            self._last_watchdog_mono = mono
+        if (
+            self._last_hb_rx_mono is not None
+            and not self._link_lost
+            and mono - self._last_vehicle_mono > 2.0
+            and mono - self._last_stream_req_mono > STREAM_RETRY_S
+        ):
+            self._request_streams(mono)
+        if (
+            self.decoder.frame is None
+            and self.decoder.first_fix is not None
+            and self._first_fix_mono is not None
+            and mono - self._first_fix_mono > HOME_WAIT_S
+        ):
+            _log.warning("no HOME_POSITION after %.0f s: origin at the first fix", HOME_WAIT_S)
+            self._set_origin(*self.decoder.first_fix, source="the first position fix")
+
+    def _request_streams(self, mono: float) -> None:
+        pinned = self.decoder.pin.pinned
+        if pinned is None:
+            return
+        for m in stream_requests(self.config.vehicle.profile, pinned, self.config.output.rate_hz):
+            self._send(m)
+        self._last_stream_req_mono = mono
+
+    def _send(self, msg: Any) -> None:
+        assert self.autopilot is not None
+        self.autopilot.send(msg)
+
+    def _on_packet(self, raw: bytes, sent: bool) -> None:
+        if self._tlog is not None:
+            self._tlog.write(raw, time.time_ns() // 1000)
+
+    def _log_summary(self) -> None:
+        rej = dict(self.decoder.rejected)
+        lat = sorted(self.latency_s)
+        p50 = lat[len(lat) // 2] * 1e3 if lat else math.nan
+        p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))] * 1e3 if lat else math.nan
+        _log.info(
+            "stopped after %d steps; latency p50 %.3f ms p99 %.3f ms; rejected %s",
+            self.steps,
+            p50,
+            p99,
+            rej or "nothing",
+        )
+
+
+def _severity_level(severity: int) -> int:
+    if severity <= 3:
+        return logging.ERROR
+    if severity == 4:
+        return logging.WARNING
+    return logging.INFO
+
+
+def run(
+    config: Config,
+    *,
+    log_dir: str | Path | None = None,
+    stop_event: threading.Event | None = None,
+    notifier: Notifier | None = None,
+    core_factory: Callable[[Config], Core] = _default_core,
+) -> int:
+    """Run the daemon until SIGTERM / SIGINT / ``stop_event``; 0 on a clean stop, 1 on failure."""
+    daemon = Daemon(config, log_dir=log_dir, notifier=notifier, core_factory=core_factory)
+    previous: dict[signal.Signals, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+
+        def _on_signal(signum: int, frame: FrameType | None) -> None:
+            _log.info("signal %d: stopping", signum)
+            daemon.stop()
+
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            previous[sig] = signal.signal(sig, _on_signal)
+    try:
+        return daemon.run(stop_event)
+    except Exception:
+        _log.exception("daemon failed")
+        return 1
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)

@@ -1,0 +1,77 @@
+"""steps.csv: the daemon's own view, one row per step (docs/architecture.md "Log directory").
+
+Columns are the contract's, in its order; keys the core adds beyond them (seen in the first row)
+are appended. Missing values are written empty, never as a made-up number.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from pathlib import Path
+from typing import TextIO
+
+STEPS_CSV_COLUMNS: tuple[str, ...] = (
+    "t_s",
+    "state",
+    "veh_e_m",
+    "veh_n_m",
+    "veh_u_m",
+    "veh_heading_rad",
+    "veh_speed_m_s",
+    "tgt_e_m",
+    "tgt_n_m",
+    "tgt_u_m",
+    "tgt_vel_e_m_s",
+    "tgt_vel_n_m_s",
+    "tgt_cov_ee_m2",
+    "tgt_cov_nn_m2",
+    "tgt_cov_en_m2",
+    "t_star_s",
+    "centre_e_m",
+    "centre_n_m",
+    "centre_u_m",
+    "circle_radius_m",
+    "cmd_turn_rate_rad_s",
+    "cmd_kind",
+    "radial_error_m",
+)
+
+
+class StepLog:
+    """Append rows to ``path`` (a new file gets the header); flushed every ``flush_interval_s``."""
+
+    def __init__(self, path: str | Path, flush_interval_s: float = 1.0) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._new = not self.path.exists() or self.path.stat().st_size == 0
+        self._file: TextIO | None = open(self.path, "a", newline="", encoding="utf-8")  # noqa: SIM115
+        self._writer: csv.DictWriter[str] | None = None
+        self._flush_interval_s = flush_interval_s
+        self._last_flush_s = time.monotonic()
+        self.rows = 0
+
+    def write(self, row: dict[str, float | str]) -> None:
+        if self._file is None:
+            raise ValueError(f"StepLog for {str(self.path)!r} is closed")
+        if self._writer is None:
+            extra = [k for k in row if k not in STEPS_CSV_COLUMNS]
+            self._writer = csv.DictWriter(
+                self._file,
+                fieldnames=[*STEPS_CSV_COLUMNS, *extra],
+                restval="",
+                extrasaction="ignore",
+            )
+            if self._new:
+                self._writer.writeheader()
+        self._writer.writerow(row)
+        self.rows += 1
+        now = time.monotonic()
+        if now - self._last_flush_s >= self._flush_interval_s:
+            self._file.flush()
+            self._last_flush_s = now
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None

@@ -1,0 +1,183 @@
+"""The daemon loop against a fake autopilot on loopback, with a scripted core."""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+
+from companion.app.daemon import Daemon
+from companion.config import parse_config
+from companion.core_types import (
+    AutopilotStatus,
+    CoreOutput,
+    RateSetpoint,
+    StatusText,
+    SupervisionState,
+    TargetSample,
+    VehicleSample,
+)
+from companion.link.connection import MAVLINK2_MAGIC
+
+from .fake_autopilot import ORIGIN, FakeAutopilot
+
+pytestmark = pytest.mark.timeout(60)
+
+
+class ScriptedCore:
+    """Engages while armed in the engage mode; records what the loop handed it."""
+
+    def __init__(self, _cfg: object) -> None:
+        self.vehicles: list[VehicleSample] = []
+        self.targets: list[TargetSample] = []
+        self.status: AutopilotStatus | None = None
+        self.links: list[bool] = []
+        self.step_times: list[float] = []
+        self._engaged = False
+
+    def on_vehicle(self, s: VehicleSample) -> None:
+        self.vehicles.append(s)
+
+    def on_target(self, s: TargetSample) -> None:
+        self.targets.append(s)
+
+    def on_autopilot_status(self, s: AutopilotStatus) -> None:
+        self.status = s
+
+    def on_link(self, connected: bool, t_s: float) -> None:
+        self.links.append(connected)
+
+    def step(self, t_s: float) -> CoreOutput:
+        self.step_times.append(t_s)
+        st = self.status
+        ok = (
+            st is not None and st.armed and st.in_engage_mode and (not self.links or self.links[-1])
+        )
+        texts = ()
+        if ok != self._engaged:
+            texts = (StatusText(6 if ok else 4, "engaged" if ok else "disengaged"),)
+            self._engaged = ok
+        return CoreOutput(
+            state=SupervisionState.TRACKING if ok else SupervisionState.DISENGAGED,
+            setpoint=RateSetpoint(0.1) if ok else None,
+            status_texts=texts,
+            named_values=(("radial_err", 1.5),) if ok else (),
+            log_row={"t_s": t_s, "state": "TRACKING" if ok else "DISENGAGED", "extra_col": 1.0},
+        )
+
+
+class RecordingNotifier:
+    def __init__(self) -> None:
+        self.events: list[str] = []
+        self.watchdog_interval_s: float | None = 0.2
+
+    def ready(self, status: str = "") -> None:
+        self.events.append("READY")
+
+    def watchdog(self) -> None:
+        self.events.append("WATCHDOG")
+
+    def stopping(self) -> None:
+        self.events.append("STOPPING")
+
+    def status(self, text: str) -> None:
+        self.events.append("STATUS " + text)
+
+
+def _config(port: int) -> object:
+    return parse_config(
+        {
+            "link": {
+                "autopilot": f"udpout:127.0.0.1:{port}",
+                "autopilot_sysid": 1,
+                "heartbeat_timeout_s": 0.5,
+            },
+            "vehicle": {"profile": "ardupilot", "airspeed_m_s": 20.0, "r_min_m": 60.0},
+            "target": {"sysid": 2},
+            "output": {"style": "rates", "rate_hz": 20.0},
+            "origin": {
+                "lat_deg": ORIGIN.origin_lat_deg,
+                "lon_deg": ORIGIN.origin_lon_deg,
+                "alt_m": ORIGIN.origin_alt_m,
+            },
+        }
+    )
+
+
+def _read_tlog(path: Path) -> list[tuple[bool, object]]:
+    """(sent by the daemon, message) in file order."""
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    out = []
+    while True:
+        m = log.recv_match()
+        if m is None:
+            return out
+        out.append((m.get_srcComponent() == 191, m))
+
+
+def test_loop_engages_streams_stops_on_mode_change_and_survives_link_loss(tmp_path: Path) -> None:
+    fake = FakeAutopilot(custom_mode=15)
+    cfg = _config(fake.port)
+    notifier = RecordingNotifier()
+    daemon = Daemon(cfg, log_dir=tmp_path, notifier=notifier, core_factory=ScriptedCore)
+    core = daemon.core
+    assert isinstance(core, ScriptedCore)
+    stop = threading.Event()
+    rc: list[int] = []
+    th = threading.Thread(target=lambda: rc.append(daemon.run(stop)), daemon=True)
+    th.start()
+    try:
+        fake.wait_for_peer()
+        assert fake.raw_first is not None and fake.raw_first[0] == MAVLINK2_MAGIC
+        fake.fly(1.5)
+        # pilot takes over: LOITER
+        fake.custom_mode = 12
+        fake.fly(0.6)
+        # link loss: no heartbeats for longer than heartbeat_timeout_s, then recovery
+        fake.heartbeats_on = False
+        fake.fly(1.0)
+        fake.heartbeats_on = True
+        fake.custom_mode = 15
+        fake.fly(1.0)
+    finally:
+        stop.set()
+        th.join(10)
+        fake.close()
+    assert rc == [0]
+    types = [m.get_type() for m in fake.received]
+    first = fake.received[0]
+    assert (first.get_srcSystem(), first.get_srcComponent()) == (1, 191)
+    assert "HEARTBEAT" in types and "SET_ATTITUDE_TARGET" in types
+    assert "STATUSTEXT" in types and "NAMED_VALUE_FLOAT" in types
+    asked = {
+        int(m.param1) for m in fake.received if m.get_type() == "COMMAND_LONG" and m.command == 511
+    }
+    assert {33, 30, 74} <= asked
+    assert "REQUEST_DATA_STREAM" in types  # ardupilot
+    hb = [m for m in fake.received if m.get_type() == "HEARTBEAT"]
+    assert all(m.type == 18 and m.autopilot == 8 for m in hb)
+    # vehicle state decoded on the mission's plane; target arrivals on the vehicle time base
+    assert core.vehicles and abs(core.vehicles[-1].pos_enu_m[1] - 100.0) < 0.05
+    assert core.targets and np.allclose(core.targets[-1].pos_enu_m, [300, 300, 0], atol=0.05)
+    assert core.step_times == sorted(core.step_times)
+    assert core.links[:2] == [False, True]
+    # systemd: READY once, before any watchdog-irrelevant STOPPING at the very end
+    assert notifier.events.count("READY") == 1 and notifier.events[-1] == "STOPPING"
+    assert "WATCHDOG" in notifier.events
+    # The tlog: after the LOITER heartbeat was received, no setpoint until GUIDED again.
+    log = _read_tlog(tmp_path / "companion.tlog")
+    assert log and any(sent for sent, _ in log) and any(not sent for sent, _ in log)
+    in_loiter = False
+    setpoints_in_loiter = 0
+    for sent, m in log:
+        if not sent and m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1:
+            in_loiter = m.custom_mode == 12
+        if sent and in_loiter and m.get_type() == "SET_ATTITUDE_TARGET":
+            setpoints_in_loiter += 1
+    assert setpoints_in_loiter == 0
+    steps = (tmp_path / "steps.csv").read_text().splitlines()
+    assert steps[0].startswith("t_s,state,veh_e_m") and steps[0].endswith("extra_col")
+    assert len(steps) > 20
