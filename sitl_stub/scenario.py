@@ -35,6 +35,9 @@ DEFAULT_LOITER_RADIUS_M = {"ardupilot": 60.0, "px4": 80.0}
 # ArduPilot SITL's default home (CMAC, Canberra).
 DEFAULT_ORIGIN = Origin(lat_deg=-35.363262, lon_deg=149.165237, alt_m=584.0)
 MOTION_KINDS = ("stationary", "straight", "turn", "waypoints", "stop_and_go", "random", "path3d")
+# Defaults: 20 m/s at a 30 deg bank limit, r_min = V^2 / (g tan 30 deg) = 70.6 m.
+_DEFAULT_R_MIN_M = 20.0**2 / (G_M_S2 * math.tan(math.radians(30.0)))
+_DEFAULT_U_MAX = 20.0 / _DEFAULT_R_MIN_M
 ENDPOINT_RE = re.compile(r"^(udpin|udpout|udp|tcpin|tcp):([A-Za-z0-9_.\-]+):(\d{1,5})$")
 
 Profile = Literal["ardupilot", "px4"]
@@ -85,10 +88,10 @@ class VehicleSpec:
     heading_deg: float = 0.0
     airspeed_m_s: float = 20.0
     roll_limit_deg: float = 30.0
-    r_min_m: float = 20.0**2 / (G_M_S2 * math.tan(math.radians(30.0)))
+    r_min_m: float = _DEFAULT_R_MIN_M
     bank_lag_s: float = 0.0
     turn_efficiency: float = 1.0
-    body_rate_limits_rad_s: tuple[float, float, float] = (0.28, 0.28, 0.28)
+    body_rate_limits_rad_s: tuple[float, float, float] = (_DEFAULT_U_MAX,) * 3
     mode: str = "LOITER"
     armed: bool = True
     guided_timeout_s: float = 3.0

@@ -9,10 +9,12 @@ import numpy as np
 import pytest
 
 from sitl_stub.geo import Origin, enu_to_geodetic, geodetic_to_enu
-from sitl_stub.scenario import MotionSpec, VehicleSpec
+from sitl_stub.scenario import MotionSpec, VehicleSpec, component_rng, load_scenario
+from sitl_stub.target_feed import TargetFeed
 from sitl_stub.targets import TargetMotion
 from sitl_stub.truth import COLUMNS, TruthLog, read_truth
 from sitl_stub.vehicles import HaleVehicle
+from sitl_stub.wind import Wind
 
 ORIGIN = Origin(-35.363262, 149.165237, 584.0)
 
@@ -75,3 +77,33 @@ def test_geodesy_round_trip_and_scale() -> None:
     assert (lat - ORIGIN.lat_deg) * 110.95e3 == pytest.approx(1000.0, rel=2e-3)
     with pytest.raises(ValueError, match="lat_deg"):
         Origin(95.0, 0.0, 0.0)
+
+
+def _physics_run(path: Path, out: Path) -> None:
+    """The physics half of a run (vehicle, wind, target) at 50 Hz, logged at 5 Hz."""
+    s = load_scenario(path)
+    assert s.target is not None
+    wind = Wind(s.wind, component_rng(s.seed, "wind"))
+    motion = TargetMotion(s.target.motion, component_rng(s.seed, "target_motion"))
+    feed = TargetFeed(s.target, s.faults, component_rng(s.seed, "target_feed"), motion)
+    veh = HaleVehicle(s.vehicles[0])
+    dt = 1.0 / s.physics_rate_hz
+    with TruthLog(out, origin=s.origin) as log:
+        for k in range(1500):
+            t = k * dt
+            reports = feed.due(t)
+            bank = 0.3 * math.sin(0.05 * t) + (0.01 * len(reports))
+            veh.step(dt, wind.sample(t), bank_cmd_rad=bank)
+            if k % 10 == 0:
+                log.write(veh.truth().t_s, 1, veh.truth(), "LOITER", True, motion.truth(t), "")
+
+
+def test_same_seed_same_truth_bytes(tmp_path: Path) -> None:
+    demo = Path(__file__).parents[2] / "configs" / "scenarios" / "demo_convoy.yaml"
+    _physics_run(demo, tmp_path / "a.csv")
+    _physics_run(demo, tmp_path / "b.csv")
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+    changed = tmp_path / "seed.yaml"
+    changed.write_text(demo.read_text().replace("seed: 7", "seed: 8"))
+    _physics_run(changed, tmp_path / "c.csv")
+    assert (tmp_path / "c.csv").read_bytes() != (tmp_path / "a.csv").read_bytes()
