@@ -281,3 +281,20 @@ def test_every_key_is_documented() -> None:
     }  # fmt: skip
     missing = sorted(k for k in keys if f"`{k}`" not in text)
     assert not missing, missing
+
+
+def test_file_errors(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioError, match="cannot read"):
+        load_scenario(tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("vehicles: [\n")
+    with pytest.raises(ScenarioError, match="not valid YAML"):
+        load_scenario(bad)
+    dup = tmp_path / "dup.yaml"
+    dup.write_text("seed: 1\nseed: 2\nvehicles: [{profile: px4}]\n")
+    with pytest.raises(ScenarioError, match="duplicate key 'seed'"):
+        load_scenario(dup)
+    top = tmp_path / "list.yaml"
+    top.write_text("- 1\n")
+    with pytest.raises(ScenarioError, match="mapping"):
+        load_scenario(top)
