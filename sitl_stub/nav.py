@@ -90,7 +90,7 @@ class L1Loiter:
             pd = max(pd, 0.0)  # flying the wrong way round: never steer further out
         if self.integral_gain > 0.0 and abs(err) < 0.5 * self.radius_m:
             self._integral_m_s += err * dt_s
-            self._integral_m_s = max(-50.0, min(50.0, self._integral_m_s))
+            self._integral_m_s = max(-500.0, min(500.0, self._integral_m_s))
             pd += self.integral_gain * self._integral_m_s
         centripetal = v_tangent * v_tangent / max(0.5 * self.radius_m, rho)
         acc_circ = d * (pd + centripetal)

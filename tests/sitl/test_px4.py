@@ -1,0 +1,177 @@
+"""PX4 profile: OFFBOARD entry and loss, setpoint styles, HOLD orbit (DESIGN.md, issue 5)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+
+from sitl_stub.autopilot.px4 import MODE_CODES, custom_mode_of
+from tests.sitl.conftest import (
+    MAV,
+    Harness,
+    angular_momentum_sign,
+    hale_vehicle,
+    radii_about,
+    scenario_dict,
+    track,
+)
+
+pytestmark = pytest.mark.timeout(60)
+
+
+def px4(**over: object) -> Harness:
+    over.setdefault("turn_efficiency", 1.0)
+    h = Harness(scenario_dict(hale_vehicle("px4", **over)))
+    h.run(1.0)
+    return h
+
+
+def rates_sp(turn_rate_right: float, airspeed_m_s: float = 22.0) -> object:
+    """Coordinated-turn body rates (FRD): (0, w sin phi, w cos phi), tan phi = V w / g."""
+    phi = math.atan(airspeed_m_s * turn_rate_right / 9.80665)
+    w = turn_rate_right
+    return MAV.MAVLink_set_attitude_target_message(
+        0, 1, 1, 0x80 | 0x40, [1, 0, 0, 0], 0.0, w * math.sin(phi), w * math.cos(phi), 0.5
+    )
+
+
+def request_offboard(h: Harness) -> None:
+    base = MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    h.send(h.command_long(MAV.MAV_CMD_DO_SET_MODE, base, 6, 0))
+
+
+def stream(h: Harness, msg: object, seconds: float, hz: float = 10.0) -> None:
+    for _ in range(round(seconds * hz)):
+        h.send(msg)
+        h.run(1.0 / hz)
+
+
+def test_heartbeat_packs_main_and_sub_mode_as_px4() -> None:
+    h = px4()
+    hb = h.heartbeat()
+    assert hb.autopilot == MAV.MAV_AUTOPILOT_PX4 and hb.type == MAV.MAV_TYPE_FIXED_WING
+    assert hb.custom_mode == (4 << 16) | (3 << 24)  # AUTO / LOITER
+    assert custom_mode_of(6, 0) == 6 << 16
+    assert custom_mode_of(4, 5) == (4 << 16) | (5 << 24)
+    assert hb.base_mode & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert hb.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED
+    # pymavlink's independent PX4 decoder names every mode the same way.
+    names = {"HOLD": "LOITER", "OFFBOARD": "OFFBOARD", "RTL": "RTL", "MISSION": "MISSION",
+             "POSCTL": "POSCTL", "ALTCTL": "ALTCTL", "MANUAL": "MANUAL", "STABILIZED": "STABILIZED"}  # fmt: skip
+    for name, (main, sub) in MODE_CODES.items():
+        assert mavutil.interpret_px4_mode(1, custom_mode_of(main, sub)) == names[name]
+
+
+def test_offboard_refused_silently_before_the_stream_has_run_long_enough() -> None:
+    h = px4()
+    stream(h, rates_sp(0.0), 1.5)
+    request_offboard(h)
+    h.run(1.05)
+    # Accepted on the wire, mode unchanged: a companion must read HEARTBEAT.
+    assert h.acks(MAV.MAV_CMD_DO_SET_MODE) == [MAV.MAV_RESULT_ACCEPTED]
+    assert h.heartbeat().custom_mode == custom_mode_of(4, 3)
+    stream(h, rates_sp(0.0), 2.5)  # the gap above broke the stream: it restarts from zero
+    request_offboard(h)
+    h.send(rates_sp(0.0))
+    h.run(1.0)
+    assert h.heartbeat().custom_mode == custom_mode_of(6, 0)
+
+
+def test_offboard_needs_more_than_2_hz() -> None:
+    h = px4()
+    stream(h, rates_sp(0.0), 6.0, hz=1.5)
+    request_offboard(h)
+    h.run(1.05)
+    assert h.autopilot().mode == "HOLD"
+
+
+def _in_offboard(h: Harness, msg: object) -> None:
+    stream(h, msg, 2.5)
+    request_offboard(h)
+    h.send(msg)
+    h.run(0.1)
+    assert h.autopilot().mode == "OFFBOARD"
+
+
+def test_setpoint_loss_falls_back_to_hold_after_com_of_loss_t() -> None:
+    h = px4()
+    _in_offboard(h, rates_sp(0.0))
+    t_last = h.t_s - 0.1
+    while h.autopilot().mode == "OFFBOARD" and h.t_s < t_last + 5.0:
+        h.run(0.02, decode=False)
+    assert h.autopilot().mode == "HOLD"
+    assert h.t_s - t_last == pytest.approx(1.0, abs=0.05)
+
+
+def test_body_rate_setpoint_turns_at_the_commanded_rate() -> None:
+    h = px4()
+    _in_offboard(h, rates_sp(0.1))  # FRD yaw rate > 0: turn right
+    stream(h, rates_sp(0.1), 3.0)
+    assert h.truth().turn_rate_rad_s == pytest.approx(-0.1, rel=1e-5)
+
+
+def _position_sp(h: Harness, e: float, n: float, type_mask: int) -> object:
+    lat, lon, _ = h.geodetic(e, n)
+    return MAV.MAVLink_set_position_target_global_int_message(
+        0, 1, 1, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, type_mask,
+        round(lat * 1e7), round(lon * 1e7), 100.0, 0, 0, 0, 0, 0, 0, 0, 0,
+    )  # fmt: skip
+
+
+def test_position_setpoint_circles_over_the_point_and_loiter_bits_are_dropped() -> None:
+    finals = []
+    for mask in (0x0FF8, 0x0FF8 | 0x3000):
+        h = px4()
+        sp = _position_sp(h, 600.0, 400.0, mask)
+        _in_offboard(h, sp)
+        for _ in range(20):
+            stream(h, sp, 5.0, hz=5.0)
+        pts = track(h, 0.5)
+        h.send(sp)
+        spec = h.sim.vehicle(1).spec
+        r = radii_about(np.vstack([pts, track(h, 0.9)]), (600.0, 400.0))
+        assert float(np.max(r)) < 2.0 * spec.r_min_m + 5.0  # over the point, tightest turn
+        assert abs(h.truth().roll_rad) == pytest.approx(math.radians(spec.roll_limit_deg))
+        finals.append(h.truth().pos_enu_m.copy())
+    np.testing.assert_array_equal(finals[0], finals[1])
+
+
+def _orbit(h: Harness, e: float, n: float, radius: float) -> None:
+    lat, lon, _ = h.geodetic(e, n)
+    h.send(h.command_int(MAV.MAV_CMD_DO_ORBIT, (radius, 0, 0, 0), lat, lon))
+    h.run(0.1)
+
+
+@pytest.mark.parametrize("efficiency", [1.0, 0.75])
+def test_do_orbit_in_hold_converges_to_the_circle(efficiency: float) -> None:
+    h = px4(turn_efficiency=efficiency)
+    _orbit(h, 300.0, -200.0, 150.0)
+    assert h.acks(MAV.MAV_CMD_DO_ORBIT) == [MAV.MAV_RESULT_ACCEPTED]
+    track(h, 300.0)
+    pts = track(h, 60.0)
+    err = radii_about(pts, (300.0, -200.0)) - 150.0
+    assert float(np.sqrt(np.mean(err**2))) < 1.5  # PX4 SITL: 0.7 m RMS
+    assert angular_momentum_sign(pts, (300.0, -200.0)) == -1.0  # positive radius: clockwise
+
+
+def test_do_orbit_negative_radius_is_counter_clockwise_and_resending_recentres() -> None:
+    h = px4()
+    _orbit(h, 0.0, 300.0, -120.0)
+    track(h, 120.0)
+    assert angular_momentum_sign(track(h, 30.0), (0.0, 300.0)) == 1.0
+    _orbit(h, 500.0, 300.0, -120.0)
+    track(h, 200.0)
+    r = radii_about(track(h, 40.0), (500.0, 300.0))
+    assert float(np.mean(r)) == pytest.approx(120.0, abs=2.0)
+
+
+def test_do_orbit_outside_hold_is_rejected_and_changes_nothing() -> None:
+    h = px4(mode="POSCTL")
+    before = h.autopilot().mode
+    _orbit(h, 0.0, 300.0, 100.0)
+    assert h.acks(MAV.MAV_CMD_DO_ORBIT) == [MAV.MAV_RESULT_TEMPORARILY_REJECTED]
+    assert h.autopilot().mode == before
+    assert h.truth().roll_rad == 0.0
