@@ -23,7 +23,7 @@ MAV = mavlink2
 
 
 def hale_vehicle(profile: str, **over: Any) -> dict[str, Any]:
-    """ArduPlane SITL's plane as measured (DESIGN.md): 22 m/s, roll limit 65 deg, 0.75 efficiency."""
+    """ArduPlane SITL's plane as measured (DESIGN.md): 22 m/s, roll limit 65 deg, eff. 0.75."""
     v: dict[str, Any] = {
         "profile": profile,
         "model": "hale",
@@ -96,9 +96,15 @@ class Harness:
         return MAV.MAVLink_command_long_message(target, 1, command, 0, *p)
 
     def command_int(
-        self, command: int, p: tuple[float, float, float, float], lat_deg: float, lon_deg: float,
-        alt_m: float = 100.0, frame: int = MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, target: int = 1,
-    ) -> Any:  # fmt: skip
+        self,
+        command: int,
+        p: tuple[float, float, float, float],
+        lat_deg: float,
+        lon_deg: float,
+        alt_m: float = 100.0,
+        frame: int = MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        target: int = 1,
+    ) -> Any:
         return MAV.MAVLink_command_int_message(
             target, 1, frame, command, 0, 0, *p, round(lat_deg * 1e7), round(lon_deg * 1e7), alt_m
         )

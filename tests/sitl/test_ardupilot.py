@@ -123,8 +123,11 @@ def test_trailing_a_point_moving_at_5_m_s_like_real_sitl() -> None:
         p = track(h, 1.0, every=10)
         if k >= 180:
             pts.append(p)
-            tgt.append(np.column_stack([300.0 + 5.0 * (h.t_s - 1.0 + 0.2 * np.arange(len(p))),
-                                        np.zeros(len(p))]))  # fmt: skip
+            tgt.append(
+                np.column_stack(
+                    [300.0 + 5.0 * (h.t_s - 1.0 + 0.2 * np.arange(len(p))), np.zeros(len(p))]
+                )
+            )
     d = np.vstack(tgt) - np.vstack(pts)
     trail_m = float(np.mean(d[:, 0]))
     rms_m = float(np.sqrt(np.mean((np.hypot(d[:, 0], d[:, 1]) - 60.0) ** 2)))
@@ -137,9 +140,24 @@ def test_guided_messages_outside_guided_are_refused_and_change_nothing() -> None
     control, h = Harness(data), Harness(data)
     lat, lon, _ = h.geodetic(800.0, 800.0)
     h.send(h.command_int(MAV.MAV_CMD_DO_REPOSITION, (-1, 0, 60.0, 0), lat, lon))
-    h.send(MAV.MAVLink_mission_item_int_message(
-        1, 1, 0, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MAV.MAV_CMD_NAV_WAYPOINT, 2, 1,
-        0, 0, 0, 0, round(lat * 1e7), round(lon * 1e7), 100.0))  # fmt: skip
+    h.send(
+        MAV.MAVLink_mission_item_int_message(
+            1,
+            1,
+            0,
+            MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            MAV.MAV_CMD_NAV_WAYPOINT,
+            2,
+            1,
+            0,
+            0,
+            0,
+            0,
+            round(lat * 1e7),
+            round(lon * 1e7),
+            100.0,
+        )
+    )
     q = [math.cos(0.25), math.sin(0.25), 0.0, 0.0]
     h.send(MAV.MAVLink_set_attitude_target_message(0, 1, 1, 0, q, 0, 0, 0, 0.5))
     h.run(30.0)
@@ -163,9 +181,24 @@ def test_reposition_with_change_mode_flag_switches_to_guided() -> None:
 def test_mission_item_int_current_2_flies_to_the_point_in_guided() -> None:
     h = guided()
     lat, lon, _ = h.geodetic(-500.0, 400.0)
-    h.send(MAV.MAVLink_mission_item_int_message(
-        1, 1, 0, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MAV.MAV_CMD_NAV_WAYPOINT, 2, 1,
-        0, 0, 0, 0, round(lat * 1e7), round(lon * 1e7), 100.0))  # fmt: skip
+    h.send(
+        MAV.MAVLink_mission_item_int_message(
+            1,
+            1,
+            0,
+            MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            MAV.MAV_CMD_NAV_WAYPOINT,
+            2,
+            1,
+            0,
+            0,
+            0,
+            0,
+            round(lat * 1e7),
+            round(lon * 1e7),
+            100.0,
+        )
+    )
     h.run(0.1)
     assert [m.type for m in h.messages("MISSION_ACK")] == [MAV.MAV_MISSION_ACCEPTED]
     track(h, 150.0)
@@ -196,8 +229,9 @@ def test_attitude_target_body_rates_are_ignored() -> None:
     data = scenario_dict(hale_vehicle("ardupilot"))
     control, h = Harness(data), Harness(data)
     for _ in range(50):
-        h.send(MAV.MAVLink_set_attitude_target_message(0, 1, 1, 0x80, [1, 0, 0, 0], 0.5, 0.2,
-                                                       0.4, 0.5))  # fmt: skip
+        h.send(
+            MAV.MAVLink_set_attitude_target_message(0, 1, 1, 0x80, [1, 0, 0, 0], 0.5, 0.2, 0.4, 0.5)
+        )
         h.run(0.1, decode=False)
         control.run(0.1, decode=False)
     np.testing.assert_array_equal(h.truth().pos_enu_m, control.truth().pos_enu_m)

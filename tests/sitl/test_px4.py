@@ -59,8 +59,16 @@ def test_heartbeat_packs_main_and_sub_mode_as_px4() -> None:
     assert hb.base_mode & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     assert hb.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED
     # pymavlink's independent PX4 decoder names every mode the same way.
-    names = {"HOLD": "LOITER", "OFFBOARD": "OFFBOARD", "RTL": "RTL", "MISSION": "MISSION",
-             "POSCTL": "POSCTL", "ALTCTL": "ALTCTL", "MANUAL": "MANUAL", "STABILIZED": "STABILIZED"}  # fmt: skip
+    names = {
+        "HOLD": "LOITER",
+        "OFFBOARD": "OFFBOARD",
+        "RTL": "RTL",
+        "MISSION": "MISSION",
+        "POSCTL": "POSCTL",
+        "ALTCTL": "ALTCTL",
+        "MANUAL": "MANUAL",
+        "STABILIZED": "STABILIZED",
+    }
     for name, (main, sub) in MODE_CODES.items():
         assert mavutil.interpret_px4_mode(1, custom_mode_of(main, sub)) == names[name]
 
@@ -116,9 +124,23 @@ def test_body_rate_setpoint_turns_at_the_commanded_rate() -> None:
 def _position_sp(h: Harness, e: float, n: float, type_mask: int) -> object:
     lat, lon, _ = h.geodetic(e, n)
     return MAV.MAVLink_set_position_target_global_int_message(
-        0, 1, 1, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, type_mask,
-        round(lat * 1e7), round(lon * 1e7), 100.0, 0, 0, 0, 0, 0, 0, 0, 0,
-    )  # fmt: skip
+        0,
+        1,
+        1,
+        MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        type_mask,
+        round(lat * 1e7),
+        round(lon * 1e7),
+        100.0,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+    )
 
 
 def test_position_setpoint_circles_over_the_point_and_loiter_bits_are_dropped() -> None:
