@@ -12,9 +12,11 @@ vehicles:
     start_lon_deg: 149.1630
     start_alt_m: 700.0
     airspeed_m_s: 20
-    roll_limit_deg: 45
+    # A coordinated turn at 30 deg bank and 20 m/s needs (q, r) = (0.14, 0.25) rad/s in the body:
+    # the limits leave room for it, and the 30 deg bank allows r_min = 80 m.
+    roll_limit_deg: 30
     r_min_m: 80
-    body_rate_limits_rad_s: [0.5, 0.1, 0.25]
+    body_rate_limits_rad_s: [0.5, 0.2, 0.3]
     mode: HOLD
 target:
   rate_hz: 5
