@@ -246,7 +246,9 @@ class Link:
 
     def pack(self, msg: Any) -> bytes:
         """Encode ``msg`` as a MAVLink 2 frame with this link's ids and next sequence number."""
-        data: bytes = msg.pack(self._encoder)
+        enc = self._encoder
+        data: bytes = msg.pack(enc)
+        enc.seq = (enc.seq + 1) % 256  # pymavlink advances seq in send(), not in pack()
         return data
 
     def send_bytes(self, data: bytes) -> None:
