@@ -223,7 +223,7 @@ def test_target_is_its_own_system_with_its_own_clock() -> None:
     assert (pos[-1].vx, pos[-1].vy) == (0, 500)  # NED cm/s: 5 m/s east
     truth = h.sim.target_truth()
     assert truth is not None
-    e, n, _ = h.sim.frame.to_enu(pos[-1].lat * 1e-7, pos[-1].lon * 1e-7, pos[-1].alt * 1e-3)
+    e, _n, _ = h.sim.frame.to_enu(pos[-1].lat * 1e-7, pos[-1].lon * 1e-7, pos[-1].alt * 1e-3)
     assert e == pytest.approx(float(truth.pos_enu_m[0]), abs=1.1)  # one 0.2 s report behind
 
 
