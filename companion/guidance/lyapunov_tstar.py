@@ -1,11 +1,17 @@
 """Paper §4.2 STEP 1 for the Lyapunov laws: t*, the time the closed loop needs to reach C's band.
 
 The law (eq. 2.4, or eq. 2.9-2.11 in 3D) is flown forward from the given state with its control
-held over each step of ``dt_s`` and the step integrated exactly (a circular arc in 2D; the
-exponential map and the left Jacobian of SO(3) in 3D), in nondimensional scalar arithmetic, until
-the vehicle is within ``eps_m`` of the circle: | |(x, y)| - R | < eps (3D: and |altitude| < eps).
-The crossing inside the last step is interpolated linearly. Returns math.inf if it does not
-happen within ``horizon_s``; 0.0 if the start is already inside the band.
+held over each step and the step integrated exactly (a circular arc in 2D; the exponential map and
+the left Jacobian of SO(3) in 3D), in nondimensional scalar arithmetic, until the vehicle is within
+``eps_m`` of the circle: | |(x, y)| - R | < eps (3D: and |altitude| < eps). The crossing inside the
+last step is interpolated linearly. Returns math.inf if it does not happen within ``horizon_s``;
+0.0 if the start is already inside the band.
+
+Steps are ``dt_s`` where the control varies. Where eq. 2.4's k-bar is exactly constant
+(x_bar <= -eps, or x_bar >= 0 on the minimum-radius circle) a 2D step runs to the bound at which
+x_bar could first leave that region (|x_bar'| <= 1 + |u| |X|), which is exact; elsewhere a step
+doubles, up to H_CAP, while the held control changes by less than DU_TOL / 4 per step. No step is
+longer than the distance to the band (speed 1: the band cannot be reached sooner).
 """
 
 from __future__ import annotations
@@ -19,11 +25,26 @@ from companion.guidance.lyapunov2d import kbar_nd, law_2d
 from companion.guidance.lyapunov3d import _checked_state, law_3d, rates_nd
 from companion.validation import finite, positive
 
+# Step control (nondimensional): where the control varies, a step may grow past dt_s only while
+# the held control changes by less than DU_TOL (fraction of the yaw bound) per step, up to H_CAP
+# (a tenth of the time to turn one radian at full rate), and never beyond the band's distance.
+DU_TOL = 0.01
+H_CAP = 0.1
+
 
 def _sinc(x: float) -> float:
     if abs(x) < 1e-4:
         return 1.0 - x * x / 6.0
     return math.sin(x) / x
+
+
+def _adapt(h: float, du: float, h_min: float, gap: float) -> float:
+    """Next step: double while the held control changes by < DU_TOL / 4 per step, halve above."""
+    if du < 0.25 * DU_TOL:
+        h = min(2.0 * h, H_CAP)
+    elif du > DU_TOL:
+        h = 0.5 * h
+    return max(h_min, min(h, gap))
 
 
 def _entry_time(t_prev: float, h: float, e_prev: float, e_now: float, eps: float) -> float:
@@ -56,7 +77,7 @@ def time_to_band_2d(
         circle_radius_m=circle_radius_m,
     )
     ts = law.time_scale_s
-    h_max = positive("dt_s", dt_s) / ts
+    h_min = positive("dt_s", dt_s) / ts
     t_end = positive("horizon_s", horizon_s) / ts
     s = law.sign
     x = finite("x_m", x_m) / law.radius_m
@@ -64,14 +85,28 @@ def time_to_band_2d(
     th = s * finite("theta_rad", theta_rad)
     a, eps, uc, rc = law.a_nd, law.eps_nd, law.u_circle_nd, law.circle_nd
 
-    e = abs(math.hypot(x, y) - rc)
+    rho = math.hypot(x, y)
+    e = abs(rho - rc)
     if e < eps:
         return 0.0
+    # k-bar is exactly constant for x_bar <= -eps (u = a) and x_bar >= x_hi (u = u_max)
+    x_hi = 0.0 if uc >= 1.0 else eps
     c, sn = math.cos(th), math.sin(th)
+    h = h_min
+    u_prev = math.nan
     t = 0.0
     while t < t_end:
-        h = min(h_max, t_end - t)  # the last step ends exactly at the horizon
-        u = kbar_nd(c * x + sn * y, a, eps, uc)
+        xb = c * x + sn * y
+        u = kbar_nd(xb, a, eps, uc)
+        gap = e - eps  # |d rho / dt| <= 1: the band is at least this far in time
+        dist = -eps - xb if xb <= -eps else (xb - x_hi if xb >= x_hi else 0.0)
+        if dist > 0.0:
+            # exact arcs: stay inside the constant region, |x_bar'| = |u y~ + 1| <= 1 + |u| rho
+            h = max(h_min, min(dist / (1.0 + abs(u) * (rho + dist)), gap))
+        else:
+            h = _adapt(h, abs(u - u_prev), h_min, gap)
+        h = min(h, t_end - t)  # the last step ends exactly at the horizon
+        u_prev = u
         d = u * h
         mid = th + 0.5 * d
         f = h * _sinc(0.5 * d)
@@ -79,7 +114,8 @@ def time_to_band_2d(
         y += f * math.sin(mid)
         th += d
         c, sn = math.cos(th), math.sin(th)
-        e_now = abs(math.hypot(x, y) - rc)
+        rho = math.hypot(x, y)
+        e_now = abs(rho - rc)
         if e_now < eps:
             return _entry_time(t, h, e, e_now, eps) * ts
         e = e_now
@@ -116,7 +152,7 @@ def time_to_band_3d(
     )
     p, m = _checked_state(pos_m, R)
     ts = law.time_scale_s
-    h_max = positive("dt_s", dt_s) / ts
+    h_min = positive("dt_s", dt_s) / ts
     t_end = positive("horizon_s", horizon_s) / ts
     eps, rc = law.eps_nd, law.circle_nd
     x1, x2, x3 = (float(v) / law.radius_m for v in p)
@@ -127,12 +163,16 @@ def time_to_band_3d(
     e = max(abs(math.hypot(x1, x2) - rc), abs(x3))
     if e < eps:
         return 0.0
+    h = h_min
+    p1 = p2 = p3 = math.nan
     t = 0.0
     while t < t_end:
-        h = min(h_max, t_end - t)  # the last step ends exactly at the horizon
         xb1 = r11 * x1 + r21 * x2 + r31 * x3
         xb3 = r13 * x1 + r23 * x2 + r33 * x3
         k1, k2, k3 = rates_nd(law, xb1, xb3, r31, r32)
+        du = max(abs(k1 - p1), abs(k2 - p2), abs(k3 - p3))
+        h = min(_adapt(h, du, h_min, e - eps), t_end - t)  # last step ends at the horizon
+        p1, p2, p3 = k1, k2, k3
         w1, w2, w3 = k1 * h, k2 * h, k3 * h
         t2 = w1 * w1 + w2 * w2 + w3 * w3
         ca, cb, cc = rodrigues_coefficients(math.sqrt(t2))
