@@ -100,6 +100,26 @@ class VehicleSpec:
     # Derived: start position in ENU metres from the scenario origin.
     start_enu_m: tuple[float, float, float] = (0.0, 0.0, 100.0)
 
+    def __post_init__(self) -> None:
+        # Specs built in code (tests, tools) get the same guard rails as parsed ones.
+        checks = {
+            "airspeed_m_s": self.airspeed_m_s > 0.0,
+            "r_min_m": self.r_min_m > 0.0,
+            "roll_limit_deg": 0.0 < self.roll_limit_deg < 90.0,
+            "bank_lag_s": self.bank_lag_s >= 0.0,
+            "turn_efficiency": self.turn_efficiency > 0.0,
+            "body_rate_limits_rad_s": len(self.body_rate_limits_rad_s) == 3
+            and all(x > 0.0 for x in self.body_rate_limits_rad_s),
+            "model": self.model in ("hale", "male"),
+            "profile": self.profile in ("ardupilot", "px4"),
+        }
+        for name, ok in checks.items():
+            if not ok:
+                raise ValueError(f"VehicleSpec.{name} is invalid: {getattr(self, name)!r}")
+        for name in ("airspeed_m_s", "r_min_m", "bank_lag_s", "turn_efficiency", "heading_deg"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"VehicleSpec.{name} must be finite, got {getattr(self, name)!r}")
+
     @property
     def max_turn_rate_rad_s(self) -> float:
         """u_max = V / r_min (DESIGN.md, Scaling)."""

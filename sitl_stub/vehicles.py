@@ -119,7 +119,9 @@ class HaleVehicle:
 
     Bank command (rad, > 0 right wing down, clipped to roll_limit_deg) -> first-order lag
     (time constant bank_lag_s, exact) -> turn rate -eff g tan(bank) / V clipped to
-    +-V / r_min -> exact circular arc of the air-relative path, plus wind * dt.
+    +-V / r_min -> exact circular arc of the air-relative path, plus wind * dt. While the bank
+    is still settling, the step's arc uses the Simpson mean of the turn rate over the step
+    (exact once the bank has settled, and always without lag).
     """
 
     def __init__(self, spec: VehicleSpec) -> None:

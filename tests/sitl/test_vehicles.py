@@ -223,3 +223,7 @@ def test_make_vehicle_and_bad_input() -> None:
         male.step(0.1, ZERO, body_rates_cmd_flu_rad_s=np.array([0.0, math.nan, 0.0]))
     with pytest.raises(ValueError, match="model"):
         HaleVehicle(male_spec())
+    with pytest.raises(ValueError, match="r_min_m"):
+        hale_spec(r_min_m=0.0)
+    with pytest.raises(ValueError, match="airspeed_m_s"):
+        hale_spec(airspeed_m_s=math.nan)
