@@ -278,7 +278,7 @@ def test_every_key_is_documented() -> None:
         "heading_tau_s", "climb_amplitude_m", "climb_period_s", "climb_rate_m_s", "east_m_s",
         "north_m_s", "gust_std_m_s", "gust_tau_s", "link_drops", "target_dropouts",
         "duplicate_prob", "reorder_prob", "mode_changes", "reboots", "t_s",
-    }  # fmt: skip
+    }
     missing = sorted(k for k in keys if f"`{k}`" not in text)
     assert not missing, missing
 
