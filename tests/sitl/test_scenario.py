@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import re
 from pathlib import Path
@@ -15,7 +16,15 @@ import yaml
 from sitl_stub.geo import geodetic_to_enu
 from sitl_stub.scenario import (
     G_M_S2,
+    FaultSpec,
+    ModeChange,
+    MotionSpec,
+    Reboot,
+    Scenario,
     ScenarioError,
+    TargetSpec,
+    VehicleSpec,
+    WindSpec,
     component_rng,
     load_scenario,
     parse_scenario,
@@ -265,20 +274,11 @@ def test_component_rngs_are_independent_and_deterministic() -> None:
 
 def test_every_key_is_documented() -> None:
     text = DOC.read_text(encoding="utf-8")
-    keys = {
-        "name", "description", "duration_s", "seed", "physics_rate_hz", "origin_lat_deg",
-        "origin_lon_deg", "origin_alt_m", "vehicles", "target", "wind", "faults", "sysid",
-        "profile", "model", "endpoint", "start_lat_deg", "start_lon_deg", "start_alt_m",
-        "heading_deg", "airspeed_m_s", "roll_limit_deg", "r_min_m", "bank_lag_s",
-        "turn_efficiency", "body_rate_limits_rad_s", "mode", "armed", "guided_timeout_s",
-        "com_of_loss_t_s", "wp_loiter_radius_m", "compid", "message", "rate_hz",
-        "pos_noise_std_m", "vel_noise_std_m_s", "latency_s", "dropout_prob", "motion", "kind",
-        "speed_m_s", "turn_rate_deg_s", "waypoints_en_m", "corner_radius_m", "loop", "go_s",
-        "stop_s", "accel_m_s2", "speed_std_m_s", "speed_tau_s", "heading_std_deg",
-        "heading_tau_s", "climb_amplitude_m", "climb_period_s", "climb_rate_m_s", "east_m_s",
-        "north_m_s", "gust_std_m_s", "gust_tau_s", "link_drops", "target_dropouts",
-        "duplicate_prob", "reorder_prob", "mode_changes", "reboots", "t_s",
-    }
+    # Every YAML key is a field of a spec (derived start_enu_m aside): new fields get checked.
+    specs = (Scenario, VehicleSpec, TargetSpec, MotionSpec, WindSpec, FaultSpec)
+    keys = {f.name for spec in specs for f in dataclasses.fields(spec)} - {"start_enu_m"}
+    keys |= set(ModeChange._fields) | set(Reboot._fields)
+    assert {"r_min_m", "corner_radius_m", "gust_tau_s", "t_s"} <= keys
     missing = sorted(k for k in keys if f"`{k}`" not in text)
     assert not missing, missing
 
