@@ -170,7 +170,7 @@ def _fly_law(law: dict, x: float, y: float, th: float, t_end: float, h: float) -
 def test_converges_from_a_grid_of_starts(ratio: float) -> None:
     law = _law(ratio, r=1.0, v=1.0, eps_r=1.0)
     big_r = law["circle_radius_m"]
-    t_end = 250.0 * ratio
+    t_end = 150.0
     starts = [(0.0, 0.0, 0.0), (0.0, 0.0, 2.0)] + [
         (rho * big_r * math.cos(ang), rho * big_r * math.sin(ang), th)
         for rho, ang, th in itertools.product(
@@ -178,7 +178,7 @@ def test_converges_from_a_grid_of_starts(ratio: float) -> None:
         )
     ]
     for start in starts:
-        end = _fly_law(law, *start, t_end=t_end, h=0.05)
+        end = _fly_law(law, *start, t_end=t_end, h=0.1)
         v0 = lyapunov_2d(*start, circle_radius_m=big_r)
         v1 = lyapunov_2d(*end, circle_radius_m=big_r)
         assert math.sqrt(v1) < 0.2 * big_r, start

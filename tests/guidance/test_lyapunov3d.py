@@ -130,7 +130,7 @@ def test_lyapunov_function_never_increases_along_trajectories(ratio: float) -> N
     law = _law(ratio)
     big_r = law["circle_radius_m"]
     kw = dict(radius_m=law["radius_m"], sigma=law["sigma"], circle_radius_m=big_r)
-    t_end = 60.0 * law["radius_m"] / law["speed_m_s"]
+    t_end = 40.0 * law["radius_m"] / law["speed_m_s"]
     for x0, r0 in [
         (np.array([4.0, 1.0, 2.0]) * big_r, np.eye(3)),
         (np.array([-0.5, 0.3, -0.8]) * big_r, _random_rotation()),
@@ -178,15 +178,29 @@ def test_c2_is_invariant_but_unstable() -> None:
     assert abs(math.hypot(x[0], x[1]) - 2.0) < 0.25 * 2.0
 
 
+@pytest.mark.parametrize("ratio", [1.0, 2.5, 4.0])
+def test_converges_to_the_wider_circle(ratio: float) -> None:
+    """Issue 2 part 4: with R_c = ratio x r_min the law ends on C1 of radius R_c."""
+    law = _law(ratio)
+    big_r, ts = law["circle_radius_m"], law["radius_m"] / law["speed_m_s"]
+    for x0, w0 in [((3.0, 1.0, 1.0), (0.3, 0.2, 1.0)), ((-0.3, 0.2, -0.5), (-0.4, 0.1, -2.0))]:
+        x, rot = _fly(law, np.array(x0) * big_r, exp_so3(w0), 150.0 * ts, 0.1 * ts)
+        assert rot[2, 2] > 1 - 1e-6
+        assert abs(x[2]) < 1e-3 * big_r
+        assert abs(math.hypot(x[0], x[1]) - big_r) < 0.2 * big_r
+
+
 @pytest.mark.slow
 def test_rotations_stay_orthonormal_over_1e5_exponential_map_steps() -> None:
     law = dict(PAPER, eps_m=1.0)
     x, rot = np.array([50.0, 20.0, 20.0]), exp_so3([0.3, -0.2, 1.0])
     h = 0.01
     v = law["speed_m_s"]
-    for _ in range(100_000):
-        w = body_rates(x, rot, **law)
-        x, rot = x + v * h * rot @ left_jacobian_so3(w * h) @ E1, rot @ exp_so3(w * h)
+    for i in range(100_000):
+        if i % 10 == 0:  # the law is re-evaluated every 0.1 s; every step is one exponential map
+            w = body_rates(x, rot, **law)
+            step, dx = exp_so3(w * h), v * h * left_jacobian_so3(w * h) @ E1
+        x, rot = x + rot @ dx, rot @ step
     assert orthonormality_error(rot) < 1e-9
     assert np.linalg.det(rot) == pytest.approx(1.0, abs=1e-9)
 

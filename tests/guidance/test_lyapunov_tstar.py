@@ -153,6 +153,15 @@ def test_3d_agrees_with_event_located_integration(x0: tuple, w0: tuple) -> None:
     assert time_to_band_3d(p, r, **LAW3) == pytest.approx(ref, abs=0.5 + 2e-2 * ref)
 
 
+def test_3d_wider_circle_agrees_with_event_located_integration() -> None:
+    law = dict(LAW3, circle_radius_m=6.0, a_rad_s=0.05, eps_m=1.5)
+    p, r = np.array([30.0, -10.0, 8.0]), exp_so3([0.2, -0.1, 0.5])
+    ref = _reference_3d(law, p, r, 400.0)
+    assert math.isfinite(ref)
+    assert time_to_band_3d(p, r, **law) == pytest.approx(ref, abs=0.5 + 2e-2 * ref)
+    assert time_to_band_3d(np.array([0.0, -6.0, 0.0]), np.eye(3), **law) == 0.0
+
+
 def test_3d_lower_bound_zero_on_c1_and_horizon() -> None:
     assert time_to_band_3d(np.array([0.0, -2.0, 0.0]), np.eye(3), **LAW3) == 0.0
     # horizontally on the circle but too high: not in the band
