@@ -54,6 +54,9 @@ _CAPABILITIES = (
     | MAV.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
     | MAV.MAV_PROTOCOL_CAPABILITY_MAVLINK2
 )
+# ArduPilot reports the geofence as healthy (not breached) even when no fence is present;
+# MAVProxy announces "fence breach" when that health bit is missing.
+_HEALTH = _SENSORS | MAV.MAV_SYS_STATUS_GEOFENCE
 ACCEPTED = MAV.MAV_RESULT_ACCEPTED
 DENIED = MAV.MAV_RESULT_DENIED
 FAILED = MAV.MAV_RESULT_FAILED
@@ -540,7 +543,7 @@ class Autopilot:
                 MAV.MAVLink_sys_status_message(
                     _SENSORS,
                     _SENSORS,
-                    _SENSORS,
+                    _HEALTH,
                     250,
                     12600,
                     1000,
