@@ -46,7 +46,7 @@ class TargetPrediction:
     speed_m_s: float  # horizontal, >= 0
     speed_std_m_s: float
     heading_rad: float  # ENU, from East, CCW; meaningful only when heading_known
-    turn_rate_rad_s: float
+    turn_rate_rad_s: float  # the filter's estimate (forecasts shrink it, see shrink_sigma)
     heading_known: bool  # False while the target is (nearly) stationary or not yet seen moving
 
 
@@ -62,6 +62,11 @@ class TargetEstimator:
     turn_hold_s : forecasts hold the estimated turn rate this long, then go straight (None: the
         paper's model, the turn is held for the whole horizon). Covariances always follow the
         paper's model, so the turn-rate uncertainty keeps growing the predicted covariance.
+    shrink_sigma : forecasts shrink a turn rate w of standard deviation s to w (1 - k^2 s^2/w^2)+
+        with k = shrink_sigma (0: off); likewise the climb rate, and the speed while the
+        heading is unknown.
+    q_adapt_max, q_adapt_tau_s : adaptive process noise, Q scaled by the mean NIS / dof over
+        about q_adapt_tau_s, clipped to [1, q_adapt_max] (1: off).
     speed_stop_m_s : below this speed the heading is treated as unobservable.
     gate_prob : chi-square gate probability on the innovation.
     glitch_reset_s, glitch_reset_samples : after rejected samples that agree with each other for
@@ -88,6 +93,9 @@ class TargetEstimator:
         speed_stop_m_s: float = 0.5,
         zero_turn_std_rad_s: float = 0.01,
         turn_hold_s: float | None = None,
+        shrink_sigma: float = 1.0,
+        q_adapt_max: float = 1.0,
+        q_adapt_tau_s: float = 2.0,
         gate_prob: float = 0.9999,
         glitch_reset_s: float = 3.0,
         glitch_reset_samples: int = 5,
@@ -126,6 +134,9 @@ class TargetEstimator:
             gate_chi2_pos=float(scipy.stats.chi2.ppf(prob, 3)),
             gate_chi2_pos_vel=float(scipy.stats.chi2.ppf(prob, 6)),
             turn_hold_s=turn_hold_s,
+            shrink_sigma=_non_negative("shrink_sigma", shrink_sigma),
+            q_adapt_max=_at_least_one("q_adapt_max", q_adapt_max),
+            q_adapt_tau_s=validation.positive("q_adapt_tau_s", q_adapt_tau_s),
         )
         self._glitch_reset_s = validation.positive("glitch_reset_s", glitch_reset_s)
         self._glitch_reset_samples = int(glitch_reset_samples)
@@ -216,12 +227,16 @@ class TargetEstimator:
         if track is None:
             self._track = Track(self._tun, t, pos, vel)
             return True
-        if track.innovation_d2(t, pos, vel) <= track.gate(vel is not None):
+        d2 = track.innovation_d2(t, pos, vel)
+        if min(d2, track.cv_innovation_d2(t, pos, vel)) <= track.gate(vel is not None):
+            track.note_innovation(t - track.t_s, d2, 3 if vel is None else 6)
             track.correct(t, pos, vel)
             self._candidate = None
             return True
-        self._counts["gate"] += 1
-        return self._follow_candidate(t, pos, vel)
+        adopted = self._follow_candidate(t, pos, vel)
+        if not adopted:
+            self._counts["gate"] += 1
+        return adopted
 
     def _follow_candidate(self, t: float, pos: Array, vel: Array | None) -> bool:
         """Grow a second track on the rejected samples; adopt it once it is sustained."""
@@ -260,6 +275,13 @@ def forecast(track: Track, t_s: float) -> TargetPrediction:
     tun = track.tun
     h = t_s - track.t_s
     x, p = track.ekf.x, track.ekf.P
+    w_est = float(x[dm.IU3])
+    if tun.shrink_sigma > 0.0:
+        # A turn rate within a few sigmas of zero is mostly noise: forecast it shrunk towards
+        # straight (the covariance keeps the full spread).
+        x = x.copy()
+        x[dm.IU3] = shrink(w_est, float(p[dm.IU3, dm.IU3]), tun.shrink_sigma)
+        x[dm.IU2] = shrink(float(x[dm.IU2]), float(p[dm.IU2, dm.IU2]), tun.shrink_sigma)
     h1 = h if tun.turn_hold_s is None else min(h, tun.turn_hold_s)
     f1 = dm.jacobian(x, h1)
     x1 = dm.propagate(x, h1)
@@ -281,7 +303,16 @@ def forecast(track: Track, t_s: float) -> TargetPrediction:
     pos_cov = p1[:3, :3].copy()
     vel_cov = jv @ p1 @ jv.T
     if not track.heading_known:
-        cpos, cvel, ccov = track.cv.forecast(t_s - track.cv.t_s)
+        dt_cv = t_s - track.cv.t_s
+        cpos, cvel, ccov = track.cv.forecast(dt_cv)
+        if tun.shrink_sigma > 0.0:
+            # Same for the velocity of a (nearly) stopped target: noise, not motion.
+            speed_cv = float(np.hypot(cvel[0], cvel[1]))
+            g = shrink(speed_cv, 2.0 * track.cv.vel_var_m2_s2, tun.shrink_sigma) / max(
+                speed_cv, 1e-12
+            )
+            cvel = g * cvel
+            cpos = track.cv.pos + dt_cv * cvel
         pos[:2], vel[:2] = cpos, cvel
         pos_cov[:2, :] = 0.0
         pos_cov[:, :2] = 0.0
@@ -301,9 +332,30 @@ def forecast(track: Track, t_s: float) -> TargetPrediction:
         if track.heading_known
         else math.sqrt(float(vel_cov[0, 0])),
         heading_rad=th,
-        turn_rate_rad_s=float(x1[dm.IU3]),
+        turn_rate_rad_s=w_est,
         heading_known=track.heading_known,
     )
+
+
+def shrink(value: float, var: float, k: float) -> float:
+    """``value (1 - k^2 var / value^2)+``: zero within k sigmas, nearly unchanged far outside."""
+    if value * value <= k * k * var:
+        return 0.0
+    return value * (1.0 - k * k * var / (value * value))
+
+
+def _non_negative(name: str, value: float) -> float:
+    v = validation.finite(name, value)
+    if v < 0.0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+    return v
+
+
+def _at_least_one(name: str, value: float) -> float:
+    v = validation.finite(name, value)
+    if v < 1.0:
+        raise ValueError(f"{name} must be >= 1, got {value!r}")
+    return v
 
 
 def _as_vec3(name: str, value: ArrayLike) -> Array:

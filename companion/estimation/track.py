@@ -43,6 +43,9 @@ class Tuning:
     gate_chi2_pos: float
     gate_chi2_pos_vel: float
     turn_hold_s: float | None
+    shrink_sigma: float
+    q_adapt_max: float
+    q_adapt_tau_s: float
 
 
 class DubinsEkf(ExtendedKalmanFilter):
@@ -131,6 +134,9 @@ class Track:
         )
         self.heading_known = False
         self._pending: tuple[float, Array, Array] | None = None
+        self._prior: tuple[float, Array, Array] | None = None
+        self.nis_avg = 1.0  # running mean of NIS / dof, drives the adaptive Q scale
+        self.q_scale = 1.0
         if vel_m_s is not None:
             x[dm.IU2] = vel_m_s[2]
             p[dm.IU2, dm.IU2] = tun.climb_var_m2_s2
@@ -142,22 +148,66 @@ class Track:
 
     def prior(self, t_s: float) -> tuple[Array, Array]:
         """State and covariance at ``t_s`` (>= self.t_s) without changing the track."""
+        cached = self._prior
+        if cached is not None and cached[0] == t_s:
+            return cached[1], cached[2]
         dt = t_s - self.t_s
         x, p = self.ekf.x, self.ekf.P
         f = dm.jacobian(x, dt)
-        q = dm.process_noise(x, dt, self.ekf.q)
+        q = dm.process_noise(x, dt, self.ekf.q) * self.q_scale
         self._pending = (t_s, f, q)  # correct() at the same time reuses them
-        return dm.propagate(x, dt), f @ p @ f.T + q
+        xp, pp = dm.propagate(x, dt), f @ p @ f.T + q
+        self._prior = (t_s, xp, pp)
+        return xp, pp
 
     def innovation_d2(self, t_s: float, pos_m: Array, vel_m_s: Array | None) -> float:
-        """Squared Mahalanobis distance of a sample against the prior at its time."""
+        """Squared Mahalanobis distance of a sample against the forecast model's prior.
+
+        While the heading is unknown the horizontal part is judged by the constant-velocity
+        filter: the Dubins linearisation at u1 ~ 0 cannot see a start in a new direction.
+        """
         x, p = self.prior(t_s)
         with_vel = vel_m_s is not None
-        h = measurement_jacobian(x, with_vel)
         z = pos_m if vel_m_s is None else np.concatenate([pos_m, vel_m_s])
-        y = z - measurement(x, with_vel)
-        s = h @ p @ h.T + self._r(with_vel)
-        return float(y @ np.linalg.solve(s, y))
+        if self.heading_known:
+            h = measurement_jacobian(x, with_vel)
+            y = z - measurement(x, with_vel)
+            s = h @ p @ h.T + self._r(with_vel)
+            return float(y @ np.linalg.solve(s, y))
+        return self.cv_innovation_d2(t_s, pos_m, vel_m_s)
+
+    def cv_innovation_d2(self, t_s: float, pos_m: Array, vel_m_s: Array | None) -> float:
+        """The same distance judged by the constant-velocity filter (vertical: the EKF's)."""
+        x, p = self.prior(t_s)
+        t = self.tun
+        cpos, cvel, ccov = self.cv.forecast(t_s - self.cv.t_s)
+        if vel_m_s is None:
+            yh = pos_m[:2] - cpos
+            d2 = float(yh @ yh) / (ccov[0, 0] + t.pos_var_m2)
+            return d2 + float((pos_m[2] - x[2]) ** 2 / (p[2, 2] + t.alt_var_m2))
+        s2 = ccov + np.diag([t.pos_var_m2, t.vel_var_m2_s2])
+        d2 = 0.0
+        for axis in (0, 1):
+            ya = np.array([pos_m[axis] - cpos[axis], vel_m_s[axis] - cvel[axis]])
+            d2 += float(ya @ np.linalg.solve(s2, ya))
+        idx = [dm.IZ3, dm.IU2]
+        yv = np.array([pos_m[2] - x[dm.IZ3], vel_m_s[2] - x[dm.IU2]])
+        sv = p[np.ix_(idx, idx)] + np.diag([t.alt_var_m2, t.climb_var_m2_s2])
+        return d2 + float(yv @ np.linalg.solve(sv, yv))
+
+    def note_innovation(self, dt_s: float, d2: float, dof: int) -> None:
+        """Adaptive process noise: Q is scaled by the recent mean NIS / dof, clipped to [1, max].
+
+        A model-consistent target gives NIS / dof ~ 1 (no change); a manoeuvre the random
+        walks do not cover shows as a run of large innovations and widens Q until it is absorbed.
+        """
+        t = self.tun
+        if t.q_adapt_max <= 1.0:
+            return
+        a = 1.0 - math.exp(-max(dt_s, 0.0) / t.q_adapt_tau_s)
+        self.nis_avg += a * (min(d2 / dof, 10.0) - self.nis_avg)
+        # Squared: a manoeuvre is caught within a second or two, a consistent target stays at ~1.
+        self.q_scale = min(max(self.nis_avg, 1.0) ** 2, t.q_adapt_max)
 
     def gate(self, with_vel: bool) -> float:
         return self.tun.gate_chi2_pos_vel if with_vel else self.tun.gate_chi2_pos
@@ -174,7 +224,7 @@ class Track:
     def correct(self, t_s: float, pos_m: Array, vel_m_s: Array | None) -> None:
         """Predict to ``t_s`` and fuse the sample (the caller has gated it)."""
         with_vel = vel_m_s is not None
-        pending, self._pending = self._pending, None
+        pending, self._pending, self._prior = self._pending, None, None
         if pending is not None and pending[0] == t_s:
             self.ekf.predict_dt(t_s - self.t_s, pending[1], pending[2])
         else:
@@ -195,7 +245,7 @@ class Track:
         """Keep the state physical and the unobservable parts bounded (u1 ~ 0: no heading)."""
         t = self.tun
         x = self.ekf.x
-        if x[dm.IU1] < -t.speed_stop_m_s:
+        if self.heading_known and x[dm.IU1] < -t.speed_stop_m_s:
             # Moving backwards along theta is the same motion as forwards along theta + pi.
             x[dm.ITH] += math.pi
             x[dm.IU1] = -x[dm.IU1]

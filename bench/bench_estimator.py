@@ -1,0 +1,316 @@
+"""Benchmark of ``TargetEstimator`` (paper §4.2, eq. 4.1) against a constant-velocity Kalman filter.
+
+Seeded simulated targets (straight road, constant turn, S-curve, stop-and-go), 5 Hz positions
+with 3 m noise per axis. For each, the RMS 3D error of ``predict(t + h)`` against the truth for
+h = 5, 10, 20 s, from every sample after a 10 s warm-up, beside a constant-velocity (CV) Kalman
+filter on the same samples (its acceleration PSD chosen per scenario, from a grid, to minimise
+its own RMS at h = 10 s: the most favourable CV). Then the filter's consistency: NEES over
+100 runs of a target that moves exactly as the filter's noise model says, and the cost per
+``update`` / ``predict`` call.
+
+    .venv/bin/python bench/bench_estimator.py [--seeds 20] [--nees-runs 100]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.stats  # type: ignore[import-untyped]
+from numpy.typing import NDArray
+
+from companion.estimation import TargetEstimator
+
+Array = NDArray[np.float64]
+
+RATE_HZ = 5.0
+NOISE_M = 3.0
+HORIZONS_S = (5.0, 10.0, 20.0)
+WARMUP_S = 10.0
+CV_Q_GRID = (0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0)
+
+
+# -- truth ----------------------------------------------------------------------------------
+
+
+def integrate(
+    duration_s: float,
+    speed: Callable[[float], float],
+    turn_rate: Callable[[float], float],
+    climb: Callable[[float], float],
+    heading0_rad: float,
+    sub: int = 20,
+) -> Array:
+    """Truth positions (n, 3) at RATE_HZ from speed / turn-rate / climb profiles (midpoint rule)."""
+    dt = 1.0 / RATE_HZ / sub
+    n = round(duration_s * RATE_HZ) + 1
+    out = np.zeros((n, 3))
+    p = np.zeros(3)
+    th = heading0_rad
+    for k in range(1, n):
+        for j in range(sub):
+            t = (k - 1) / RATE_HZ + j * dt
+            tm = t + 0.5 * dt
+            thm = th + 0.5 * dt * turn_rate(t)
+            v = speed(tm)
+            p = p + dt * np.array([v * math.cos(thm), v * math.sin(thm), climb(tm)])
+            th += dt * turn_rate(tm)
+        out[k] = p
+    return out
+
+
+def straight(rng: np.random.Generator, duration_s: float) -> Array:
+    v = rng.uniform(10.0, 20.0)
+    return integrate(duration_s, lambda t: v, lambda t: 0.0, lambda t: 0.0, rng.uniform(-3, 3))
+
+
+def constant_turn(rng: np.random.Generator, duration_s: float) -> Array:
+    v = rng.uniform(8.0, 12.0)
+    w = rng.choice([-1.0, 1.0]) * rng.uniform(0.06, 0.12)
+    return integrate(duration_s, lambda t: v, lambda t: w, lambda t: 0.0, rng.uniform(-3, 3))
+
+
+def s_curve(rng: np.random.Generator, duration_s: float) -> Array:
+    v = rng.uniform(10.0, 14.0)
+    amp, period = rng.uniform(0.5, 0.9), rng.uniform(30.0, 50.0)
+    phase = rng.uniform(0, 2 * math.pi)
+    om = 2 * math.pi / period
+
+    def w(t: float) -> float:  # theta = theta0 + amp sin(om t + phase)
+        return amp * om * math.cos(om * t + phase)
+
+    return integrate(duration_s, lambda t: v, w, lambda t: 0.0, rng.uniform(-3, 3))
+
+
+def stop_and_go(rng: np.random.Generator, duration_s: float) -> Array:
+    """Drive 15 s at ~12 m/s, brake at 2 m/s^2, wait 8 s, pull away turning a 90 deg corner."""
+    v_top = rng.uniform(10.0, 14.0)
+    t_brake = v_top / 2.0
+    cycle = 15.0 + t_brake + 8.0 + t_brake
+    side = rng.choice([-1.0, 1.0])
+
+    def speed(t: float) -> float:
+        c = t % cycle
+        if c < 15.0:
+            return v_top
+        if c < 15.0 + t_brake:
+            return v_top - 2.0 * (c - 15.0)
+        if c < 23.0 + t_brake:
+            return 0.0
+        return 2.0 * (c - 23.0 - t_brake)
+
+    def w(t: float) -> float:  # the corner: 90 deg over the first 4 s of pulling away
+        c = t % cycle - 23.0 - t_brake
+        return side * (math.pi / 2) / 4.0 if 0.0 <= c < 4.0 else 0.0
+
+    return integrate(duration_s, speed, w, lambda t: 0.0, rng.uniform(-3, 3))
+
+
+SCENARIOS: dict[str, Callable[[np.random.Generator, float], Array]] = {
+    "straight road": straight,
+    "constant turn": constant_turn,
+    "S-curve": s_curve,
+    "stop-and-go": stop_and_go,
+}
+
+
+# -- the constant-velocity baseline ---------------------------------------------------------
+
+
+class ConstantVelocityKf:
+    """3D constant-velocity Kalman filter, white acceleration of PSD ``q`` (m^2/s^3) per axis."""
+
+    def __init__(self, q: float, pos_std_m: float) -> None:
+        self.q, self.r = q, pos_std_m**2
+        self.x: Array | None = None
+        self.p = np.zeros((6, 6))
+        self.t = 0.0
+
+    def _fq(self, dt: float) -> tuple[Array, Array]:
+        f = np.eye(6)
+        f[:3, 3:] = dt * np.eye(3)
+        q = np.zeros((6, 6))
+        q[:3, :3] = dt**3 / 3 * np.eye(3)
+        q[:3, 3:] = q[3:, :3] = dt**2 / 2 * np.eye(3)
+        q[3:, 3:] = dt * np.eye(3)
+        return f, self.q * q
+
+    def update(self, t: float, z: Array) -> None:
+        if self.x is None:
+            self.x = np.concatenate([z, np.zeros(3)])
+            self.p = np.diag([self.r] * 3 + [30.0**2] * 3)
+            self.t = t
+            return
+        f, q = self._fq(t - self.t)
+        x = f @ self.x
+        p = f @ self.p @ f.T + q
+        s = p[:3, :3] + self.r * np.eye(3)
+        k = p[:, :3] @ np.linalg.inv(s)
+        self.x = x + k @ (z - x[:3])
+        i_kh = np.eye(6)
+        i_kh[:, :3] -= k
+        self.p = i_kh @ p @ i_kh.T + self.r * k @ k.T
+        self.t = t
+
+    def predict(self, t: float) -> Array:
+        assert self.x is not None
+        return self.x[:3] + (t - self.t) * self.x[3:]
+
+
+# -- the runs -------------------------------------------------------------------------------
+
+
+@dataclass
+class Errors:
+    sq: dict[float, list[float]]
+
+    @classmethod
+    def empty(cls) -> Errors:
+        return cls({h: [] for h in HORIZONS_S})
+
+    def rms(self, h: float) -> float:
+        return math.sqrt(float(np.mean(self.sq[h])))
+
+
+def run_scenario(
+    make: Callable[[np.random.Generator, float], Array],
+    seeds: int,
+    duration_s: float,
+    estimator_kwargs: dict[str, float | None],
+) -> tuple[Errors, dict[float, Errors]]:
+    ours = Errors.empty()
+    cvs = {q: Errors.empty() for q in CV_Q_GRID}
+    lag = {h: round(h * RATE_HZ) for h in HORIZONS_S}
+    for seed in range(seeds):
+        rng = np.random.default_rng(seed)
+        truth = make(rng, duration_s + max(HORIZONS_S))
+        n_meas = round(duration_s * RATE_HZ) + 1
+        z = truth[:n_meas] + rng.normal(0.0, NOISE_M, (n_meas, 3))
+        est = TargetEstimator(pos_std_m=NOISE_M, **estimator_kwargs)  # type: ignore[arg-type]
+        cv = {q: ConstantVelocityKf(q, NOISE_M) for q in CV_Q_GRID}
+        for k in range(n_meas):
+            t = k / RATE_HZ
+            est.update(t, z[k])
+            for f in cv.values():
+                f.update(t, z[k])
+            if t < WARMUP_S:
+                continue
+            for h in HORIZONS_S:
+                truth_h = truth[k + lag[h]]
+                ours.sq[h].append(float(np.sum((est.predict(t + h).pos_enu_m - truth_h) ** 2)))
+                for q, f in cv.items():
+                    cvs[q].sq[h].append(float(np.sum((f.predict(t + h) - truth_h) ** 2)))
+    return ours, cvs
+
+
+def model_truth(
+    rng: np.random.Generator, n: int, sub: int, dt: float, q: tuple[float, float, float]
+) -> Array:
+    """(n, 7) states of eq. 4.1 under white-noise controls (Euler-Maruyama, ``sub`` per sample)."""
+    m = (n - 1) * sub
+    u = np.zeros((m + 1, 3))
+    u[0] = (12.0, 0.0, 0.0)
+    u[1:] = u[0] + np.cumsum(rng.normal(0.0, 1.0, (m, 3)) * np.sqrt(np.asarray(q) * dt), axis=0)
+    th = rng.uniform(-math.pi, math.pi) + np.concatenate([[0.0], np.cumsum(u[:-1, 2] * dt)])
+    pos = np.zeros((m + 1, 3))
+    step = np.stack([u[:-1, 0] * np.cos(th[:-1]), u[:-1, 0] * np.sin(th[:-1]), u[:-1, 1]], axis=1)
+    pos[1:] = np.cumsum(step * dt, axis=0)
+    full = np.column_stack([pos, th, u])
+    return full[::sub]
+
+
+def nees(runs: int, duration_s: float) -> tuple[float, float, float, float, float, float]:
+    """Average NEES (7-state and 3D position) over ``runs`` model-consistent targets.
+
+    The truth follows the filter's own continuous model (eq. 4.1 with white-noise u1, u2, u3 of
+    the default PSDs), integrated with 50 substeps per sample. Returns the time-mean of the
+    run-averaged NEES for the state and the position, the 95 % chi-square interval of one
+    run-average (state), and the fraction of sample times whose run-average lies inside it
+    (state, position).
+    """
+    q1, q2, q3 = TargetEstimator(pos_std_m=NOISE_M).process_noise_psd
+    n = round(duration_s * RATE_HZ) + 1
+    start = round(20.0 * RATE_HZ)
+    sum_x = np.zeros(n)
+    sum_p = np.zeros(n)
+    sub = 50
+    dt = 1.0 / RATE_HZ / sub
+    for run in range(runs):
+        rng = np.random.default_rng(10_000 + run)
+        truth = model_truth(rng, n, sub, dt, (q1, q2, q3))
+        est = TargetEstimator(pos_std_m=NOISE_M)
+        for k in range(n):
+            x = truth[k]
+            est.update(k / RATE_HZ, x[:3] + rng.normal(0.0, NOISE_M, 3))
+            if k < start:
+                continue
+            e = est.state - x
+            e[3] = math.remainder(e[3], 2 * math.pi)
+            p = est.covariance
+            sum_x[k] += float(e @ np.linalg.solve(p, e))
+            sum_p[k] += float(e[:3] @ np.linalg.solve(p[:3, :3], e[:3]))
+    ax, ap = sum_x[start:] / runs, sum_p[start:] / runs
+    lo_x, hi_x = (scipy.stats.chi2.ppf(pr, 7 * runs) / runs for pr in (0.025, 0.975))
+    lo_p, hi_p = (scipy.stats.chi2.ppf(pr, 3 * runs) / runs for pr in (0.025, 0.975))
+    in_x = float(np.mean((ax >= lo_x) & (ax <= hi_x)))
+    in_p = float(np.mean((ap >= lo_p) & (ap <= hi_p)))
+    return float(ax.mean()), float(ap.mean()), lo_x, hi_x, in_x, in_p
+
+
+def timing(n: int = 3000) -> tuple[float, float]:
+    """Microseconds per ``update`` and per ``predict`` (20 s ahead) on a turning target."""
+    rng = np.random.default_rng(1)
+    truth = constant_turn(rng, n / RATE_HZ)
+    z = truth + rng.normal(0.0, NOISE_M, truth.shape)
+    est = TargetEstimator(pos_std_m=NOISE_M)
+    t0 = time.perf_counter()
+    for k in range(truth.shape[0]):
+        est.update(k / RATE_HZ, z[k])
+    t1 = time.perf_counter()
+    t_last = (truth.shape[0] - 1) / RATE_HZ
+    for k in range(n):
+        est.predict(t_last + 20.0 + 1e-3 * k)
+    t2 = time.perf_counter()
+    return (t1 - t0) / truth.shape[0] * 1e6, (t2 - t1) / n * 1e6
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--duration", type=float, default=120.0)
+    ap.add_argument("--nees-runs", type=int, default=100)
+    ap.add_argument("--turn-hold", type=float, default=None, help="override turn_hold_s")
+    args = ap.parse_args()
+    kwargs: dict[str, float | None] = {}
+    if args.turn_hold is not None:
+        kwargs["turn_hold_s"] = args.turn_hold if args.turn_hold > 0 else None
+    print(
+        f"targets: {args.seeds} seeds x {args.duration:.0f} s, {RATE_HZ:.0f} Hz, {NOISE_M} m noise"
+    )
+    print("RMS 3D error of predict(t + h), m (CV: its best q from the grid at h = 10 s)")
+    hdr = " | ".join(f"h={h:.0f}s EKF / CV / gain" for h in HORIZONS_S)
+    print(f"{'scenario':15s} | {hdr} | CV q")
+    for name, make in SCENARIOS.items():
+        ours, cvs = run_scenario(make, args.seeds, args.duration, kwargs)
+        q_best = min(CV_Q_GRID, key=lambda q: cvs[q].rms(10.0))
+        cells = []
+        for h in HORIZONS_S:
+            a, b = ours.rms(h), cvs[q_best].rms(h)
+            cells.append(f"{a:6.1f} / {b:6.1f} / {100 * (1 - a / b):+5.0f}%")
+        print(f"{name:15s} | " + " | ".join(cells) + f" | {q_best}")
+    ax, ap_, lo, hi, in_x, in_p = nees(args.nees_runs, 60.0)
+    print(
+        f"NEES over {args.nees_runs} runs (t >= 20 s): state {ax:.2f} (7 dof, 95 % interval "
+        f"[{lo:.2f}, {hi:.2f}], {100 * in_x:.0f} % of sample times inside), position {ap_:.2f} "
+        f"(3 dof, {100 * in_p:.0f} % inside)"
+    )
+    us_u, us_p = timing()
+    print(f"cost: {us_u:.0f} us per update, {us_p:.0f} us per predict (20 s ahead)")
+
+
+if __name__ == "__main__":
+    main()

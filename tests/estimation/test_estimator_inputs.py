@@ -1,0 +1,237 @@
+"""Hostile and broken input: the estimator refuses it, counts it by reason, and keeps its state."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.estimation import REJECTION_REASONS, TargetEstimator
+
+RATE_HZ = 5.0
+
+
+def road(t: float) -> np.ndarray:
+    """A straight road at 12 m/s towards the north-east, 2 m above the origin."""
+    return np.array([12.0 * t * math.cos(0.6), 12.0 * t * math.sin(0.6), 2.0])
+
+
+def driven(seconds: float = 20.0, seed: int = 0, **kw: float) -> tuple[TargetEstimator, float]:
+    """An estimator fed ``seconds`` of noisy 5 Hz samples of ``road``; returns it and the last t."""
+    rng = np.random.default_rng(seed)
+    est = TargetEstimator(pos_std_m=3.0, **kw)  # type: ignore[arg-type]
+    n = round(seconds * RATE_HZ)
+    for k in range(n + 1):
+        t = k / RATE_HZ
+        assert est.update(t, road(t) + rng.normal(0.0, 3.0, 3))
+    return est, n / RATE_HZ
+
+
+def snapshot(est: TargetEstimator) -> tuple[np.ndarray, np.ndarray, float | None]:
+    return est.state, est.covariance, est.last_update_t_s
+
+
+Snapshot = tuple[np.ndarray, np.ndarray, float | None]
+
+
+def assert_unchanged(est: TargetEstimator, snap: Snapshot) -> None:
+    x, p, t = snapshot(est)
+    assert np.array_equal(x, snap[0])
+    assert np.array_equal(p, snap[1])
+    assert t == snap[2]
+
+
+def test_first_sample_initialises_and_rejections_start_at_zero() -> None:
+    est = TargetEstimator(pos_std_m=3.0)
+    assert not est.initialised
+    assert est.last_update_t_s is None
+    assert dict(est.rejections) == dict.fromkeys(REJECTION_REASONS, 0)
+    assert est.update(10.0, [1.0, 2.0, 3.0])
+    assert est.initialised
+    assert est.last_update_t_s == 10.0
+    p = est.predict(10.0)
+    assert np.allclose(p.pos_enu_m, [1.0, 2.0, 3.0])
+    assert p.pos_enu_m.shape == p.vel_enu_m_s.shape == (3,)
+    assert p.pos_cov_m2.shape == (3, 3)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("field", ["t", "e", "n", "u", "ve", "vn", "vu"])
+def test_non_finite_fields_are_refused_counted_and_harmless(field: str, bad: float) -> None:
+    est, t_last = driven(5.0)
+    snap = snapshot(est)
+    t = t_last + 0.2
+    pos = list(road(t))
+    vel = [12.0 * math.cos(0.6), 12.0 * math.sin(0.6), 0.0]
+    if field == "t":
+        t = bad
+    elif field in "enu":
+        pos["enu".index(field)] = bad
+    else:
+        vel[["ve", "vn", "vu"].index(field)] = bad
+    assert not est.update(t, pos, vel)
+    assert est.rejections["non_finite"] == 1
+    assert sum(est.rejections.values()) == 1
+    assert_unchanged(est, snap)
+
+
+@pytest.mark.parametrize(
+    ("args", "name"),
+    [
+        ((1.0, [1.0, 2.0]), "pos_enu_m"),
+        ((1.0, [[1.0, 2.0, 3.0]]), "pos_enu_m"),
+        ((1.0, "abc"), "pos_enu_m"),
+        ((1.0, [1.0, 2.0, 3.0], [1.0, 2.0]), "vel_enu_m_s"),
+        (("soon", [1.0, 2.0, 3.0]), "t_s"),
+    ],
+)
+def test_malformed_arguments_raise_value_error_naming_them(args: tuple, name: str) -> None:
+    est = TargetEstimator()
+    with pytest.raises(ValueError, match=name):
+        est.update(*args)
+
+
+@pytest.mark.parametrize(
+    ("kw", "name"),
+    [
+        ({"pos_std_m": 0.0}, "pos_std_m"),
+        ({"pos_std_m": math.nan}, "pos_std_m"),
+        ({"vel_std_m_s": -1.0}, "vel_std_m_s"),
+        ({"q_turn_rad2_s3": 0.0}, "q_turn_rad2_s3"),
+        ({"gate_prob": 1.0}, "gate_prob"),
+        ({"glitch_reset_samples": 1}, "glitch_reset_samples"),
+        ({"glitch_reset_samples": 2.5}, "glitch_reset_samples"),
+        ({"turn_hold_s": 0.0}, "turn_hold_s"),
+        ({"shrink_sigma": -1.0}, "shrink_sigma"),
+        ({"q_adapt_max": 0.5}, "q_adapt_max"),
+    ],
+)
+def test_bad_tuning_is_refused_by_name(kw: dict, name: str) -> None:
+    with pytest.raises(ValueError, match=name):
+        TargetEstimator(**kw)
+
+
+def test_predict_refuses_before_the_first_sample_and_before_the_last_update() -> None:
+    est = TargetEstimator()
+    with pytest.raises(ValueError, match="initialised"):
+        est.predict(0.0)
+    est, t_last = driven(3.0)
+    with pytest.raises(ValueError, match="t_s"):
+        est.predict(t_last - 0.1)
+    with pytest.raises(ValueError, match="t_s"):
+        est.predict(math.nan)
+
+
+def test_predict_does_not_change_the_filter() -> None:
+    est, t_last = driven(10.0)
+    snap = snapshot(est)
+    first = est.predict(t_last + 30.0)
+    for h in (0.0, 1.0, 60.0, 5.0):
+        est.predict(t_last + h)
+    again = est.predict(t_last + 30.0)
+    assert_unchanged(est, snap)
+    assert np.array_equal(first.pos_enu_m, again.pos_enu_m)
+    assert np.array_equal(first.pos_cov_m2, again.pos_cov_m2)
+
+
+def test_duplicate_timestamps_are_refused() -> None:
+    est, t_last = driven(5.0)
+    snap = snapshot(est)
+    assert not est.update(t_last, road(t_last) + 1.0)
+    assert est.rejections["duplicate"] == 1
+    assert_unchanged(est, snap)
+
+
+def test_out_of_order_samples_are_refused_then_the_stream_continues() -> None:
+    est, t_last = driven(5.0)
+    snap = snapshot(est)
+    assert not est.update(t_last - 0.5, road(t_last - 0.5))
+    assert est.rejections["out_of_order"] == 1
+    assert_unchanged(est, snap)
+    assert est.update(t_last + 0.2, road(t_last + 0.2))
+    assert est.last_update_t_s == t_last + 0.2
+
+
+def test_a_source_reboot_resets_on_the_new_clock() -> None:
+    est, _ = driven(30.0)
+    t_new = 1.5  # the source's clock restarted
+    assert est.update(t_new, [500.0, -20.0, 0.0])
+    assert est.rejections["reset_backwards"] == 1
+    assert est.last_update_t_s == t_new
+    assert np.allclose(est.predict(t_new).pos_enu_m, [500.0, -20.0, 0.0])
+    # A fresh track: the old 12 m/s velocity is gone.
+    assert est.predict(t_new).speed_m_s == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_run_of_slightly_older_samples_is_a_reboot_too() -> None:
+    est, t_last = driven(20.0, backwards_reset_s=5.0, glitch_reset_samples=5)
+    for k in range(4):
+        assert not est.update(t_last - 2.0 + 0.2 * k, road(t_last))
+    assert est.rejections["out_of_order"] == 4
+    assert est.update(t_last - 2.0 + 0.8, road(t_last))
+    assert est.rejections["reset_backwards"] == 1
+    assert est.last_update_t_s == t_last - 2.0 + 0.8
+
+
+def test_a_single_500_m_spike_is_gated_without_touching_the_state() -> None:
+    rng = np.random.default_rng(3)
+    a, b = TargetEstimator(pos_std_m=3.0), TargetEstimator(pos_std_m=3.0)
+    for k in range(200):
+        t = k / RATE_HZ
+        z = road(t) + rng.normal(0.0, 3.0, 3)
+        if k == 120:
+            spike = z + np.array([500.0, 0.0, 0.0])
+            assert not a.update(t, spike)
+            continue
+        assert a.update(t, z)
+        assert b.update(t, z)
+    assert a.rejections["gate"] == 1
+    assert a.rejections["reset_glitch"] == 0
+    assert np.array_equal(a.state, b.state)
+    assert np.array_equal(a.covariance, b.covariance)
+
+
+def test_a_sustained_teleport_resets_on_the_new_track_after_the_glitch_time() -> None:
+    rng = np.random.default_rng(4)
+    est = TargetEstimator(pos_std_m=3.0, glitch_reset_s=3.0, glitch_reset_samples=5)
+    offset = np.array([0.0, 500.0, 0.0])
+    t_jump, t_reset = 30.0, None
+    for k in range(300):
+        t = k / RATE_HZ
+        z = road(t) + (offset if t >= t_jump else 0.0) + rng.normal(0.0, 3.0, 3)
+        accepted = est.update(t, z)
+        if t >= t_jump and accepted and t_reset is None:
+            t_reset = t
+    assert est.rejections["reset_glitch"] == 1
+    assert t_reset is not None
+    assert 3.0 <= t_reset - t_jump <= 4.0
+    assert est.rejections["gate"] == round((t_reset - t_jump) * RATE_HZ)
+    t = est.last_update_t_s
+    assert t is not None
+    p = est.predict(t + 5.0)
+    assert np.linalg.norm(p.pos_enu_m - (road(t + 5.0) + offset)) < 15.0
+
+
+def test_inconsistent_garbage_is_never_adopted() -> None:
+    rng = np.random.default_rng(5)
+    est, t_last = driven(20.0)
+    for k in range(1, 60):  # 12 s of garbage scattered over a kilometre
+        t = t_last + k / RATE_HZ
+        assert not est.update(t, road(t) + rng.uniform(-1000.0, 1000.0, 3) + 300.0)
+    assert est.rejections["reset_glitch"] == 0
+    assert est.rejections["gate"] == 59
+    p = est.predict(t_last + 12.0)
+    assert np.linalg.norm(p.pos_enu_m - road(t_last + 12.0)) < 10.0
+
+
+def test_rejections_are_read_only_and_reset_keeps_them() -> None:
+    est, t_last = driven(2.0)
+    est.update(t_last, road(t_last))
+    with pytest.raises(TypeError):
+        est.rejections["duplicate"] = 0  # type: ignore[index]
+    est.reset()
+    assert not est.initialised
+    assert est.last_update_t_s is None
+    assert est.rejections["duplicate"] == 1
+    assert est.update(0.0, [0.0, 0.0, 0.0])  # an old time is fine after reset
