@@ -27,6 +27,13 @@ Segment = tuple[float, float]  # (turn_rate_rad_s, duration_s)
 _MIN_PIECE = 1e-12
 # On C to this (units of r, rad) counts as on C: the plan is empty, the command is V/R.
 ON_CIRCLE_TOL = 1e-9
+# The feedback holds C (V/R) within this of C (units of r, rad): a sampled controller arrives
+# with O(dt^2) errors, and just off C the exact minimum time jumps to about a lap (the
+# minimum-time function is discontinuous at C, Remark 3.12).
+CAPTURE_TOL = 1e-3
+# Look-ahead costs within this many control periods of the best are ties (prefer the plan's mean
+# rate, then the previous command): smaller than any real loss, larger than rounding.
+LOOKAHEAD_TIE = 1e-4
 
 
 @dataclass(frozen=True)
@@ -66,11 +73,15 @@ def _normalised(
 
 
 def _on_circle(
-    x: NDArray[np.float64], y: NDArray[np.float64], th: NDArray[np.float64], rho: float
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    th: NDArray[np.float64],
+    rho: float,
+    tol: float = ON_CIRCLE_TOL,
 ) -> NDArray[np.bool_]:
     pos_err = np.abs(np.hypot(x, y) - rho)
     head_err = np.abs(np.angle(np.exp(1j * (th - np.arctan2(x, -y)))))
-    return (pos_err <= ON_CIRCLE_TOL) & (head_err <= ON_CIRCLE_TOL)
+    return (pos_err <= tol) & (head_err <= tol)
 
 
 def plan_times(
@@ -207,3 +218,119 @@ def fly_segments(
         if left <= 0.0:
             break
     return x, y, math.atan2(math.sin(th), math.cos(th))
+
+
+def _fly_batch(
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    th: NDArray[np.float64],
+    u: NDArray[np.float64],
+    t: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Exact eq. 2.1 flow for time t at constant normalised turn rate u (speed 1)."""
+    th1 = th + u * t
+    with np.errstate(invalid="ignore", divide="ignore"):
+        arc_x = np.where(u != 0.0, (np.sin(th1) - np.sin(th)) / u, t * np.cos(th))
+        arc_y = np.where(u != 0.0, -(np.cos(th1) - np.cos(th)) / u, t * np.sin(th))
+    return x + arc_x, y + arc_y, th1
+
+
+def feedback_turn_rates(
+    x_m: ArrayLike,
+    y_m: ArrayLike,
+    theta_rad: ArrayLike,
+    radius_m: float,
+    speed_m_s: float = 1.0,
+    direction: str = "ccw",
+    circle_radius_m: float | None = None,
+    previous_turn_rate_rad_s: ArrayLike | None = None,
+    control_period_s: float = 0.02,
+) -> NDArray[np.float64]:
+    """Batch closed-loop feedback (§3 synthesis used as a feedback, robust per Remark 3.12).
+
+    The command is held for one control period dt.  It is the plan's mean turn rate over the
+    next dt: the first segment's turn rate while that segment lasts a full period, and at a
+    switch the rate whose arc ends the period with the plan's heading, so a switch is flown to
+    O(dt^2) instead of being rounded to a tick (rounding leaves heading errors of up to
+    u_max dt / 2 that drift the vehicle off the singular arc and off gamma^-, and near gamma^-
+    the minimum time jumps, Remark 3.12).  A leading correction shorter than dt / 100 is not
+    flown (hysteresis: no chattering on rounding-level corrections).  Each command is checked
+    by one-step look-ahead, cost dt + T(flow_u(dt)), against u in {-V/r, 0, +V/r}; if it costs
+    more than dt / 4 above the best (it would cross a jump of T), the best is taken, ties (e.g.
+    on the cut locus K1) broken in favour of the previous command.  After arrival within the
+    period the rate is C's, V/R; within ``CAPTURE_TOL`` of C: V/R."""
+    x, y, th, rho, t_unit, sign = _normalised(
+        x_m, y_m, theta_rad, radius_m, speed_m_s, direction, circle_radius_m
+    )
+    dt = validation.positive("control_period_s", control_period_s) / t_unit
+    n = x.shape[0]
+    shape = np.shape(np.broadcast(x_m, y_m, theta_rad))
+    if previous_turn_rate_rad_s is None:
+        prev = np.full(n, np.nan)
+    else:
+        prev = np.ravel(
+            np.broadcast_to(
+                validation.finite_array("previous_turn_rate_rad_s", previous_turn_rate_rad_s), shape
+            )
+        ) * (sign * t_unit)
+    c = dubins.candidates(x, y, th, rho)
+    best = np.argmin(c.length, axis=0)
+    idx = np.arange(n)
+    pieces = c.piece[best, :, idx]
+    signs = c.sign[best, :, idx].copy()
+    tiny = pieces[:, 0] < 0.01 * dt
+    signs[:, 0] = np.where(tiny, signs[:, 1], signs[:, 0])
+    starts = np.concatenate([np.zeros((n, 1)), np.cumsum(pieces, axis=1)], axis=1)
+    overlap = np.clip(np.minimum(starts[:, 1:], dt) - np.minimum(starts[:, :-1], dt), 0.0, None)
+    after = np.maximum(dt - starts[:, 3], 0.0)
+    mean = (np.sum(signs * overlap, axis=1) + after / rho) / dt
+    # look-ahead set: the mean rate, small offsets of it, the three bangs
+    offsets = np.array([0.0, -0.04, -0.02, -0.01, 0.01, 0.02, 0.04])
+    trial = np.column_stack(
+        [np.clip(mean[:, None] + offsets[None, :], -1.0, 1.0), np.tile([1.0, 0.0, -1.0], (n, 1))]
+    )
+    m = trial.shape[1]
+    xs, ys, ts = (np.repeat(v, m) for v in (x, y, th))
+    x1, y1, t1 = _fly_batch(xs, ys, ts, trial.ravel(), dt)
+    cost = np.min(dubins.candidates(x1, y1, t1, rho).length, axis=0).reshape(n, m) + dt
+    cost = np.where(_on_circle(x1, y1, t1, rho, CAPTURE_TOL).reshape(n, m), dt, cost)
+    best_cost = np.min(cost, axis=1)
+    near = cost <= best_cost[:, None] + LOOKAHEAD_TIE * dt
+    is_prev = np.isclose(trial, prev[:, None], rtol=0.0, atol=1e-12)
+    is_mean = np.arange(m)[None, :] == 0
+    pick = np.argmin(
+        np.where(near, 0.0, 4.0) + np.where(is_mean, 0.0, 2.0) + np.where(is_prev, 0.0, 1.0), axis=1
+    )
+    u = trial[idx, pick]
+    u = np.where(_on_circle(x, y, th, rho, CAPTURE_TOL), 1.0 / rho, u)
+    return np.reshape(sign * u / t_unit, shape)
+
+
+def feedback_turn_rate(
+    x_m: float,
+    y_m: float,
+    theta_rad: float,
+    radius_m: float,
+    speed_m_s: float = 1.0,
+    direction: str = "ccw",
+    circle_radius_m: float | None = None,
+    previous_turn_rate_rad_s: float | None = None,
+    control_period_s: float = 0.02,
+) -> float:
+    """Turn rate (rad/s) to hold for the next control period; see :func:`feedback_turn_rates`.
+    Pure: its only memory is ``previous_turn_rate_rad_s``, the last command."""
+    for name, v in (("x_m", x_m), ("y_m", y_m), ("theta_rad", theta_rad)):
+        if np.ndim(v) != 0:
+            raise ValueError(f"{name} must be a scalar, got {v!r}")
+    u = feedback_turn_rates(
+        x_m,
+        y_m,
+        theta_rad,
+        radius_m,
+        speed_m_s,
+        direction,
+        circle_radius_m,
+        previous_turn_rate_rad_s,
+        control_period_s,
+    )
+    return float(u)

@@ -1,0 +1,166 @@
+"""Independent minimum-time oracle: min over arrival points phi of a point-to-point Dubins length.
+
+Units r = 1, V = 1.  The arrival set on the rho-circle (counter-clockwise) is the configurations
+(rho sin phi, -rho cos phi, phi).  The method is unrelated to the planner's (closed-form extremal
+families): the six-word Dubins length (LaValle's alpha/beta form, as in OMPL's
+``DubinsStateSpace``) is sampled densely in phi, then each good sampled minimum is refined by a
+grid zoom (17 samples, spacing / 4 per level, down to 1e-12 rad), which converges on the kinks
+(arrival along a tangent, end of a word's domain) as on smooth minima.  Vectorised over states.
+
+Why not OMPL's own ``distance`` for the refinement: OMPL 2.x accepts a word whose straight length
+squared is down to -1e-7 (taking the straight as 0) and snaps arcs within 1e-7 of 0, so near the
+end of a word's domain -- exactly where bang-bang optima sit -- it returns lengths of paths that
+miss the goal by ~1e-6 and are up to ~1e-7 shorter than any real path.  This evaluator is OMPL's
+algorithm without those tolerances; :func:`ompl_distance` is kept to cross-check it (tests).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from ompl import base as ob
+
+Array = NDArray[np.float64]
+TWO_PI = 2.0 * math.pi
+
+
+def _mod(a: Array) -> Array:
+    m = np.mod(a, TWO_PI)
+    return np.where(m > TWO_PI - 1e-12, 0.0, m)
+
+
+def dubins_length(x0: Array, y0: Array, t0: Array, x1: Array, y1: Array, t1: Array) -> Array:
+    """Shortest Dubins length (turning radius 1), strict: a word is used only where it exists."""
+    dx, dy = x1 - x0, y1 - y0
+    d = np.hypot(dx, dy)
+    th = np.arctan2(dy, dx)
+    a = _mod(t0 - th)
+    b = _mod(t1 - th)
+    sa, ca, sb, cb = np.sin(a), np.cos(a), np.sin(b), np.cos(b)
+    cab = ca * cb + sa * sb
+    best = np.full(np.broadcast(x0, x1).shape, np.inf)
+    with np.errstate(invalid="ignore"):
+        # LSL
+        p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sa - sb)
+        w = np.arctan2(cb - ca, d + sa - sb)
+        best = np.minimum(best, np.where(p2 >= 0, _mod(w - a) + np.sqrt(p2) + _mod(b - w), np.inf))
+        # RSR
+        p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sb - sa)
+        w = np.arctan2(ca - cb, d - sa + sb)
+        best = np.minimum(best, np.where(p2 >= 0, _mod(a - w) + np.sqrt(p2) + _mod(w - b), np.inf))
+        # LSR
+        p2 = -2.0 + d * d + 2.0 * cab + 2.0 * d * (sa + sb)
+        p = np.sqrt(p2)
+        w = np.arctan2(-ca - cb, d + sa + sb) - np.arctan2(-2.0, p)
+        best = np.minimum(best, np.where(p2 >= 0, _mod(w - a) + p + _mod(w - b), np.inf))
+        # RSL
+        p2 = d * d - 2.0 + 2.0 * cab - 2.0 * d * (sa + sb)
+        p = np.sqrt(p2)
+        w = np.arctan2(ca + cb, d - sa - sb) - np.arctan2(2.0, p)
+        best = np.minimum(best, np.where(p2 >= 0, _mod(a - w) + p + _mod(b - w), np.inf))
+        # RLR
+        c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sa - sb)) / 8.0
+        p = TWO_PI - np.arccos(c)
+        w = np.arctan2(ca - cb, d - sa + sb)
+        t = _mod(a - w + 0.5 * p)
+        q = _mod(a - b - t + p)
+        best = np.minimum(best, np.where(np.abs(c) <= 1.0, t + p + q, np.inf))
+        # LRL
+        c = (6.0 - d * d + 2.0 * cab - 2.0 * d * (sa - sb)) / 8.0
+        p = TWO_PI - np.arccos(c)
+        w = np.arctan2(cb - ca, d + sa - sb)
+        t = _mod(w - a + 0.5 * p)
+        q = _mod(b - a - t + p)
+        best = np.minimum(best, np.where(np.abs(c) <= 1.0, t + p + q, np.inf))
+    same = (d < 1e-15) & (np.abs(np.angle(np.exp(1j * (t1 - t0)))) < 1e-15)
+    return np.where(same, 0.0, best)
+
+
+def to_circle(x: Array, y: Array, theta: Array, rho: float, phi: Array) -> Array:
+    """Dubins length from each state (column) to each arrival point phi (same shape)."""
+    return dubins_length(x, y, theta, rho * np.sin(phi), -rho * np.cos(phi), phi)
+
+
+def min_time(
+    x: Array,
+    y: Array,
+    theta: Array,
+    rho: float,
+    chunk: int = 256,
+) -> tuple[Array, Array]:
+    """(minimum times, arrival phi) for states (N,), in chunks to bound memory."""
+    x, y, theta = (np.ravel(np.asarray(v, dtype=np.float64)) for v in (x, y, theta))
+    out = [
+        _min_time(x[i : i + chunk], y[i : i + chunk], theta[i : i + chunk], rho)
+        for i in range(0, x.shape[0], chunk)
+    ]
+    return np.concatenate([o[0] for o in out]), np.concatenate([o[1] for o in out])
+
+
+def _min_time(
+    x: Array,
+    y: Array,
+    theta: Array,
+    rho: float,
+    samples: int = 1440,
+    refine: int = 3,
+    margin: float = 0.2,
+) -> tuple[Array, Array]:
+    """(minimum times, arrival phi) for states (N,): dense sampling, then grid zoom."""
+    x, y, theta = (np.asarray(v, dtype=np.float64)[:, None] for v in (x, y, theta))
+    step = TWO_PI / samples
+    phis = np.arange(samples) * step
+    f = to_circle(x, y, theta, rho, phis[None, :])
+    is_min = (f <= np.roll(f, 1, axis=1)) & (f <= np.roll(f, -1, axis=1)) & np.isfinite(f)
+    order = np.argsort(np.where(is_min, f, np.inf), axis=1)[:, :refine]
+    rows = np.arange(f.shape[0])[:, None]
+    cand_f = np.where(is_min[rows, order], f[rows, order], np.inf)
+    worth = cand_f <= cand_f[:, :1] + margin
+    best = np.min(f, axis=1)
+    best_phi = phis[np.argmin(f, axis=1)]
+    ks = np.arange(-8, 9)[None, None, :]
+    centre = phis[order]
+    h = step / 4.0
+    xs, ys, ts = x[:, :, None], y[:, :, None], theta[:, :, None]
+    while h > 1e-12:
+        grid = centre[:, :, None] + ks * h
+        v = to_circle(xs, ys, ts, rho, grid)
+        k = np.argmin(v, axis=2)
+        centre = np.take_along_axis(grid, k[:, :, None], axis=2)[:, :, 0]
+        h /= 4.0
+    v = np.where(worth, to_circle(x, y, theta, rho, centre), np.inf)
+    j = np.argmin(v, axis=1)
+    refined = v[np.arange(v.shape[0]), j]
+    better = refined < best
+    best = np.where(better, refined, best)
+    best_phi = np.where(better, centre[np.arange(v.shape[0]), j], best_phi)
+    return best, np.mod(best_phi, TWO_PI)
+
+
+class OmplDubins:
+    """OMPL's ``DubinsStateSpace`` (turning radius 1): distance and the miss of its own path."""
+
+    def __init__(self) -> None:
+        self.space = ob.DubinsStateSpace(1.0)
+        self._a = self.space.allocState()
+        self._b = self.space.allocState()
+        self._e = self.space.allocState()
+
+    def distance(
+        self, x0: float, y0: float, t0: float, x1: float, y1: float, t1: float
+    ) -> tuple[float, float]:
+        """(OMPL distance, how far OMPL's own path ends from the goal)."""
+        a, b, e = self._a, self._b, self._e
+        a.setX(x0)
+        a.setY(y0)
+        a.setYaw(t0)
+        b.setX(x1)
+        b.setY(y1)
+        b.setYaw(t1)
+        d = float(self.space.distance(a, b))
+        self.space.interpolate(a, b, 1.0 - 1e-13, e)
+        miss = math.hypot(e.getX() - x1, e.getY() - y1)
+        miss += abs(math.remainder(e.getYaw() - t1, TWO_PI))
+        return d, miss

@@ -1,0 +1,337 @@
+"""Paper §3 time-optimal synthesis: exactness against an independent oracle, the paper's special
+points and formulas, flying the plan, mirror/scaling, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.guidance.time_optimal import _plans as all_plans
+from companion.guidance.time_optimal import (
+    feedback_turn_rate,
+    fly_segments,
+    plan_first_turn_rates,
+    plan_times,
+    plan_to_circle,
+)
+from tests.guidance import dubins_oracle
+
+SQ3 = math.sqrt(3.0)
+
+
+def q_state(big_x, big_y):
+    """A point (X, Y) of the paper's (Q) plane as a full state: (x~, y~) = (X, -Y), theta = 0."""
+    return big_x, -big_y, 0.0
+
+
+def gamma_minus(t):
+    return -2.0 * math.sin(t), 2.0 * math.cos(t) - 1.0
+
+
+def q_flow(tau_list):
+    """Integrate (Q), q' = F + uG = (-1 + u Y, -u X) from q0 = (0, 1), for [(u, tau), ...]."""
+    big_x, big_y = 0.0, 1.0
+    for u, tau in tau_list:
+        if u == 0:
+            big_x -= tau
+            continue
+        # rotation about (0, 1/u)... exact: (X, Y - 1/u) rotates by angle -u t
+        cy = 1.0 / u
+        a = -u * tau
+        dx, dy = big_x, big_y - cy
+        big_x = dx * math.cos(a) - dy * math.sin(a)
+        big_y = cy + dx * math.sin(a) + dy * math.cos(a)
+    return big_x, big_y
+
+
+def _states(rng, n, rho):
+    """Random states from on-circle to 50 r away (inside C too), headings uniform."""
+    kind = rng.random(n)
+    dist = np.where(
+        kind < 0.3,
+        rng.uniform(-min(rho, 3.0), 3.0, n),
+        np.where(kind < 0.6, rng.uniform(0, 50, n), 10 ** rng.uniform(-9, -2, n)),
+    )
+    ang = rng.uniform(-np.pi, np.pi, n)
+    rr = rho + dist
+    th = np.arctan2(rr * np.cos(ang), -rr * np.sin(ang))  # tangent heading...
+    th = np.where(rng.random(n) < 0.7, rng.uniform(-np.pi, np.pi, n), th + rng.normal(0, 1e-3, n))
+    return rr * np.cos(ang), rr * np.sin(ang), th
+
+
+def _special_curve_states(rng, n):
+    """rho = 1: states near gamma^-, the family 1 and 3 switching curves, K1, the turnpike, K2."""
+    out = []
+    eps = lambda: 10 ** rng.uniform(-9, -2) * rng.choice([-1, 1])  # noqa: E731
+    for _ in range(n):
+        k = rng.integers(6)
+        if k == 0:
+            p = gamma_minus(rng.uniform(0, 2 * np.pi))
+        elif k == 1:
+            al = rng.uniform(np.pi / 2, 2 * np.pi / 3)
+            t1 = -al + math.acos(2 * math.cos(al))
+            p = q_flow([(-1, t1), (1, rng.uniform(0, 2 * math.acos(2 * math.cos(al))))])
+        elif k == 2:
+            al = rng.uniform(4 * np.pi / 3, 3 * np.pi / 2)
+            t1 = (-al + math.acos(2 * math.cos(al))) % (2 * np.pi)
+            p = q_flow([(-1, t1), (1, rng.uniform(0, 3))])
+        elif k == 3:
+            p = (rng.uniform(SQ3, 50), 0.0)
+        elif k == 4:
+            p = (-rng.uniform(SQ3, 50), 0.0)
+        else:
+            top = (-math.sqrt(59 * SQ3 / 2 - 51), (5 * SQ3 - 9) / 2)
+            mid = (-math.sqrt(15) / 4, -0.75)
+            bot = (-SQ3, -2.0)
+            a, b = (top, mid) if rng.random() < 0.5 else (mid, bot)
+            s = rng.random()
+            p = (a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]))
+        out.append(q_state(p[0] + eps(), p[1] + eps()))
+    x, y, th = (np.array(v) for v in zip(*out, strict=True))
+    return x, y, th
+
+
+def _check_against_oracle(x, y, th, rho):
+    mine = plan_times(x, y, th, 1.0, 1.0, "ccw", rho)
+    oracle, _ = dubins_oracle.min_time(x, y, th, rho)
+    rel = np.abs(mine - oracle) / np.maximum(oracle, 1.0)
+    worst = int(np.argmax(rel))
+    assert rel.max() <= 1e-7, (x[worst], y[worst], th[worst], mine[worst], oracle[worst])
+    return rel.max()
+
+
+@pytest.mark.parametrize(
+    ("rho", "seed", "n"),
+    [
+        (1.0, 11, 3000),
+        (1.0, 12, 2000),
+        (1.5, 13, 1500),
+        (2.0, 14, 1500),
+        (3.0, 15, 1000),
+        (4.0, 16, 1000),
+    ],
+)
+def test_minimum_time_equals_oracle(rho, seed, n):
+    """10,000 seeded states in all: T equals min over phi of the Dubins length to 1e-7 relative
+    (relative to max(T, r / V))."""
+    rng = np.random.default_rng(seed)
+    if seed == 12:
+        x, y, th = _special_curve_states(rng, n)
+    else:
+        x, y, th = _states(rng, n, rho)
+    _check_against_oracle(x, y, th, rho)
+
+
+def test_oracle_evaluator_agrees_with_ompl_where_ompl_is_exact():
+    rng = np.random.default_rng(5)
+    om = dubins_oracle.OmplDubins()
+    n = 3000
+    a = rng.uniform(-6, 6, (6, n))
+    a[2] = rng.uniform(-np.pi, np.pi, n)
+    a[5] = rng.uniform(-np.pi, np.pi, n)
+    mine = dubins_oracle.dubins_length(*a)
+    checked = 0
+    for i in range(n):
+        d, miss = om.distance(*a[:, i])
+        if miss < 1e-11:
+            assert abs(d - mine[i]) <= 1e-9 * (1 + d)
+            checked += 1
+    assert checked > 0.95 * n
+
+
+@pytest.mark.parametrize("rho", [1.0, 1.7, 4.0])
+def test_flying_the_plan_ends_on_the_circle_with_its_heading(rho):
+    rng = np.random.default_rng(int(rho * 10))
+    x, y, th = _states(rng, 300, rho)
+    for xi, yi, ti in zip(x, y, th, strict=True):
+        p = plan_to_circle(xi, yi, ti, 1.0, 1.0, "ccw", rho)
+        assert sum(d for _, d in p.segments) == pytest.approx(p.time_s, abs=1e-12)
+        assert all(u in (-1.0, 0.0, 1.0) for u, _ in p.segments)
+        xe, ye, te = fly_segments(xi, yi, ti, p.segments, 1.0)
+        assert abs(math.hypot(xe, ye) - rho) < 1e-7
+        assert abs(math.remainder(te - math.atan2(xe, -ye), 2 * math.pi)) < 1e-7
+
+
+def test_paper_special_points():
+    # q_S = gamma^-(pi/3) = (-sqrt 3, 0): bang for pi/3, start of the turnpike
+    p = plan_to_circle(*q_state(-SQ3, 0.0), 1.0)
+    assert p.time_s == pytest.approx(math.pi / 3, abs=1e-12)
+    assert p.kind == "bang" and p.segments[0][0] == -1.0
+    # q_bottom = (-sqrt 3, -2) = gamma^-(2 pi / 3)
+    assert plan_to_circle(*q_state(-SQ3, -2.0), 1.0).time_s == pytest.approx(
+        2 * math.pi / 3, abs=1e-12
+    )
+    # bar q_S = gamma^-(5 pi / 3) = (sqrt 3, 0): gamma^- still optimal there (not after)
+    assert plan_to_circle(*q_state(SQ3, 0.0), 1.0).time_s == pytest.approx(
+        5 * math.pi / 3, abs=1e-9
+    )
+    after = q_flow([(-1, 5 * math.pi / 3 + 0.05)])
+    assert plan_to_circle(*q_state(*after), 1.0).time_s < 5 * math.pi / 3 + 0.05 - 1e-3
+    # q_bottom and q_middle lie on the cut locus K2 (q_middle also on gamma_double): distinct
+    # optimal paths of equal time -- at q_middle three (two bang-bang, one bang-bang-bang)
+    for q, count in [((-math.sqrt(15) / 4, -0.75), 3)]:
+        plans = all_plans(*q_state(*q), 1.0, 1.0, "ccw", None)
+        ties = {
+            tuple((u, round(d, 6)) for u, d in p.segments)
+            for p in plans
+            if p.time_s <= plans[0].time_s + 1e-9
+        }
+        assert len(ties) == count, ties
+    # q_top, where K2 leaves the switching curve tangentially ((C, K)_2): its time is the
+    # oracle's, reached by the family 2.3 bang-bang path (+1, then -1)
+    q_top = (-math.sqrt(59 * SQ3 / 2 - 51), (5 * SQ3 - 9) / 2)
+    p = plan_to_circle(*q_state(*q_top), 1.0)
+    x, y, th = (np.array([v]) for v in q_state(*q_top))
+    assert p.time_s == pytest.approx(dubins_oracle.min_time(x, y, th, 1.0)[0][0], abs=1e-9)
+    assert p.kind == "bang-bang" and p.segments[0][0] == 1.0
+
+
+def test_tau1_tau2_switching_curve_family_1():
+    """eq. 3.10, 3.11: from q0, u = -1 for tau1 then +1 for tau2; the end point has T = tau1 + tau2
+    while that point is before the cut locus K2 (alpha up to about 2.02); for alpha nearer
+    2 pi / 3 the end point lies past K2 and a shorter path exists (the oracle agrees)."""
+    for al in np.linspace(np.pi / 2 + 1e-3, 2.0, 12):
+        t1 = -al + math.acos(2 * math.cos(al))
+        t2 = 2 * math.acos(2 * math.cos(al))
+        q = q_flow([(-1, t1), (1, t2)])
+        p = plan_to_circle(*q_state(*q), 1.0)
+        assert p.time_s == pytest.approx(t1 + t2, abs=1e-9)
+        assert p.kind == "bang-bang" and p.segments[0][0] == 1.0
+    for al in (2.05, 2.08):
+        t1 = -al + math.acos(2 * math.cos(al))
+        q = q_flow([(-1, t1), (1, 2 * math.acos(2 * math.cos(al)))])
+        assert (
+            plan_to_circle(*q_state(*q), 1.0).time_s < t1 + 2 * math.acos(2 * math.cos(al)) - 1e-2
+        )
+
+
+def test_remark_3_12_limit_and_discontinuity():
+    """V(q_n) = -alpha_n + 3 arccos(2 cos alpha_n) -> pi as alpha_n -> pi / 2, while V(q0) = 0."""
+    for al in [np.pi / 2 + 1e-2, np.pi / 2 + 1e-3, np.pi / 2 + 1e-4]:
+        t1 = -al + math.acos(2 * math.cos(al))
+        q = q_flow([(-1, t1), (1, 2 * math.acos(2 * math.cos(al)))])
+        expected = -al + 3 * math.acos(2 * math.cos(al))
+        assert plan_to_circle(*q_state(*q), 1.0).time_s == pytest.approx(expected, abs=1e-9)
+        assert math.hypot(q[0], q[1] - 1.0) < 1e-1
+    assert expected == pytest.approx(math.pi, abs=1e-3)
+    assert plan_to_circle(*q_state(0.0, 1.0), 1.0).kind == "on-circle"
+
+
+def test_lemma_3_13_straight_pieces_and_inflections_on_a_line_through_the_centre():
+    rng = np.random.default_rng(7)
+    seen = set()
+    for rho in (1.0, 2.5):
+        x, y, th = _states(rng, 400, rho)
+        for xi, yi, ti in zip(x, y, th, strict=True):
+            p = plan_to_circle(xi, yi, ti, 1.0, 1.0, "ccw", rho)
+            pts = []
+            state = (xi, yi, ti)
+            for k, seg in enumerate(p.segments[:-1]):
+                state = fly_segments(*state, [seg], 1.0)
+                nxt = p.segments[k + 1][0]
+                if seg[0] == 0.0 or nxt == 0.0 or nxt != seg[0]:
+                    pts.append(state)
+            if len(pts) >= 1 and p.kind in ("bang-singular-bang", "bang-bang-bang"):
+                seen.add(p.kind)
+                if p.kind == "bang-singular-bang":
+                    # the straight piece runs along a line through O
+                    sx, sy, sth = pts[0]
+                    assert abs(sx * math.sin(sth) - sy * math.cos(sth)) < 1e-7
+                else:
+                    (ax, ay, _), (bx, by, _) = pts
+                    assert abs(ax * by - ay * bx) < 1e-7 * (
+                        1 + math.hypot(ax, ay) * math.hypot(bx, by)
+                    )
+    assert seen == {"bang-singular-bang", "bang-bang-bang"}
+
+
+def test_k1_has_two_optimal_paths_of_equal_time():
+    for big_x in (2.0, 3.0, 10.0):
+        plans = all_plans(*q_state(big_x, 0.0), 1.0, 1.0, "ccw", None)
+        a, b = plans[0], next(p for p in plans[1:] if p.segments[0][0] != plans[0].segments[0][0])
+        assert b.time_s == pytest.approx(a.time_s, abs=1e-9)
+        # and just off K1 the tie breaks
+        up = plan_to_circle(*q_state(big_x, 1e-4), 1.0)
+        down = plan_to_circle(*q_state(big_x, -1e-4), 1.0)
+        assert up.segments[0][0] != down.segments[0][0]
+
+
+def test_design_facts_turnpike_and_gamma_minus():
+    for d in (SQ3, 2.0, 5.0, 40.0):
+        p = plan_to_circle(d, 0.0, math.pi, 1.0)  # heading straight at the centre
+        assert p.time_s == pytest.approx(d - SQ3 + math.pi / 3, abs=1e-12)
+    for t in np.linspace(0.05, 2 * np.pi / 3, 8):
+        assert plan_to_circle(*q_state(*gamma_minus(t)), 1.0).time_s == pytest.approx(t, abs=1e-12)
+
+
+def test_mirror_and_scaling():
+    rng = np.random.default_rng(3)
+    x, y, th = _states(rng, 200, 2.0)
+    t = plan_times(x, y, th, 1.0, 1.0, "ccw", 2.0)
+    assert np.allclose(plan_times(x, -y, -th, 1.0, 1.0, "cw", 2.0), t, rtol=1e-12, atol=1e-12)
+    assert np.allclose(plan_times(30 * x, 30 * y, th, 30.0, 15.0, "ccw", 60.0), 2 * t, rtol=1e-12)
+    u = plan_first_turn_rates(x, y, th, 1.0, 1.0, "ccw", 2.0)
+    assert np.array_equal(plan_first_turn_rates(x, -y, -th, 1.0, 1.0, "cw", 2.0), -u)
+    p = plan_to_circle(x[0], -y[0], -th[0], 1.0, 1.0, "cw", 2.0)
+    xe, ye, te = fly_segments(x[0], -y[0], -th[0], p.segments, 1.0)
+    assert abs(math.hypot(xe, ye) - 2.0) < 1e-7
+    assert abs(math.remainder(te - math.atan2(-xe, ye), 2 * math.pi)) < 1e-7  # clockwise tangent
+
+
+def test_scalar_and_batch_agree_and_feedback_on_circle():
+    rng = np.random.default_rng(4)
+    x, y, th = _states(rng, 50, 1.5)
+    t = plan_times(x, y, th, 1.0, 1.0, "ccw", 1.5)
+    for i in range(50):
+        assert plan_to_circle(x[i], y[i], th[i], 1.0, 1.0, "ccw", 1.5).time_s == t[i]
+    assert feedback_turn_rate(0.0, -30.0, 0.0, 10.0, 5.0, "ccw", 30.0) == pytest.approx(5.0 / 30.0)
+    assert feedback_turn_rate(0.0, 30.0, 0.0, 10.0, 5.0, "cw", 30.0) == pytest.approx(-5.0 / 30.0)
+
+
+def test_fly_segments_to_a_time_along_the_plan():
+    p = plan_to_circle(20.0, 5.0, 1.0, 2.0, 3.0)
+    half = fly_segments(20.0, 5.0, 1.0, p.segments, 3.0, t_s=p.time_s / 2)
+    rest = plan_to_circle(*half, 2.0, 3.0)
+    assert rest.time_s == pytest.approx(p.time_s / 2, abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"x_m": math.nan}, "x_m"),
+        ({"y_m": math.inf}, "y_m"),
+        ({"theta_rad": math.nan}, "theta_rad"),
+        ({"radius_m": 0.0}, "radius_m"),
+        ({"radius_m": -1.0}, "radius_m"),
+        ({"speed_m_s": 0.0}, "speed_m_s"),
+        ({"speed_m_s": math.nan}, "speed_m_s"),
+        ({"direction": "up"}, "direction"),
+        ({"circle_radius_m": 0.5}, "circle_radius_m"),
+        ({"circle_radius_m": math.inf}, "circle_radius_m"),
+    ],
+)
+def test_bad_input_names_the_argument(kwargs, name):
+    args = {
+        "x_m": 3.0,
+        "y_m": 4.0,
+        "theta_rad": 0.1,
+        "radius_m": 1.0,
+        "speed_m_s": 1.0,
+        "direction": "ccw",
+        "circle_radius_m": None,
+    }
+    args.update(kwargs)
+    for fn in (plan_to_circle, plan_times, plan_first_turn_rates, feedback_turn_rate):
+        with pytest.raises(ValueError, match=name):
+            fn(**args)
+
+
+def test_fly_segments_bad_input():
+    with pytest.raises(ValueError, match="duration"):
+        fly_segments(0.0, 0.0, 0.0, [(1.0, -1.0)], 1.0)
+    with pytest.raises(ValueError, match="speed_m_s"):
+        fly_segments(0.0, 0.0, 0.0, [(1.0, 1.0)], 0.0)
+    with pytest.raises(ValueError, match="t_s"):
+        fly_segments(0.0, 0.0, 0.0, [(1.0, 1.0)], 1.0, t_s=math.nan)
