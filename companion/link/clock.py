@@ -21,7 +21,8 @@ class VehicleClock:
     """
 
     reboot_backstep_s: float = 1.0
-    rate_window_s: float = 1.0
+    # Long enough that a burst of queued messages after a stall barely moves the estimate.
+    rate_window_s: float = 3.0
     max_rate: float = 100.0
 
     def __post_init__(self) -> None:
@@ -30,6 +31,7 @@ class VehicleClock:
         self._arrival_mono_s = 0.0
         self._ref: tuple[float, float] | None = None  # (vehicle t, mono) at the window start
         self.rate = 1.0  # vehicle seconds per monotonic second
+        self._windows = 0
         self._last_now_s = float("-inf")
         self.reboots = 0
 
@@ -62,8 +64,9 @@ class VehicleClock:
         t0, m0 = self._ref
         dm = mono_s - m0
         if dm >= self.rate_window_s:
-            measured = (t_s - t0) / dm
-            self.rate = min(max(measured, 1.0 / self.max_rate), self.max_rate)
+            measured = min(max((t_s - t0) / dm, 1.0 / self.max_rate), self.max_rate)
+            self.rate = measured if self._windows == 0 else 0.5 * (self.rate + measured)
+            self._windows += 1
             self._ref = (t_s, mono_s)
 
     def vehicle_time(self, time_boot_ms: int) -> float:

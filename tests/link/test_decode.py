@@ -217,9 +217,9 @@ def test_clock_reboot_keeps_time_continuous() -> None:
 
 def test_clock_follows_a_faster_than_real_time_vehicle() -> None:
     c = VehicleClock()
-    for i in range(60):  # vehicle runs 5x: 0.1 s of vehicle time every 0.02 s
+    for i in range(400):  # vehicle runs 5x: 0.1 s of vehicle time every 0.02 s
         c.observe(100 * i, 0.02 * i)
     assert c.rate == pytest.approx(5.0, rel=0.02)
-    t0 = c.now(59 * 0.02)
-    assert c.now(59 * 0.02 + 0.01) - t0 == pytest.approx(0.05, rel=0.05)
-    assert c.mono_at(t0 + 0.05) == pytest.approx(59 * 0.02 + 0.01, abs=1e-3)
+    t0 = c.now(399 * 0.02)
+    assert c.now(399 * 0.02 + 0.01) - t0 == pytest.approx(0.05, rel=0.05)
+    assert c.mono_at(t0 + 0.05) == pytest.approx(399 * 0.02 + 0.01, abs=1e-3)
