@@ -261,6 +261,8 @@ class Autopilot:
             self.queue(MAV.MAVLink_mission_count_message(src_sys, src_comp, 0, msg.mission_type))
         elif kind == "PARAM_REQUEST_LIST":
             self._send_params()
+        elif kind == "PARAM_REQUEST_READ":
+            self._send_params(msg.param_id, msg.param_index)
         elif kind == "HEARTBEAT":
             pass  # a GCS or companion saying hello
         elif not self.profile_message(msg, t_s, truth):
@@ -269,9 +271,12 @@ class Autopilot:
     def params(self) -> dict[str, float]:
         return {}
 
-    def _send_params(self) -> None:
+    def _send_params(self, only_id: str | None = None, only_index: int = -1) -> None:
+        """PARAM_VALUE for all (read-only) parameters, or the one asked for by id or index."""
         items = sorted(self.params().items())
         for index, (name, value) in enumerate(items):
+            if only_id is not None and name != only_id and index != only_index:
+                continue
             self.queue(
                 MAV.MAVLink_param_value_message(
                     name.encode(), value, MAV.MAV_PARAM_TYPE_REAL32, len(items), index
@@ -568,8 +573,9 @@ class Autopilot:
             self.queue(MAV.MAVLink_wind_message(direction, speed, float(w[2])))
 
     def bad_input_total(self) -> int:
+        """SYS_STATUS errors_comm: malformed or misaddressed input (not merely unhandled)."""
         c = self.counters
-        return c["not_for_us"] + c["nan_fields"] + c["ignored_messages"]
+        return c["not_for_us"] + c["nan_fields"]
 
     def home_position(self, t_s: float) -> Any:
         lat, lon, alt = self._home_lla

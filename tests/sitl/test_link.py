@@ -279,3 +279,20 @@ def test_link_decode_keeps_a_good_frame_after_junk() -> None:
     frame = MAV.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(enc)
     assert [m.get_type() for m in link.decode(b"junk\x00\x01" + frame)] == ["HEARTBEAT"]
     assert link.counters.bad_frames >= 1
+
+
+def test_parameters_are_readable_by_list_name_and_index() -> None:
+    h = Harness(scenario_dict(hale_vehicle("ardupilot", wp_loiter_radius_m=75.0)))
+    h.run(0.5)
+    h.send(MAV.MAVLink_param_request_list_message(1, 1))
+    h.send(MAV.MAVLink_param_request_read_message(1, 1, b"WP_LOITER_RAD", -1))
+    h.send(MAV.MAVLink_param_request_read_message(1, 1, b"NO_SUCH_PARAM", -1))
+    h.run(0.1)
+    values = h.messages("PARAM_VALUE")
+    listed = {m.param_id: m.param_value for m in values[:-1]}
+    assert len(listed) == values[0].param_count
+    assert listed["WP_LOITER_RAD"] == 75.0
+    assert values[-1].param_id == "WP_LOITER_RAD"
+    h.send(MAV.MAVLink_param_request_read_message(1, 1, b"", values[-1].param_index))
+    h.run(0.1)
+    assert h.messages("PARAM_VALUE")[-1].param_id == "WP_LOITER_RAD"
