@@ -22,13 +22,14 @@ target:
 guidance:
   law: time-optimal
   # A target driving at 5 m/s under a 4 m/s wind: the exact r_min circle is not flyable
-  # (DESIGN.md "Physical limits"); auto = r_min (1 + v/V)^2 + margin.
-  radius: auto
-  radius_margin_m: 5.0
+  # (DESIGN.md "Physical limits"). Flyable from r_min (1 + (5 + 3.9) / 20)^2 = 167 m; 180 m
+  # leaves room for the gusts. (radius: auto estimates this online but moves R mid-orbit.)
+  radius: 180.0
   direction: ccw
 output:
   style: rates
-  rate_hz: 20
+  # 10 Hz of vehicle time: the demo runs the simulator at 4x, so 40 steps per wall second.
+  rate_hz: 10
 origin:
   lat_deg: -35.363262
   lon_deg: 149.165237

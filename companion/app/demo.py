@@ -31,8 +31,8 @@ import yaml
 
 DEFAULT_SCENARIO = "configs/scenarios/demo_convoy.yaml"
 DEFAULT_CONFIG = "configs/demo.yaml"
-DEFAULT_SPEED = 10.0
-DEFAULT_DURATION_S = 360.0
+DEFAULT_SPEED = 4.0
+DEFAULT_DURATION_S = 240.0
 ENGAGE_AT_S = 10.0  # scripted pilot switch to the engage mode, simulated seconds
 WATCHDOG_S = 10.0  # the daemon pings every 5 s (WATCHDOG_USEC / 2); silence this long = hung
 READY_TIMEOUT_S = 30.0  # wall seconds from simulator start to the daemon's READY=1
@@ -296,15 +296,18 @@ class Progress:
             self._radius_m = r
         err = _num(row.get("radial_error_m"))
         state = row.get("state", "?")
+        kind = row.get("cmd_kind", "")
         if state == "TRACKING" and err is not None and self._radius_m:
-            phase = "orbiting" if err <= 0.1 * self._radius_m else "approaching"
+            phase = "on the circle" if err <= 0.1 * self._radius_m else "approaching"
+            if ":" in kind:  # the plan the core is flying, e.g. "rates:bang-bang"
+                phase += " (" + kind.split(":", 1)[1] + ")"
         else:
             phase = {"DISENGAGED": "waiting for the pilot"}.get(state, "-")
         err_text = f"{err:7.1f} m" if err is not None else "      - "
         r_text = f"R {self._radius_m:.0f} m" if self._radius_m else ""
-        line = f"t = {t:6.1f} s  {state:<10} {phase:<21} radial error {err_text}  {r_text}"
+        line = f"t = {t:6.1f} s  {state:<10} {phase:<32} radial error {err_text}  {r_text}"
         if self.tty:
-            self.stream.write("\r" + line.ljust(96))
+            self.stream.write("\r" + line.ljust(110))
         else:
             self.stream.write(line + "\n")
         self.stream.flush()

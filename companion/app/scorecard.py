@@ -7,7 +7,8 @@ Definitions (all horizontal, ENU metres, against the TRUE target position from t
 - captured at t_c: the first truth sample after which e(t) <= ``capture_fraction`` * R(t) holds
   for every later sample up to the end of the run, provided the run lasts at least
   ``min_dwell_s`` beyond t_c (otherwise "not captured": one sample in the band proves nothing).
-- steady-state error: RMS and maximum of e(t) over t >= t_c.
+- steady-state error: RMS and maximum of e(t) over t >= t_c; also over the last ``min_dwell_s``
+  of the engaged run (a figure even when the vehicle was never captured).
 - time in each supervision state: from steps.csv, each row's state held until the next row.
 
 The functions are pure (arrays in, numbers out); :func:`read_columns` is the only file reader.
@@ -118,6 +119,9 @@ class Scorecard:
     engage_time_s: float | None  # first TRACKING row in steps.csv
     steady_rms_m: float | None
     steady_max_m: float | None
+    last_window_rms_m: float | None = None  # over the last min_dwell_s, captured or not
+    last_window_max_m: float | None = None
+    window_s: float = 0.0
     state_durations_s: dict[str, float] = field(default_factory=dict)
     failures: tuple[str, ...] = ()
 
@@ -140,6 +144,12 @@ class Scorecard:
             rms, mx = self.steady_rms_m, self.steady_max_m
             out.append(
                 f"steady radial error    RMS {rms:.2f} m, max {mx:.2f} m"
+                f" ({100 * rms / r:.1f} % / {100 * mx / r:.1f} % of R)"
+            )
+        if self.last_window_rms_m is not None and self.last_window_max_m is not None:
+            rms, mx = self.last_window_rms_m, self.last_window_max_m
+            out.append(
+                f"{f'last {self.window_s:.0f} s error':<23}RMS {rms:.2f} m, max {mx:.2f} m"
                 f" ({100 * rms / r:.1f} % / {100 * mx / r:.1f} % of R)"
             )
         if self.state_durations_s:
@@ -215,6 +225,11 @@ def evaluate(
 
     err = radial_error_m(veh, tgt, r_t)
     t_c = capture_time_s(t, err, capture_fraction * r_t, min_dwell_s)
+    last = t >= t[-1] - min_dwell_s
+    if engage is not None:
+        last &= t >= engage
+    win_rms = float(np.sqrt(np.mean(err[last] ** 2))) if last.any() else None
+    win_max = float(np.max(err[last])) if last.any() else None
     failures: list[str] = []
     rms = mx = None
     if t_c is None:
@@ -240,6 +255,9 @@ def evaluate(
         engage_time_s=engage,
         steady_rms_m=rms,
         steady_max_m=mx,
+        last_window_rms_m=win_rms,
+        last_window_max_m=win_max,
+        window_s=min_dwell_s,
         state_durations_s=durations,
         failures=tuple(failures),
     )

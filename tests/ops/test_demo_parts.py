@@ -67,7 +67,7 @@ def test_progress_lines_without_a_terminal() -> None:
     lines = out.getvalue().splitlines()
     assert len(lines) == 2  # t = 10 s is within PROGRESS_EVERY_S of t = 0
     assert "waiting for the pilot" in lines[0]
-    assert "orbiting" in lines[1] and "4.0 m" in lines[1] and "R 130 m" in lines[1]
+    assert "on the circle" in lines[1] and "4.0 m" in lines[1] and "R 130 m" in lines[1]
 
 
 def test_missing_scenario_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

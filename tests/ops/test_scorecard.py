@@ -45,6 +45,8 @@ def test_periodic_error_after_capture_has_sine_rms_and_amplitude() -> None:
     assert card.steady_max_m == pytest.approx(a, rel=1e-3)
     assert card.passed and card.radius_m == R
     assert card.duration_s == pytest.approx(220.0)
+    # The last 60 s are three whole periods of the same sine.
+    assert card.last_window_rms_m == pytest.approx(a / math.sqrt(2), rel=2e-3)
 
 
 def test_exponential_approach_is_captured_when_it_enters_the_band() -> None:
