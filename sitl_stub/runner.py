@@ -160,7 +160,10 @@ class Simulation:
                 msgs, run.inbox = run.inbox, []
                 if run.faults.incoming(t0, len(msgs)):
                     for msg in msgs:
-                        ap.handle(msg, t0, run.truth)
+                        try:
+                            ap.handle(msg, t0, run.truth)
+                        except Exception:  # a message the handlers did not foresee: never fatal
+                            ap.counters["internal_errors"] += 1
             modes, reboot = run.events.due(t0)
             for mode in modes:
                 ap.pilot_mode(mode, t0, run.truth)
@@ -294,6 +297,7 @@ class Runner:
             )
         self.sim = Simulation(scenario, truth_path, truth_rate_hz)
         self.speed = speed
+        self.slips = 0
         self._stop = False
         try:
             for index, run in enumerate(self.sim.vehicles):
@@ -322,7 +326,7 @@ class Runner:
         sim = self.sim
         end_s = sim.scenario.duration_s if duration_s is None else duration_s
         n_steps = math.ceil(end_s / sim.dt_s - 1e-9)
-        wall0 = time.monotonic()
+        start = wall0 = time.monotonic()
         while sim.step_index < n_steps and not self._stop:
             for run in sim.vehicles:
                 run.inbox.extend(run.link.poll())
@@ -333,6 +337,10 @@ class Runner:
             if self.speed is None:
                 continue
             deadline = wall0 + sim.t_s / self.speed
+            if time.monotonic() - deadline > 0.5:
+                # Far behind (a loaded machine): slip the schedule instead of bursting to catch up.
+                wall0 = time.monotonic() - sim.t_s / self.speed
+                self.slips += 1
             while not self._stop:
                 wait_s = deadline - time.monotonic()
                 if wait_s <= 0.0:
@@ -340,7 +348,7 @@ class Runner:
                 wait_readable(self._sockets, wait_s)
                 for run in sim.vehicles:  # decode now; applied at the next step boundary
                     run.inbox.extend(run.link.poll())
-        return time.monotonic() - wall0
+        return time.monotonic() - start
 
     def close(self) -> None:
         for run in self.sim.vehicles:

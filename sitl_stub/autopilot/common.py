@@ -125,6 +125,7 @@ class Autopilot:
             "unsupported_commands": 0,
             "refused_commands": 0,
             "dropped_while_rebooting": 0,
+            "internal_errors": 0,
         }
         self.last_command = ""
         self.armed = spec.armed
