@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from companion import validation
-from companion.guidance import dubins
+from companion.guidance import dubins, time_optimal_scalar
 
 Segment = tuple[float, float]  # (turn_rate_rad_s, duration_s)
 
@@ -179,8 +179,34 @@ def plan_to_circle(
     direction: str = "ccw",
     circle_radius_m: float | None = None,
 ) -> Plan:
-    """Minimum-time plan from (x, y, theta) to C (paper §3; R > r per the issue's §4)."""
-    return _plans(x_m, y_m, theta_rad, radius_m, speed_m_s, direction, circle_radius_m)[0]
+    """Minimum-time plan from (x, y, theta) to C (paper §3; R > r per the issue's §4).
+
+    ``time_s`` is the exact minimum time, ``segments`` the (turn rate in {-V/r, 0, +V/r},
+    duration) pieces that fly it, ``kind`` e.g. "bang-singular-bang" or "on-circle"."""
+    x = validation.finite("x_m", x_m)
+    y = validation.finite("y_m", y_m)
+    th = validation.finite("theta_rad", theta_rad)
+    r = validation.positive("radius_m", radius_m)
+    v = validation.positive("speed_m_s", speed_m_s)
+    rho = validation.circle_radius(r, circle_radius_m) / r
+    sign = validation.direction_sign(direction)
+    x, y, th = x / r, sign * y / r, sign * th
+    pos_err = abs(math.hypot(x, y) - rho)
+    head_err = abs(math.remainder(th - math.atan2(x, -y), 2.0 * math.pi))
+    if pos_err <= ON_CIRCLE_TOL and head_err <= ON_CIRCLE_TOL:
+        return Plan(0.0, (), "on-circle")
+    length, pieces = time_optimal_scalar.shortest(x, y, th, rho)
+    t_unit = r / v
+    segs: list[Segment] = []
+    for s_k, piece in pieces:
+        if piece <= _MIN_PIECE:
+            continue
+        u = sign * s_k / t_unit
+        if segs and segs[-1][0] == u:
+            segs[-1] = (u, segs[-1][1] + piece * t_unit)
+        else:
+            segs.append((u, piece * t_unit))
+    return Plan(length * t_unit, tuple(segs), _kind(segs))
 
 
 def fly_segments(

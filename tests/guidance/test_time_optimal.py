@@ -280,14 +280,30 @@ def test_mirror_and_scaling():
     assert abs(math.remainder(te - math.atan2(-xe, ye), 2 * math.pi)) < 1e-7  # clockwise tangent
 
 
-def test_scalar_and_batch_agree_and_feedback_on_circle():
-    rng = np.random.default_rng(4)
-    x, y, th = _states(rng, 50, 1.5)
-    t = plan_times(x, y, th, 1.0, 1.0, "ccw", 1.5)
-    for i in range(50):
-        assert plan_to_circle(x[i], y[i], th[i], 1.0, 1.0, "ccw", 1.5).time_s == t[i]
+@pytest.mark.parametrize("rho", [1.0, 1.5, 2.0, 4.0])
+def test_scalar_fast_path_agrees_with_the_batch_form(rho):
+    rng = np.random.default_rng(int(40 * rho))
+    x, y, th = _states(rng, 1500, rho)
+    if rho == 1.0:
+        sx, sy, sth = _special_curve_states(rng, 1500)
+        x, y, th = np.r_[x, sx], np.r_[y, sy], np.r_[th, sth]
+    t = plan_times(x, y, th, 1.0, 1.0, "ccw", rho)
+    u = plan_first_turn_rates(x, y, th, 1.0, 1.0, "ccw", rho)
+    for i in range(x.shape[0]):
+        p = plan_to_circle(x[i], y[i], th[i], 1.0, 1.0, "ccw", rho)
+        assert p.time_s == pytest.approx(t[i], rel=1e-11, abs=1e-11)
+        if p.segments and abs(p.time_s - t[i]) < 1e-13:
+            assert p.segments[0][0] == u[i] or p.segments[0][1] < 1e-9
+
+
+def test_feedback_on_the_circle_flies_the_circle():
     assert feedback_turn_rate(0.0, -30.0, 0.0, 10.0, 5.0, "ccw", 30.0) == pytest.approx(5.0 / 30.0)
     assert feedback_turn_rate(0.0, 30.0, 0.0, 10.0, 5.0, "cw", 30.0) == pytest.approx(-5.0 / 30.0)
+    # far out, heading at the centre: the plan's first segment (straight, the turnpike)
+    assert feedback_turn_rate(200.0, 0.0, math.pi, 10.0, 5.0) == 0.0
+    # and it is pure: the same inputs give the same command
+    a = feedback_turn_rate(12.0, 3.0, 0.4, 10.0, 5.0, previous_turn_rate_rad_s=0.5)
+    assert a == feedback_turn_rate(12.0, 3.0, 0.4, 10.0, 5.0, previous_turn_rate_rad_s=0.5)
 
 
 def test_fly_segments_to_a_time_along_the_plan():
