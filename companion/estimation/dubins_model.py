@@ -95,45 +95,6 @@ def jacobian(x: Array, dt_s: float) -> Array:
     return f
 
 
-def arc_functions_vec(a: Array) -> tuple[Array, Array, Array, Array]:
-    """``arc_functions`` on an array of angles."""
-    small = np.abs(a) < _SERIES_BELOW
-    safe = np.where(small, 1.0, a)
-    sa, ca, h = np.sin(safe), np.cos(safe), np.sin(0.5 * safe)
-    s, c = sa / safe, 2.0 * h * h / safe
-    ds, dc = (ca - s) / safe, (sa - c) / safe
-    a2 = a * a
-    s = np.where(small, 1.0 - a2 / 6.0 + a2 * a2 / 120.0, s)
-    c = np.where(small, a * (0.5 - a2 / 24.0 + a2 * a2 / 720.0), c)
-    ds = np.where(small, a * (-1.0 / 3.0 + a2 / 30.0 - a2 * a2 / 840.0), ds)
-    dc = np.where(small, 0.5 - a2 / 8.0 + a2 * a2 / 144.0, dc)
-    return s, c, ds, dc
-
-
-def control_columns(x: Array, s_s: Array, dt_s: float) -> Array:
-    """(n, 7, 3): columns of F(x(s), dt - s) for (u1, u2, u3), one block per injection time s.
-
-    Noise entering the controls at time s moves the state at dt as the flow from x(s) over
-    dt - s moves it w.r.t. its controls; x(s) only matters through its heading theta + u3 s.
-    """
-    th, v, w = float(x[ITH]), float(x[IU1]), float(x[IU3])
-    tau = dt_s - s_s
-    s, c, ds, dc = arc_functions_vec(w * tau)
-    ths = th + w * s_s
-    ct, st = np.cos(ths), np.sin(ths)
-    g = np.zeros((s_s.shape[0], STATE_DIM, 3))
-    g[:, IZ1, 0] = tau * (ct * s - st * c)
-    g[:, IZ2, 0] = tau * (st * s + ct * c)
-    g[:, IU1, 0] = 1.0
-    g[:, IZ3, 1] = tau
-    g[:, IU2, 1] = 1.0
-    g[:, IZ1, 2] = v * tau * tau * (ct * ds - st * dc)
-    g[:, IZ2, 2] = v * tau * tau * (st * ds + ct * dc)
-    g[:, ITH, 2] = tau
-    g[:, IU3, 2] = 1.0
-    return g
-
-
 def quadrature_nodes(turn_rad: float) -> int:
     """Gauss-Legendre nodes for a step turning ``turn_rad``: 3 when straight, more on long arcs."""
     return min(3 + math.ceil(abs(turn_rad) / 0.5), 24)
@@ -153,11 +114,52 @@ def process_noise(x: Array, dt_s: float, q: tuple[float, float, float]) -> Array
 
     ``q = (q1, q2, q3)``: PSDs of the speed, climb-rate and turn-rate random walks
     (m^2/s^3, m^2/s^3, rad^2/s^3). ``x`` is the state at the start of the step; ``dt_s >= 0``.
+
+    Noise entering the controls at time s moves the state at dt as the flow from x(s) over
+    tau = dt - s moves it w.r.t. its controls (the u1, u2, u3 columns of ``jacobian``); x(s)
+    matters only through its heading theta + u3 s. Summed over Gauss-Legendre nodes in s.
     """
     if dt_s <= 0.0:
         return np.zeros((STATE_DIM, STATE_DIM))
-    nodes, weights = _gauss_legendre(quadrature_nodes(float(x[IU3]) * dt_s))
-    g = control_columns(x, 0.5 * dt_s * (nodes + 1.0), dt_s)
-    wq = (0.5 * dt_s * weights)[:, None] * np.asarray(q, dtype=np.float64)[None, :]
-    out = np.tensordot(g * wq[:, None, :], g, axes=([0, 2], [0, 2]))
-    return 0.5 * (out + out.T)
+    th, v, w = float(x[ITH]), float(x[IU1]), float(x[IU3])
+    q1, q2, q3 = q
+    nodes, weights = _gauss_legendre(quadrature_nodes(w * dt_s))
+    # Accumulators for the non-zero entries of Q (upper triangle).
+    e11 = e12 = e22 = e1t = e2t = e1v = e2v = e1w = e2w = 0.0
+    e33 = e3z = ezz = ett = etw = eww = evv = 0.0
+    for node, weight in zip(nodes.tolist(), weights.tolist(), strict=True):
+        s_s = 0.5 * dt_s * (node + 1.0)
+        tau = dt_s - s_s
+        wt = 0.5 * dt_s * weight
+        sa, ca, dsa, dca = arc_functions(w * tau)
+        ths = th + w * s_s
+        ct, st = math.cos(ths), math.sin(ths)
+        a1, b1 = tau * (ct * sa - st * ca), tau * (st * sa + ct * ca)  # d pos / d u1
+        k = v * tau * tau
+        a3, b3 = k * (ct * dsa - st * dca), k * (st * dsa + ct * dca)  # d pos / d u3
+        w1, w2, w3 = wt * q1, wt * q2, wt * q3
+        e11 += w1 * a1 * a1 + w3 * a3 * a3
+        e12 += w1 * a1 * b1 + w3 * a3 * b3
+        e22 += w1 * b1 * b1 + w3 * b3 * b3
+        e1v += w1 * a1
+        e2v += w1 * b1
+        evv += w1
+        e33 += w2 * tau * tau
+        e3z += w2 * tau
+        ezz += w2
+        e1t += w3 * a3 * tau
+        e2t += w3 * b3 * tau
+        e1w += w3 * a3
+        e2w += w3 * b3
+        ett += w3 * tau * tau
+        etw += w3 * tau
+        eww += w3
+    out = np.zeros((STATE_DIM, STATE_DIM))
+    for i, j, val in (
+        (IZ1, IZ1, e11), (IZ1, IZ2, e12), (IZ2, IZ2, e22),
+        (IZ1, ITH, e1t), (IZ2, ITH, e2t), (IZ1, IU1, e1v), (IZ2, IU1, e2v),
+        (IZ1, IU3, e1w), (IZ2, IU3, e2w), (IZ3, IZ3, e33), (IZ3, IU2, e3z),
+        (ITH, ITH, ett), (ITH, IU3, etw), (IU1, IU1, evv), (IU2, IU2, ezz), (IU3, IU3, eww),
+    ):  # fmt: skip
+        out[i, j] = out[j, i] = val
+    return out

@@ -46,7 +46,7 @@ class TargetPrediction:
     speed_m_s: float  # horizontal, >= 0
     speed_std_m_s: float
     heading_rad: float  # ENU, from East, CCW; meaningful only when heading_known
-    turn_rate_rad_s: float  # the filter's estimate (forecasts shrink it, see shrink_sigma)
+    turn_rate_rad_s: float  # the filter's estimate (forecasts shrink it, see turn_shrink_sigma)
     heading_known: bool  # False while the target is (nearly) stationary or not yet seen moving
 
 
@@ -62,9 +62,8 @@ class TargetEstimator:
     turn_hold_s : forecasts hold the estimated turn rate this long, then go straight (None: the
         paper's model, the turn is held for the whole horizon). Covariances always follow the
         paper's model, so the turn-rate uncertainty keeps growing the predicted covariance.
-    shrink_sigma : forecasts shrink a turn rate w of standard deviation s to w (1 - k^2 s^2/w^2)+
-        with k = shrink_sigma (0: off); likewise the climb rate, and the speed while the
-        heading is unknown.
+    turn_shrink_sigma, climb_shrink_sigma : forecasts shrink a rate w of standard deviation s
+        to w (1 - k^2 s^2 / w^2)+ with k the given value (0: off): zero within k sigmas.
     q_adapt_max, q_adapt_tau_s : adaptive process noise, Q scaled by the mean NIS / dof over
         about q_adapt_tau_s, clipped to [1, q_adapt_max] (1: off).
     speed_stop_m_s : below this speed the heading is treated as unobservable.
@@ -82,9 +81,9 @@ class TargetEstimator:
         alt_std_m: float | None = None,
         vel_std_m_s: float = 0.5,
         climb_std_m_s: float | None = None,
-        q_speed_m2_s3: float = 0.5,
-        q_climb_m2_s3: float = 0.05,
-        q_turn_rad2_s3: float = 1e-3,
+        q_speed_m2_s3: float = 0.3,
+        q_climb_m2_s3: float = 0.02,
+        q_turn_rad2_s3: float = 3e-4,
         init_speed_std_m_s: float = 30.0,
         init_turn_std_rad_s: float = 0.1,
         turn_rate_max_rad_s: float = 1.0,
@@ -93,9 +92,10 @@ class TargetEstimator:
         speed_stop_m_s: float = 0.5,
         zero_turn_std_rad_s: float = 0.01,
         turn_hold_s: float | None = None,
-        shrink_sigma: float = 1.0,
-        q_adapt_max: float = 1.0,
-        q_adapt_tau_s: float = 2.0,
+        turn_shrink_sigma: float = 1.0,
+        climb_shrink_sigma: float = 2.0,
+        q_adapt_max: float = 30.0,
+        q_adapt_tau_s: float = 1.0,
         gate_prob: float = 0.9999,
         glitch_reset_s: float = 3.0,
         glitch_reset_samples: int = 5,
@@ -134,7 +134,8 @@ class TargetEstimator:
             gate_chi2_pos=float(scipy.stats.chi2.ppf(prob, 3)),
             gate_chi2_pos_vel=float(scipy.stats.chi2.ppf(prob, 6)),
             turn_hold_s=turn_hold_s,
-            shrink_sigma=_non_negative("shrink_sigma", shrink_sigma),
+            turn_shrink_sigma=_non_negative("turn_shrink_sigma", turn_shrink_sigma),
+            climb_shrink_sigma=_non_negative("climb_shrink_sigma", climb_shrink_sigma),
             q_adapt_max=_at_least_one("q_adapt_max", q_adapt_max),
             q_adapt_tau_s=validation.positive("q_adapt_tau_s", q_adapt_tau_s),
         )
@@ -276,12 +277,11 @@ def forecast(track: Track, t_s: float) -> TargetPrediction:
     h = t_s - track.t_s
     x, p = track.ekf.x, track.ekf.P
     w_est = float(x[dm.IU3])
-    if tun.shrink_sigma > 0.0:
-        # A turn rate within a few sigmas of zero is mostly noise: forecast it shrunk towards
-        # straight (the covariance keeps the full spread).
-        x = x.copy()
-        x[dm.IU3] = shrink(w_est, float(p[dm.IU3, dm.IU3]), tun.shrink_sigma)
-        x[dm.IU2] = shrink(float(x[dm.IU2]), float(p[dm.IU2, dm.IU2]), tun.shrink_sigma)
+    # Turn and climb rates within a few sigmas of zero are mostly noise: forecast them shrunk
+    # towards straight and level (the covariance keeps the full spread).
+    x = x.copy()
+    x[dm.IU3] = shrink(w_est, float(p[dm.IU3, dm.IU3]), tun.turn_shrink_sigma)
+    x[dm.IU2] = shrink(float(x[dm.IU2]), float(p[dm.IU2, dm.IU2]), tun.climb_shrink_sigma)
     h1 = h if tun.turn_hold_s is None else min(h, tun.turn_hold_s)
     f1 = dm.jacobian(x, h1)
     x1 = dm.propagate(x, h1)
@@ -303,16 +303,10 @@ def forecast(track: Track, t_s: float) -> TargetPrediction:
     pos_cov = p1[:3, :3].copy()
     vel_cov = jv @ p1 @ jv.T
     if not track.heading_known:
-        dt_cv = t_s - track.cv.t_s
-        cpos, cvel, ccov = track.cv.forecast(dt_cv)
-        if tun.shrink_sigma > 0.0:
-            # Same for the velocity of a (nearly) stopped target: noise, not motion.
-            speed_cv = float(np.hypot(cvel[0], cvel[1]))
-            g = shrink(speed_cv, 2.0 * track.cv.vel_var_m2_s2, tun.shrink_sigma) / max(
-                speed_cv, 1e-12
-            )
-            cvel = g * cvel
-            cpos = track.cv.pos + dt_cv * cvel
+        # The constant-velocity filter does not see the target moving (else the heading would
+        # have been seeded): forecast it standing still, with that filter's growing covariance.
+        _, _, ccov = track.cv.forecast(t_s - track.cv.t_s)
+        cpos, cvel = track.cv.pos, np.zeros(2)
         pos[:2], vel[:2] = cpos, cvel
         pos_cov[:2, :] = 0.0
         pos_cov[:, :2] = 0.0

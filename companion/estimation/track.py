@@ -43,7 +43,8 @@ class Tuning:
     gate_chi2_pos: float
     gate_chi2_pos_vel: float
     turn_hold_s: float | None
-    shrink_sigma: float
+    turn_shrink_sigma: float
+    climb_shrink_sigma: float
     q_adapt_max: float
     q_adapt_tau_s: float
 

@@ -60,9 +60,6 @@ def test_arc_functions_are_continuous_across_the_series_switch() -> None:
     below = dm.arc_functions(np.nextafter(1e-2, 0.0))
     above = dm.arc_functions(1e-2)
     assert np.allclose(below, above, rtol=1e-13, atol=1e-15)
-    vec = dm.arc_functions_vec(np.array([0.0, 1e-9, 9.99e-3, 1e-2, 0.5, -3.0]))
-    for i, a in enumerate([0.0, 1e-9, 9.99e-3, 1e-2, 0.5, -3.0]):
-        assert np.allclose([v[i] for v in vec], dm.arc_functions(a), rtol=1e-14, atol=1e-16)
 
 
 @pytest.mark.parametrize("x", STATES)

@@ -103,7 +103,7 @@ def test_malformed_arguments_raise_value_error_naming_them(args: tuple, name: st
         ({"glitch_reset_samples": 1}, "glitch_reset_samples"),
         ({"glitch_reset_samples": 2.5}, "glitch_reset_samples"),
         ({"turn_hold_s": 0.0}, "turn_hold_s"),
-        ({"shrink_sigma": -1.0}, "shrink_sigma"),
+        ({"turn_shrink_sigma": -1.0}, "turn_shrink_sigma"),
         ({"q_adapt_max": 0.5}, "q_adapt_max"),
     ],
 )
