@@ -143,13 +143,17 @@ def free_udp_port() -> int:
 
 @pytest.fixture
 def mavlink20_env() -> Iterator[None]:
+    from pymavlink import mavutil
+
     old = os.environ.get("MAVLINK20")
+    old_dialect = mavutil.current_dialect
     os.environ["MAVLINK20"] = "1"
     yield
     if old is None:
         os.environ.pop("MAVLINK20", None)
     else:
         os.environ["MAVLINK20"] = old
+    mavutil.set_dialect(old_dialect)  # other tests in this worker get mavutil as they left it
 
 
 def wrap_deg(a: float) -> float:

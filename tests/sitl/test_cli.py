@@ -170,3 +170,27 @@ def test_console_script_is_installed() -> None:
     assert done.returncode == 0
     for flag in ("--scenario", "--speed", "--master", "--out", "--truth", "--duration"):
         assert flag in done.stdout
+
+
+def test_paced_and_max_speed_runs_write_the_same_truth(tmp_path: Path) -> None:
+    outs = []
+    for speed in ("20", "max"):
+        truth = tmp_path / f"truth_{speed}.csv"
+        done = _run(
+            [
+                "--scenario",
+                str(SCENARIOS / "ardupilot_faults.yaml"),
+                "--speed",
+                speed,
+                "--master",
+                "udpin:127.0.0.1:0",
+                "--duration",
+                "8",
+                "--truth",
+                str(truth),
+                "--quiet",
+            ]
+        )
+        assert done.returncode == 0, done.stderr
+        outs.append(truth.read_text())
+    assert outs[0] == outs[1]
