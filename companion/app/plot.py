@@ -3,8 +3,9 @@
 Reads ``LOGDIR/steps.csv`` (the daemon's view, docs/architecture.md) and, when present,
 ``LOGDIR/truth.csv`` (the simulator's ground truth). Left: the ground track of vehicle and target
 (truth when there is one, else the daemon's estimate) with the circle C_{t+t*} the daemon was
-flying toward at a few times and at the end. Right: radial error against time on a log scale
-(the daemon's own and, with truth, against the true target) over bands coloured by supervision
+flying toward at a few times and at the end. Right: signed radial error |p - c| - R against
+time, linear inside the capture band and logarithmic beyond it (the daemon's view against its
+target estimate and, with truth, against the true target), over bands coloured by supervision
 state. matplotlib is an optional extra (``pip install 'companion[plot]'``), Agg backend only.
 """
 
@@ -20,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.app.scorecard import Columns, evaluate, radial_error_m, read_columns, step_lookup
+from companion.app.scorecard import Columns, evaluate, read_columns, step_lookup
 
 INSTALL_HINT = (
     "matplotlib is needed for plots: pip install 'companion[plot]'  (or pip install matplotlib)"
@@ -35,7 +36,6 @@ STATE_COLOURS = {
 }
 N_CIRCLES = 5  # circles drawn along the way, besides the final one
 CAPTURE_FRACTION = 0.1  # the scorecard's default band
-ERROR_FLOOR_M = 0.1  # log axis: smaller errors are drawn at this value
 
 
 class PlotUnavailable(RuntimeError):
@@ -162,6 +162,12 @@ def _draw_map(ax: Any, run: _Run) -> None:
     ax.legend(loc="best", fontsize=8)
 
 
+def _signed(veh_en_m: np.ndarray, tgt_en_m: np.ndarray, radius_m: np.ndarray) -> np.ndarray:
+    """|vehicle - target| - R: negative inside the circle, positive outside."""
+    d = np.hypot(veh_en_m[:, 0] - tgt_en_m[:, 0], veh_en_m[:, 1] - tgt_en_m[:, 1])
+    return np.asarray(d - radius_m, dtype=np.float64)
+
+
 def _draw_error(ax: Any, run: _Run, capture_time_s: float | None, patch: Any) -> None:
     st, col = run.t_s, run.col
     nan = np.full(len(st), math.nan)
@@ -171,14 +177,18 @@ def _draw_error(ax: Any, run: _Run, capture_time_s: float | None, patch: Any) ->
         ax.axvspan(t0, t1, color=colour, lw=0)
         legend.setdefault(s, patch(color=colour, label=s))
     handles = []
-    err = col.get("radial_error_m", nan)
-    if np.isfinite(err).any():
-        (h,) = ax.plot(
-            st, np.maximum(err, ERROR_FLOOR_M), color="#555555", lw=0.9, label="daemon's view"
-        )
-        handles.append(h)
     cr = col.get("circle_radius_m", nan)
     ok_r = np.isfinite(cr) & (cr > 0)
+    band = CAPTURE_FRACTION * float(np.median(cr[ok_r])) if ok_r.any() else 10.0
+    # The daemon's view: vehicle against its own target estimate z(t) (steps.csv).
+    veh = np.column_stack([col.get("veh_e_m", nan), col.get("veh_n_m", nan)])
+    est = np.column_stack([col.get("tgt_e_m", nan), col.get("tgt_n_m", nan)])
+    daemon_err = _signed(veh, est, cr)
+    if not np.isfinite(daemon_err).any():
+        daemon_err = col.get("radial_error_m", nan)  # unsigned, as the core logs it
+    if np.isfinite(daemon_err).any():
+        (h,) = ax.plot(st, daemon_err, color="#555555", lw=0.8, label="daemon's view (estimate)")
+        handles.append(h)
     if (
         run.truth_t_s is not None
         and run.truth_veh_en_m is not None
@@ -186,27 +196,22 @@ def _draw_error(ax: Any, run: _Run, capture_time_s: float | None, patch: Any) ->
         and ok_r.any()
     ):
         tt = run.truth_t_s
-        r_t = step_lookup(tt, st[ok_r], cr[ok_r])
-        true_err = radial_error_m(run.truth_veh_en_m, run.truth_tgt_en_m, r_t)
         inside = tt >= st[ok_r][0]  # no circle before the first one the daemon chose
-        (h,) = ax.plot(
-            tt[inside],
-            np.maximum(true_err[inside], ERROR_FLOOR_M),
-            color="#1f77b4",
-            lw=1.1,
-            label="against true target",
-        )
+        r_t = step_lookup(tt[inside], st[ok_r], cr[ok_r])
+        true_err = _signed(run.truth_veh_en_m[inside], run.truth_tgt_en_m[inside], r_t)
+        (h,) = ax.plot(tt[inside], true_err, color="#1f77b4", lw=1.1, label="against true target")
         handles.append(h)
-    if ok_r.any():
-        band = CAPTURE_FRACTION * float(np.median(cr[ok_r]))
-        ax.axhline(band, color="#2ca02c", lw=0.8, ls=":")
-        ax.annotate(
-            f" capture band {100 * CAPTURE_FRACTION:.0f} % of R",
-            (float(st[0]), band),
-            fontsize=7,
-            color="#2ca02c",
-            va="bottom",
-        )
+    ax.axhspan(-band, band, color="#ffffff", alpha=0.55, lw=0)  # a lighter strip over any state
+    for y in (-band, band):
+        ax.axhline(y, color="#006d2c", lw=0.8, ls="--")
+    ax.annotate(
+        f" capture band ±{100 * CAPTURE_FRACTION:.0f} % of R",
+        (float(st[0]), band),
+        fontsize=7,
+        color="#006d2c",
+        va="bottom",
+    )
+    ax.axhline(0.0, color="#006d2c", lw=0.8)
     if capture_time_s is not None:
         ax.axvline(capture_time_s, color="#2ca02c", lw=1.0)
         ax.annotate(
@@ -216,10 +221,11 @@ def _draw_error(ax: Any, run: _Run, capture_time_s: float | None, patch: Any) ->
             fontsize=8,
             color="#2ca02c",
         )
-    ax.set_yscale("log")
+    # Linear inside the band (the steady error), logarithmic beyond it (the approach).
+    ax.set_yscale("symlog", linthresh=band)
     ax.set_xlim(float(st[0]), float(st[-1]))
     ax.set_xlabel("t (s, vehicle time)")
-    ax.set_ylabel("radial error | |p - c| - R | (m)")
+    ax.set_ylabel("radial error |p - c| - R (m; < 0 inside the circle)")
     ax.set_title("radial error and supervision state")
     ax.grid(True, which="major", lw=0.3)
     ax.legend(handles=handles + list(legend.values()), loc="upper right", fontsize=8)

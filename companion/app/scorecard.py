@@ -156,8 +156,7 @@ class Scorecard:
             parts = ", ".join(f"{k} {v:.1f} s" for k, v in self.state_durations_s.items())
             out.append(f"time per state         {parts}")
         out.append(
-            "result                "
-            + ("PASS" if self.passed else "FAIL: " + "; ".join(self.failures))
+            f"{'result':<23}" + ("PASS" if self.passed else "FAIL: " + "; ".join(self.failures))
         )
         return out
 
