@@ -524,10 +524,24 @@ def _report(out_dir: Path, prep: Prepared, failures: list[str], no_plot: bool, o
         if p.exists():
             print(f"  {label:<15} {p}", file=out)
     if failures:
+        crashed = [f for f in failures if "daemon" in f or "simulator" in f]
+        for name in ("daemon.log", "sitl.log") if crashed else ():
+            tail = _tail(out_dir / name, 6)
+            if tail:
+                print(f"\nlast lines of {name}:", file=out)
+                for line in tail:
+                    print("  " + line, file=out)
         print("\nMISSION FAILED: " + "; ".join(dict.fromkeys(failures)), file=out)
         return 1
     print("\nmission passed", file=out)
     return 0
+
+
+def _tail(path: Path, n: int) -> list[str]:
+    try:
+        return path.read_text(errors="replace").splitlines()[-n:]
+    except OSError:
+        return []
 
 
 if __name__ == "__main__":
