@@ -82,7 +82,8 @@ def main() -> None:
         f"{', truth CSV 10 Hz' if args.truth else ''}"
     )
     print(f"simulated {sim_s:.0f} s in {wall:.2f} s wall, {cpu:.2f} s CPU")
-    print(f"speed-up over real time: {sim_s / wall:.0f}x")
+    print(f"speed-up over real time: {sim_s / wall:.0f}x (wall clock; a loaded machine lowers it)")
+    print(f"speed-up per CPU second (one idle core): {sim_s / cpu:.0f}x")
     print(f"CPU seconds per simulated hour: {cpu * 3600.0 / sim_s:.1f}")
     print(f"packets sent: {counters['packets_out']} ({counters['packets_out'] / sim_s:.0f}/s sim)")
 
