@@ -34,6 +34,8 @@ CAPTURE_TOL = 1e-3
 # Look-ahead costs within this many control periods of the best are ties (prefer the plan's mean
 # rate, then the previous command): smaller than any real loss, larger than rounding.
 LOOKAHEAD_TIE = 1e-4
+# Look-ahead trial offsets from the nominal command, in units of u_max.
+_OFFSETS = (0.0, -0.04, -0.02, -0.01, 0.01, 0.02, 0.04)
 
 
 @dataclass(frozen=True)
@@ -274,17 +276,17 @@ def feedback_turn_rates(
 ) -> NDArray[np.float64]:
     """Batch closed-loop feedback (§3 synthesis used as a feedback, robust per Remark 3.12).
 
-    The command is held for one control period dt.  It is the plan's mean turn rate over the
-    next dt: the first segment's turn rate while that segment lasts a full period, and at a
-    switch the rate whose arc ends the period with the plan's heading, so a switch is flown to
-    O(dt^2) instead of being rounded to a tick (rounding leaves heading errors of up to
-    u_max dt / 2 that drift the vehicle off the singular arc and off gamma^-, and near gamma^-
-    the minimum time jumps, Remark 3.12).  A leading correction shorter than dt / 100 is not
-    flown (hysteresis: no chattering on rounding-level corrections).  Each command is checked
-    by one-step look-ahead, cost dt + T(flow_u(dt)), against u in {-V/r, 0, +V/r}; if it costs
-    more than dt / 4 above the best (it would cross a jump of T), the best is taken, ties (e.g.
-    on the cut locus K1) broken in favour of the previous command.  After arrival within the
-    period the rate is C's, V/R; within ``CAPTURE_TOL`` of C: V/R."""
+    The command is held for one control period dt.  Its nominal value is the plan's mean turn
+    rate over the next dt: the first segment's turn rate while that segment lasts a full period,
+    and at a switch the rate whose arc ends the period with the plan's heading, so a switch is
+    flown to O(dt^2) instead of being rounded to a tick (rounding leaves heading errors of up to
+    u_max dt / 2 that drift the vehicle off the singular arc and off gamma^-, where the minimum
+    time jumps, Remark 3.12).  A leading correction shorter than dt / 100 is not flown.  The
+    nominal value is then checked by one-step look-ahead: the cost dt + T(flow_u(dt)) of u in
+    {nominal, nominal +- 0.01, 0.02, 0.04 u_max, -u_max, 0, +u_max}; the cheapest is flown, ties
+    within ``LOOKAHEAD_TIE`` dt going to the nominal value, then to the previous command (e.g.
+    on the cut locus K1).  This keeps the vehicle on the good side of the jumps of T.  After
+    arrival within the period the rate is C's, V/R; within ``CAPTURE_TOL`` of C: V/R."""
     x, y, th, rho, t_unit, sign = _normalised(
         x_m, y_m, theta_rad, radius_m, speed_m_s, direction, circle_radius_m
     )
@@ -311,7 +313,7 @@ def feedback_turn_rates(
     after = np.maximum(dt - starts[:, 3], 0.0)
     mean = (np.sum(signs * overlap, axis=1) + after / rho) / dt
     # look-ahead set: the mean rate, small offsets of it, the three bangs
-    offsets = np.array([0.0, -0.04, -0.02, -0.01, 0.01, 0.02, 0.04])
+    offsets = np.array(_OFFSETS)
     trial = np.column_stack(
         [np.clip(mean[:, None] + offsets[None, :], -1.0, 1.0), np.tile([1.0, 0.0, -1.0], (n, 1))]
     )
@@ -345,18 +347,62 @@ def feedback_turn_rate(
 ) -> float:
     """Turn rate (rad/s) to hold for the next control period; see :func:`feedback_turn_rates`.
     Pure: its only memory is ``previous_turn_rate_rad_s``, the last command."""
-    for name, v in (("x_m", x_m), ("y_m", y_m), ("theta_rad", theta_rad)):
-        if np.ndim(v) != 0:
-            raise ValueError(f"{name} must be a scalar, got {v!r}")
-    u = feedback_turn_rates(
-        x_m,
-        y_m,
-        theta_rad,
-        radius_m,
-        speed_m_s,
-        direction,
-        circle_radius_m,
-        previous_turn_rate_rad_s,
-        control_period_s,
+    x = validation.finite("x_m", x_m)
+    y = validation.finite("y_m", y_m)
+    th = validation.finite("theta_rad", theta_rad)
+    r = validation.positive("radius_m", radius_m)
+    v = validation.positive("speed_m_s", speed_m_s)
+    rho = validation.circle_radius(r, circle_radius_m) / r
+    sign = validation.direction_sign(direction)
+    t_unit = r / v
+    dt = validation.positive("control_period_s", control_period_s) / t_unit
+    prev = (
+        math.nan
+        if previous_turn_rate_rad_s is None
+        else validation.finite("previous_turn_rate_rad_s", previous_turn_rate_rad_s) * sign * t_unit
     )
-    return float(u)
+    u = _feedback_scalar(x / r, sign * y / r, sign * th, rho, dt, prev)
+    return sign * u / t_unit
+
+
+def _flow(x: float, y: float, th: float, u: float, t: float) -> tuple[float, float, float]:
+    if u == 0.0:
+        return x + t * math.cos(th), y + t * math.sin(th), th
+    th1 = th + u * t
+    return x + (math.sin(th1) - math.sin(th)) / u, y - (math.cos(th1) - math.cos(th)) / u, th1
+
+
+def _near(x: float, y: float, th: float, rho: float, tol: float) -> bool:
+    pos_err = abs(math.hypot(x, y) - rho)
+    return pos_err <= tol and abs(math.remainder(th - math.atan2(x, -y), 2.0 * math.pi)) <= tol
+
+
+def _feedback_scalar(x: float, y: float, th: float, rho: float, dt: float, prev: float) -> float:
+    """:func:`feedback_turn_rates` for one state, normalised units, on the scalar fast path."""
+    if _near(x, y, th, rho, CAPTURE_TOL):
+        return 1.0 / rho
+    _, pieces = time_optimal_scalar.shortest(x, y, th, rho)
+    padded = list(pieces) + [(0.0, 0.0)] * (3 - len(pieces))
+    if padded[0][1] < 0.01 * dt:
+        padded[0] = (padded[1][0], padded[0][1])
+    start, total = 0.0, 0.0
+    for s_k, piece in padded:
+        total += s_k * max(min(start + piece, dt) - min(start, dt), 0.0)
+        start += piece
+    mean = (total + max(dt - start, 0.0) / rho) / dt
+    trial = [min(max(mean + o, -1.0), 1.0) for o in _OFFSETS] + [1.0, 0.0, -1.0]
+    costs = []
+    for u in trial:
+        x1, y1, t1 = _flow(x, y, th, u, dt)
+        if _near(x1, y1, t1, rho, CAPTURE_TOL):
+            costs.append(dt)
+        else:
+            costs.append(dt + time_optimal_scalar.shortest(x1, y1, t1, rho)[0])
+    best = min(costs)
+    ranked = [
+        (0 if cst <= best + LOOKAHEAD_TIE * dt else 4)
+        + (0 if i == 0 else 2)
+        + (0 if abs(u - prev) <= 1e-12 else 1)
+        for i, (u, cst) in enumerate(zip(trial, costs, strict=True))
+    ]
+    return trial[ranked.index(min(ranked))]

@@ -11,6 +11,7 @@ import pytest
 from companion.guidance.time_optimal import _plans as all_plans
 from companion.guidance.time_optimal import (
     feedback_turn_rate,
+    feedback_turn_rates,
     fly_segments,
     plan_first_turn_rates,
     plan_times,
@@ -351,3 +352,16 @@ def test_fly_segments_bad_input():
         fly_segments(0.0, 0.0, 0.0, [(1.0, 1.0)], 0.0)
     with pytest.raises(ValueError, match="t_s"):
         fly_segments(0.0, 0.0, 0.0, [(1.0, 1.0)], 1.0, t_s=math.nan)
+
+
+@pytest.mark.parametrize(("rho", "direction"), [(1.0, "ccw"), (2.5, "cw")])
+def test_scalar_feedback_agrees_with_the_batch_feedback(rho, direction):
+    rng = np.random.default_rng(int(rho * 7))
+    x, y, th = _states(rng, 400, rho)
+    x, y = 10.0 * x, 10.0 * y
+    prev = rng.choice([-0.5, 0.0, 0.5, 0.13], x.shape[0])
+    batch = feedback_turn_rates(x, y, th, 10.0, 5.0, direction, 10.0 * rho, prev, 0.02)
+    for i in range(x.shape[0]):
+        u = feedback_turn_rate(x[i], y[i], th[i], 10.0, 5.0, direction, 10.0 * rho, prev[i], 0.02)
+        assert u == pytest.approx(batch[i], abs=1e-9)
+        assert abs(u) <= 0.5 + 1e-12
