@@ -209,13 +209,9 @@ def test_mavproxy_headless_sees_the_vehicle_and_switches_to_guided(
         proc.stdin.flush()
         assert _wait_for(lines, "Mode GUIDED", 20.0, seen), "".join(seen)
     finally:
-        if proc.poll() is None:
-            proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        # MAVProxy takes ~10 s to honour SIGTERM: kill the process we started at once.
+        proc.kill()
+        proc.wait(timeout=10)
     assert any("Detected vehicle 1:1" in line for line in seen)
     assert not any("fence breach" in line for line in seen)
     stubs[0].stop()
