@@ -27,6 +27,10 @@ MAV = mavlink2
 """The MAVLink 2 ardupilotmega dialect (it includes common): enums and message classes."""
 
 _MAX_DATAGRAM = 65535
+# Per poll and endpoint: a flood of input must not starve the simulation loop.
+_MAX_READS_PER_POLL = 512
+# A TCP client that falls this far behind is dropped, like a dead GCS link.
+_MAX_TCP_BACKLOG = 1 << 20
 _Role = Literal["master", "out"]
 
 
@@ -86,15 +90,14 @@ class UdpIn(Endpoint):
 
     def recv(self) -> list[tuple[bytes, object]]:
         chunks: list[tuple[bytes, object]] = []
-        while True:
+        for _ in range(_MAX_READS_PER_POLL):
             try:
                 data, addr = self._sock.recvfrom(_MAX_DATAGRAM)
-            except (BlockingIOError, InterruptedError):
-                return chunks
-            except OSError:
-                return chunks
+            except OSError:  # BlockingIOError: nothing more queued
+                break
             self.peer = (addr[0], addr[1])
             chunks.append((data, addr))
+        return chunks
 
     def describe(self) -> str:
         return f"udpin:{self.host}:{self.port}"
@@ -121,14 +124,13 @@ class UdpOut(Endpoint):
 
     def recv(self) -> list[tuple[bytes, object]]:
         chunks: list[tuple[bytes, object]] = []
-        while True:
+        for _ in range(_MAX_READS_PER_POLL):
             try:
                 data, addr = self._sock.recvfrom(_MAX_DATAGRAM)
-            except (BlockingIOError, InterruptedError):
-                return chunks
-            except OSError:
-                return chunks  # ICMP port unreachable surfaces here on some kernels
+            except OSError:  # nothing queued, or ICMP port unreachable on some kernels
+                break
             chunks.append((data, addr))
+        return chunks
 
     def describe(self) -> str:
         return f"udpout:{self.target[0]}:{self.target[1]}"
@@ -145,6 +147,7 @@ class TcpIn(Endpoint):
         self._server.listen(4)
         self.host, self.port = self._server.getsockname()[:2]
         self._clients: list[socket.socket] = []
+        self._backlog: dict[socket.socket, bytes] = {}
 
     def sockets(self) -> list[socket.socket]:
         return [self._server, *self._clients]
@@ -164,22 +167,31 @@ class TcpIn(Endpoint):
     def send(self, data: bytes) -> None:
         self._accept()
         for conn in list(self._clients):
+            # Keep frames whole: what the socket does not take now waits in a bounded backlog.
+            buf = self._backlog.pop(conn, b"") + data
             try:
-                conn.send(data)
+                sent = conn.send(buf)
             except (BlockingIOError, InterruptedError):
-                pass  # slow client: drop rather than stall the simulation
+                sent = 0
             except OSError:
                 self._drop(conn)
+                continue
+            if sent < len(buf):
+                if len(buf) - sent > _MAX_TCP_BACKLOG:
+                    self._drop(conn)
+                    continue
+                self._backlog[conn] = buf[sent:]
 
     def _drop(self, conn: socket.socket) -> None:
         self._clients.remove(conn)
+        self._backlog.pop(conn, None)
         conn.close()
 
     def recv(self) -> list[tuple[bytes, object]]:
         self._accept()
         chunks: list[tuple[bytes, object]] = []
         for conn in list(self._clients):
-            while True:
+            for _ in range(_MAX_READS_PER_POLL):
                 try:
                     data = conn.recv(_MAX_DATAGRAM)
                 except (BlockingIOError, InterruptedError):

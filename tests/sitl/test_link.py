@@ -11,6 +11,7 @@ import pytest
 
 from sitl_stub.autopilot.wgs84 import LocalFrame
 from sitl_stub.geo import Origin, enu_to_geodetic, geodetic_to_enu
+from sitl_stub import mav
 from sitl_stub.mav import Link, open_endpoint
 from sitl_stub.runner import Simulation
 from sitl_stub.scenario import parse_scenario
@@ -296,3 +297,22 @@ def test_parameters_are_readable_by_list_name_and_index() -> None:
     h.send(MAV.MAVLink_param_request_read_message(1, 1, b"", values[-1].param_index))
     h.run(0.1)
     assert h.messages("PARAM_VALUE")[-1].param_id == "WP_LOITER_RAD"
+
+
+def test_a_flood_is_read_in_bounded_batches(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(mav, "_MAX_READS_PER_POLL", 50)
+    server = open_endpoint("udpin:127.0.0.1:0")
+    client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    client.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 20)
+    try:
+        for i in range(120):
+            client.sendto(i.to_bytes(2, "big"), ("127.0.0.1", server.port))  # type: ignore[attr-defined]
+        select.select(server.sockets(), [], [], 2.0)
+        first = server.recv()
+        rest = server.recv()
+        assert len(first) == 50  # one poll never loops without bound
+        assert len(rest) == 50
+        assert [int.from_bytes(d, "big") for d, _ in first[:3]] == [0, 1, 2]
+    finally:
+        client.close()
+        server.close()
