@@ -9,9 +9,9 @@ import socket
 import numpy as np
 import pytest
 
+from sitl_stub import mav
 from sitl_stub.autopilot.wgs84 import LocalFrame
 from sitl_stub.geo import Origin, enu_to_geodetic, geodetic_to_enu
-from sitl_stub import mav
 from sitl_stub.mav import Link, open_endpoint
 from sitl_stub.runner import Simulation
 from sitl_stub.scenario import parse_scenario
