@@ -35,7 +35,7 @@ CAPTURE_TOL = 1e-3
 # rate, then the previous command): smaller than any real loss, larger than rounding.
 LOOKAHEAD_TIE = 1e-4
 # Look-ahead trial offsets from the nominal command, in units of u_max.
-_OFFSETS = (0.0, -0.04, -0.02, -0.01, 0.01, 0.02, 0.04)
+_OFFSETS = (0.0, -0.02, 0.02)
 
 
 @dataclass(frozen=True)
@@ -283,7 +283,7 @@ def feedback_turn_rates(
     u_max dt / 2 that drift the vehicle off the singular arc and off gamma^-, where the minimum
     time jumps, Remark 3.12).  A leading correction shorter than dt / 100 is not flown.  The
     nominal value is then checked by one-step look-ahead: the cost dt + T(flow_u(dt)) of u in
-    {nominal, nominal +- 0.01, 0.02, 0.04 u_max, -u_max, 0, +u_max}; the cheapest is flown, ties
+    {nominal, nominal +- 0.02 u_max, -u_max, 0, +u_max}; the cheapest is flown, ties
     within ``LOOKAHEAD_TIE`` dt going to the nominal value, then to the previous command (e.g.
     on the cut locus K1).  This keeps the vehicle on the good side of the jumps of T.  After
     arrival within the period the rate is C's, V/R; within ``CAPTURE_TOL`` of C: V/R."""

@@ -4,7 +4,7 @@ Units r = 1, V = 1.  The arrival set on the rho-circle (counter-clockwise) is th
 (rho sin phi, -rho cos phi, phi).  The method is unrelated to the planner's (closed-form extremal
 families): the six-word Dubins length (LaValle's alpha/beta form, as in OMPL's
 ``DubinsStateSpace``) is sampled densely in phi, then each good sampled minimum is refined by a
-grid zoom (17 samples, spacing / 4 per level, down to 1e-12 rad), which converges on the kinks
+grid zoom (17 samples, spacing / 4 per level, down to 1e-11 rad), which converges on the kinks
 (arrival along a tangent, end of a word's domain) as on smooth minima.  Vectorised over states.
 
 Why not OMPL's own ``distance`` for the refinement: OMPL 2.x accepts a word whose straight length
@@ -104,9 +104,9 @@ def _min_time(
     y: Array,
     theta: Array,
     rho: float,
-    samples: int = 1440,
+    samples: int = 360,
     refine: int = 3,
-    margin: float = 0.2,
+    margin: float = 0.1,
 ) -> tuple[Array, Array]:
     """(minimum times, arrival phi) for states (N,): dense sampling, then grid zoom."""
     x, y, theta = (np.asarray(v, dtype=np.float64)[:, None] for v in (x, y, theta))
@@ -120,22 +120,27 @@ def _min_time(
     worth = cand_f <= cand_f[:, :1] + margin
     best = np.min(f, axis=1)
     best_phi = phis[np.argmin(f, axis=1)]
-    ks = np.arange(-8, 9)[None, None, :]
-    centre = phis[order]
+    # zoom on the (state, minimum) pairs worth refining only
+    rows_w, cols_w = np.nonzero(worth)
+    xs, ys, ts = x[rows_w, 0][:, None], y[rows_w, 0][:, None], theta[rows_w, 0][:, None]
+    centre = phis[order[rows_w, cols_w]]
+    ks = np.arange(-8, 9)[None, :]
     h = step / 4.0
-    xs, ys, ts = x[:, :, None], y[:, :, None], theta[:, :, None]
-    while h > 1e-12:
-        grid = centre[:, :, None] + ks * h
+    while h > 1e-11:
+        grid = centre[:, None] + ks * h
         v = to_circle(xs, ys, ts, rho, grid)
-        k = np.argmin(v, axis=2)
-        centre = np.take_along_axis(grid, k[:, :, None], axis=2)[:, :, 0]
+        centre = grid[np.arange(grid.shape[0]), np.argmin(v, axis=1)]
         h /= 4.0
-    v = np.where(worth, to_circle(x, y, theta, rho, centre), np.inf)
-    j = np.argmin(v, axis=1)
-    refined = v[np.arange(v.shape[0]), j]
-    better = refined < best
-    best = np.where(better, refined, best)
-    best_phi = np.where(better, centre[np.arange(v.shape[0]), j], best_phi)
+    v = to_circle(xs[:, 0], ys[:, 0], ts[:, 0], rho, centre)
+    refined = np.full(worth.shape, np.inf)
+    refined[rows_w, cols_w] = v
+    at = np.zeros(worth.shape)
+    at[rows_w, cols_w] = centre
+    j = np.argmin(refined, axis=1)
+    r_best = refined[np.arange(refined.shape[0]), j]
+    better = r_best < best
+    best = np.where(better, r_best, best)
+    best_phi = np.where(better, at[np.arange(at.shape[0]), j], best_phi)
     return best, np.mod(best_phi, TWO_PI)
 
 
