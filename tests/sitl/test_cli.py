@@ -194,3 +194,50 @@ def test_paced_and_max_speed_runs_write_the_same_truth(tmp_path: Path) -> None:
         assert done.returncode == 0, done.stderr
         outs.append(truth.read_text())
     assert outs[0] == outs[1]
+
+
+def test_two_vehicles_each_on_its_own_endpoint_and_sysid() -> None:
+    ports = [free_udp_port(), free_udp_port()]
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sitl_stub",
+            "--scenario",
+            str(SCENARIOS / "two_vehicles_no_target.yaml"),
+            "--speed",
+            "10",
+            "--duration",
+            "60",
+            "--master",
+            f"udpin:127.0.0.1:{ports[0]}",
+            "--master",
+            f"udpin:127.0.0.1:{ports[1]}",
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in ports]
+    try:
+        enc = mavlink2.MAVLink(None, 255, 190)
+        hb = mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)
+        seen: list[set[tuple[int, int]]] = [set(), set()]
+        for _ in range(100):
+            for i, (s, port) in enumerate(zip(socks, ports, strict=True)):
+                s.sendto(hb.pack(enc), ("127.0.0.1", port))
+                if select.select([s], [], [], 0.05)[0]:
+                    parser = mavlink2.MAVLink(None)
+                    for m in parser.parse_buffer(s.recv(65535)) or []:
+                        if m.get_type() == "HEARTBEAT":
+                            seen[i].add((m.get_srcSystem(), m.autopilot))
+            if all(seen):
+                break
+        assert seen[0] == {(1, mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA)}
+        assert seen[1] == {(3, mavlink2.MAV_AUTOPILOT_PX4)}
+    finally:
+        for s in socks:
+            s.close()
+        proc.terminate()
+        proc.wait(timeout=10)
