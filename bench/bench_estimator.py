@@ -3,8 +3,9 @@
 Seeded simulated targets (straight road, constant turn, S-curve, stop-and-go), 5 Hz positions
 with 3 m noise per axis. For each, the RMS 3D error of ``predict(t + h)`` against the truth for
 h = 5, 10, 20 s, from every sample after a 10 s warm-up, beside a constant-velocity (CV) Kalman
-filter on the same samples (its acceleration PSD chosen per scenario, from a grid, to minimise
-its own RMS at h = 10 s: the most favourable CV). Then the filter's consistency: NEES over
+filter on the same samples (its acceleration PSD tuned once for all four targets, from a grid,
+to minimise its summed RMS at h = 10 s, as the EKF's defaults were; the per-scenario best CV is
+printed too). Then the filter's consistency: NEES over
 100 runs of a target that moves exactly as the filter's noise model says, and the cost per
 ``update`` / ``predict`` call.
 
@@ -289,19 +290,32 @@ def main() -> None:
     if args.turn_hold is not None:
         kwargs["turn_hold_s"] = args.turn_hold if args.turn_hold > 0 else None
     print(
-        f"targets: {args.seeds} seeds x {args.duration:.0f} s, {RATE_HZ:.0f} Hz, {NOISE_M} m noise"
+        f"targets: {args.seeds} seeds x {args.duration:.0f} s, {RATE_HZ:.0f} Hz, "
+        f"{NOISE_M} m noise; predictions from every sample after {WARMUP_S:.0f} s"
     )
-    print("RMS 3D error of predict(t + h), m (CV: its best q from the grid at h = 10 s)")
-    hdr = " | ".join(f"h={h:.0f}s EKF / CV / gain" for h in HORIZONS_S)
-    print(f"{'scenario':15s} | {hdr} | CV q")
-    for name, make in SCENARIOS.items():
-        ours, cvs = run_scenario(make, args.seeds, args.duration, kwargs)
-        q_best = min(CV_Q_GRID, key=lambda q: cvs[q].rms(10.0))
+    results = {
+        name: run_scenario(make, args.seeds, args.duration, kwargs)
+        for name, make in SCENARIOS.items()
+    }
+    # The CV filter tuned once for all targets, as the EKF is: its q with the lowest summed
+    # RMS at h = 10 s over the four scenarios.
+    q_once = min(CV_Q_GRID, key=lambda q: sum(r[1][q].rms(10.0) for r in results.values()))
+    print(f"RMS 3D error of predict(t + h), m; CV = constant-velocity KF with q = {q_once} m^2/s^3")
+    print("(its best single q over the grid); gain = 1 - EKF / CV")
+    hdr = " | ".join(f"h={h:2.0f} s: EKF    CV   gain" for h in HORIZONS_S)
+    print(f"{'scenario':14s} | {hdr}")
+    for name, (ours, cvs) in results.items():
         cells = []
         for h in HORIZONS_S:
-            a, b = ours.rms(h), cvs[q_best].rms(h)
-            cells.append(f"{a:6.1f} / {b:6.1f} / {100 * (1 - a / b):+5.0f}%")
-        print(f"{name:15s} | " + " | ".join(cells) + f" | {q_best}")
+            a, b = ours.rms(h), cvs[q_once].rms(h)
+            cells.append(f"{a:10.1f} {b:5.1f} {100 * (1 - a / b):+4.0f}%")
+        print(f"{name:14s} | " + " | ".join(cells))
+    print("CV tuned per scenario (its most favourable q at h = 10 s), for reference:")
+    for name, (ours, cvs) in results.items():
+        q_best = min(CV_Q_GRID, key=lambda q: cvs[q].rms(10.0))
+        a, b = ours.rms(10.0), cvs[q_best].rms(10.0)
+        gain = 100 * (1 - a / b)
+        print(f"  {name:14s} q = {q_best:<4}: h=10 s EKF {a:5.1f}  CV {b:5.1f}  {gain:+4.0f}%")
     ax, ap_, lo, hi, in_x, in_p = nees(args.nees_runs, 60.0)
     print(
         f"NEES over {args.nees_runs} runs (t >= 20 s): state {ax:.2f} (7 dof, 95 % interval "

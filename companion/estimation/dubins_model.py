@@ -100,12 +100,14 @@ def quadrature_nodes(turn_rad: float) -> int:
     return min(3 + math.ceil(abs(turn_rad) / 0.5), 24)
 
 
-_GL_CACHE: dict[int, tuple[Array, Array]] = {}
+_GL_CACHE: dict[int, list[tuple[float, float]]] = {}
 
 
-def _gauss_legendre(n: int) -> tuple[Array, Array]:
+def _gauss_legendre(n: int) -> list[tuple[float, float]]:
+    """(node, weight) pairs of the n-point Gauss-Legendre rule on [-1, 1]."""
     if n not in _GL_CACHE:
-        _GL_CACHE[n] = np.polynomial.legendre.leggauss(n)
+        nodes, weights = np.polynomial.legendre.leggauss(n)
+        _GL_CACHE[n] = list(zip(nodes.tolist(), weights.tolist(), strict=True))
     return _GL_CACHE[n]
 
 
@@ -123,11 +125,11 @@ def process_noise(x: Array, dt_s: float, q: tuple[float, float, float]) -> Array
         return np.zeros((STATE_DIM, STATE_DIM))
     th, v, w = float(x[ITH]), float(x[IU1]), float(x[IU3])
     q1, q2, q3 = q
-    nodes, weights = _gauss_legendre(quadrature_nodes(w * dt_s))
+    rule = _gauss_legendre(quadrature_nodes(w * dt_s))
     # Accumulators for the non-zero entries of Q (upper triangle).
     e11 = e12 = e22 = e1t = e2t = e1v = e2v = e1w = e2w = 0.0
     e33 = e3z = ezz = ett = etw = eww = evv = 0.0
-    for node, weight in zip(nodes.tolist(), weights.tolist(), strict=True):
+    for node, weight in rule:
         s_s = 0.5 * dt_s * (node + 1.0)
         tau = dt_s - s_s
         wt = 0.5 * dt_s * weight
@@ -154,12 +156,15 @@ def process_noise(x: Array, dt_s: float, q: tuple[float, float, float]) -> Array
         ett += w3 * tau * tau
         etw += w3 * tau
         eww += w3
-    out = np.zeros((STATE_DIM, STATE_DIM))
-    for i, j, val in (
-        (IZ1, IZ1, e11), (IZ1, IZ2, e12), (IZ2, IZ2, e22),
-        (IZ1, ITH, e1t), (IZ2, ITH, e2t), (IZ1, IU1, e1v), (IZ2, IU1, e2v),
-        (IZ1, IU3, e1w), (IZ2, IU3, e2w), (IZ3, IZ3, e33), (IZ3, IU2, e3z),
-        (ITH, ITH, ett), (ITH, IU3, etw), (IU1, IU1, evv), (IU2, IU2, ezz), (IU3, IU3, eww),
-    ):  # fmt: skip
-        out[i, j] = out[j, i] = val
-    return out
+    # Rows/columns in state order (z1, z2, z3, theta, u1, u2, u3).
+    return np.array(
+        [
+            [e11, e12, 0.0, e1t, e1v, 0.0, e1w],
+            [e12, e22, 0.0, e2t, e2v, 0.0, e2w],
+            [0.0, 0.0, e33, 0.0, 0.0, e3z, 0.0],
+            [e1t, e2t, 0.0, ett, 0.0, 0.0, etw],
+            [e1v, e2v, 0.0, 0.0, evv, 0.0, 0.0],
+            [0.0, 0.0, e3z, 0.0, 0.0, ezz, 0.0],
+            [e1w, e2w, 0.0, etw, 0.0, 0.0, eww],
+        ]
+    )

@@ -64,10 +64,11 @@ class TargetEstimator:
         paper's model, so the turn-rate uncertainty keeps growing the predicted covariance.
     turn_shrink_sigma, climb_shrink_sigma : forecasts shrink a rate w of standard deviation s
         to w (1 - k^2 s^2 / w^2)+ with k the given value (0: off): zero within k sigmas.
-    q_adapt_max, q_adapt_tau_s : adaptive process noise, Q scaled by the mean NIS / dof over
+    q_adapt_max, q_adapt_tau_s : adaptive process noise: Q is scaled by (mean NIS / dof)^2 over
         about q_adapt_tau_s, clipped to [1, q_adapt_max] (1: off).
     speed_stop_m_s : below this speed the heading is treated as unobservable.
-    gate_prob : chi-square gate probability on the innovation.
+    gate_prob : chi-square gate probability: a sample is used if the Dubins EKF or the
+        constant-velocity filter run beside it (``cv_seed``) passes it at this probability.
     glitch_reset_s, glitch_reset_samples : after rejected samples that agree with each other for
         at least this long and this many, reset on them.
     backwards_reset_s : a sample older than the newest one by more than this resets (reboot);
@@ -228,10 +229,7 @@ class TargetEstimator:
         if track is None:
             self._track = Track(self._tun, t, pos, vel)
             return True
-        d2 = track.innovation_d2(t, pos, vel)
-        if min(d2, track.cv_innovation_d2(t, pos, vel)) <= track.gate(vel is not None):
-            track.note_innovation(t - track.t_s, d2, 3 if vel is None else 6)
-            track.correct(t, pos, vel)
+        if track.try_update(t, pos, vel):
             self._candidate = None
             return True
         adopted = self._follow_candidate(t, pos, vel)
@@ -242,10 +240,9 @@ class TargetEstimator:
     def _follow_candidate(self, t: float, pos: Array, vel: Array | None) -> bool:
         """Grow a second track on the rejected samples; adopt it once it is sustained."""
         cand = self._candidate
-        if cand is None or cand.innovation_d2(t, pos, vel) > cand.gate(vel is not None):
+        if cand is None or not cand.try_update(t, pos, vel):
             self._candidate = Track(self._tun, t, pos, vel)
             return False
-        cand.correct(t, pos, vel)
         if cand.n_used >= self._glitch_reset_samples and t - cand.t_first_s >= self._glitch_reset_s:
             self._track, self._candidate = cand, None
             self._counts["reset_glitch"] += 1

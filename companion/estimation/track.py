@@ -61,14 +61,11 @@ class DubinsEkf(ExtendedKalmanFilter):
     def predict_x(self, u: object = 0) -> None:
         self.x = dm.propagate(self.x, self._dt_s)
 
-    def predict_dt(self, dt_s: float, f: Array | None = None, q: Array | None = None) -> None:
-        """Propagate over ``dt_s``: F, Q rebuilt at the current state, then filterpy's predict.
-
-        ``f`` and ``q`` may be handed in when the caller already built them at this state.
-        """
+    def predict_dt(self, dt_s: float, q_scale: float = 1.0) -> None:
+        """Propagate over ``dt_s``: F, Q rebuilt at the current state, then filterpy's predict."""
         self._dt_s = dt_s
-        self.F = dm.jacobian(self.x, dt_s) if f is None else f
-        self.Q = dm.process_noise(self.x, dt_s, self.q) if q is None else q
+        self.F = dm.jacobian(self.x, dt_s)
+        self.Q = dm.process_noise(self.x, dt_s, self.q) * q_scale
         super().predict()
 
 
@@ -91,6 +88,17 @@ def measurement_jacobian(x: Array, with_vel: bool) -> Array:
         h[4, dm.ITH], h[4, dm.IU1] = v * c, s
         h[5, dm.IU2] = 1.0
     return h
+
+
+_H_POS = np.eye(3, dm.STATE_DIM)
+
+
+def _h_pos_vel(x: Array) -> Array:
+    return measurement(x, True)
+
+
+def _jac_pos_vel(x: Array) -> Array:
+    return measurement_jacobian(x, True)
 
 
 def bound_variances(p: Array, caps: dict[int, float]) -> Array:
@@ -134,8 +142,15 @@ class Track:
             ]
         )
         self.heading_known = False
-        self._pending: tuple[float, Array, Array] | None = None
-        self._prior: tuple[float, Array, Array] | None = None
+        self._r3 = np.diag([tun.pos_var_m2, tun.pos_var_m2, tun.alt_var_m2])
+        v, c = tun.vel_var_m2_s2, tun.climb_var_m2_s2
+        self._r6 = np.diag([tun.pos_var_m2, tun.pos_var_m2, tun.alt_var_m2, v, v, c])
+        self._caps = {
+            dm.ITH: math.pi**2,
+            dm.IU3: tun.turn_std_max_rad_s**2,
+            dm.IU1: tun.init_speed_std_m_s**2,
+            dm.IU2: tun.init_speed_std_m_s**2,
+        }
         self.nis_avg = 1.0  # running mean of NIS / dof, drives the adaptive Q scale
         self.q_scale = 1.0
         if vel_m_s is not None:
@@ -145,102 +160,74 @@ class Track:
         if vel_m_s is not None:
             self._seed_heading(vel_m_s[:2], tun.vel_var_m2_s2)
 
-    # -- propagation -------------------------------------------------------------------------
+    # -- one sample ---------------------------------------------------------------------------
 
-    def prior(self, t_s: float) -> tuple[Array, Array]:
-        """State and covariance at ``t_s`` (>= self.t_s) without changing the track."""
-        cached = self._prior
-        if cached is not None and cached[0] == t_s:
-            return cached[1], cached[2]
-        dt = t_s - self.t_s
-        x, p = self.ekf.x, self.ekf.P
-        f = dm.jacobian(x, dt)
-        q = dm.process_noise(x, dt, self.ekf.q) * self.q_scale
-        self._pending = (t_s, f, q)  # correct() at the same time reuses them
-        xp, pp = dm.propagate(x, dt), f @ p @ f.T + q
-        self._prior = (t_s, xp, pp)
-        return xp, pp
+    def try_update(self, t_s: float, pos_m: Array, vel_m_s: Array | None) -> bool:
+        """Propagate to ``t_s``, gate the sample, and fuse it if it passes; False leaves no trace.
 
-    def innovation_d2(self, t_s: float, pos_m: Array, vel_m_s: Array | None) -> float:
-        """Squared Mahalanobis distance of a sample against the forecast model's prior.
-
-        While the heading is unknown the horizontal part is judged by the constant-velocity
-        filter: the Dubins linearisation at u1 ~ 0 cannot see a start in a new direction.
+        filterpy's predict is run once (F and Q rebuilt at the current state); a refused
+        sample restores the state and covariance from before it.
         """
-        x, p = self.prior(t_s)
         with_vel = vel_m_s is not None
+        x0, p0 = self.ekf.x.copy(), self.ekf.P.copy()
+        self.ekf.predict_dt(t_s - self.t_s, q_scale=self.q_scale)
         z = pos_m if vel_m_s is None else np.concatenate([pos_m, vel_m_s])
-        if self.heading_known:
-            h = measurement_jacobian(x, with_vel)
-            y = z - measurement(x, with_vel)
-            s = h @ p @ h.T + self._r(with_vel)
-            return float(y @ np.linalg.solve(s, y))
-        return self.cv_innovation_d2(t_s, pos_m, vel_m_s)
+        d2 = self._d2_ekf(z, with_vel) if self.heading_known else self._d2_cv(t_s, pos_m, vel_m_s)
+        gate = self.tun.gate_chi2_pos_vel if with_vel else self.tun.gate_chi2_pos
+        # Either model may vouch for a sample: a manoeuvre the Dubins prior does not expect yet
+        # (a start right after a heading seed) is still inside the constant-velocity gate.
+        if d2 > gate and (not self.heading_known or self._d2_cv(t_s, pos_m, vel_m_s) > gate):
+            self.ekf.x, self.ekf.P = x0, p0
+            return False
+        self._note_innovation(t_s - self.t_s, d2, 6 if with_vel else 3)
+        if with_vel:
+            self.ekf.update(z, _jac_pos_vel, _h_pos_vel, R=self._r6)
+        else:
+            self.ekf.update(z, lambda _x: _H_POS, lambda x: x[:3], R=self._r3)
+        self.cv.update(t_s, pos_m, vel_m_s, self.tun.pos_var_m2, self.tun.vel_var_m2_s2)
+        self.t_s = t_s
+        self.n_used += 1
+        self._regularise()
+        return True
 
-    def cv_innovation_d2(self, t_s: float, pos_m: Array, vel_m_s: Array | None) -> float:
-        """The same distance judged by the constant-velocity filter (vertical: the EKF's)."""
-        x, p = self.prior(t_s)
-        t = self.tun
-        cpos, cvel, ccov = self.cv.forecast(t_s - self.cv.t_s)
+    def _d2_ekf(self, z: Array, with_vel: bool) -> float:
+        """Squared Mahalanobis distance of ``z`` against the EKF's (propagated) prior."""
+        x, p = self.ekf.x, self.ekf.P
+        if not with_vel:  # H = [I 0]
+            y = z - x[:3]
+            return float(y @ np.linalg.solve(p[:3, :3] + self._r3, y))
+        h = measurement_jacobian(x, True)
+        y = z - measurement(x, True)
+        return float(y @ np.linalg.solve(h @ p @ h.T + self._r6, y))
+
+    def _d2_cv(self, t_s: float, pos_m: Array, vel_m_s: Array | None) -> float:
+        """The same distance judged by the constant-velocity filter (vertical: the EKF's).
+
+        While the heading is unknown this is the gate: the Dubins linearisation at u1 ~ 0
+        cannot see a start in a new direction.
+        """
+        x, p, t = self.ekf.x, self.ekf.P, self.tun
+        d2 = self.cv.innovation_d2(t_s, pos_m, vel_m_s, t.pos_var_m2, t.vel_var_m2_s2)
         if vel_m_s is None:
-            yh = pos_m[:2] - cpos
-            d2 = float(yh @ yh) / (ccov[0, 0] + t.pos_var_m2)
-            return d2 + float((pos_m[2] - x[2]) ** 2 / (p[2, 2] + t.alt_var_m2))
-        s2 = ccov + np.diag([t.pos_var_m2, t.vel_var_m2_s2])
-        d2 = 0.0
-        for axis in (0, 1):
-            ya = np.array([pos_m[axis] - cpos[axis], vel_m_s[axis] - cvel[axis]])
-            d2 += float(ya @ np.linalg.solve(s2, ya))
+            return d2 + float((pos_m[2] - x[dm.IZ3]) ** 2 / (p[dm.IZ3, dm.IZ3] + t.alt_var_m2))
         idx = [dm.IZ3, dm.IU2]
         yv = np.array([pos_m[2] - x[dm.IZ3], vel_m_s[2] - x[dm.IU2]])
         sv = p[np.ix_(idx, idx)] + np.diag([t.alt_var_m2, t.climb_var_m2_s2])
         return d2 + float(yv @ np.linalg.solve(sv, yv))
 
-    def note_innovation(self, dt_s: float, d2: float, dof: int) -> None:
-        """Adaptive process noise: Q is scaled by the recent mean NIS / dof, clipped to [1, max].
+    def _note_innovation(self, dt_s: float, d2: float, dof: int) -> None:
+        """Adaptive process noise: Q scaled by (recent mean NIS / dof)^2, clipped to [1, max].
 
         A model-consistent target gives NIS / dof ~ 1 (no change); a manoeuvre the random
-        walks do not cover shows as a run of large innovations and widens Q until it is absorbed.
+        walks do not cover shows as a run of large innovations and widens Q until it is
+        absorbed. Squared, so that a manoeuvre is caught within a second or two.
         """
         t = self.tun
         if t.q_adapt_max <= 1.0:
             return
         a = 1.0 - math.exp(-max(dt_s, 0.0) / t.q_adapt_tau_s)
         self.nis_avg += a * (min(d2 / dof, 10.0) - self.nis_avg)
-        # Squared: a manoeuvre is caught within a second or two, a consistent target stays at ~1.
         self.q_scale = min(max(self.nis_avg, 1.0) ** 2, t.q_adapt_max)
-
-    def gate(self, with_vel: bool) -> float:
-        return self.tun.gate_chi2_pos_vel if with_vel else self.tun.gate_chi2_pos
-
-    def _r(self, with_vel: bool) -> Array:
-        t = self.tun
-        if with_vel:
-            v, c = t.vel_var_m2_s2, t.climb_var_m2_s2
-            return np.diag([t.pos_var_m2, t.pos_var_m2, t.alt_var_m2, v, v, c])
-        return np.diag([t.pos_var_m2, t.pos_var_m2, t.alt_var_m2])
-
-    # -- correction --------------------------------------------------------------------------
-
-    def correct(self, t_s: float, pos_m: Array, vel_m_s: Array | None) -> None:
-        """Predict to ``t_s`` and fuse the sample (the caller has gated it)."""
-        with_vel = vel_m_s is not None
-        pending, self._pending, self._prior = self._pending, None, None
-        if pending is not None and pending[0] == t_s:
-            self.ekf.predict_dt(t_s - self.t_s, pending[1], pending[2])
-        else:
-            self.ekf.predict_dt(t_s - self.t_s)
-        z = pos_m if vel_m_s is None else np.concatenate([pos_m, vel_m_s])
-        self.ekf.update(
-            z,
-            lambda x: measurement_jacobian(x, with_vel),
-            lambda x: measurement(x, with_vel),
-            R=self._r(with_vel),
-        )
-        self.cv.update(t_s, pos_m, vel_m_s, self.tun.pos_var_m2, self.tun.vel_var_m2_s2)
-        self.t_s = t_s
-        self.n_used += 1
-        self._regularise()
 
     def _regularise(self) -> None:
         """Keep the state physical and the unobservable parts bounded (u1 ~ 0: no heading)."""
@@ -274,15 +261,10 @@ class Track:
         x[dm.ITH] = dm.wrap_angle(float(x[dm.ITH]))
         x[dm.IU3] = min(max(x[dm.IU3], -t.turn_rate_max_rad_s), t.turn_rate_max_rad_s)
         x[dm.IU1] = min(x[dm.IU1], t.speed_max_m_s)
-        p = bound_variances(
-            self.ekf.P,
-            {
-                dm.ITH: math.pi**2,
-                dm.IU3: t.turn_std_max_rad_s**2,
-                dm.IU1: t.init_speed_std_m_s**2,
-                dm.IU2: t.init_speed_std_m_s**2,
-            },
-        )
+        p = self.ekf.P
+        caps = self._caps
+        if any(p[i, i] > cap for i, cap in caps.items()):
+            p = bound_variances(p, caps)
         self.ekf.P = 0.5 * (p + p.T)
 
     def _seed_heading(self, vel_h_m_s: Array, vel_var_m2_s2: float) -> None:
