@@ -225,7 +225,10 @@ def test_mavsdk_reads_position_heading_mode_and_commands_rtl(
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.action import ActionAsync
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+    from mavsdk.plugins.action import OrbitYawBehavior
     from mavsdk.plugins.telemetry import FlightMode
+
+    lat, lon = ORIGIN[0] + 0.003, ORIGIN[1]
 
     port = free_udp_port()
     stubs.append(
@@ -254,6 +257,9 @@ def test_mavsdk_reads_position_heading_mode_and_commands_rtl(
                 fixes.append((p.latitude_deg, p.longitude_deg, h.heading_deg))
                 if len(fixes) == 5:
                     break
+            await act.do_orbit(
+                150.0, 15.0, OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER, lat, lon, 684.0
+            )
             await act.return_to_launch()
             async for fm in tel.subscribe_flight_mode():
                 modes.append(int(fm))
@@ -272,3 +278,5 @@ def test_mavsdk_reads_position_heading_mode_and_commands_rtl(
         assert wrap_deg(heading_deg - yaw_deg) == pytest.approx(0.0, abs=2.0)
         assert row["mode"] == "HOLD"
     assert rows[-1]["mode"] == "RTL"
+    orbit = [r["last_command"] for r in rows if r["last_command"].startswith("DO_ORBIT")]
+    assert orbit and orbit[0] == "DO_ORBIT r=150"  # MAVSDK's orbit reached the HOLD orbit
