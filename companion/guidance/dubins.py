@@ -69,8 +69,9 @@ def _arrival_heading(cx: Array, cy: Array) -> Array:
 
 
 class _Collector:
-    def __init__(self, n: int) -> None:
+    def __init__(self, n: int, lengths_only: bool) -> None:
         self.n = n
+        self.lengths_only = lengths_only
         self.length: list[Array] = []
         self.sign: list[Array] = []
         self.piece: list[Array] = []
@@ -81,14 +82,26 @@ class _Collector:
         signs: tuple[float, float, float],
         pieces: tuple[Array | float, Array | float, Array | float],
     ) -> None:
+        ok = valid
+        total: Array | float = 0.0
+        for q in pieces:
+            if not isinstance(q, float):
+                ok = ok & (q >= -_TOL)  # NaN compares False: refused too
+                total = total + np.maximum(q, 0.0)
+            else:
+                total = total + q
+        self.length.append(np.where(ok, total, np.inf))
+        if self.lengths_only:
+            return
         p = [np.broadcast_to(np.asarray(q, dtype=np.float64), (self.n,)) for q in pieces]
-        ok = valid & np.all([np.isfinite(q) & (q >= -_TOL) for q in p], axis=0)
         p = [np.where(ok, np.maximum(q, 0.0), 0.0) for q in p]
-        self.length.append(np.where(ok, p[0] + p[1] + p[2], np.inf))
         self.sign.append(np.broadcast_to(np.array(signs, dtype=np.float64)[:, None], (3, self.n)))
         self.piece.append(np.stack(p))
 
     def result(self) -> Candidates:
+        if self.lengths_only:
+            empty = np.zeros((0, 3, self.n))
+            return Candidates(length=np.stack(self.length), sign=empty, piece=empty)
         return Candidates(
             length=np.stack(self.length), sign=np.stack(self.sign), piece=np.stack(self.piece)
         )
@@ -98,10 +111,22 @@ def _safe_sqrt(v: Array) -> Array:
     return np.sqrt(np.maximum(v, 0.0))
 
 
-def candidates(x: Array, y: Array, theta: Array, rho: float) -> Candidates:
-    """All extremal candidate paths from (x, y, theta) to the rho-circle (normalised units)."""
+def shortest_lengths(x: Array, y: Array, theta: Array, rho: float, chunk: int = 4096) -> Array:
+    """The minimum over the candidates of their lengths (the minimum time), in chunks."""
+    out = np.empty(x.shape[0])
+    for i in range(0, x.shape[0], chunk):
+        sl = slice(i, i + chunk)
+        out[sl] = np.min(candidates(x[sl], y[sl], theta[sl], rho, lengths_only=True).length, axis=0)
+    return out
+
+
+def candidates(
+    x: Array, y: Array, theta: Array, rho: float, lengths_only: bool = False
+) -> Candidates:
+    """All extremal candidate paths from (x, y, theta) to the rho-circle (normalised units);
+    with ``lengths_only`` the pieces are not kept (``sign`` and ``piece`` are empty)."""
     n = x.shape[0]
-    out = _Collector(n)
+    out = _Collector(n, lengths_only)
     sin_t, cos_t = np.sin(theta), np.cos(theta)
     nx, ny = -sin_t, cos_t  # left normal of the start heading
     finals = [-1.0] + ([1.0] if rho > 1.0 + _TOL else [])

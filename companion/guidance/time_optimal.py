@@ -99,8 +99,7 @@ def plan_times(
     x, y, th, rho, t_unit, _ = _normalised(
         x_m, y_m, theta_rad, radius_m, speed_m_s, direction, circle_radius_m
     )
-    c = dubins.candidates(x, y, th, rho)
-    t = np.min(c.length, axis=0)
+    t = dubins.shortest_lengths(x, y, th, rho)
     t = np.where(_on_circle(x, y, th, rho), 0.0, t)
     return np.reshape(t * t_unit, np.shape(np.broadcast(x_m, y_m, theta_rad)))
 
@@ -320,7 +319,7 @@ def feedback_turn_rates(
     m = trial.shape[1]
     xs, ys, ts = (np.repeat(v, m) for v in (x, y, th))
     x1, y1, t1 = _fly_batch(xs, ys, ts, trial.ravel(), dt)
-    cost = np.min(dubins.candidates(x1, y1, t1, rho).length, axis=0).reshape(n, m) + dt
+    cost = dubins.shortest_lengths(x1, y1, t1, rho).reshape(n, m) + dt
     cost = np.where(_on_circle(x1, y1, t1, rho, CAPTURE_TOL).reshape(n, m), dt, cost)
     best_cost = np.min(cost, axis=1)
     near = cost <= best_cost[:, None] + LOOKAHEAD_TIE * dt
