@@ -30,7 +30,7 @@ Array = NDArray[np.float64]
 
 RATE_HZ = 5.0
 NOISE_M = 3.0
-HORIZONS_S = (5.0, 10.0, 20.0)
+HORIZONS_S = (5.0, 10.0, 20.0, 60.0)  # the issue asks 5, 10, 20; t* reaches 60
 WARMUP_S = 10.0
 CV_Q_GRID = (0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0)
 
@@ -224,42 +224,53 @@ def model_truth(
     return full[::sub]
 
 
-def nees(runs: int, duration_s: float) -> tuple[float, float, float, float, float, float]:
-    """Average NEES (7-state and 3D position) over ``runs`` model-consistent targets.
+FORECAST_NEES_S = (10.0, 60.0)
+
+
+def nees(runs: int, duration_s: float) -> dict[str, tuple[float, float, float, float]]:
+    """Average NEES over ``runs`` model-consistent targets, per quantity.
 
     The truth follows the filter's own continuous model (eq. 4.1 with white-noise u1, u2, u3 of
-    the default PSDs), integrated with 50 substeps per sample. Returns the time-mean of the
-    run-averaged NEES for the state and the position, the 95 % chi-square interval of one
-    run-average (state), and the fraction of sample times whose run-average lies inside it
-    (state, position).
+    the default PSDs), integrated with 50 substeps per sample. Quantities: the 7-state, the 3D
+    position, and the 3D position forecast h s ahead (``FORECAST_NEES_S``). For each: the
+    time-mean of the run-averaged NEES, the 95 % chi-square interval of one run-average, and
+    the fraction of sample times whose run-average lies inside it.
     """
     q1, q2, q3 = TargetEstimator(pos_std_m=NOISE_M).process_noise_psd
     n = round(duration_s * RATE_HZ) + 1
     start = round(20.0 * RATE_HZ)
-    sum_x = np.zeros(n)
-    sum_p = np.zeros(n)
+    lags = {h: round(h * RATE_HZ) for h in FORECAST_NEES_S}
+    dofs = {"state": 7, "position": 3} | {f"forecast {h:.0f} s": 3 for h in FORECAST_NEES_S}
+    sums = {name: np.zeros(n - start) for name in dofs}
     sub = 50
     dt = 1.0 / RATE_HZ / sub
     for run in range(runs):
         rng = np.random.default_rng(10_000 + run)
-        truth = model_truth(rng, n, sub, dt, (q1, q2, q3))
+        truth = model_truth(rng, n + max(lags.values()), sub, dt, (q1, q2, q3))
         est = TargetEstimator(pos_std_m=NOISE_M)
         for k in range(n):
             x = truth[k]
-            est.update(k / RATE_HZ, x[:3] + rng.normal(0.0, NOISE_M, 3))
+            t = k / RATE_HZ
+            est.update(t, x[:3] + rng.normal(0.0, NOISE_M, 3))
             if k < start:
                 continue
             e = est.state - x
             e[3] = math.remainder(e[3], 2 * math.pi)
             p = est.covariance
-            sum_x[k] += float(e @ np.linalg.solve(p, e))
-            sum_p[k] += float(e[:3] @ np.linalg.solve(p[:3, :3], e[:3]))
-    ax, ap = sum_x[start:] / runs, sum_p[start:] / runs
-    lo_x, hi_x = (scipy.stats.chi2.ppf(pr, 7 * runs) / runs for pr in (0.025, 0.975))
-    lo_p, hi_p = (scipy.stats.chi2.ppf(pr, 3 * runs) / runs for pr in (0.025, 0.975))
-    in_x = float(np.mean((ax >= lo_x) & (ax <= hi_x)))
-    in_p = float(np.mean((ap >= lo_p) & (ap <= hi_p)))
-    return float(ax.mean()), float(ap.mean()), lo_x, hi_x, in_x, in_p
+            sums["state"][k - start] += float(e @ np.linalg.solve(p, e))
+            sums["position"][k - start] += float(e[:3] @ np.linalg.solve(p[:3, :3], e[:3]))
+            for h, lag in lags.items():
+                f = est.predict(t + h)
+                ef = f.pos_enu_m - truth[k + lag, :3]
+                sums[f"forecast {h:.0f} s"][k - start] += float(
+                    ef @ np.linalg.solve(f.pos_cov_m2, ef)
+                )
+    out = {}
+    for name, dof in dofs.items():
+        avg = sums[name] / runs
+        lo, hi = (scipy.stats.chi2.ppf(pr, dof * runs) / runs for pr in (0.025, 0.975))
+        out[name] = (float(avg.mean()), lo, hi, float(np.mean((avg >= lo) & (avg <= hi))))
+    return out
 
 
 def timing(n: int = 3000) -> tuple[float, float]:
@@ -283,7 +294,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--duration", type=float, default=120.0)
-    ap.add_argument("--nees-runs", type=int, default=100)
+    ap.add_argument("--nees-runs", type=int, default=100, help="0 skips the NEES runs")
     ap.add_argument("--turn-hold", type=float, default=None, help="override turn_hold_s")
     args = ap.parse_args()
     kwargs: dict[str, float | None] = {}
@@ -316,12 +327,13 @@ def main() -> None:
         a, b = ours.rms(10.0), cvs[q_best].rms(10.0)
         gain = 100 * (1 - a / b)
         print(f"  {name:14s} q = {q_best:<4}: h=10 s EKF {a:5.1f}  CV {b:5.1f}  {gain:+4.0f}%")
-    ax, ap_, lo, hi, in_x, in_p = nees(args.nees_runs, 60.0)
-    print(
-        f"NEES over {args.nees_runs} runs (t >= 20 s): state {ax:.2f} (7 dof, 95 % interval "
-        f"[{lo:.2f}, {hi:.2f}], {100 * in_x:.0f} % of sample times inside), position {ap_:.2f} "
-        f"(3 dof, {100 * in_p:.0f} % inside)"
-    )
+    if args.nees_runs > 0:
+        print(f"NEES over {args.nees_runs} model-consistent runs of 60 s (from t = 20 s):")
+        for name, (avg, lo, hi, inside) in nees(args.nees_runs, 60.0).items():
+            print(
+                f"  {name:12s} {avg:5.2f}  95 % interval of a run-average [{lo:.2f}, {hi:.2f}]"
+                f"  ({100 * inside:.0f} % of sample times inside)"
+            )
     us_u, us_p = timing()
     print(f"cost: {us_u:.0f} us per update, {us_p:.0f} us per predict (20 s ahead)")
 

@@ -276,9 +276,13 @@ def forecast(track: Track, t_s: float) -> TargetPrediction:
     w_est = float(x[dm.IU3])
     # Turn and climb rates within a few sigmas of zero are mostly noise: forecast them shrunk
     # towards straight and level (the covariance keeps the full spread).
-    x = x.copy()
-    x[dm.IU3] = shrink(w_est, float(p[dm.IU3, dm.IU3]), tun.turn_shrink_sigma)
-    x[dm.IU2] = shrink(float(x[dm.IU2]), float(p[dm.IU2, dm.IU2]), tun.climb_shrink_sigma)
+    # The shrunk value is biased: its squared bias joins the variance, so the forecast
+    # covariance stays a mean-square error about the forecast.
+    x, p = x.copy(), p.copy()
+    for i, k in ((dm.IU3, tun.turn_shrink_sigma), (dm.IU2, tun.climb_shrink_sigma)):
+        shrunk = shrink(float(x[i]), float(p[i, i]), k)
+        p[i, i] += (float(x[i]) - shrunk) ** 2
+        x[i] = shrunk
     h1 = h if tun.turn_hold_s is None else min(h, tun.turn_hold_s)
     f1 = dm.jacobian(x, h1)
     x1 = dm.propagate(x, h1)
