@@ -91,13 +91,17 @@ def test_sigterm_stops_cleanly_and_flushes_the_truth(tmp_path: Path) -> None:
         parser = mavlink2.MAVLink(None)
         hb = mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)
         got = []
-        for _ in range(50):  # until the stub is up and has learnt our address
+
+        def vehicle_heartbeat() -> bool:
+            return any(m.get_type() == "HEARTBEAT" and m.autopilot == 12 for m in got)
+
+        for _ in range(150):  # until the stub is up and has learnt our address
             client.sendto(hb.pack(enc), ("127.0.0.1", port))
             if select.select([client], [], [], 0.2)[0]:
                 got.extend(parser.parse_buffer(client.recv(65535)) or [])
-            if any(m.get_type() == "HEARTBEAT" for m in got):
+            if vehicle_heartbeat():
                 break
-        assert any(m.get_type() == "HEARTBEAT" and m.autopilot == 12 for m in got)
+        assert vehicle_heartbeat()  # the PX4 vehicle, not the target (also a HEARTBEAT)
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=10)
     finally:
