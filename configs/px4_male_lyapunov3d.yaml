@@ -16,9 +16,9 @@ target:
   sysid: 2
 guidance:
   law: lyapunov3d
-  radius: min
+  radius: auto
   direction: ccw
-  a_rad_s: 0.05
+  a_rad_s: 0.15
   eps_m: 10.0
   sigma: 4.0
   height_above_target_m: 100.0

@@ -1,0 +1,273 @@
+"""CompanionCore: the sans-I/O daemon core (issue 6 "The loop", paper §4.2 STEP 0-4).
+
+The link layer hands in decoded samples (``on_*``) and calls :meth:`CompanionCore.step` at the
+configured rate with the current vehicle time; the core answers with a :class:`CoreOutput`. It
+never reads a clock, a socket or a file: every method takes the time handed to it.
+
+Per step: supervision (``supervisor.TABLE``) decides the action; TRACK / PREDICT run the §4.2
+loop (``tracking.Tracker``) on the estimator's prediction, HOLD loiters at the last good
+estimate, NONE sends nothing. Status texts come from the table; NAMED_VALUE_FLOATs
+("radial_err", "t_star") at ``log.named_value_rate_hz``; ``log_row`` is one steps.csv row
+(docs/architecture.md "Log directory").
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from companion.config import Config
+from companion.core_types import (
+    AutopilotStatus,
+    CoreOutput,
+    LoiterSetpoint,
+    Setpoint,
+    StatusText,
+    SupervisionState,
+    TargetSample,
+    Vec3,
+    VehicleSample,
+)
+from companion.estimation import TargetEstimator, TargetPrediction
+from companion.radius import RadiusPolicy
+from companion.supervisor import Action, Supervisor, SupervisorInputs
+from companion.tracking import Tracker, TrackResult
+from companion.validation import finite
+
+STEPS_CSV_COLUMNS = (
+    "t_s",
+    "state",
+    "veh_e_m",
+    "veh_n_m",
+    "veh_u_m",
+    "veh_heading_rad",
+    "veh_speed_m_s",
+    "tgt_e_m",
+    "tgt_n_m",
+    "tgt_u_m",
+    "tgt_vel_e_m_s",
+    "tgt_vel_n_m_s",
+    "tgt_cov_ee_m2",
+    "tgt_cov_nn_m2",
+    "tgt_cov_en_m2",
+    "t_star_s",
+    "centre_e_m",
+    "centre_n_m",
+    "centre_u_m",
+    "circle_radius_m",
+    "cmd_turn_rate_rad_s",
+    "cmd_kind",
+    "radial_error_m",
+)
+
+
+class CompanionCore:
+    """Estimator + supervisor + tracker; pure, one instance per daemon run."""
+
+    def __init__(self, config: Config) -> None:
+        self.config = config
+        self.estimator = TargetEstimator(pos_std_m=config.target.pos_std_m)
+        self.supervisor = Supervisor()
+        self.tracker = Tracker(config)
+        self.radius_policy = RadiusPolicy(config.guidance, config.vehicle)
+        self._vehicle: VehicleSample | None = None
+        self._status: AutopilotStatus | None = None
+        self._link_up = True
+        self._altitude_m: float | None = None  # 2D circle altitude latched at engagement
+        self._hold_centre: Vec3 | None = None
+        self._hold_radius_m: float | None = None
+        self._last_named_t_s: float | None = None
+
+    # -- inputs ------------------------------------------------------------------------------
+
+    def on_vehicle(self, s: VehicleSample) -> None:
+        self._vehicle = s
+
+    def on_target(self, s: TargetSample) -> None:
+        """Estimator update (§4.2 STEP 0); refused samples are counted in estimator.rejections."""
+        self.estimator.update(s.t_s, s.pos_enu_m, s.vel_enu_m_s)
+
+    def on_autopilot_status(self, s: AutopilotStatus) -> None:
+        self._status = s
+
+    def on_link(self, connected: bool, t_s: float) -> None:
+        """Heartbeat lost / regained. After a loss the old mode and arming state are not believed:
+        a HEARTBEAT received after the regain must say the engage conditions hold again."""
+        finite("t_s", t_s)
+        self._link_up = bool(connected)
+        if not connected:
+            self._status = None
+
+    # -- step --------------------------------------------------------------------------------
+
+    def _inputs(self, t_s: float, pred: TargetPrediction | None) -> SupervisorInputs:
+        cfg = self.config
+        st = self._status
+        veh = self._vehicle
+        last = self.estimator.last_update_t_s
+        prediction_ok = False
+        if pred is not None:
+            cov = pred.pos_cov_m2[:2, :2]
+            prediction_ok = math.sqrt(float(np.linalg.eigvalsh(cov)[-1])) < (
+                cfg.target.max_predict_std_m
+            )
+        return SupervisorInputs(
+            link_up=self._link_up,
+            armed=st is not None and st.armed,
+            in_engage_mode=st is not None and st.in_engage_mode,
+            vehicle_fresh=veh is not None and t_s - veh.t_s <= cfg.link.heartbeat_timeout_s,
+            target_known=self.estimator.initialised,
+            target_fresh=last is not None and t_s - last <= cfg.target.lost_after_s,
+            prediction_ok=prediction_ok,
+        )
+
+    def step(self, t_s: float) -> CoreOutput:
+        """One control step at vehicle time ``t_s`` (§4.2 STEP 1-3 under supervision)."""
+        t = finite("t_s", t_s)
+        pred = self.estimator.predict(t) if self.estimator.initialised else None
+        decision = self.supervisor.step(self._inputs(t, pred))
+        setpoint: Setpoint | None = None
+        result: TrackResult | None = None
+        veh = self._vehicle
+        if decision.action is Action.NONE or veh is None or pred is None:
+            self._disengage()
+        elif decision.action is Action.HOLD:
+            setpoint = self._hold(t, pred, veh)
+        else:
+            self._hold_centre = None
+            result = self._track(t, pred, veh)
+            setpoint = result.setpoint
+        texts = decision.status_texts
+        named = self._named_values(t, result)
+        row = self._log_row(t, decision.state, veh, pred, result, setpoint)
+        return CoreOutput(
+            state=decision.state,
+            setpoint=setpoint,
+            status_texts=texts,
+            named_values=named,
+            log_row=row,
+        )
+
+    def _disengage(self) -> None:
+        self.tracker.reset()
+        self._altitude_m = None
+        self._hold_centre = None
+
+    def _circle_altitude(self, veh: VehicleSample) -> float:
+        g = self.config.guidance
+        if g.altitude_m is not None:
+            return g.altitude_m
+        if self._altitude_m is None:
+            self._altitude_m = float(veh.pos_enu_m[2])
+        return self._altitude_m
+
+    def _radius(self, t: float, pred: TargetPrediction, veh: VehicleSample) -> float:
+        return self.radius_policy.update(
+            t, pred.vel_enu_m_s, veh.vel_enu_m_s, veh.heading_rad, veh.airspeed_m_s
+        )
+
+    def _track(self, t: float, pred: TargetPrediction, veh: VehicleSample) -> TrackResult:
+        radius = self._radius(t, pred, veh)
+        est = self.estimator
+        alt = None if self.config.guidance.law == "lyapunov3d" else self._circle_altitude(veh)
+        wind = self.radius_policy.wind_enu_m_s
+        wind3 = None if wind is None else np.array([wind[0], wind[1], 0.0])
+
+        def predict(tt: float) -> tuple[Vec3, Vec3]:
+            p = pred if tt == t else est.predict(tt)
+            return p.pos_enu_m, p.vel_enu_m_s
+
+        return self.tracker.step(t, veh, predict, radius, altitude_m=alt, wind_enu_m_s=wind3)
+
+    def _hold(self, t: float, pred: TargetPrediction, veh: VehicleSample) -> LoiterSetpoint:
+        """Loiter at the last good estimate: the filtered position at the last accepted sample."""
+        if self._hold_centre is None:
+            last = self.estimator.last_update_t_s
+            c = self.estimator.predict(last if last is not None else t).pos_enu_m.copy()
+            g = self.config.guidance
+            if g.law == "lyapunov3d":
+                c[2] += g.height_above_target_m
+            else:
+                c[2] = self._circle_altitude(veh)
+            self._hold_centre = c
+            self._hold_radius_m = self._radius(t, pred, veh)
+        assert self._hold_radius_m is not None
+        return LoiterSetpoint(
+            self._hold_centre.copy(), self._hold_radius_m, self.config.guidance.direction == "ccw"
+        )
+
+    # -- telemetry ---------------------------------------------------------------------------
+
+    def _named_values(self, t: float, result: TrackResult | None) -> tuple[tuple[str, float], ...]:
+        rate = self.config.log.named_value_rate_hz
+        if result is None or rate <= 0.0:
+            return ()
+        if self._last_named_t_s is not None and t - self._last_named_t_s < 1.0 / rate - 1e-9:
+            return ()
+        self._last_named_t_s = t
+        out: list[tuple[str, float]] = [("radial_err", result.radial_error_m)]
+        if math.isfinite(result.t_star_s):
+            out.append(("t_star", result.t_star_s))
+        return tuple(out)
+
+    def _log_row(
+        self,
+        t: float,
+        state: SupervisionState,
+        veh: VehicleSample | None,
+        pred: TargetPrediction | None,
+        result: TrackResult | None,
+        setpoint: Setpoint | None,
+    ) -> dict[str, float | str]:
+        """One steps.csv row; unknown values are empty strings, never NaN."""
+        row: dict[str, float | str] = dict.fromkeys(STEPS_CSV_COLUMNS, "")
+        row["t_s"] = t
+        row["state"] = state.value
+        if veh is not None:
+            row.update(
+                veh_e_m=float(veh.pos_enu_m[0]),
+                veh_n_m=float(veh.pos_enu_m[1]),
+                veh_u_m=float(veh.pos_enu_m[2]),
+                veh_heading_rad=float(veh.heading_rad),
+                veh_speed_m_s=float(math.hypot(veh.vel_enu_m_s[0], veh.vel_enu_m_s[1])),
+            )
+        if pred is not None:
+            row.update(
+                tgt_e_m=float(pred.pos_enu_m[0]),
+                tgt_n_m=float(pred.pos_enu_m[1]),
+                tgt_u_m=float(pred.pos_enu_m[2]),
+                tgt_vel_e_m_s=float(pred.vel_enu_m_s[0]),
+                tgt_vel_n_m_s=float(pred.vel_enu_m_s[1]),
+                tgt_cov_ee_m2=float(pred.pos_cov_m2[0, 0]),
+                tgt_cov_nn_m2=float(pred.pos_cov_m2[1, 1]),
+                tgt_cov_en_m2=float(pred.pos_cov_m2[0, 1]),
+            )
+        row["cmd_kind"] = "none"
+        if result is not None:
+            row.update(
+                t_star_s=result.t_star_s if math.isfinite(result.t_star_s) else "inf",
+                centre_e_m=float(result.centre_enu_m[0]),
+                centre_n_m=float(result.centre_enu_m[1]),
+                centre_u_m=float(result.centre_enu_m[2]),
+                circle_radius_m=result.radius_m,
+                cmd_turn_rate_rad_s=result.turn_rate_rad_s,
+                cmd_kind=result.kind,
+                radial_error_m=result.radial_error_m,
+            )
+        elif isinstance(setpoint, LoiterSetpoint) and veh is not None:
+            c = setpoint.centre_enu_m
+            row.update(
+                centre_e_m=float(c[0]),
+                centre_n_m=float(c[1]),
+                centre_u_m=float(c[2]),
+                circle_radius_m=setpoint.radius_m,
+                cmd_kind="hold",
+                radial_error_m=abs(
+                    math.hypot(veh.pos_enu_m[0] - c[0], veh.pos_enu_m[1] - c[1]) - setpoint.radius_m
+                ),
+            )
+        return row
+
+
+__all__ = ["STEPS_CSV_COLUMNS", "CompanionCore", "StatusText"]

@@ -1,0 +1,575 @@
+"""Paper §4.2 STEP 1-3: t*, the prediction z(t + t*), and the command toward C_{t+t*}.
+
+Each call is one control step at time ``t_s`` (STEP 4 is the caller repeating it):
+
+- STEP 1: the vehicle relative to a candidate centre c; t* = the time-optimal plan's exact time
+  (§3, ``plan_to_circle``) or, for the Lyapunov laws, the first time the closed loop enters the
+  eps-band of the circle (``time_to_band_2d`` / ``_3d``).
+- STEP 2: c = z(t + t*) from the estimator. t* and c depend on each other, so they are solved
+  together by fixed-point iteration t*_{k+1} = T(z(t + t*_k)), warm-started from the previous
+  step's t* (a contraction while the target is slower than the vehicle); at most
+  ``guidance.tstar_iterations`` rounds, stopping early within ``guidance.tstar_tol_s``; if it does
+  not settle, the last iterate is used and ``converged`` is False.
+- Wind: the laws are written for a vehicle moving at V through still air. In a known wind W the
+  vehicle's air-mass frame is drifted by W t*, so the centre to plan for is z(t + t*) - W t*
+  (which is z(t + t*) in still air).
+- STEP 3: time-optimal -> ``feedback_turn_rate`` toward C_{t+t*} (with the previous command, for
+  its hysteresis); lyapunov2d -> ``turn_rate``; lyapunov3d -> ``body_rates`` with the circle at
+  ``height_above_target_m`` above the target. Once on the circle t* is ~0 and the centre is the
+  moving target itself: the paper's quasi-static approach, re-planned every step.
+
+Output styles: rates -> RateSetpoint; waypoints -> a carrot ``lookahead`` ahead on the planned path
+(the plan's segments, or the Lyapunov law flown forward), or ahead on the circle once on it;
+autopilot-loiter -> LoiterSetpoint(C_{t+t*}, R, direction).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from companion.config import Config
+from companion.core_types import (
+    LoiterSetpoint,
+    RateSetpoint,
+    Setpoint,
+    VehicleSample,
+    WaypointSetpoint,
+)
+from companion.guidance import time_optimal
+from companion.guidance.lyapunov2d import turn_rate as lyap2d_turn_rate
+from companion.guidance.lyapunov3d import body_rates
+from companion.guidance.lyapunov_tstar import time_to_band_2d, time_to_band_3d
+from companion.guidance.time_optimal import fly_segments, plan_to_circle
+from companion.validation import direction_sign, finite, positive
+
+Vec3 = NDArray[np.float64]
+# t_s -> the target's predicted (pos_enu_m, vel_enu_m_s) at that time (estimator.predict).
+Predictor = Callable[[float], tuple[Vec3, Vec3]]
+
+# The Lyapunov laws need a < V/R (lyapunov2d docstring): a wide circle would make a fixed
+# a_rad_s invalid, so it is capped at this fraction of V/R.
+A_CAP_FRACTION = 0.8
+
+# Circle hold (time-optimal law, once on C): enter within this fraction of R and heading
+# error, leave beyond the wider pair (hysteresis, so the discontinuous minimum-time function of
+# Remark 3.12 cannot make the command chatter right on C).
+HOLD_ENTER_FRACTION = 0.02
+HOLD_ENTER_HEADING_RAD = math.radians(10.0)
+HOLD_EXIT_FRACTION = 0.10
+HOLD_EXIT_HEADING_RAD = math.radians(60.0)
+HOLD_APPROACH_FRACTION = 0.3  # inward course angle atan(e / (this R)) for a radial error e
+HOLD_HEADING_GAIN_1_S = 1.0  # turn rate per rad of course error
+SLIDE_MAX_SPEED = 0.02  # centre slower than this fraction of V: the R = r_min slide law
+SLIDE_DEADBAND_M = 0.05  # turning-centre offsets below this are left alone (estimate noise)
+RELATIVE_3D_MIN_SPEED = 0.1  # lyapunov3d: k3 from the relative-motion law above this fraction of V
+ARRIVAL_S = 1.0  # t* below this counts as arriving ...
+ARRIVAL_JUMP_S = 3.0  # ... and a jump of t* by more than this then means "on C, hold it"
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """What one §4.2 step decided, with the figures the log and the GCS need."""
+
+    setpoint: Setpoint
+    t_star_s: float  # inf when a Lyapunov law does not reach the band within the horizon
+    converged: bool  # the t* / z(t + t*) fixed point settled within the tolerance
+    iterations: int
+    centre_enu_m: Vec3  # C_{t+t*}, wind-corrected, at the circle's altitude
+    radius_m: float
+    radial_error_m: float  # | |vehicle - z(t)| - R |, horizontal
+    turn_rate_rad_s: float  # the law's turn rate (ENU yaw rate for lyapunov3d)
+    kind: str  # "rates" / "waypoints" / "loiter" plus the plan kind, for the log
+
+
+def level_attitude(heading_rad: float) -> NDArray[np.float64]:
+    """FLU -> ENU rotation of a level vehicle with heading theta (from East, CCW)."""
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class Tracker:
+    """§4.2 STEP 1-3 for one configured law and output style; remembers t* and the last command."""
+
+    def __init__(self, config: Config) -> None:
+        self._cfg = config
+        v = config.vehicle
+        self._speed = v.airspeed_m_s
+        self._r_min = v.r_min_m
+        self._dir = config.guidance.direction
+        self._sign = direction_sign(self._dir)
+        # Lyapunov t* forward simulation: a tenth of the time scale r_min / V per step.
+        self._sim_dt_s = 0.1 * self._r_min / self._speed
+        self._prev_t_s: float | None = None
+        self._prev_t_star_s: float | None = None
+        self._prev_turn_rate: float | None = None
+        self._holding = False
+
+    def reset(self) -> None:
+        """Forget the warm start and the previous command (call on (re)engagement)."""
+        self._prev_t_s = None
+        self._prev_t_star_s = None
+        self._prev_turn_rate = None
+        self._holding = False
+
+    # -- STEP 1 ------------------------------------------------------------------------------
+
+    def _a_rad_s(self, radius_m: float) -> float:
+        return min(self._cfg.guidance.a_rad_s, A_CAP_FRACTION * self._speed / radius_m)
+
+    def _time_to_circle(
+        self, rel: Vec3, heading: float, attitude: NDArray[np.float64], radius_m: float
+    ) -> tuple[float, str]:
+        g = self._cfg.guidance
+        law = g.law
+        if law == "time-optimal":
+            plan = plan_to_circle(
+                float(rel[0]), float(rel[1]), heading, self._r_min, self._speed, self._dir, radius_m
+            )
+            return plan.time_s, plan.kind
+        if law == "lyapunov2d":
+            t = time_to_band_2d(
+                float(rel[0]),
+                float(rel[1]),
+                heading,
+                radius_m=self._r_min,
+                speed_m_s=self._speed,
+                a_rad_s=self._a_rad_s(radius_m),
+                eps_m=g.eps_m,
+                direction=self._dir,
+                circle_radius_m=radius_m,
+                dt_s=self._sim_dt_s,
+                horizon_s=g.tstar_horizon_s,
+            )
+            return t, "lyapunov2d"
+        t = time_to_band_3d(
+            rel,
+            attitude,
+            radius_m=self._r_min,
+            speed_m_s=self._speed,
+            rate_limits_rad_s=self._cfg.vehicle.rate_limits_rad_s,
+            sigma=g.sigma,
+            eps_m=g.eps_m,
+            a_rad_s=self._a_rad_s(radius_m),
+            circle_radius_m=radius_m,
+            dt_s=self._sim_dt_s,
+            horizon_s=g.tstar_horizon_s,
+        )
+        return t, "lyapunov3d"
+
+    # -- STEP 1 + 2 --------------------------------------------------------------------------
+
+    def _centre(
+        self, t_s: float, t_star: float, predict: Predictor, wind: Vec3, alt_m: float | None
+    ) -> Vec3:
+        """C_{t+t*}: z(t + t*) - W t*, at the circle's altitude (3D: present target altitude
+        plus ``height_above_target_m``; 2D: ``alt_m``)."""
+        c = np.array(predict(t_s + t_star)[0], dtype=np.float64)
+        c[:2] -= wind[:2] * t_star
+        if self._cfg.guidance.law == "lyapunov3d":
+            # The target's present altitude: a climb-rate estimate extrapolated over t* would
+            # move the circle's altitude by tens of metres for a ground target.
+            c[2] = float(predict(t_s)[0][2]) + self._cfg.guidance.height_above_target_m
+        elif alt_m is not None:
+            c[2] = alt_m
+        return c
+
+    def step(
+        self,
+        t_s: float,
+        vehicle: VehicleSample,
+        predict: Predictor,
+        radius_m: float,
+        *,
+        altitude_m: float | None = None,
+        wind_enu_m_s: Vec3 | None = None,
+    ) -> TrackResult:
+        """One §4.2 step. ``predict(t)`` gives the target's ENU position at time t;
+        ``altitude_m`` is the 2D laws' circle altitude (None: the target's own altitude)."""
+        t = finite("t_s", t_s)
+        r = positive("radius_m", radius_m)
+        if r < self._r_min * (1.0 - 1e-9):
+            raise ValueError(
+                f"radius_m must be >= vehicle.r_min_m ({self._r_min!r}), got {radius_m!r}"
+            )
+        g = self._cfg.guidance
+        wind = np.zeros(3) if wind_enu_m_s is None else np.asarray(wind_enu_m_s, dtype=np.float64)
+        pos = np.asarray(vehicle.pos_enu_m, dtype=np.float64)
+        heading = finite("vehicle.heading_rad", vehicle.heading_rad)
+        attitude = level_attitude(heading) if vehicle.body_to_enu is None else vehicle.body_to_enu
+        if g.law == "lyapunov3d":
+            # the horizontal laws' heading and the 3D law's attitude must agree
+            heading = math.atan2(attitude[1, 0], attitude[0, 0])
+
+        hold_turn: float | None = None
+        kind = ""
+        # The centre's velocity through the air mass (the laws' frame).
+        v_c = np.asarray(predict(t)[1], dtype=np.float64)[:2] - wind[:2]
+        centre_now = self._centre(t, 0.0, predict, wind, altitude_m)
+        if g.law == "time-optimal":
+            hold_turn = self._circle_hold(pos - centre_now, heading, r, v_c)
+        elif self._in_band(pos - centre_now, r):
+            # Lyapunov laws in C's band: t* = 0, the law itself keeps the circle (§4.2).
+            t_star, centre, converged, iterations, kind = 0.0, centre_now, True, 0, "in-band"
+        if hold_turn is not None:
+            # On C: t* = 0, C_{t+t*} is the moving centre itself (§4.2 once on the circle).
+            t_star, centre, converged, iterations, kind = 0.0, centre_now, True, 0, "circle-hold"
+        elif kind != "in-band":
+            prev_t_star = self._warm_t_star(t)
+            t_star, centre, converged, iterations, kind = self._solve_t_star(
+                t, pos, heading, attitude, r, predict, wind, altitude_m
+            )
+            if (
+                g.law == "time-optimal"
+                and prev_t_star < ARRIVAL_S
+                and t_star > prev_t_star + ARRIVAL_JUMP_S
+            ):
+                # Arriving, and the plan jumps to another lap: the discontinuity of the
+                # minimum-time function on gamma^- (Remark 3.12). We are on C: hold it.
+                self._holding = True
+                hold_turn = self._circle_hold(pos - centre_now, heading, r, v_c)
+                if hold_turn is not None:
+                    t_star, centre, converged, iterations = 0.0, centre_now, True, 0
+                    kind = "circle-hold"
+        self._prev_t_s = t
+        self._prev_t_star_s = t_star
+
+        rel = pos - centre
+        if hold_turn is not None:
+            turn, body = hold_turn, None
+        else:
+            turn, body = self._command(rel, heading, attitude, r, v_c)
+        self._prev_turn_rate = turn
+        target_now = np.asarray(predict(t)[0], dtype=np.float64)
+        radial = abs(math.hypot(pos[0] - target_now[0], pos[1] - target_now[1]) - r)
+        setpoint, style_kind = self._setpoint(rel, heading, centre, r, turn, body, radial)
+        return TrackResult(
+            setpoint=setpoint,
+            t_star_s=t_star,
+            converged=converged,
+            iterations=iterations,
+            centre_enu_m=centre,
+            radius_m=r,
+            radial_error_m=radial,
+            turn_rate_rad_s=turn,
+            kind=f"{style_kind}:{kind}",
+        )
+
+    def _warm_t_star(self, t: float) -> float:
+        """The previous step's t* less the time elapsed since (0 without one)."""
+        if self._prev_t_star_s is None or self._prev_t_s is None:
+            return 0.0
+        if not math.isfinite(self._prev_t_star_s):
+            return 0.0
+        return max(self._prev_t_star_s - (t - self._prev_t_s), 0.0)
+
+    def _solve_t_star(
+        self,
+        t: float,
+        pos: Vec3,
+        heading: float,
+        attitude: NDArray[np.float64],
+        r: float,
+        predict: Predictor,
+        wind: Vec3,
+        altitude_m: float | None,
+    ) -> tuple[float, Vec3, bool, int, str]:
+        """STEP 1-2: the fixed point t* = T(C_{t+t*}), warm-started from the previous step."""
+        g = self._cfg.guidance
+        t_star = self._warm_t_star(t)
+        centre = self._centre(t, t_star, predict, wind, altitude_m)
+        kind = ""
+        for iterations in range(1, g.tstar_iterations + 1):
+            new_t, kind = self._time_to_circle(pos - centre, heading, attitude, r)
+            if not math.isfinite(new_t):
+                # Not within the horizon: aim at the target's present position.
+                return (
+                    math.inf,
+                    self._centre(t, 0.0, predict, wind, altitude_m),
+                    False,
+                    iterations,
+                    kind,
+                )
+            done = abs(new_t - t_star) <= g.tstar_tol_s
+            t_star = new_t
+            centre = self._centre(t, t_star, predict, wind, altitude_m)
+            if done:
+                return t_star, centre, True, iterations, kind
+        return t_star, centre, False, g.tstar_iterations, kind
+
+    def _hold_course(
+        self, phi: float, d: float, r: float, v_c: NDArray[np.float64]
+    ) -> tuple[float, float]:
+        """Heading that makes the velocity relative to the moving centre follow the circle's
+        vector field at polar (phi, d): tangent, turned inward by atan(e / L); and the rate at
+        which the relative motion sweeps phi."""
+        sg = self._sign
+        n = np.array([math.cos(phi), math.sin(phi)])
+        tau = sg * np.array([-n[1], n[0]])
+        alpha = math.atan((d - r) / (HOLD_APPROACH_FRACTION * r))
+        u_d = math.cos(alpha) * tau - math.sin(alpha) * n
+        b = float(u_d @ v_c)
+        disc = b * b - float(v_c @ v_c) + self._speed**2
+        speed_rel = -b + math.sqrt(disc) if disc > 0.0 else 0.0
+        ground = speed_rel * u_d + v_c
+        course = math.atan2(ground[1], ground[0]) if speed_rel > 0.0 else math.atan2(u_d[1], u_d[0])
+        phi_rate = speed_rel * float(u_d @ tau) * sg / max(d, 1e-6)
+        return course, phi_rate
+
+    def _circle_hold(
+        self, rel: Vec3, heading: float, r: float, v_c: NDArray[np.float64]
+    ) -> float | None:
+        """Turn rate that holds C around a centre moving at ``v_c`` (air-mass frame), or None
+        while off C (hysteresis between the enter and exit bands).
+
+        R = r_min around a still centre: "on C" means the vehicle's own turning circle is C, so
+        the measure is the offset |c - c'| of its turning centre (slide law). Otherwise the
+        radial error and the course error against the vector field."""
+        if (
+            r <= self._r_min * (1.0 + 1e-6)
+            and float(v_c @ v_c) < (SLIDE_MAX_SPEED * self._speed) ** 2
+        ):
+            off = self._turning_centre_offset(rel, heading, r)
+            dist = math.hypot(off[0], off[1])
+            band = HOLD_EXIT_FRACTION if self._holding else HOLD_ENTER_FRACTION
+            self._holding = dist <= band * r
+            return self._slide_turn_rate(off, heading) if self._holding else None
+        d = math.hypot(rel[0], rel[1])
+        phi = math.atan2(rel[1], rel[0])
+        course, phi_rate = self._hold_course(phi, d, r, v_c)
+        err = _wrap(course - heading)
+        e = abs(d - r)
+        if self._holding:
+            self._holding = e <= HOLD_EXIT_FRACTION * r and abs(err) <= HOLD_EXIT_HEADING_RAD
+        else:
+            self._holding = e <= HOLD_ENTER_FRACTION * r and abs(err) <= HOLD_ENTER_HEADING_RAD
+        if not self._holding:
+            return None
+        dphi = 1e-3
+        ahead, _ = self._hold_course(phi + dphi, d, r, v_c)
+        feedforward = _wrap(ahead - course) / dphi * phi_rate
+        u_max = self._speed / self._r_min
+        u = feedforward + HOLD_HEADING_GAIN_1_S * err
+        return min(max(u, -u_max), u_max)
+
+    def _in_band(self, rel: Vec3, r: float) -> bool:
+        """Lyapunov laws: within eps of C (3D: and of its altitude), with hysteresis out to
+        ``HOLD_EXIT_FRACTION`` R (or 3 eps if wider)."""
+        e = abs(math.hypot(rel[0], rel[1]) - r)
+        if self._cfg.guidance.law == "lyapunov3d":
+            e = max(e, abs(float(rel[2])))
+        eps = self._cfg.guidance.eps_m
+        band = max(3.0 * eps, HOLD_EXIT_FRACTION * r) if self._holding else eps
+        self._holding = e < band
+        return self._holding
+
+    def _turning_centre_offset(self, rel: Vec3, heading: float, r: float) -> NDArray[np.float64]:
+        """c - c': from the vehicle's turning centre (turning at u_max the orbit's way) to C's."""
+        left = np.array([-math.sin(heading), math.cos(heading)])
+        return -(np.asarray(rel[:2], dtype=np.float64) + self._sign * r * left)
+
+    def _slide_turn_rate(self, offset: NDArray[np.float64], heading: float) -> float:
+        """Hold C when R = r_min (no tighter turn left to correct with): keep turning at u_max,
+        and when the heading points from the vehicle's own turning centre c' toward C's
+        centre, fly straight for |c - c'|: a straight piece slides c' along the heading.
+        Flown as the mean turn rate over the control period (turn, then straight)."""
+        sg = self._sign
+        u_max = self._speed / self._r_min
+        dt = 1.0 / self._cfg.output.rate_hz
+        dist = math.hypot(offset[0], offset[1])
+        if dist < SLIDE_DEADBAND_M:
+            return sg * u_max
+        # heading still to turn (in the orbit's sense) until it points along c - c'
+        psi = (sg * (math.atan2(offset[1], offset[0]) - heading)) % (2.0 * math.pi)
+        if psi > 2.0 * math.pi - 1e-3:
+            psi = 0.0
+        t_turn = psi / u_max
+        if t_turn >= dt:
+            return sg * u_max
+        t_straight = min(dist / self._speed, dt - t_turn)
+        return sg * u_max * (dt - t_straight) / dt
+
+    # -- STEP 3 ------------------------------------------------------------------------------
+
+    def _turn_rate_2d(
+        self,
+        x: float,
+        y: float,
+        heading: float,
+        radius_m: float,
+        prev: float | None,
+        v_c: NDArray[np.float64] | None = None,
+    ) -> float:
+        g = self._cfg.guidance
+        if g.law == "time-optimal":
+            feedback = getattr(time_optimal, "feedback_turn_rate", None)
+            if feedback is None:
+                # Until guidance.time_optimal.feedback_turn_rate lands: the plan's first segment.
+                plan = plan_to_circle(x, y, heading, self._r_min, self._speed, self._dir, radius_m)
+                if not plan.segments:
+                    return self._sign * self._speed / radius_m
+                return plan.segments[0][0]
+            return float(
+                feedback(
+                    x,
+                    y,
+                    heading,
+                    self._r_min,
+                    self._speed,
+                    self._dir,
+                    radius_m,
+                    previous_turn_rate_rad_s=prev,
+                    control_period_s=1.0 / self._cfg.output.rate_hz,
+                )
+            )
+        return self._lyapunov_relative(x, y, heading, radius_m, v_c)
+
+    def _lyapunov_relative(
+        self, x: float, y: float, heading: float, radius_m: float, v_c: NDArray[np.float64] | None
+    ) -> float:
+        """Eq. 2.4 applied to the motion relative to a centre moving at ``v_c``.
+
+        The law steers the relative velocity V e(theta) - v_c (course theta_rel, speed w); its
+        rate is mapped back to the heading rate by theta_rel' = V theta' (V - v_c . e(theta)) / w^2
+        (constant v_c). With v_c = 0 this is the paper's law unchanged.
+        """
+        g = self._cfg.guidance
+        v = self._speed
+        theta_rel, w = heading, v
+        if v_c is not None and float(v_c @ v_c) > 1e-6:
+            e = np.array([math.cos(heading), math.sin(heading)])
+            rel_v = v * e - v_c
+            w = math.hypot(rel_v[0], rel_v[1])
+            along = v - float(v_c @ e)
+            if w > 0.2 * v and along > 0.2 * v:
+                theta_rel = math.atan2(rel_v[1], rel_v[0])
+            else:  # centre about as fast as the vehicle: fall back to the quasi-static law
+                v_c, w = None, v
+        u_rel = lyap2d_turn_rate(
+            x,
+            y,
+            theta_rel,
+            radius_m=self._r_min,
+            speed_m_s=w,
+            a_rad_s=min(g.a_rad_s, A_CAP_FRACTION * w / radius_m),
+            eps_m=g.eps_m,
+            direction=self._dir,
+            circle_radius_m=radius_m,
+        )
+        if v_c is None:
+            return u_rel
+        e = np.array([math.cos(heading), math.sin(heading)])
+        u = u_rel * w * w / (v * (v - float(v_c @ e)))
+        u_max = v / self._r_min
+        return min(max(u, -u_max), u_max)
+
+    def _command(
+        self,
+        rel: Vec3,
+        heading: float,
+        attitude: NDArray[np.float64],
+        radius_m: float,
+        v_c: NDArray[np.float64],
+    ) -> tuple[float, Vec3 | None]:
+        g = self._cfg.guidance
+        if g.law != "lyapunov3d":
+            x, y = float(rel[0]), float(rel[1])
+            return self._turn_rate_2d(x, y, heading, radius_m, self._prev_turn_rate, v_c), None
+        u = body_rates(
+            rel,
+            attitude,
+            radius_m=self._r_min,
+            speed_m_s=self._speed,
+            rate_limits_rad_s=self._cfg.vehicle.rate_limits_rad_s,
+            sigma=g.sigma,
+            eps_m=g.eps_m,
+            a_rad_s=self._a_rad_s(radius_m),
+            circle_radius_m=radius_m,
+        )
+        if float(v_c @ v_c) > (RELATIVE_3D_MIN_SPEED * self._speed) ** 2:
+            # Moving centre: k3 of eq. 2.11 is the 2D k-bar; take it from the law applied to
+            # the motion relative to the centre (as lyapunov2d does), near-level flight.
+            u3 = self._lyapunov_relative(float(rel[0]), float(rel[1]), heading, radius_m, v_c)
+            u = np.array([u[0], u[1], u3])
+        # ENU yaw rate of the body rates: the z component of R u (for the 2D encodings).
+        return float((attitude @ u)[2]), u
+
+    # -- output styles -----------------------------------------------------------------------
+
+    def _lookahead_m(self) -> float:
+        o = self._cfg.output
+        return o.lookahead_m if o.lookahead_m is not None else o.lookahead_s * self._speed
+
+    def _setpoint(
+        self,
+        rel: Vec3,
+        heading: float,
+        centre: Vec3,
+        radius_m: float,
+        turn: float,
+        body: Vec3 | None,
+        radial_m: float,
+    ) -> tuple[Setpoint, str]:
+        style = self._cfg.output.style
+        if style == "rates":
+            return RateSetpoint(turn, body, self._speed), "rates"
+        if style == "autopilot-loiter":
+            return LoiterSetpoint(centre.copy(), radius_m, self._sign > 0), "loiter"
+        ahead = self._lookahead_m()
+        on_circle = abs(math.hypot(rel[0], rel[1]) - radius_m) < max(
+            self._cfg.guidance.eps_m, 0.02 * radius_m
+        )
+        if on_circle:
+            x, y = self._ahead_on_circle(float(rel[0]), float(rel[1]), radius_m, ahead)
+        elif self._cfg.guidance.law == "time-optimal":
+            x, y = self._ahead_on_plan(float(rel[0]), float(rel[1]), heading, radius_m, ahead)
+        else:
+            x, y = self._ahead_on_law(float(rel[0]), float(rel[1]), heading, radius_m, ahead)
+        return WaypointSetpoint(np.array([centre[0] + x, centre[1] + y, centre[2]])), "waypoints"
+
+    def _ahead_on_circle(
+        self, x: float, y: float, radius_m: float, ahead_m: float
+    ) -> tuple[float, float]:
+        phi = math.atan2(y, x) + self._sign * ahead_m / radius_m
+        return radius_m * math.cos(phi), radius_m * math.sin(phi)
+
+    def _ahead_on_plan(
+        self, x: float, y: float, heading: float, radius_m: float, ahead_m: float
+    ) -> tuple[float, float]:
+        plan = plan_to_circle(x, y, heading, self._r_min, self._speed, self._dir, radius_m)
+        t_ahead = ahead_m / self._speed
+        if t_ahead <= plan.time_s:
+            px, py, _ = fly_segments(x, y, heading, plan.segments, self._speed, t_ahead)
+            return px, py
+        ex, ey, _ = fly_segments(x, y, heading, plan.segments, self._speed)
+        return self._ahead_on_circle(ex, ey, radius_m, (t_ahead - plan.time_s) * self._speed)
+
+    def _ahead_on_law(
+        self, x: float, y: float, heading: float, radius_m: float, ahead_m: float
+    ) -> tuple[float, float]:
+        """The 2D Lyapunov law flown forward (exact arcs) for the lookahead time."""
+        t_left = ahead_m / self._speed
+        dt = min(self._sim_dt_s, t_left)
+        th = heading
+        while t_left > 1e-9:
+            h = min(dt, t_left)
+            w = self._turn_rate_2d(x, y, th, radius_m, None)
+            if abs(w * h) < 1e-9:
+                x += self._speed * h * math.cos(th)
+                y += self._speed * h * math.sin(th)
+            else:
+                th1 = th + w * h
+                x += self._speed / w * (math.sin(th1) - math.sin(th))
+                y -= self._speed / w * (math.cos(th1) - math.cos(th))
+                th = th1
+            t_left -= h
+        return x, y
+
+
+def _wrap(angle_rad: float) -> float:
+    """Wrap to (-pi, pi]."""
+    return math.pi - (math.pi - angle_rad) % (2.0 * math.pi)

@@ -1,0 +1,125 @@
+"""§4.2 tracking loop, closed in-process around an ideal vehicle (tests/core/closed_loop.py).
+
+Ground truth, not the core's own figures, scores each run. Figures are printed (pytest -s).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from companion.config import Config, load_config, parse_config
+from companion.guidance.time_optimal import plan_to_circle
+from companion.radius import flyable_radius_m
+
+from .closed_loop import ROOT_CONFIGS, fly
+
+V = 20.0
+R_MIN = 80.0
+
+
+def _cfg(law: str, radius: str | float = "min", **guidance: object) -> Config:
+    return parse_config(
+        {
+            "vehicle": {"airspeed_m_s": V, "r_min_m": R_MIN},
+            "guidance": {"law": law, "radius": radius, **guidance},
+            "output": {"rate_hz": 20},
+        }
+    )
+
+
+def _convoy(t: float) -> tuple[np.ndarray, np.ndarray]:
+    v = np.array([0.2 * V * np.cos(0.5), 0.2 * V * np.sin(0.5), 0.0])  # 20 % of airspeed
+    return v * t, v
+
+
+@pytest.mark.parametrize(
+    ("start", "direction"),
+    [((600.0, 300.0, 0.0), "ccw"), ((600.0, -300.0, 0.0), "cw"), ((-500.0, -200.0, 1.0), "ccw")],
+)
+def test_time_optimal_capture_within_5pct_of_minimum_then_circle_within_2pct(
+    start: tuple[float, float, float], direction: str
+) -> None:
+    cfg = _cfg("time-optimal", direction=direction)
+    t_min = plan_to_circle(*start, R_MIN, V, direction).time_s
+    log = fly(cfg, duration_s=t_min + 60.0, start=start)
+    t = np.array(log.t_s)
+    err = log.radial_error_m(R_MIN)
+    captured = np.flatnonzero(err < 0.02 * R_MIN)
+    assert captured.size, "never within 2 % of r"
+    i = int(captured[0])
+    print(
+        f"\n{direction} start={start}: capture {t[i]:.2f} s vs minimum {t_min:.2f} s; "
+        f"max radial error after capture {err[i:].max():.2f} m (2 % r = {0.02 * R_MIN} m)"
+    )
+    assert abs(t[i] - t_min) <= 0.05 * t_min
+    assert err[i:].max() <= 0.02 * R_MIN
+    # the core's reported radial error is the truth's, up to the estimate's noise
+    core = np.array([o.log_row["radial_error_m"] for o in log.outputs[i:]], dtype=float)
+    assert np.max(np.abs(core - err[i:])) < 0.5
+
+
+def test_cw_capture_time_mirrors_ccw() -> None:
+    """Mirror symmetry (y -> -y, theta -> -theta): both minimum times are the same number."""
+    assert plan_to_circle(600.0, 300.0, 0.0, R_MIN, V, "ccw").time_s == pytest.approx(
+        plan_to_circle(600.0, -300.0, 0.0, R_MIN, V, "cw").time_s, rel=1e-9
+    )
+
+
+@pytest.mark.parametrize("law", ["time-optimal", "lyapunov2d"])
+def test_convoy_at_20pct_of_airspeed_steady_radial_error_bounded(law: str) -> None:
+    cfg = _cfg(law, "auto")
+    log = fly(cfg, duration_s=260.0, start=(600.0, 300.0, 0.0), target=_convoy)
+    radius = float(log.outputs[-1].log_row["circle_radius_m"])
+    expected = flyable_radius_m(R_MIN, V, 0.2 * V) + cfg.guidance.radius_margin_m
+    assert abs(radius - expected) <= cfg.guidance.radius_hysteresis_m
+    t = np.array(log.t_s)
+    err = log.radial_error_m(radius)[t > 160.0]
+    core = np.array([o.log_row["radial_error_m"] for o in log.outputs], dtype=float)[t > 160.0]
+    rms = float(np.sqrt(np.mean(err**2)))
+    print(
+        f"\n{law} convoy 20 % V, R={radius:.1f} m: steady radial error RMS {rms:.2f} m, "
+        f"max {err.max():.2f} m; core-reported RMS {np.sqrt(np.mean(core**2)):.2f} m"
+    )
+    assert err.max() <= 0.05 * radius
+    assert abs(float(np.sqrt(np.mean(core**2))) - rms) < 0.5
+
+
+def test_lyapunov2d_converges_to_the_circle() -> None:
+    cfg = _cfg("lyapunov2d")
+    log = fly(cfg, duration_s=300.0, start=(600.0, 300.0, 0.0))
+    t = np.array(log.t_s)
+    err = log.radial_error_m(R_MIN)
+    first = t[np.argmax(err < 0.05 * R_MIN)]
+    print(
+        f"\nlyapunov2d stationary: first within 5 % r at {first:.1f} s; "
+        f"max error over 250-300 s {err[t > 250].max():.2f} m"
+    )
+    # slow near C, as the paper's own example (DESIGN.md): but it gets there and stays
+    assert err[t > 250.0].max() < 0.06 * R_MIN
+    assert err[t > 250.0].max() < err[t < 10.0].min()
+
+
+def test_lyapunov3d_reaches_the_altitude_band_and_the_circle() -> None:
+    cfg = load_config(ROOT_CONFIGS / "px4_male_lyapunov3d.yaml")
+    cfg = dataclasses.replace(cfg, output=dataclasses.replace(cfg.output, rate_hz=20.0))
+    log = fly(cfg, duration_s=200.0, start=(400.0, 200.0, 0.0), start_alt_m=50.0)
+    t = np.array(log.t_s)
+    p = np.array(log.pos)
+    eps = cfg.guidance.eps_m
+    dz = np.abs(p[:, 2] - cfg.guidance.height_above_target_m)  # target at altitude 0
+    radius = float(log.outputs[-1].log_row["circle_radius_m"])
+    err = log.radial_error_m(radius)
+    in_alt = np.flatnonzero(dz < eps)
+    assert in_alt.size
+    print(
+        f"\nlyapunov3d: altitude band at {t[in_alt[0]]:.1f} s, horizontal band at "
+        f"{t[np.argmax(err < eps)]:.1f} s, late radial error max {err[t > 150].max():.2f} m, "
+        f"altitude overshoot {dz[in_alt[0] :].max():.1f} m, late altitude error max "
+        f"{dz[t > 150].max():.2f} m"
+    )
+    # eq. 2.9-2.10 have no vertical damping: the first approach may overshoot; then it holds
+    assert dz[t > 150.0].max() < eps
+    assert err[t > 150.0].max() < eps
