@@ -1,4 +1,7 @@
-"""Consistency: on targets that move as the filter's own noise model says, NEES ~ chi-square."""
+"""Consistency: on targets that move as the filter's own noise model says, NEES ~ chi-square.
+
+Checked for the filtered state, its position, and the position forecast 10 s ahead.
+"""
 
 from __future__ import annotations
 
@@ -29,23 +32,32 @@ def model_truth(rng: np.random.Generator, n: int, q: tuple[float, float, float])
 def test_nees_over_runs_is_inside_its_chi_square_interval() -> None:
     runs, n, start = 24, round(40 * RATE_HZ) + 1, round(15 * RATE_HZ)
     q = TargetEstimator().process_noise_psd
+    lag = round(10 * RATE_HZ)  # forecasts 10 s ahead
     nees_x = np.zeros(n - start)
     nees_p = np.zeros(n - start)
+    nees_f = np.zeros(n - start)
+    ests: list[TargetEstimator] = []
     for run in range(runs):
         rng = np.random.default_rng(500 + run)
-        truth = model_truth(rng, n, q)
+        truth = model_truth(rng, n + lag, q)
         est = TargetEstimator(pos_std_m=3.0)
+        ests.append(est)
         for k in range(n):
-            assert est.update(k / RATE_HZ, truth[k, :3] + rng.normal(0.0, 3.0, 3))
+            est.update(k / RATE_HZ, truth[k, :3] + rng.normal(0.0, 3.0, 3))
             if k >= start:
                 e = est.state - truth[k]
                 e[3] = math.remainder(e[3], 2 * math.pi)
                 p = est.covariance
                 nees_x[k - start] += e @ np.linalg.solve(p, e) / runs
                 nees_p[k - start] += e[:3] @ np.linalg.solve(p[:3, :3], e[:3]) / runs
+                f = est.predict(k / RATE_HZ + 10.0)
+                ef = f.pos_enu_m - truth[k + lag, :3]
+                nees_f[k - start] += ef @ np.linalg.solve(f.pos_cov_m2, ef) / runs
+    # The 99.99 % gate refuses about one honest sample in 10^4.
+    assert sum(e.rejections["gate"] for e in ests) <= 3
     # Each sample time's run-average is chi-square(runs * dof) / runs if the filter is honest;
     # averaging over time only narrows it, so the single-time 99 % interval is a safe bound.
-    for avg, dof in ((nees_x.mean(), 7), (nees_p.mean(), 3)):
+    for avg, dof in ((nees_x.mean(), 7), (nees_p.mean(), 3), (nees_f.mean(), 3)):
         lo, hi = (scipy.stats.chi2.ppf(pr, runs * dof) / runs for pr in (0.005, 0.995))
         assert lo < avg < hi, (dof, avg, lo, hi)
     # And most single sample times are inside their own 95 % interval.
