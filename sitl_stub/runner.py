@@ -128,6 +128,7 @@ class Simulation:
             )
             self._target_link = Link(sysid=tspec.sysid, compid=tspec.compid)
         self._next_target_hb_s = 0.0
+        self._wind_next: np.ndarray | None = None  # wind at the end of the last step
         self._truth_log = TruthLog(truth_path, origin) if truth_path is not None else None
         self._truth_every = max(1, round(scenario.physics_rate_hz / truth_rate_hz))
         self.targets_sent = 0
@@ -153,7 +154,7 @@ class Simulation:
     def step(self) -> dict[int, list[bytes]]:
         """Advance one physics step; frames to send, per vehicle sysid (target frames included)."""
         t0 = self.t_s
-        wind = self.wind(t0)
+        wind = self._wind_next if self._wind_next is not None else self.wind(t0)
         for run in self.vehicles:
             ap = run.autopilot
             if run.inbox:
@@ -173,7 +174,7 @@ class Simulation:
             actuate(run.vehicle, run.truth, demand, self.dt_s, wind)
         self.step_index += 1
         t1 = self.t_s
-        wind1 = self.wind(t1)
+        wind1 = self._wind_next = self.wind(t1)
         out: dict[int, list[bytes]] = {}
         target_frames = self._target_frames(t1)
         for run in self.vehicles:
