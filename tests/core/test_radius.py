@@ -1,0 +1,79 @@
+"""guidance.radius policy: min, a number, auto = r_min (1 + |v_t - W| / V)^2 + margin."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.config import parse_config
+from companion.radius import RadiusPolicy, flyable_radius_m
+
+V, R_MIN = 20.0, 80.0
+
+
+def _policy(radius: object, **g: object) -> RadiusPolicy:
+    cfg = parse_config(
+        {"vehicle": {"airspeed_m_s": V, "r_min_m": R_MIN}, "guidance": {"radius": radius, **g}}
+    )
+    return RadiusPolicy(cfg.guidance, cfg.vehicle)
+
+
+def test_min_and_number_ignore_the_target() -> None:
+    assert _policy("min").update(0.0, np.array([5.0, 0, 0])) == R_MIN
+    assert _policy(150.0).update(0.0, np.array([5.0, 0, 0])) == 150.0
+
+
+def test_flyable_radius_closed_form_and_limits() -> None:
+    assert flyable_radius_m(R_MIN, V, 0.0) == R_MIN
+    assert flyable_radius_m(R_MIN, V, 4.0) == pytest.approx(R_MIN * 1.44)
+    assert flyable_radius_m(R_MIN, V, 100.0) == pytest.approx(4.0 * R_MIN)  # capped at v = V
+    with pytest.raises(ValueError, match="relative_speed_m_s"):
+        flyable_radius_m(R_MIN, V, math.nan)
+
+
+def test_auto_from_target_speed_plus_margin() -> None:
+    p = _policy("auto", radius_margin_m=7.0)
+    r = p.update(0.0, np.array([3.0, 4.0, 0.0]))  # 5 m/s
+    assert r == pytest.approx(R_MIN * (1.0 + 5.0 / V) ** 2 + 7.0)
+
+
+def test_auto_uses_the_wind_from_ground_minus_air_velocity() -> None:
+    p = _policy("auto", radius_margin_m=0.0)
+    # heading East at airspeed 20, ground velocity (20, 3): a 3 m/s wind from the South
+    r = p.update(0.0, None, np.array([20.0, 3.0, 0.0]), 0.0, 20.0)
+    wind = p.wind_enu_m_s
+    assert wind is not None and np.allclose(wind, [0.0, 3.0])
+    assert r == pytest.approx(flyable_radius_m(R_MIN, V, 3.0))
+    # a target drifting with the wind is still in the air mass: the still-air radius
+    p2 = _policy("auto", radius_margin_m=0.0)
+    r2 = p2.update(0.0, np.array([0.0, 3.0, 0.0]), np.array([20.0, 3.0, 0.0]), 0.0, 20.0)
+    assert r2 == pytest.approx(R_MIN)
+
+
+def test_auto_does_not_jitter_with_a_noisy_speed_estimate() -> None:
+    rng = np.random.default_rng(3)
+    p = _policy("auto", radius_margin_m=5.0, radius_hysteresis_m=3.0, radius_smoothing_s=10.0)
+    radii = []
+    for k in range(2000):  # 100 s at 20 Hz, 4 m/s East with 0.5 m/s noise per axis
+        v = np.array([4.0, 0.0, 0.0]) + rng.normal(0.0, 0.5, 3)
+        radii.append(p.update(0.05 * k, v))
+    late = np.array(radii[600:])
+    assert len(np.unique(late)) <= 2  # at most one step after settling
+    wanted = flyable_radius_m(R_MIN, V, 4.0) + 5.0
+    assert abs(late[-1] - wanted) <= 3.0 + 0.5
+    # without hysteresis and smoothing it would follow the noise every step
+    q = _policy("auto", radius_margin_m=5.0, radius_hysteresis_m=0.0, radius_smoothing_s=0.0)
+    raw = [q.update(0.05 * k, np.array([4.0, 0, 0]) + rng.normal(0.0, 0.5, 3)) for k in range(200)]
+    assert len(np.unique(raw)) > 100
+
+
+def test_auto_follows_a_real_change_of_speed() -> None:
+    p = _policy("auto", radius_margin_m=0.0, radius_hysteresis_m=2.0, radius_smoothing_s=5.0)
+    for k in range(400):
+        r = p.update(0.05 * k, np.zeros(3))
+    assert r == pytest.approx(R_MIN)
+    for k in range(400, 1400):  # the target speeds up to 6 m/s for 50 s (10 time constants)
+        r = p.update(0.05 * k, np.array([6.0, 0.0, 0.0]))
+    assert abs(r - flyable_radius_m(R_MIN, V, 6.0)) <= 2.0
