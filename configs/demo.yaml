@@ -22,13 +22,16 @@ target:
 guidance:
   law: time-optimal
   # A target driving at 5 m/s under a 4 m/s wind: the exact r_min circle is not flyable
-  # (DESIGN.md "Physical limits"). Flyable from r_min (1 + (5 + 3.9) / 20)^2 = 167 m; 180 m
-  # leaves room for the gusts. (radius: auto estimates this online but moves R mid-orbit.)
-  radius: 180.0
+  # (DESIGN.md "Physical limits": R >= r (1 + v / V)^2). The simulated ArduPlane turns at
+  # 0.75 g tan(bank) / V (DESIGN.md, measured on ArduPlane SITL) while the rate setpoints assume
+  # g tan(bank) / V, so at u_max it turns like r = 80 / 0.75 = 107 m: flyable from
+  # 107 (1 + (5 + 3.9) / 20)^2 = 223 m; 240 m leaves room for the gusts.
+  # (radius: auto estimates the speeds online but moves R mid-orbit.)
+  radius: 240.0
   direction: ccw
 output:
   style: rates
-  # 10 Hz of vehicle time: the demo runs the simulator at 4x, so 40 steps per wall second.
+  # 10 Hz of vehicle time: the demo runs the simulator at 4x, 40 steps per wall second.
   rate_hz: 10
 origin:
   lat_deg: -35.363262

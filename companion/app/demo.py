@@ -32,7 +32,7 @@ import yaml
 DEFAULT_SCENARIO = "configs/scenarios/demo_convoy.yaml"
 DEFAULT_CONFIG = "configs/demo.yaml"
 DEFAULT_SPEED = 4.0
-DEFAULT_DURATION_S = 240.0
+DEFAULT_DURATION_S = 200.0
 ENGAGE_AT_S = 10.0  # scripted pilot switch to the engage mode, simulated seconds
 WATCHDOG_S = 10.0  # the daemon pings every 5 s (WATCHDOG_USEC / 2); silence this long = hung
 READY_TIMEOUT_S = 30.0  # wall seconds from simulator start to the daemon's READY=1

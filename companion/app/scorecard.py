@@ -9,6 +9,7 @@ Definitions (all horizontal, ENU metres, against the TRUE target position from t
   ``min_dwell_s`` beyond t_c (otherwise "not captured": one sample in the band proves nothing).
 - steady-state error: RMS and maximum of e(t) over t >= t_c; also over the last ``min_dwell_s``
   of the engaged run (a figure even when the vehicle was never captured).
+- mission passed: captured, and steady RMS <= ``capture_fraction / sqrt(2)`` * R by default.
 - time in each supervision state: from steps.csv, each row's state held until the next row.
 
 The functions are pure (arrays in, numbers out); :func:`read_columns` is the only file reader.
@@ -169,13 +170,17 @@ def evaluate(
     sysid: int | None = None,
     capture_fraction: float = 0.1,
     min_dwell_s: float = 60.0,
-    max_steady_rms_fraction: float = 0.05,
+    max_steady_rms_fraction: float | None = None,
 ) -> Scorecard:
     """Score a run; ``radius_m`` overrides steps.csv's radius (needed when there is no steps.csv).
 
     It fails when the vehicle is never captured or the steady RMS error exceeds
-    ``max_steady_rms_fraction`` * R.
+    ``max_steady_rms_fraction`` * R. The default, ``capture_fraction / sqrt(2)``, is the RMS of
+    a sinusoid whose peaks just touch the band's edges: a captured run above it spends most of
+    its time near the edge of the band rather than on the circle.
     """
+    if max_steady_rms_fraction is None:
+        max_steady_rms_fraction = capture_fraction / math.sqrt(2.0)
     if not 0.0 < capture_fraction < 1.0:
         raise ValueError(f"capture_fraction must be in (0, 1), got {capture_fraction!r}")
     if not max_steady_rms_fraction > 0.0:
@@ -244,7 +249,7 @@ def evaluate(
         r_report = float(np.median(r_t[after]))
         if rms > max_steady_rms_fraction * r_report:
             failures.append(
-                f"steady RMS error {rms:.2f} m above {100 * max_steady_rms_fraction:.0f} % of R"
+                f"steady RMS error {rms:.2f} m above {100 * max_steady_rms_fraction:.1f} % of R"
             )
     return Scorecard(
         duration_s=float(t[-1] - t[0]),

@@ -87,6 +87,17 @@ def test_large_steady_error_fails_on_the_rms_threshold() -> None:
     assert evaluate(_truth(d, t), radius_m=R, max_steady_rms_fraction=0.06).passed
 
 
+def test_default_rms_threshold_is_a_sine_spanning_the_band() -> None:
+    t = np.arange(0.0, 400.0, 0.25)
+    w = 2 * math.pi / 40.0  # whole periods over the run and over the last 60 s
+    sine = R + 0.095 * R * np.sin(w * t)  # RMS 6.7 % of R < 10 % / sqrt 2
+    square = R + 0.095 * R * np.sign(np.sin(w * t) + 1e-9)  # RMS 9.5 % of R
+    assert evaluate(_truth(sine, t), radius_m=R).passed
+    card = evaluate(_truth(square, t), radius_m=R)
+    assert card.capture_time_s == 0.0 and not card.passed
+    assert "above 7.1 % of R" in card.failures[0]
+
+
 def test_state_durations_and_radius_from_steps() -> None:
     st = np.arange(0.0, 100.0, 0.5)
     states = np.array(
