@@ -127,6 +127,10 @@ class Daemon:
         self._link_lost = False
         self._ready = False
         self._mode: str | None = None
+        self._armed = False
+        # PX4 only: the proof-of-life stream before OFFBOARD is allowed until the pilot first
+        # leaves OFFBOARD; after that nothing is sent until the vehicle is disarmed (new flight).
+        self._px4_prestream_ok = True
 
     # -- lifecycle --------------------------------------------------------------------------
     def stop(self) -> None:
@@ -250,7 +254,12 @@ class Daemon:
             elif isinstance(ev, AutopilotStatus):
                 if ev.mode != self._mode:
                     _log.info("autopilot mode %s (armed=%s)", ev.mode, ev.armed)
+                    if self._mode == self.decoder.engage_mode and self._px4_prestream_ok:
+                        self._px4_prestream_ok = False
                     self._mode = ev.mode
+                if not ev.armed:
+                    self._px4_prestream_ok = True
+                self._armed = ev.armed
                 self.core.on_autopilot_status(ev)
             elif isinstance(ev, LinkEvent):
                 self._link_event(ev, mono)
@@ -363,6 +372,18 @@ class Daemon:
             time_boot_ms=boot_ms,
             vehicle=self.decoder.last_vehicle,
         )
+        if (
+            not msgs
+            and out.setpoint is None
+            and self._px4_prestream_ok
+            and self._armed
+            and not self._link_lost
+            and self._mode is not None
+            and self._mode != self.decoder.engage_mode
+        ):
+            msgs = self.encoder.proof_of_life(
+                time_boot_ms=boot_ms, vehicle=self.decoder.last_vehicle
+            )
         for m in msgs:
             self._send(m)
         if msgs and self._fresh_arrival is not None:

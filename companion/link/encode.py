@@ -134,6 +134,25 @@ class SetpointEncoder:
             return self._loiter(setpoint, state, t_s, time_boot_ms)
         raise ValueError(f"setpoint must be a Rate/Waypoint/LoiterSetpoint, got {setpoint!r}")
 
+    def proof_of_life(self, *, time_boot_ms: int, vehicle: VehicleSample | None) -> list[Any]:
+        """PX4's pre-OFFBOARD stream: a neutral setpoint PX4 ignores outside OFFBOARD.
+
+        PX4 enters OFFBOARD only after setpoints have streamed above 2 Hz (DESIGN.md "How the
+        autopilots take commands"), so the pilot's switch can succeed. Rates: zero body rates
+        (wings level); waypoints: a point 500 m straight ahead at the current altitude.
+        """
+        if self.profile != "px4" or self.style == "autopilot-loiter":
+            return []
+        if self.style == "rates":
+            return [self._rates(RateSetpoint(0.0, np.zeros(3)), time_boot_ms, vehicle)]
+        if vehicle is None:
+            return []
+        ahead = vehicle.pos_enu_m + 500.0 * np.array(
+            [math.cos(vehicle.heading_rad), math.sin(vehicle.heading_rad), 0.0]
+        )
+        lat, lon, alt = self.frame.to_geodetic(ahead)
+        return [self._position_target(_deg_e7(lat), _deg_e7(lon), round(alt, 1), time_boot_ms)]
+
     # -- rates ----------------------------------------------------------------------------
     def _rates(self, sp: RateSetpoint, time_boot_ms: int, vehicle: VehicleSample | None) -> Any:
         if self.profile == "ardupilot":

@@ -1,0 +1,24 @@
+# e2e: ideal ArduPlane-like HALE (eff 1, no bank lag), stationary target ~390 m away, still air.
+# Starts in GUIDED, armed: the daemon engages as soon as it knows vehicle and target.
+name: e2e_ap_stationary
+duration_s: 120
+seed: 11
+vehicles:
+  - profile: ardupilot
+    model: hale
+    start_alt_m: 684.0
+    heading_deg: 0
+    airspeed_m_s: 20
+    roll_limit_deg: 45
+    r_min_m: 80
+    mode: GUIDED
+target:
+  sysid: 2
+  rate_hz: 5
+  pos_noise_std_m: 0.3
+  vel_noise_std_m_s: 0.05
+  latency_s: 0.05
+  motion:
+    kind: stationary
+    start_lat_deg: -35.361008
+    start_lon_deg: 149.168541
