@@ -1,1 +1,5 @@
-"""companion: MAVLink flight companion for fixed-wing UAVs (Maillot et al., hal-00847812)."""
+"""companion: a MAVLink flight companion for fixed-wing UAVs.
+
+Method: Maillot, Boscain, Gauthier, Serres, "Lyapunov and minimum-time path planning for drones"
+(HAL hal-00847812).
+"""

@@ -1,1 +1,4 @@
-"""sitl_stub: kinematic MAVLink simulator behaving like ArduPlane and PX4 (never imports companion)."""
+"""sitl_stub: a kinematic MAVLink simulator that behaves like ArduPlane and PX4.
+
+It never imports ``companion``: the two meet only over MAVLink.
+"""
