@@ -67,6 +67,7 @@ HOLD_HEADING_GAIN_1_S = 1.0  # turn rate per rad of course error
 SLIDE_MAX_SPEED = 0.02  # centre slower than this fraction of V: the R = r_min slide law
 SLIDE_DEADBAND_M = 0.05  # turning-centre offsets below this are left alone (estimate noise)
 RELATIVE_3D_MIN_SPEED = 0.1  # lyapunov3d: k3 from the relative-motion law above this fraction of V
+TSTAR_PERIOD_S = 0.2  # STEP 1-2 re-solved at 5 Hz; in between t* counts down (STEP 3 every step)
 ARRIVAL_S = 1.0  # t* below this counts as arriving ...
 ARRIVAL_JUMP_S = 3.0  # ... and a jump of t* by more than this then means "on C, hold it"
 
@@ -108,6 +109,8 @@ class Tracker:
         self._prev_t_star_s: float | None = None
         self._prev_turn_rate: float | None = None
         self._holding = False
+        self._solved_t_s: float | None = None
+        self._solved_kind = ""
 
     def reset(self) -> None:
         """Forget the warm start and the previous command (call on (re)engagement)."""
@@ -115,6 +118,8 @@ class Tracker:
         self._prev_t_star_s = None
         self._prev_turn_rate = None
         self._holding = False
+        self._solved_t_s = None
+        self._solved_kind = ""
 
     # -- STEP 1 ------------------------------------------------------------------------------
 
@@ -220,9 +225,21 @@ class Tracker:
             t_star, centre, converged, iterations, kind = 0.0, centre_now, True, 0, "circle-hold"
         elif kind != "in-band":
             prev_t_star = self._warm_t_star(t)
-            t_star, centre, converged, iterations, kind = self._solve_t_star(
-                t, pos, heading, attitude, r, predict, wind, altitude_m
-            )
+            if (
+                self._solved_t_s is not None
+                and 0.0 <= t - self._solved_t_s < TSTAR_PERIOD_S
+                and self._prev_t_star_s is not None
+                and math.isfinite(self._prev_t_star_s)
+                and self._prev_t_star_s > 0.0
+            ):
+                # Between re-solves the plan's own clock runs: t* decreases with time.
+                t_star, converged, iterations, kind = prev_t_star, True, 0, self._solved_kind
+                centre = self._centre(t, t_star, predict, wind, altitude_m)
+            else:
+                t_star, centre, converged, iterations, kind = self._solve_t_star(
+                    t, pos, heading, attitude, r, predict, wind, altitude_m
+                )
+                self._solved_t_s, self._solved_kind = t, kind
             if (
                 g.law == "time-optimal"
                 and prev_t_star < ARRIVAL_S
