@@ -3,8 +3,9 @@
 Flies the core in-process against an ideal Dubins / SO(3) vehicle (as tests/core/closed_loop.py,
 written again here so the bench has no test imports), target reports at 5 Hz, and times only
 ``core.on_* + core.step`` with ``time.perf_counter_ns`` (wall time: on a loaded machine it
-includes waiting for a core); CPU share from ``time.process_time`` over the whole run. Phases: approach (before the circle is
-reached) and on-circle. Usage: ``.venv/bin/python bench/bench_core.py [--duration 200]``.
+includes waiting for a core); CPU share from ``time.process_time`` over the whole run.
+Phases: approach (before the circle is reached) and on-circle.
+Usage: ``.venv/bin/python bench/bench_core.py [--duration 200]``.
 """
 
 from __future__ import annotations
