@@ -1,0 +1,130 @@
+"""tracking.Tracker, one step at a time: §4.2 STEP 1-2 consistency, wind, output styles."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from companion.config import Config, parse_config
+from companion.core_types import LoiterSetpoint, RateSetpoint, VehicleSample, WaypointSetpoint
+from companion.guidance.lyapunov_tstar import time_to_band_2d
+from companion.guidance.time_optimal import fly_segments, plan_to_circle
+from companion.tracking import Tracker
+
+V, R_MIN = 20.0, 80.0
+
+
+def _cfg(**over: dict[str, object]) -> Config:
+    data: dict[str, dict[str, object]] = {
+        "vehicle": {"airspeed_m_s": V, "r_min_m": R_MIN},
+        "guidance": {"law": "time-optimal", "tstar_iterations": 20, "tstar_tol_s": 1e-3},
+        "output": {"rate_hz": 20},
+    }
+    for k, v in over.items():
+        data.setdefault(k, {}).update(v)
+    return parse_config(data)
+
+
+def _vehicle(x: float, y: float, th: float, z: float = 100.0) -> VehicleSample:
+    return VehicleSample(
+        0.0, np.array([x, y, z]), V * np.array([math.cos(th), math.sin(th), 0]), th, V
+    )
+
+
+def _moving(v: tuple[float, float]) -> Callable[[float], tuple[np.ndarray, np.ndarray]]:
+    vel = np.array([v[0], v[1], 0.0])
+    return lambda t: (vel * t + np.array([10.0, -5.0, 0.0]), vel)
+
+
+def test_t_star_and_prediction_are_a_fixed_point() -> None:
+    """§4.2 STEP 1-2: t* is the minimum time to the circle around z(t + t*) itself."""
+    predict = _moving((4.0, 1.0))
+    res = Tracker(_cfg()).step(0.0, _vehicle(700.0, 250.0, 2.0), predict, R_MIN, altitude_m=100.0)
+    assert res.converged and 1 <= res.iterations <= 20
+    c = predict(res.t_star_s)[0]
+    again = plan_to_circle(700.0 - c[0], 250.0 - c[1], 2.0, R_MIN, V).time_s
+    assert again == pytest.approx(res.t_star_s, abs=2e-3)
+    assert np.allclose(res.centre_enu_m[:2], c[:2])
+    assert res.centre_enu_m[2] == 100.0  # the 2D circle's altitude
+
+
+def test_iterations_are_bounded_and_the_last_iterate_is_used() -> None:
+    predict = _moving((15.0, 0.0))  # 75 % of airspeed: a slow contraction
+    cfg = _cfg(guidance={"tstar_iterations": 1})
+    res = Tracker(cfg).step(0.0, _vehicle(700.0, 250.0, 2.0), predict, R_MIN * 4.0)
+    assert res.iterations == 1 and not res.converged and math.isfinite(res.t_star_s)
+
+
+def test_wind_moves_the_planning_centre_by_minus_w_t_star() -> None:
+    predict = _moving((0.0, 0.0))
+    wind = np.array([3.0, -2.0, 0.0])
+    res = Tracker(_cfg()).step(0.0, _vehicle(500.0, 0.0, 1.0), predict, R_MIN, wind_enu_m_s=wind)
+    expected = np.array([10.0, -5.0]) - wind[:2] * res.t_star_s
+    assert res.t_star_s > 0.0 and np.allclose(res.centre_enu_m[:2], expected)
+    # and t* is the still-air minimum time to that drifted centre (the air-mass frame)
+    rel = np.array([500.0, 0.0]) - expected
+    assert plan_to_circle(rel[0], rel[1], 1.0, R_MIN, V).time_s == pytest.approx(
+        res.t_star_s, abs=2e-3
+    )
+
+
+def test_lyapunov_t_star_is_the_forward_simulated_band_time() -> None:
+    cfg = _cfg(guidance={"law": "lyapunov2d"})
+    predict = _moving((0.0, 0.0))
+    res = Tracker(cfg).step(0.0, _vehicle(400.0, 300.0, 0.5), predict, R_MIN)
+    g = cfg.guidance
+    expected = time_to_band_2d(
+        390.0,
+        305.0,
+        0.5,
+        radius_m=R_MIN,
+        speed_m_s=V,
+        a_rad_s=g.a_rad_s,
+        eps_m=g.eps_m,
+        dt_s=0.1 * R_MIN / V,
+        horizon_s=g.tstar_horizon_s,
+    )
+    assert res.t_star_s == pytest.approx(expected)
+    assert isinstance(res.setpoint, RateSetpoint)
+    assert abs(res.setpoint.turn_rate_rad_s) <= V / R_MIN + 1e-12
+
+
+def test_waypoint_carrot_lies_on_the_plan_lookahead_ahead() -> None:
+    cfg = _cfg(output={"style": "waypoints", "lookahead_s": 4.0})
+    predict = _moving((0.0, 0.0))
+    res = Tracker(cfg).step(0.0, _vehicle(600.0, 200.0, 2.5), predict, R_MIN, altitude_m=120.0)
+    assert isinstance(res.setpoint, WaypointSetpoint)
+    x, y = 590.0, 205.0
+    plan = plan_to_circle(x, y, 2.5, R_MIN, V)
+    assert plan.time_s > 4.0
+    px, py, _ = fly_segments(x, y, 2.5, plan.segments, V, 4.0)
+    assert np.allclose(res.setpoint.pos_enu_m, [px + 10.0, py - 5.0, 120.0])
+
+
+def test_on_the_circle_the_carrot_is_ahead_on_the_circle() -> None:
+    cfg = _cfg(output={"style": "waypoints", "lookahead_m": 40.0})
+    predict = _moving((0.0, 0.0))
+    # on C (ccw) at angle 0 from the centre, heading North: tangent
+    res = Tracker(cfg).step(0.0, _vehicle(10.0 + R_MIN, -5.0, math.pi / 2), predict, R_MIN)
+    assert isinstance(res.setpoint, WaypointSetpoint)
+    phi = 40.0 / R_MIN
+    expected = [10.0 + R_MIN * math.cos(phi), -5.0 + R_MIN * math.sin(phi)]
+    assert np.allclose(res.setpoint.pos_enu_m[:2], expected)
+    assert res.radial_error_m < 1e-9
+
+
+def test_loiter_style_orbits_the_predicted_centre() -> None:
+    cfg = _cfg(output={"style": "autopilot-loiter"}, guidance={"direction": "cw"})
+    predict = _moving((3.0, 0.0))
+    res = Tracker(cfg).step(0.0, _vehicle(600.0, 200.0, 2.5), predict, 110.0)
+    sp = res.setpoint
+    assert isinstance(sp, LoiterSetpoint) and sp.radius_m == 110.0 and not sp.ccw
+    assert np.allclose(sp.centre_enu_m[:2], predict(res.t_star_s)[0][:2])
+
+
+def test_refuses_a_radius_below_r_min() -> None:
+    with pytest.raises(ValueError, match="radius_m"):
+        Tracker(_cfg()).step(0.0, _vehicle(600.0, 200.0, 0.0), _moving((0, 0)), R_MIN - 1.0)
