@@ -1,0 +1,251 @@
+"""Daemon latency and CPU at 50 Hz (issue 6 "Speed"): prints figures, asserts nothing.
+
+The bench is the autopilot: it runs `companion run` as a separate process talking udpout to a
+loopback socket, streams ATTITUDE + VFR_HUD + GLOBAL_POSITION_INT at --rate-hz in real time
+(a HALE airframe flown with the bank angle the daemon commands, in GUIDED) and a stationary
+target at 5 Hz, and measures
+
+- latency per control step: from GLOBAL_POSITION_INT leaving the bench's socket to the first
+  SET_ATTITUDE_TARGET arriving after it (so it includes two loopback hops), p50 / p99 / max;
+  the daemon's own figure (vehicle message decoded -> setpoint written) from its exit log line;
+- CPU: the daemon process's user + system time over the measured window divided by the window,
+  i.e. CPU seconds per second of flight, as a % of one core.
+
+    .venv/bin/python bench/bench_daemon.py [--seconds 20] [--rate-hz 50] [--law time-optimal]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import re
+import select
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+REPO = Path(__file__).resolve().parents[1]
+ORIGIN = (-35.363262, 149.165237, 584.0)
+G = 9.80665
+
+
+def _cpu_s(pid: int) -> float:
+    """utime + stime of ``pid`` in seconds (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    ticks = os.sysconf("SC_CLK_TCK")
+    return (int(fields[11]) + int(fields[12])) / ticks
+
+
+def _roll_of_q(q: list[float]) -> float:
+    w, x, y, z = q
+    return math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+
+
+def link_layer_cost_us(n: int = 2000) -> tuple[float, float]:
+    """In-process: microseconds per GLOBAL_POSITION_INT decode and per rate-setpoint encode."""
+    from companion.core_types import RateSetpoint, SupervisionState
+    from companion.geometry.geodesy import LocalFrame
+    from companion.link.decode import LinkDecoder
+    from companion.link.encode import SetpointEncoder
+    from companion.link.identity import AutopilotPin, TargetFilter
+
+    frame = LocalFrame(*ORIGIN)
+    dec = LinkDecoder(
+        profile="ardupilot", style="rates", pin=AutopilotPin(1), target=TargetFilter(2),
+        target_source="global_position_int", frame=frame, default_airspeed_m_s=20.0,
+    )  # fmt: skip
+    enc_ = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    parser = mav2.MAVLink(None)
+    msgs = []
+    for i in range(n):
+        raw = mav2.MAVLink_global_position_int_message(
+            1000 + 20 * i, -353632620 + i, 1491652370, 684000, 100000, 0, 2000, 0, 9000
+        ).pack(enc_)
+        msgs.extend(parser.parse_buffer(raw) or [])
+    t = time.perf_counter()
+    for i, m in enumerate(msgs):
+        dec.handle(m, 0.02 * i)
+    decode_us = (time.perf_counter() - t) / len(msgs) * 1e6
+    encoder = SetpointEncoder(
+        profile="ardupilot", style="rates", frame=frame, target_system=1, target_component=1,
+        airspeed_m_s=20.0,
+    )  # fmt: skip
+    sp = RateSetpoint(0.1)
+    t = time.perf_counter()
+    for i in range(n):
+        (msg,) = encoder.encode(
+            sp,
+            state=SupervisionState.TRACKING,
+            t_s=i * 0.02,
+            time_boot_ms=i,
+            vehicle=dec.last_vehicle,
+        )
+        msg.pack(enc_)
+    encode_us = (time.perf_counter() - t) / n * 1e6
+    return decode_us, encode_us
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seconds", type=float, default=20.0, help="measured flight time (s)")
+    ap.add_argument("--warmup", type=float, default=5.0, help="unmeasured start (s)")
+    ap.add_argument("--rate-hz", type=float, default=50.0, help="telemetry and control rate")
+    ap.add_argument("--law", default="time-optimal", choices=["time-optimal", "lyapunov2d"])
+    args = ap.parse_args(argv)
+
+    import pymap3d
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.setblocking(False)
+    port = sock.getsockname()[1]
+    tmp = Path(tempfile.mkdtemp(prefix="bench_daemon_"))
+    cfg = {
+        "link": {"autopilot": f"udpout:127.0.0.1:{port}", "autopilot_sysid": 1},
+        "vehicle": {"profile": "ardupilot", "airspeed_m_s": 20.0, "r_min_m": 80.0,
+                    "roll_limit_deg": 45.0},
+        "target": {"sysid": 2},
+        "guidance": {"law": args.law, "radius": "min"},
+        "output": {"style": "rates", "rate_hz": args.rate_hz},
+        "origin": {"lat_deg": ORIGIN[0], "lon_deg": ORIGIN[1], "alt_m": ORIGIN[2]},
+        "log": {"level": "INFO"},
+    }  # fmt: skip
+    (tmp / "bench.yaml").write_text(yaml.safe_dump(cfg))
+    err_path = tmp / "daemon.stderr"
+    with err_path.open("wb") as err:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "companion.app.cli", "run", "--config", str(tmp / "bench.yaml")],
+            cwd=REPO, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True,
+        )  # fmt: skip
+    enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    tenc = mav2.MAVLink(None, srcSystem=2, srcComponent=1)
+    parser = mav2.MAVLink(None)
+    peer = None
+    try:
+        end = time.monotonic() + 15.0
+        while peer is None and time.monotonic() < end:
+            r, _, _ = select.select([sock], [], [], 0.1)
+            if r:
+                _, peer = sock.recvfrom(65535)
+        if peer is None:
+            print("bench: the daemon never spoke", file=sys.stderr)
+            return 1
+        # A HALE airframe south-west of a target at (300, 250) m, flown with the daemon's bank.
+        pos = np.array([0.0, 0.0, 100.0])
+        heading = 0.0
+        roll = 0.0
+        tgt = pymap3d.enu2geodetic(300.0, 250.0, 0.0, *ORIGIN)
+        period = 1.0 / args.rate_hz
+        t0 = time.monotonic()
+        k = 0
+        pending: float | None = None  # send time of the GPI awaiting its setpoint
+        latencies: list[float] = []
+        misses = 0
+        cpu0 = wall0 = None
+        total = args.warmup + args.seconds
+        while True:
+            now = time.monotonic()
+            t = now - t0
+            if t >= total:
+                break
+            if cpu0 is None and t >= args.warmup:
+                cpu0, wall0 = _cpu_s(proc.pid), now
+                latencies.clear()
+                misses = 0
+            # integrate the airframe at the telemetry rate
+            w = -G * math.tan(roll) / 20.0
+            w = max(-0.25, min(0.25, w))
+            heading += w * period
+            pos[0] += 20.0 * math.cos(heading) * period
+            pos[1] += 20.0 * math.sin(heading) * period
+            boot_ms = 100_000 + int(t * 1000)
+            lat, lon, alt = pymap3d.enu2geodetic(pos[0], pos[1], pos[2], *ORIGIN)
+            yaw = math.pi / 2 - heading
+            out = []
+            if k % int(args.rate_hz) == 0:
+                out.append(mav2.MAVLink_heartbeat_message(1, 3, 129, 15, 4, 3).pack(enc))
+            out.append(mav2.MAVLink_attitude_message(boot_ms, roll, 0.0, yaw, 0, 0, 0).pack(enc))
+            out.append(mav2.MAVLink_vfr_hud_message(20.0, 20.0, 0, 50, alt, 0.0).pack(enc))
+            if k % max(1, int(args.rate_hz / 5)) == 0:
+                out.append(
+                    mav2.MAVLink_global_position_int_message(
+                        boot_ms, round(tgt[0] * 1e7), round(tgt[1] * 1e7), round(tgt[2] * 1e3),
+                        0, 0, 0, 0, 65535,
+                    ).pack(tenc)
+                )  # fmt: skip
+            gpi = mav2.MAVLink_global_position_int_message(
+                boot_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1e3), 100_000,
+                round(20.0 * math.sin(heading) * 100), round(20.0 * math.cos(heading) * 100), 0,
+                round(math.degrees(yaw) * 100) % 36000,
+            ).pack(enc)  # fmt: skip
+            for buf in out:
+                sock.sendto(buf, peer)
+            if pending is not None:
+                misses += 1
+            sock.sendto(gpi, peer)
+            pending = time.monotonic()
+            # wait for the setpoint (or the next tick)
+            deadline = t0 + (k + 1) * period
+            while True:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                r, _, _ = select.select([sock], [], [], left)
+                if not r:
+                    break
+                data, _ = sock.recvfrom(65535)
+                arrived = time.monotonic()
+                for m in parser.parse_buffer(data) or []:
+                    if m.get_type() == "SET_ATTITUDE_TARGET":
+                        roll = _roll_of_q(list(m.q))
+                        if pending is not None:
+                            latencies.append(arrived - pending)
+                            pending = None
+            k += 1
+        cpu1, wall1 = _cpu_s(proc.pid), time.monotonic()
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(5)
+        sock.close()
+    assert cpu0 is not None and wall0 is not None
+    lat_ms = np.array(latencies) * 1e3
+    cpu_pct = 100.0 * (cpu1 - cpu0) / (wall1 - wall0)
+    log = err_path.read_text(errors="replace")
+    own = re.search(r"latency p50 ([0-9.]+) ms p99 ([0-9.]+) ms", log)
+    print(f"bench_daemon: law {args.law}, {args.rate_hz:g} Hz, {args.seconds:g} s measured")
+    if len(lat_ms):
+        print(
+            f"  latency GPI out -> SET_ATTITUDE_TARGET in (2 loopback hops): "
+            f"p50 {np.percentile(lat_ms, 50):.3f} ms  p99 {np.percentile(lat_ms, 99):.3f} ms  "
+            f"max {lat_ms.max():.3f} ms  ({len(lat_ms)} steps, {misses} vehicle messages "
+            f"without a setpoint before the next)"
+        )
+    if own:
+        print(f"  daemon's own (decoded -> written, whole run): p50 {own[1]} ms  p99 {own[2]} ms")
+    print(f"  CPU: {cpu_pct:.1f} % of one core per second of flight")
+    decode_us, encode_us = link_layer_cost_us()
+    print(
+        f"  link layer alone (in-process): GLOBAL_POSITION_INT decode {decode_us:.1f} us, "
+        f"SET_ATTITUDE_TARGET encode+pack {encode_us:.1f} us"
+    )
+    print(f"  load average during the run: {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs)")
+    print(f"  exit code {proc.returncode}; daemon log {err_path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
