@@ -37,8 +37,11 @@ Mask = NDArray[np.bool_]
 TWO_PI = 2.0 * np.pi
 # An arc within this of a full turn is a zero arc: it is the same configuration, and keeping the
 # 2 pi would add a spurious lap to a path that is exact to rounding.
-_SNAP = 1e-10
+_SNAP = 1e-12
 _TOL = 1e-9
+# A straight piece may come out negative by rounding; more than this and the path does not exist
+# (clipping it would fly a path that misses C, and just off gamma^- T jumps, Remark 3.12).
+_NEG = 1e-12
 
 
 @dataclass(frozen=True)
@@ -86,7 +89,7 @@ class _Collector:
         total: Array | float = 0.0
         for q in pieces:
             if not isinstance(q, float):
-                ok = ok & (q >= -_TOL)  # NaN compares False: refused too
+                ok = ok & (q >= -_NEG)  # NaN compares False: refused too
                 total = total + np.maximum(q, 0.0)
             else:
                 total = total + q

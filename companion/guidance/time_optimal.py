@@ -134,16 +134,17 @@ def _kind(segments: Sequence[Segment]) -> str:
     return "-".join("singular" if u == 0.0 else "bang" for u, _ in segments)
 
 
-def _plans(
+def candidate_plans(
     x_m: float,
     y_m: float,
     theta_rad: float,
     radius_m: float,
-    speed_m_s: float,
-    direction: str,
-    circle_radius_m: float | None,
+    speed_m_s: float = 1.0,
+    direction: str = "ccw",
+    circle_radius_m: float | None = None,
 ) -> list[Plan]:
-    """Every candidate plan, shortest first (candidates without a solution left out)."""
+    """Every extremal candidate plan, shortest first (families without a solution left out):
+    ties show the cut loci (K1, K2) where two optimal paths have equal time."""
     x, y, th, rho, t_unit, sign = _normalised(
         x_m, y_m, theta_rad, radius_m, speed_m_s, direction, circle_radius_m
     )

@@ -10,8 +10,11 @@ import math
 from collections.abc import Callable
 
 TWO_PI = 2.0 * math.pi
-_SNAP = 1e-10
+_SNAP = 1e-12
 _TOL = 1e-9
+# A straight piece may come out negative by rounding; more than this and the path does not exist
+# (clipping it would fly a path that misses C, and just off gamma^- T jumps, Remark 3.12).
+_NEG = 1e-12
 
 Pieces = tuple[tuple[float, float], ...]
 Best = tuple[float, Pieces]
@@ -55,7 +58,7 @@ def shortest(x: float, y: float, theta: float, rho: float) -> Best:
                     arc1 = _wrap(s0 * (beta - theta))
                     for s_t in (-d_t, d_t):
                         straight = s_t - s_j
-                        if straight < -_TOL or arc1 + straight >= best_len:
+                        if straight < -_NEG or arc1 + straight >= best_len:
                             continue
                         c1x = s_t * lx - s1 * ly
                         c1y = s_t * ly + s1 * lx
@@ -87,7 +90,7 @@ def shortest(x: float, y: float, theta: float, rho: float) -> Best:
                 if disc >= 0.0:
                     sq = sqrt(disc)
                     for t in (-b + sq, -b - sq):
-                        if t < -_TOL or t >= best_len:
+                        if t < -_NEG or t >= best_len:
                             continue
                         c1x, c1y = c0x + t * hx, c0y + t * hy
                         arc = _wrap(s1 * (atan2(c1x, -c1y) - theta))
@@ -100,7 +103,7 @@ def shortest(x: float, y: float, theta: float, rho: float) -> Best:
                 hx, hy = cos(phi), sin(phi)
                 straight = hx * (rho * hy - c0x) + hy * (-rho * hx - c0y)
                 arc = _wrap(s0 * (phi - theta))
-                if straight >= -_TOL and arc + straight < best_len:
+                if straight >= -_NEG and arc + straight < best_len:
                     offer(((s0, arc), (0.0, max(straight, 0.0))))
     return best_len, best
 

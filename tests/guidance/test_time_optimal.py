@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from companion.guidance.time_optimal import _plans as all_plans
 from companion.guidance.time_optimal import (
+    candidate_plans,
     feedback_turn_rate,
     feedback_turn_rates,
     fly_segments,
@@ -173,7 +173,7 @@ def test_paper_special_points():
     # q_bottom and q_middle lie on the cut locus K2 (q_middle also on gamma_double): distinct
     # optimal paths of equal time -- at q_middle three (two bang-bang, one bang-bang-bang)
     for q, count in [((-math.sqrt(15) / 4, -0.75), 3)]:
-        plans = all_plans(*q_state(*q), 1.0, 1.0, "ccw", None)
+        plans = candidate_plans(*q_state(*q), 1.0, 1.0, "ccw", None)
         ties = {
             tuple((u, round(d, 6)) for u, d in p.segments)
             for p in plans
@@ -250,7 +250,7 @@ def test_lemma_3_13_straight_pieces_and_inflections_on_a_line_through_the_centre
 
 def test_k1_has_two_optimal_paths_of_equal_time():
     for big_x in (2.0, 3.0, 10.0):
-        plans = all_plans(*q_state(big_x, 0.0), 1.0, 1.0, "ccw", None)
+        plans = candidate_plans(*q_state(big_x, 0.0), 1.0, 1.0, "ccw", None)
         a, b = plans[0], next(p for p in plans[1:] if p.segments[0][0] != plans[0].segments[0][0])
         assert b.time_s == pytest.approx(a.time_s, abs=1e-9)
         # and just off K1 the tie breaks
@@ -365,3 +365,24 @@ def test_scalar_feedback_agrees_with_the_batch_feedback(rho, direction):
         u = feedback_turn_rate(x[i], y[i], th[i], 10.0, 5.0, direction, 10.0 * rho, prev[i], 0.02)
         assert u == pytest.approx(batch[i], abs=1e-9)
         assert abs(u) <= 0.5 + 1e-12
+
+
+@pytest.mark.parametrize("t", [0.3, 1.0, 2.0, 2.8])
+def test_just_off_gamma_minus_the_time_jumps_and_no_rounding_hides_it(t):
+    """Remark 3.12: T is discontinuous on gamma^-([0, pi)).  A state 1e-9 r to the side where
+    its right-turn circle cuts C must not be given gamma^-'s time by clipping a piece of length
+    -1e-9 to 0; on the other side a 1e-9-short left turn first keeps T continuous."""
+    big_x, big_y = gamma_minus(t)
+    x, y, th = q_state(big_x, big_y)
+    for dy in (1e-9, -1e-9):
+        p = plan_to_circle(x, y + dy, th, 1.0)
+        inside = math.hypot(x, y + dy - 1.0) < 2.0  # right-turn circle (centre (x, y - 1)) cuts C
+        xe, ye, te = fly_segments(x, y + dy, th, p.segments, 1.0)
+        assert abs(math.hypot(xe, ye) - 1.0) < 1e-10
+        assert abs(math.remainder(te - math.atan2(xe, -ye), 2 * math.pi)) < 1e-10
+        if inside:
+            assert p.time_s > t + 1.0
+        else:
+            assert p.time_s == pytest.approx(t, abs=1e-6)
+        ref = dubins_oracle.min_time(np.array([x]), np.array([y + dy]), np.array([th]), 1.0)[0]
+        assert p.time_s == pytest.approx(ref[0], rel=1e-7)
