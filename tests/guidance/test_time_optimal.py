@@ -386,3 +386,14 @@ def test_just_off_gamma_minus_the_time_jumps_and_no_rounding_hides_it(t):
             assert p.time_s == pytest.approx(t, abs=1e-6)
         ref = dubins_oracle.min_time(np.array([x]), np.array([y + dy]), np.array([th]), 1.0)[0]
         assert p.time_s == pytest.approx(ref[0], rel=1e-7)
+
+
+def test_feedback_bad_input_names_the_argument():
+    with pytest.raises(ValueError, match="previous_turn_rate_rad_s"):
+        feedback_turn_rate(3.0, 4.0, 0.1, 1.0, previous_turn_rate_rad_s=math.nan)
+    with pytest.raises(ValueError, match="control_period_s"):
+        feedback_turn_rate(3.0, 4.0, 0.1, 1.0, control_period_s=0.0)
+    with pytest.raises(ValueError, match="control_period_s"):
+        feedback_turn_rates([3.0], [4.0], [0.1], 1.0, control_period_s=-1.0)
+    with pytest.raises(ValueError, match="x_m"):
+        feedback_turn_rates([3.0, math.inf], [4.0, 1.0], [0.1, 0.2], 1.0)
