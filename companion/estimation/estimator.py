@@ -275,9 +275,8 @@ def forecast(track: Track, t_s: float) -> TargetPrediction:
     x, p = track.ekf.x, track.ekf.P
     w_est = float(x[dm.IU3])
     # Turn and climb rates within a few sigmas of zero are mostly noise: forecast them shrunk
-    # towards straight and level (the covariance keeps the full spread).
-    # The shrunk value is biased: its squared bias joins the variance, so the forecast
-    # covariance stays a mean-square error about the forecast.
+    # towards straight and level. The shrunk value is biased: its squared bias joins the
+    # variance, so the forecast covariance stays a mean-square error about the forecast.
     x, p = x.copy(), p.copy()
     for i, k in ((dm.IU3, tun.turn_shrink_sigma), (dm.IU2, tun.climb_shrink_sigma)):
         shrunk = shrink(float(x[i]), float(p[i, i]), k)
