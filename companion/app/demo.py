@@ -448,9 +448,11 @@ def _fly(
     while True:
         time.sleep(0.2)
         notify.poll()
-        for row in tail.rows():
-            last_row = row
+        rows = tail.rows()
+        for row in rows[-1:] if progress.tty else rows:  # a terminal: redraw once per poll
             progress.show(row)
+        if rows:
+            last_row = rows[-1]
         now = time.monotonic()
         if sitl.poll() is not None:
             break
