@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import socket
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -181,3 +183,71 @@ def test_loop_engages_streams_stops_on_mode_change_and_survives_link_loss(tmp_pa
     steps = (tmp_path / "steps.csv").read_text().splitlines()
     assert steps[0].startswith("t_s,state,veh_e_m") and steps[0].endswith("extra_col")
     assert len(steps) > 20
+
+
+def test_latching_target_link_and_reboot(tmp_path: Path) -> None:
+    """sysid null: latch the only autopilot heard; target from a second endpoint; a reboot
+    (time_boot_ms going backwards) re-requests the streams and keeps core time monotonic."""
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    from .fake_autopilot import FakeAutopilot as Fake
+
+    fake = Fake(sysid=7, custom_mode=15)
+    target = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    target.bind(("127.0.0.1", 0))
+    # the daemon listens for the target on its own port; it learns it from us
+    lport = free_port()
+    cfg = parse_config(
+        {
+            "link": {"autopilot": f"udpin:127.0.0.1:{free_port()}"},
+            "target": {"sysid": 9, "link": f"udpin:127.0.0.1:{lport}"},
+            "origin": {
+                "lat_deg": ORIGIN.origin_lat_deg,
+                "lon_deg": ORIGIN.origin_lon_deg,
+                "alt_m": ORIGIN.origin_alt_m,
+            },
+        }
+    )
+    daemon = Daemon(cfg, log_dir=tmp_path, core_factory=ScriptedCore)
+    core = daemon.core
+    assert isinstance(core, ScriptedCore)
+    stop = threading.Event()
+    th = threading.Thread(target=lambda: daemon.run(stop), daemon=True)
+    th.start()
+    try:
+        # udpin: the autopilot speaks first (the daemon never talks before it latched)
+        port = int(cfg.link.autopilot.rsplit(":", 1)[1])
+        fake.peer = ("127.0.0.1", port)
+        tenc = mav2.MAVLink(None, srcSystem=9, srcComponent=1)
+        lat, lon, alt = ORIGIN.to_geodetic(np.array([-50.0, 80.0, 0.0]))
+        tmsg = mav2.MAVLink_global_position_int_message(
+            0, round(lat * 1e7), round(lon * 1e7), round(alt * 1e3), 0, 0, 0, 0, 0
+        )
+        for _ in range(4):
+            fake.fly(0.5)
+            target.sendto(tmsg.pack(tenc), ("127.0.0.1", lport))
+        asked_before = sum(1 for m in fake.received if m.get_type() == "COMMAND_LONG")
+        t_before = core.step_times[-1]
+        fake.boot_offset_ms = -int((time.monotonic() - fake.t0) * 1000) + 500  # reboot
+        fake.fly(1.0)
+    finally:
+        stop.set()
+        th.join(10)
+        fake.close()
+        target.close()
+    assert daemon.decoder.pin.pinned == (7, 1)
+    first = fake.received[0]
+    assert first.get_srcSystem() == 7  # our heartbeat carries the latched vehicle's sysid
+    assert core.targets and np.allclose(core.targets[-1].pos_enu_m, [-50, 80, 0], atol=0.05)
+    # target sysid 2 on the autopilot link is not the configured target (9): never believed
+    assert all(abs(t.pos_enu_m[0] + 50.0) < 0.1 for t in core.targets)
+    asked_after = sum(1 for m in fake.received if m.get_type() == "COMMAND_LONG")
+    assert asked_after > asked_before
+    assert daemon.decoder.clock.reboots == 1
+    assert core.step_times == sorted(core.step_times) and core.step_times[-1] > t_before
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
