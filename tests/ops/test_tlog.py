@@ -112,3 +112,20 @@ def test_mavlogdump_reads_it(tmp_path: Path) -> None:
     ).stdout
     assert "radial_err" in out and "companion: engaged" in out
     assert "HEARTBEAT" not in out
+
+
+def test_flush_policy_bounds_what_a_crash_loses(tmp_path: Path) -> None:
+    pkt = _packets()[0]
+    eager = TlogWriter(tmp_path / "eager.tlog", flush_interval_s=0.0)
+    eager.write(pkt, T0_US)
+    # Flushed at once: another reader (or a post-crash inspection) sees the record.
+    assert (tmp_path / "eager.tlog").stat().st_size == 8 + len(pkt)
+    lazy = TlogWriter(tmp_path / "lazy.tlog", flush_interval_s=3600.0)
+    lazy.write(pkt, T0_US)
+    assert (tmp_path / "lazy.tlog").stat().st_size == 0  # still in the buffer
+    lazy.flush()
+    assert (tmp_path / "lazy.tlog").stat().st_size == 8 + len(pkt)
+    eager.close()
+    lazy.close()
+    with pytest.raises(ValueError, match="flush_interval_s"):
+        TlogWriter(tmp_path / "x.tlog", flush_interval_s=-1.0)
