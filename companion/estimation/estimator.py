@@ -24,6 +24,8 @@ from companion.estimation.track import Track, Tuning
 
 Array = NDArray[np.float64]
 
+PREDICT_BACK_S = 1.0
+
 REJECTION_REASONS = (
     "non_finite",
     "duplicate",
@@ -252,14 +254,18 @@ class TargetEstimator:
     # -- predict ---------------------------------------------------------------------------
 
     def predict(self, t_s: float) -> TargetPrediction:
-        """The target at ``t_s`` (>= ``last_update_t_s``); the filter is not changed."""
+        """The target at ``t_s`` (>= ``last_update_t_s``); the filter is not changed.
+
+        Up to ``PREDICT_BACK_S`` before the last update is tolerated (a control step whose clock
+        lags the sample's mapped time): the arc is run backwards, with no process noise.
+        """
         track = self._track
         if track is None:
             raise ValueError(
                 "predict: the estimator has no accepted sample yet (check initialised)"
             )
         t = validation.finite("t_s", t_s)
-        if t < track.t_s:
+        if t < track.t_s - PREDICT_BACK_S:
             raise ValueError(f"t_s must be >= last_update_t_s ({track.t_s!r}), got {t_s!r}")
         return forecast(track, t)
 

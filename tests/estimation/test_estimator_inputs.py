@@ -118,9 +118,17 @@ def test_predict_refuses_before_the_first_sample_and_before_the_last_update() ->
         est.predict(0.0)
     est, t_last = driven(3.0)
     with pytest.raises(ValueError, match="t_s"):
-        est.predict(t_last - 0.1)
+        est.predict(t_last - 1.5)
     with pytest.raises(ValueError, match="t_s"):
         est.predict(math.nan)
+
+
+def test_predict_slightly_before_the_last_update_runs_the_arc_backwards() -> None:
+    est, t_last = driven(20.0)
+    now = est.predict(t_last)
+    before = est.predict(t_last - 0.5)
+    assert np.allclose(before.pos_enu_m, now.pos_enu_m - 0.5 * now.vel_enu_m_s, atol=0.05)
+    assert np.all(np.linalg.eigvalsh(before.pos_cov_m2) > 0.0)
 
 
 def test_predict_does_not_change_the_filter() -> None:
