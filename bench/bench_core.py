@@ -1,9 +1,10 @@
-"""Per-step time of CompanionCore (on_* + step) for each law and output style (prints figures).
+"""Per-step CPU time of CompanionCore.step for each law and output style (prints figures).
 
 Flies the core in-process against an ideal Dubins / SO(3) vehicle (as tests/core/closed_loop.py,
 written again here so the bench has no test imports), target reports at 5 Hz, and times only
-``core.on_* + core.step`` with ``time.perf_counter_ns`` (wall time: on a loaded machine it
-includes waiting for a core); CPU share from ``time.process_time`` over the whole run.
+``on_autopilot_status + on_vehicle + step`` (and, apart, ``on_target``: the estimator's
+update at 5 Hz) with ``time.thread_time_ns`` (CPU time of this thread, so a loaded
+machine's descheduling does not count); CPU share from ``time.process_time`` over the run.
 Phases: approach (before the circle is reached) and on-circle.
 Usage: ``.venv/bin/python bench/bench_core.py [--duration 200]``.
 """
@@ -64,19 +65,23 @@ def run(
     vt = np.array([target_speed, 0.0, 0.0])
     cpu0 = time.process_time()
     approach: list[int] = []
+    updates: list[int] = []
     circle: list[int] = []
     for k in range(round(duration_s * rate_hz)):
         t = k * dt
         th = math.atan2(rot[1, 0], rot[0, 0])
-        c0 = time.perf_counter_ns()
-        core.on_autopilot_status(AutopilotStatus(t, True, "GUIDED", True))
         if k % round(rate_hz / 5.0) == 0:
-            core.on_target(TargetSample(t, vt * t + rng.normal(0.0, 0.3, 3), vt.copy()))
+            sample = TargetSample(t, vt * t + rng.normal(0.0, 0.3, 3), vt.copy())
+            c1 = time.thread_time_ns()
+            core.on_target(sample)  # the estimator's update, timed on its own
+            updates.append(time.thread_time_ns() - c1)
+        c0 = time.thread_time_ns()
+        core.on_autopilot_status(AutopilotStatus(t, True, "GUIDED", True))
         core.on_vehicle(
             VehicleSample(t, pos.copy(), v * rot[:, 0], th, v, rot.copy() if male else None)
         )
         out = core.step(t)
-        cost = time.perf_counter_ns() - c0
+        cost = time.thread_time_ns() - c0
         err = out.log_row["radial_error_m"]
         (circle if isinstance(err, float) and err < 10.0 else approach).append(cost)
         sp = out.setpoint
@@ -119,6 +124,7 @@ def run(
         f"{law:12s} {style:16s} {radius:4s} v_t={target_speed:3.1f}"
         f"  all p50/p99 {fmt(approach + circle)} ms"
         f"  approach {fmt(approach)}  on-circle {fmt(circle)}"
+        f"  on_target {fmt(updates)}"
         f"  CPU at {rate_hz:.0f} Hz: {100.0 * cpu_per_step_s * rate_hz:5.2f} % of a core"
     )
 
@@ -129,7 +135,7 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=20.0, help="control rate, Hz")
     args = ap.parse_args()
     print(
-        f"CompanionCore on_* + step, wall time per step (perf_counter), "
+        f"CompanionCore step (+ on_vehicle/on_status), CPU time per step (thread_time), "
         f"{args.duration:.0f} s per case at {args.rate:.0f} Hz; CPU share incl. the toy vehicle"
     )
     for case in CASES:
