@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -273,21 +274,29 @@ def nees(runs: int, duration_s: float) -> dict[str, tuple[float, float, float, f
     return out
 
 
-def timing(n: int = 3000) -> tuple[float, float]:
-    """Microseconds per ``update`` and per ``predict`` (20 s ahead) on a turning target."""
+def timing(n: int = 2000, repeats: int = 7) -> tuple[list[float], list[float]]:
+    """Microseconds per ``update`` and per ``predict`` (20 s ahead) on a turning target.
+
+    One figure per repeat (a fresh estimator on the same samples); the caller reports the
+    best and the median, since the machine may be shared.
+    """
     rng = np.random.default_rng(1)
     truth = constant_turn(rng, n / RATE_HZ)
     z = truth + rng.normal(0.0, NOISE_M, truth.shape)
-    est = TargetEstimator(pos_std_m=NOISE_M)
-    t0 = time.perf_counter()
-    for k in range(truth.shape[0]):
-        est.update(k / RATE_HZ, z[k])
-    t1 = time.perf_counter()
     t_last = (truth.shape[0] - 1) / RATE_HZ
-    for k in range(n):
-        est.predict(t_last + 20.0 + 1e-3 * k)
-    t2 = time.perf_counter()
-    return (t1 - t0) / truth.shape[0] * 1e6, (t2 - t1) / n * 1e6
+    per_update, per_predict = [], []
+    for _ in range(repeats):
+        est = TargetEstimator(pos_std_m=NOISE_M)
+        t0 = time.perf_counter()
+        for k in range(truth.shape[0]):
+            est.update(k / RATE_HZ, z[k])
+        t1 = time.perf_counter()
+        for k in range(n):
+            est.predict(t_last + 20.0 + 1e-3 * k)
+        t2 = time.perf_counter()
+        per_update.append((t1 - t0) / truth.shape[0] * 1e6)
+        per_predict.append((t2 - t1) / n * 1e6)
+    return per_update, per_predict
 
 
 def main() -> None:
@@ -335,7 +344,11 @@ def main() -> None:
                 f"  ({100 * inside:.0f} % of sample times inside)"
             )
     us_u, us_p = timing()
-    print(f"cost: {us_u:.0f} us per update, {us_p:.0f} us per predict (20 s ahead)")
+    print(
+        f"cost (best / median of {len(us_u)}): {min(us_u):.0f} / {np.median(us_u):.0f} us per "
+        f"update, {min(us_p):.0f} / {np.median(us_p):.0f} us per predict (20 s ahead); "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
+    )
 
 
 if __name__ == "__main__":
