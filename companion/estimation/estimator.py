@@ -5,6 +5,12 @@ fields, duplicated and out-of-order samples, teleports (chi-square gate on the i
 sustained run of rejected samples that agree with each other, a reset on that new track, as
 ArduPilot's EKF resets to GPS when its innovations stay outside the gate past its retry time),
 and source reboots (time jumps backwards: reset). Every refused sample is counted by reason.
+
+Forecasts run the paper's model over the whole horizon (one exact arc, covariance F P F^T +
+Q(h)), with three guards found necessary on the benchmark (``bench/bench_estimator.py``):
+turn and climb rates within noise of zero are shrunk (their squared bias joins the variance),
+a target whose heading is unobservable is forecast standing still with the constant-velocity
+filter's covariance, and Q is widened while the innovations say a manoeuvre is under way.
 """
 
 from __future__ import annotations
