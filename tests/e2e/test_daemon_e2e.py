@@ -10,6 +10,7 @@ the link (a free loopback port) and, where noted, the control rate (the CPU budg
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -53,11 +54,27 @@ def shipped(name: str, port: int, **sections: dict[str, Any]) -> dict[str, Any]:
 
 
 def fly(
-    tmp_path: Path, scenario: str, cfg_name: str, duration_s: float, **sections: Any
+    tmp_path: Path,
+    scenario: str,
+    cfg_name: str,
+    duration_s: float,
+    *,
+    latch: bool = False,
+    **sections: Any,
 ) -> RunResult:
+    """Fly one case. ``latch``: the simulator pushes to the daemon (``--out``), the daemon
+    listens (udpin) and latches the autopilot (``autopilot_sysid: null``)."""
     port = free_udp_port()
     cfg = shipped(cfg_name, port, **sections)
-    res = run_case(tmp_path, scenario, cfg, sim_port=port, speed=SPEED, duration_s=duration_s)
+    outs: tuple[str, ...] = ()
+    if latch:
+        listen = free_udp_port()
+        cfg["link"].update(autopilot=f"udpin:127.0.0.1:{listen}", autopilot_sysid=None)
+        outs = (f"udp:127.0.0.1:{listen}",)
+    res = run_case(
+        tmp_path, scenario, cfg, sim_port=port, speed=SPEED, duration_s=duration_s,
+        sim_outs=outs,
+    )  # fmt: skip
     assert res.daemon_rc == 0, f"daemon exit {res.daemon_rc}:\n{res.daemon_log[-3000:]}"
     assert res.sim_rc == 0
     assert "Traceback" not in res.daemon_log, res.daemon_log[-3000:]
@@ -104,6 +121,10 @@ def report(name: str, **figures: float) -> None:
         f"{k}={v:.2f}" if isinstance(v, float) else f"{k}={v}" for k, v in figures.items()
     )
     print(f"\nE2E {name}: {text}")
+    out = os.environ.get("E2E_FIGURES")
+    if out:  # collect the figures of a whole (parallel) run for the closing note
+        with open(out, "a", encoding="utf-8") as f:
+            f.write(f"E2E {name}: {text}\n")
 
 
 # --------------------------------------------------------------------------------------------
@@ -200,7 +221,9 @@ def test_stationary_other_styles_orbit(
 # Moving targets.
 
 
-def _moving_figures(res: RunResult, settle_s: float) -> tuple[float, float, float, float]:
+def _moving_figures(
+    res: RunResult, settle_s: float, modes: tuple[str, ...] = ENGAGE_MODES
+) -> tuple[float, float, float, float]:
     steps = (res.dir / "logs" / "steps.csv").read_text().splitlines()
     header = steps[0].split(",")
     rows = [dict(zip(header, line.split(","), strict=False)) for line in steps[1:]]
@@ -209,7 +232,7 @@ def _moving_figures(res: RunResult, settle_s: float) -> tuple[float, float, floa
     radius = float(np.median(radii[len(radii) // 2 :]))
     tr = res.truth
     err = tr.radial_error_m(radius)
-    i0 = engage_index(tr)
+    i0 = engage_index(tr, modes)
     mean, rms, worst = steady(tr, err, tr.t_s[i0] + settle_s)
     return radius, mean, rms, worst
 
@@ -219,18 +242,32 @@ def _moving_figures(res: RunResult, settle_s: float) -> tuple[float, float, floa
     [
         ("ardupilot", "ap_convoy.yaml", "ardupilot_hale_time_optimal_rates.yaml"),
         ("px4", "px4_convoy.yaml", "px4_hale_rates.yaml"),
+        ("ardupilot", "ap_convoy.yaml", "ardupilot_hale_autopilot_loiter.yaml"),
+        ("px4", "px4_hold_convoy.yaml", "px4_hale_autopilot_loiter.yaml"),
     ],
 )
 def test_straight_convoy_at_20_percent_of_airspeed(
     tmp_path: Path, profile: str, scenario: str, config: str
 ) -> None:
-    res = fly(tmp_path, scenario, config, 120.0, guidance={"radius": "auto"})
-    radius, mean, rms, worst = _moving_figures(res, settle_s=50.0)
-    report(f"{profile} convoy 4 m/s rates", radius_m=radius, steady_mean_m=mean,
+    loiter = "loiter" in config
+    # ardupilot rates: the daemon latches the only autopilot it hears (sysid null, udpin)
+    res = fly(
+        tmp_path, scenario, config, 120.0, latch=profile == "ardupilot" and not loiter,
+        guidance={"radius": "auto"},
+    )  # fmt: skip
+    modes = ("HOLD",) if scenario.startswith("px4_hold") else ENGAGE_MODES
+    radius, mean, rms, worst = _moving_figures(res, settle_s=50.0, modes=modes)
+    style = "autopilot-loiter (baseline)" if loiter else "rates"
+    report(f"{profile} convoy 4 m/s {style}", radius_m=radius, steady_mean_m=mean,
            steady_rms_m=rms, steady_max_m=worst)  # fmt: skip
     # auto: r_min (1 + v/V)^2 + margin = 115 m + margin for v/V = 0.2
     assert radius >= R_MIN_M * 1.2**2
-    assert rms <= 0.1 * radius
+    if loiter:
+        # the baseline only has to orbit the target; its error is the figure to beat
+        assert abs(mean) <= 0.5 * radius
+        assert {m.command for m in res.sent("COMMAND_INT")} <= {34, 192}
+    else:
+        assert rms <= 0.1 * radius
 
 
 def test_turning_road(tmp_path: Path) -> None:
@@ -320,8 +357,8 @@ def test_px4_link_loss_and_pilot_mode_change(tmp_path: Path) -> None:
 
 
 def test_male_lyapunov3d(tmp_path: Path) -> None:
-    res = fly(tmp_path, "px4_male.yaml", "px4_male_lyapunov3d.yaml", 140.0,
-              target={"source": "global_position_int"})  # fmt: skip
+    # the shipped MALE config takes the target from FOLLOW_TARGET (a tracker)
+    res = fly(tmp_path, "px4_male.yaml", "px4_male_lyapunov3d.yaml", 140.0)
     cfg = yaml.safe_load((tmp_path / "companion.yaml").read_text())
     height = float(cfg["guidance"]["height_above_target_m"])
     tr = res.truth

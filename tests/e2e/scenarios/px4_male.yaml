@@ -1,6 +1,6 @@
 # e2e: PX4-like MALE rigid body (eq. 2.5) with per-axis rate limits, starting 40 m
 # below the wanted circle (100 m above a stationary target), target ~390 m away.
-# The pilot switches from HOLD to OFFBOARD at 20 s.
+# The pilot switches from HOLD to OFFBOARD at 20 s. The target is reported with FOLLOW_TARGET.
 name: e2e_px4_male
 duration_s: 160
 seed: 16
@@ -17,6 +17,7 @@ vehicles:
     com_of_loss_t_s: 5
 target:
   sysid: 2
+  message: follow_target
   rate_hz: 5
   pos_noise_std_m: 0.5
   vel_noise_std_m_s: 0.1
