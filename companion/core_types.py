@@ -61,7 +61,9 @@ class SupervisionState(Enum):
 
 @dataclass(frozen=True)
 class RateSetpoint:
-    """Turn rate for the 2D laws, or FLU body rates for lyapunov3d (eq. 2.5)."""
+    """The world turn rate (> 0 left) and FLU body rates: lyapunov3d's own (eq. 2.5), or for
+    the 2D laws those of the steady coordinated turn at that rate (tracking.coordinated_body_rates).
+    """
 
     turn_rate_rad_s: float
     body_rates_flu_rad_s: Vec3 | None = None

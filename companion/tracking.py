@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from companion.config import Config
+from companion.config import GRAVITY_M_S2, Config
 from companion.core_types import (
     LoiterSetpoint,
     RateSetpoint,
@@ -85,6 +85,15 @@ class TrackResult:
     radial_error_m: float  # | |vehicle - z(t)| - R |, horizontal
     turn_rate_rad_s: float  # the law's turn rate (ENU yaw rate for lyapunov3d)
     kind: str  # "rates" / "waypoints" / "loiter" plus the plan kind, for the log
+
+
+def coordinated_body_rates(turn_rate_rad_s: float, airspeed_m_s: float) -> Vec3:
+    """FLU body rates of the steady coordinated turn at ``turn_rate_rad_s`` (> 0 left):
+    Rx(phi)^T (0, 0, w) with the bank phi = -atan(V w / g) (a left turn banks left). These,
+    not R^T (0, 0, w) at the current bank, are what a rate controller must hold for that
+    turn: at any other bank they yield another world turn rate."""
+    phi = -math.atan(airspeed_m_s * turn_rate_rad_s / GRAVITY_M_S2)
+    return np.array([0.0, math.sin(phi) * turn_rate_rad_s, math.cos(phi) * turn_rate_rad_s])
 
 
 def level_attitude(heading_rad: float) -> NDArray[np.float64]:
@@ -533,6 +542,8 @@ class Tracker:
     ) -> tuple[Setpoint, str]:
         style = self._cfg.output.style
         if style == "rates":
+            if body is None:
+                body = coordinated_body_rates(turn, self._speed)
             return RateSetpoint(turn, body, self._speed), "rates"
         if style == "autopilot-loiter":
             return LoiterSetpoint(centre.copy(), radius_m, self._sign > 0), "loiter"
