@@ -86,9 +86,14 @@ class L1Loiter:
         nu = max(-0.5 * math.pi, min(0.5 * math.pi, nu))
         acc_cap = k_l1 * speed * speed / l1_m * math.sin(nu)  # > 0 left
         pd = kx * err + kv * v_radial
-        if v_radial < 0.0 and v_tangent < 0.0:
-            pd = max(pd, 0.0)  # flying the wrong way round: never steer further out
-        if self.integral_gain > 0.0 and abs(err) < 0.5 * self.radius_m:
+        if v_radial > 0.0 and v_tangent < 0.0:
+            # Moving out and the wrong way round: never steer further into the wrong circulation
+            # (AP_L1_Control::update_loiter, ltrackVelCap < 0 && velTangent < 0).
+            pd = max(pd, 0.0)
+        # Integrate only once on the circle and going round the right way: during a capture the
+        # error says nothing about the airframe's bias and would wind the integrator up.
+        on_circle = abs(err) < 0.25 * self.radius_m and v_tangent > 0.9 * speed
+        if self.integral_gain > 0.0 and on_circle:
             self._integral_m_s += err * dt_s
             self._integral_m_s = max(-500.0, min(500.0, self._integral_m_s))
             pd += self.integral_gain * self._integral_m_s
@@ -124,6 +129,51 @@ def bank_for_turn_rate(turn_rate_left_rad_s: float, airspeed_m_s: float) -> floa
     return -math.atan(airspeed_m_s * turn_rate_left_rad_s / G_M_S2)
 
 
+def max_coordinated_bank_rad(
+    airspeed_m_s: float,
+    max_turn_rate_rad_s: float,
+    body_rate_limits_rad_s: tuple[float, float, float],
+    margin: float = 0.8,
+) -> float:
+    """Largest bank whose level coordinated turn the rigid body of eq. 2.5 can fly.
+
+    A level turn at bank phi turns at w = g tan(phi) / V and needs the body rates R^T (0, 0, w)
+    = (0, w sin(phi), w cos(phi)) (FLU, zero pitch). The bank is capped so that w <= V / r_min,
+    w <= margin u3_max (also while the roll is still building up) and w sin(phi) <= margin
+    u2_max; the margin is left to the roll and pitch correction loops. Past that cap the pitch
+    axis saturates, the rotation tilts off the vertical and the aircraft loses height.
+    """
+    if not (math.isfinite(airspeed_m_s) and airspeed_m_s > 0.0):
+        raise ValueError(f"airspeed_m_s must be finite and > 0, got {airspeed_m_s!r}")
+    if not 0.0 < margin <= 1.0:
+        raise ValueError(f"margin must be in (0, 1], got {margin!r}")
+    _, u2_max, u3_max = (float(x) for x in body_rate_limits_rad_s)
+    if not (u2_max > 0.0 and u3_max > 0.0 and max_turn_rate_rad_s > 0.0):
+        raise ValueError(
+            "max_turn_rate_rad_s and body_rate_limits_rad_s must be > 0, got"
+            f" {max_turn_rate_rad_s!r}, {body_rate_limits_rad_s!r}"
+        )
+    w_max = min(max_turn_rate_rad_s, margin * u3_max)
+    tan_yaw = w_max * airspeed_m_s / G_M_S2
+    # Pitch axis: (g / V) sin(phi) tan(phi) <= c, i.e. s^4 = c^2 (1 - s^2) with s = sin(phi).
+    c = margin * u2_max * airspeed_m_s / G_M_S2
+    s2 = 0.5 * (math.sqrt(c**4 + 4.0 * c * c) - c * c)
+    phi_pitch = math.asin(math.sqrt(min(1.0, s2)))
+    return min(math.atan(tan_yaw), phi_pitch)
+
+
+def climb_pitch_rad(
+    truth: VehicleTruth,
+    altitude_m: float,
+    time_constant_s: float = 5.0,
+    max_climb_m_s: float = 2.0,
+) -> float:
+    """Pitch (= flight-path angle: no vertical wind) closing an altitude error, TECS-like."""
+    climb = (altitude_m - float(truth.pos_enu_m[2])) / time_constant_s
+    climb = max(-max_climb_m_s, min(max_climb_m_s, climb))
+    return math.asin(max(-1.0, min(1.0, climb / max(truth.airspeed_m_s, 1.0))))
+
+
 def attitude_rates_flu(
     truth: VehicleTruth, bank_rad: float, pitch_rad: float, time_constant_s: float = 0.5
 ) -> FloatArray:
@@ -131,6 +181,7 @@ def attitude_rates_flu(
 
     The feed-forward is the coordinated-turn rate R^T (0, 0, w); roll and pitch errors are
     closed with a first-order loop of ``time_constant_s`` (the MALE model takes rates, eq. 2.5).
+    The caller caps the bank to what the body-rate limits allow (:func:`max_coordinated_bank_rad`).
     """
     w_up = -G_M_S2 * math.tan(bank_rad) / max(truth.airspeed_m_s, 1.0)
     r = truth.body_to_enu

@@ -27,6 +27,8 @@ from sitl_stub.mav import MAV, Link, open_endpoint, wait_readable
 from sitl_stub.nav import (
     attitude_rates_flu,
     bank_for_turn_rate,
+    climb_pitch_rad,
+    max_coordinated_bank_rad,
     turn_rate_of_body_rates,
 )
 from sitl_stub.scenario import Scenario, VehicleSpec, component_rng
@@ -67,7 +69,15 @@ def actuate(
         if rates_frd is not None:
             flu = np.array([rates_frd[0], -rates_frd[1], -rates_frd[2]])
         else:
-            flu = attitude_rates_flu(truth, demand.bank_rad, demand.pitch_rad)
+            spec = vehicle.spec
+            cap = max_coordinated_bank_rad(
+                spec.airspeed_m_s, spec.max_turn_rate_rad_s, spec.body_rate_limits_rad_s
+            )
+            bank = max(-cap, min(cap, demand.bank_rad))
+            pitch = demand.pitch_rad
+            if demand.altitude_m is not None:
+                pitch = climb_pitch_rad(truth, demand.altitude_m)
+            flu = attitude_rates_flu(truth, bank, pitch)
         vehicle.step(dt_s, wind_enu_m_s, body_rates_cmd_flu_rad_s=flu)
 
 

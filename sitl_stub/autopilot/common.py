@@ -66,11 +66,16 @@ TEMPORARILY_REJECTED = MAV.MAV_RESULT_TEMPORARILY_REJECTED
 
 @dataclass(frozen=True)
 class Demand:
-    """What the autopilot asks of the airframe: a bank/pitch attitude, or body rates (FRD)."""
+    """What the autopilot asks of the airframe: a bank/pitch attitude, or body rates (FRD).
+
+    ``altitude_m`` (ENU up): the autopilot's own navigation holds this height (a MALE airframe
+    then pitches for it instead of holding ``pitch_rad``); None when the pitch is forced.
+    """
 
     bank_rad: float = 0.0
     pitch_rad: float = 0.0
     rates_frd_rad_s: tuple[float, float, float] | None = None
+    altitude_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -138,6 +143,8 @@ class Autopilot:
         self._bank_hold_rad: float | None = 0.0
         self._started = False
         self.home_enu_m = (0.0, 0.0, 0.0)
+        # Kinematic models keep their height: the navigation modes hold the start altitude.
+        self.hold_altitude_m = float(spec.start_enu_m[2])
         self._home_lla = (frame.lat_deg, frame.lon_deg, frame.alt_m)
 
     # ----- profile hooks -------------------------------------------------------------------------
@@ -434,8 +441,10 @@ class Autopilot:
         if guided is not None:
             return guided
         if self._loiter is not None:
-            return Demand(self._loiter.bank(truth, self.roll_limit_rad, dt_s))
-        return Demand(self._bank_hold_rad or 0.0)
+            bank = self._loiter.bank(truth, self.roll_limit_rad, dt_s)
+        else:
+            bank = self._bank_hold_rad or 0.0
+        return Demand(bank, altitude_m=self.hold_altitude_m)
 
     # ----- output ---------------------------------------------------------------------------------
     def telemetry(self, t_s: float, truth: VehicleTruth, wind_enu_m_s: FloatArray) -> None:

@@ -188,8 +188,10 @@ class Px4(Autopilot):
         if sp.kind == "attitude":
             return Demand(sp.a, sp.b)
         if sp.kind == "point":
-            return Demand(goto_bank(truth, (sp.a, sp.b), self.roll_limit_rad))
-        return Demand(course_bank(truth, sp.a, self.roll_limit_rad))
+            bank = goto_bank(truth, (sp.a, sp.b), self.roll_limit_rad)
+        else:
+            bank = course_bank(truth, sp.a, self.roll_limit_rad)
+        return Demand(bank, altitude_m=self.hold_altitude_m)
 
     # ----- companion input ------------------------------------------------------------------------
     def _setpoint(self, sp: _Setpoint, t_s: float, what: str) -> None:

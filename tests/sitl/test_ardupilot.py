@@ -274,3 +274,16 @@ def test_wind_message_reports_where_the_wind_comes_from() -> None:
     w = h.messages("WIND")[-1]
     assert w.speed == pytest.approx(3.0)
     assert w.direction == pytest.approx(-90.0)  # air moving east comes from the west (270)
+
+
+def test_loiter_entered_the_wrong_way_round_turns_into_the_commanded_direction() -> None:
+    # Heading East at the south point of a circle is counter-clockwise; the loiter is clockwise
+    # and the airframe turns only a little tighter than the circle (r_bank ~ 112 m for 150 m).
+    h = guided(airspeed_m_s=20.0, roll_limit_deg=20.0, turn_efficiency=1.0)
+    lat, lon, _ = h.geodetic(0.0, 150.0)
+    h.send(h.command_int(MAV.MAV_CMD_DO_REPOSITION, (-1, 0, 150.0, 0), lat, lon))
+    track(h, 150.0)
+    pts = track(h, 50.0)
+    assert angular_momentum_sign(pts, (0.0, 150.0)) == -1.0
+    r = radii_about(pts, (0.0, 150.0))
+    assert float(np.sqrt(np.mean((r - 150.0) ** 2))) < 5.0
