@@ -313,6 +313,16 @@ def forecast(track: Track, t_s: float) -> TargetPrediction:
     pos = x1[:3].copy()
     vel = np.array([v * c, v * s, x1[dm.IU2]])
     pos_cov = p1[:3, :3].copy()
+    # Second-order term the linearisation misses: a heading spread sigma^2 shortens the path
+    # along its chord by about |d| delta^2 / 6 (delta growing linearly along it), which is left
+    # out of the mean (the road may well be straight) but joins the mean-square error:
+    # |d|^2 sigma^4 / 12, at most |d|^2.
+    chord = pos[:2] - x[:2]
+    d2 = float(chord @ chord)
+    if d2 > 0.0:
+        var_th = float(p1[dm.ITH, dm.ITH])
+        u = chord / math.sqrt(d2)
+        pos_cov[:2, :2] += min(d2 * var_th * var_th / 12.0, d2) * np.outer(u, u)
     vel_cov = jv @ p1 @ jv.T
     if not track.heading_known:
         # The constant-velocity filter does not see the target moving (else the heading would
