@@ -27,6 +27,7 @@ _log = logging.getLogger(__name__)
 
 PacketHook = Callable[[bytes, bool], None]
 MAVLINK2_MAGIC = 0xFD
+RETRY_S = 1.0  # between reopen attempts of a failed transport
 
 
 class MavConnection:
@@ -49,24 +50,37 @@ class MavConnection:
         self.source_component = source_component
         self.on_packet = on_packet
         self.conn: Any = None
+        self._broken = False
+        self._last_open_mono = -float("inf")
         self.failures = 0
         self.sent = 0
         self.received = 0
-        self.open()
+        try:
+            self.open()
+        except Exception as exc:  # the peer or device is not there yet: keep trying
+            self._failed(exc)
 
     def open(self) -> None:
-        """Open (or reopen) the pymavlink connection in MAVLink 2."""
+        """Open (or reopen) the pymavlink connection in MAVLink 2; raises if it cannot."""
         os.environ["MAVLINK20"] = "1"
         kwargs: dict[str, Any] = {
             "source_system": self.source_system,
             "source_component": self.source_component,
             "dialect": "ardupilotmega",
+            # One connection attempt, no sleeping inside pymavlink: the loop retries itself so
+            # it stays responsive (heartbeat, watchdog, signals) while a peer is away.
             "autoreconnect": True,
+            "retries": 0,
         }
-        self.conn = mavutil.mavlink_connection(self.connstr, **kwargs)
-        if float(self.conn.WIRE_PROTOCOL_VERSION) < 2.0:
+        self._last_open_mono = time.monotonic()
+        conn = mavutil.mavlink_connection(self.connstr, **kwargs)
+        if float(conn.WIRE_PROTOCOL_VERSION) < 2.0:
             raise RuntimeError(f"{self.connstr}: pymavlink did not load the MAVLink 2 dialect")
-        self.conn.mav.robust_parsing = True
+        conn.mav.robust_parsing = True
+        self.conn = conn
+        if self._broken:
+            _log.warning("%s link %s reopened", self.name, self.connstr)
+        self._broken = False
 
     def reopen(self) -> None:
         """Close and open again after a failure (serial unplugged, TCP reset)."""
@@ -76,20 +90,38 @@ class MavConnection:
     def set_source_system(self, sysid: int) -> None:
         """Take the vehicle's system id once the autopilot is latched."""
         self.source_system = sysid
-        self.conn.mav.srcSystem = sysid
-        self.conn.source_system = sysid
+        if self.conn is not None:
+            self.conn.mav.srcSystem = sysid
+            self.conn.source_system = sysid
 
     def fileno(self) -> int | None:
+        if self.conn is None:
+            return None
+        port = getattr(self.conn, "port", None)
         fd = getattr(self.conn, "fd", None)
+        if port is None and hasattr(self.conn, "port"):
+            return None  # a TCP connection between attempts
         return fd if isinstance(fd, int) and fd >= 0 else None
+
+    def _retry_open(self) -> None:
+        if time.monotonic() - self._last_open_mono < RETRY_S:
+            return
+        try:
+            self.open()
+        except Exception as exc:  # pymavlink raises OSError, ValueError, serial errors
+            _log.debug("%s link %s: reopen failed: %s", self.name, self.connstr, exc)
 
     def recv_all(self, limit: int = 1000) -> list[Any]:
         """Every message waiting now (never blocks); BAD_DATA is dropped."""
         out: list[Any] = []
+        if self.conn is None:
+            self._retry_open()
+            if self.conn is None:
+                return out
         for _ in range(limit):
             try:
                 msg = self.conn.recv_msg()
-            except (OSError, ValueError) as exc:
+            except Exception as exc:  # any transport failure: drop it and retry
                 self._failed(exc)
                 break
             if msg is None:
@@ -111,9 +143,11 @@ class MavConnection:
         messages.
         """
         check_outgoing(msg)
+        if self.conn is None:
+            return b""
         try:
             self.conn.mav.send(msg)
-        except OSError as exc:
+        except Exception as exc:  # any transport failure: drop it and retry
             self._failed(exc)
             return b""
         buf = bytes(msg.get_msgbuf())
@@ -123,15 +157,15 @@ class MavConnection:
         return buf
 
     def _failed(self, exc: Exception) -> None:
+        """The transport broke: close it; :meth:`recv_all` reopens it every ``RETRY_S``."""
         self.failures += 1
-        _log.warning("%s link %s failed: %s; reopening", self.name, self.connstr, exc)
-        time.sleep(0.2)  # do not spin on a dead device
-        try:
-            self.reopen()
-        except (OSError, ValueError) as exc2:
-            _log.warning("%s link %s reopen failed: %s", self.name, self.connstr, exc2)
+        if not self._broken:
+            _log.warning("%s link %s failed: %s; retrying", self.name, self.connstr, exc)
+        self._broken = True
+        self.close()
 
     def close(self) -> None:
         if self.conn is not None:
-            with contextlib.suppress(OSError):
+            with contextlib.suppress(Exception):  # pymavlink's close can raise on a dead port
                 self.conn.close()
+            self.conn = None

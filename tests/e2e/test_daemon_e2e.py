@@ -327,7 +327,7 @@ def test_ardupilot_dropouts_link_loss_and_pilot_mode_change(tmp_path: Path) -> N
     tr = res.truth
     err = tr.radial_error_m(R_MIN_M)
     reentry = int(np.argmax(tr.t_s >= 100.0))
-    late = tr.t_s > 132.0
+    late = tr.t_s > 136.5
     report("ardupilot faults", error_at_reentry_m=float(err[reentry]),
            final_max_m=float(np.max(np.abs(err[late]))))  # fmt: skip
     assert tr.modes[-1] == "GUIDED"
@@ -371,3 +371,24 @@ def test_male_lyapunov3d(tmp_path: Path) -> None:
     assert res.sent("SET_ATTITUDE_TARGET")
     assert all(m.type_mask == 0x80 for m in res.sent("SET_ATTITUDE_TARGET"))
     assert rms <= 0.25 * R_MIN_M and z_rms <= 20.0
+
+
+# --------------------------------------------------------------------------------------------
+# Transport: the same daemon over TCP (ArduPilot SITL's port 5760 style).
+
+
+def test_tcp_link(tmp_path: Path) -> None:
+    port = free_udp_port()
+    cfg = shipped("ardupilot_hale_time_optimal_rates.yaml", port)
+    cfg["link"]["autopilot"] = f"tcp:127.0.0.1:{port}"
+    res = run_case(
+        tmp_path, "ap_stationary.yaml", cfg, sim_port=port, speed=SPEED, duration_s=40.0,
+        sim_master=f"tcpin:127.0.0.1:{port}",
+    )  # fmt: skip
+    assert res.daemon_rc == 0, res.daemon_log[-3000:]
+    assert_never_fought_the_pilot(res)
+    tr = res.truth
+    i0 = engage_index(tr)
+    assert tr.t_s[i0] < 30.0
+    first = res.sent()[0]
+    assert first.get_srcComponent() == 191
