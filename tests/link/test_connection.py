@@ -52,3 +52,37 @@ def test_first_byte_is_mavlink2_and_ids_are_ours() -> None:
     finally:
         conn.close()
         peer.close()
+
+
+def test_tcp_peer_absent_then_present_is_retried_without_raising(monkeypatch: object) -> None:
+    import time
+
+    import companion.link.connection as connection
+
+    monkeypatch.setattr(connection, "RETRY_S", 0.05)  # type: ignore[attr-defined]
+    probe = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    conn = MavConnection(f"tcp:127.0.0.1:{port}", source_system=1)
+    try:
+        assert conn.conn is None and conn.failures == 1  # refused: no exception, no sleep
+        assert conn.recv_all() == [] and conn.send(heartbeat_message()) == b""
+        server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        server.bind(("127.0.0.1", port))
+        server.listen(1)
+        try:
+            end = time.monotonic() + 3.0
+            while conn.conn is None and time.monotonic() < end:
+                conn.recv_all()
+                time.sleep(0.05)
+            assert conn.conn is not None
+            peer, _ = server.accept()
+            assert conn.send(heartbeat_message())[0] == MAVLINK2_MAGIC
+            assert peer.recv(1)[0] == MAVLINK2_MAGIC
+            peer.close()
+        finally:
+            server.close()
+    finally:
+        conn.close()
