@@ -300,3 +300,18 @@ def test_guard_refuses_arm_mode_param() -> None:
     ):
         with pytest.raises(ForbiddenMessage):
             check_outgoing(m)
+
+
+def test_px4_proof_of_life_before_offboard() -> None:
+    v = vehicle(heading=0.0)
+    (m,) = enc("px4", "rates").proof_of_life(time_boot_ms=5, vehicle=v)
+    m = wire(m)
+    assert m.get_type() == "SET_ATTITUDE_TARGET" and m.type_mask == 0x80
+    assert (m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate) == (0.0, 0.0, 0.0)
+    (p,) = enc("px4", "waypoints").proof_of_life(time_boot_ms=5, vehicle=v)
+    p = wire(p)
+    ahead = FRAME.to_enu(p.lat_int * 1e-7, p.lon_int * 1e-7, p.alt)
+    assert np.allclose(ahead, [500.0, 0.0, 0.0], atol=0.1)  # straight ahead (east), same altitude
+    # ArduPlane needs no proof of life, and PX4's own orbit is flown in HOLD without one.
+    assert enc("ardupilot", "rates").proof_of_life(time_boot_ms=5, vehicle=v) == []
+    assert enc("px4", "autopilot-loiter").proof_of_life(time_boot_ms=5, vehicle=v) == []
