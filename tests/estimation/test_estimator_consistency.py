@@ -1,6 +1,6 @@
 """Consistency: on targets that move as the filter's own noise model says, NEES ~ chi-square.
 
-Checked for the filtered state, its position, and the position forecast 10 s ahead.
+Checked for the filtered state, its position, and the position forecast 10 s and 60 s ahead.
 """
 
 from __future__ import annotations
@@ -32,14 +32,15 @@ def model_truth(rng: np.random.Generator, n: int, q: tuple[float, float, float])
 def test_nees_over_runs_is_inside_its_chi_square_interval() -> None:
     runs, n, start = 24, round(40 * RATE_HZ) + 1, round(15 * RATE_HZ)
     q = TargetEstimator().process_noise_psd
-    lag = round(10 * RATE_HZ)  # forecasts 10 s ahead
+    lag, lag60 = round(10 * RATE_HZ), round(60 * RATE_HZ)  # forecasts 10 s and 60 s ahead
     nees_x = np.zeros(n - start)
     nees_p = np.zeros(n - start)
     nees_f = np.zeros(n - start)
+    nees_f60 = np.zeros(n - start)
     ests: list[TargetEstimator] = []
     for run in range(runs):
         rng = np.random.default_rng(500 + run)
-        truth = model_truth(rng, n + lag, q)
+        truth = model_truth(rng, n + lag60, q)
         est = TargetEstimator(pos_std_m=3.0)
         ests.append(est)
         for k in range(n):
@@ -53,6 +54,9 @@ def test_nees_over_runs_is_inside_its_chi_square_interval() -> None:
                 f = est.predict(k / RATE_HZ + 10.0)
                 ef = f.pos_enu_m - truth[k + lag, :3]
                 nees_f[k - start] += ef @ np.linalg.solve(f.pos_cov_m2, ef) / runs
+                f = est.predict(k / RATE_HZ + 60.0)
+                ef = f.pos_enu_m - truth[k + lag60, :3]
+                nees_f60[k - start] += ef @ np.linalg.solve(f.pos_cov_m2, ef) / runs
     # The 99.99 % gate refuses about one honest sample in 10^4.
     assert sum(e.rejections["gate"] for e in ests) <= 3
     # Each sample time's run-average is chi-square(runs * dof) / runs if the filter is honest;
@@ -60,6 +64,9 @@ def test_nees_over_runs_is_inside_its_chi_square_interval() -> None:
     for avg, dof in ((nees_x.mean(), 7), (nees_p.mean(), 3), (nees_f.mean(), 3)):
         lo, hi = (scipy.stats.chi2.ppf(pr, runs * dof) / runs for pr in (0.005, 0.995))
         assert lo < avg < hi, (dof, avg, lo, hi)
+    # A minute ahead the heading has spread over radians: the forecast may be cautious, but
+    # it must not be overconfident.
+    assert nees_f60.mean() < scipy.stats.chi2.ppf(0.995, runs * 3) / runs
     # And most single sample times are inside their own 95 % interval.
     lo, hi = (scipy.stats.chi2.ppf(pr, runs * 7) / runs for pr in (0.025, 0.975))
     assert np.mean((nees_x > lo) & (nees_x < hi)) > 0.8
