@@ -15,48 +15,19 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from sitl_stub.autopilot import telemetry as tm
 from sitl_stub.autopilot.streams import STREAM_GROUPS, Streams
+from sitl_stub.autopilot.telemetry import EPOCH_UNIX_US as EPOCH_UNIX_US  # re-exported
 from sitl_stub.autopilot.wgs84 import LocalFrame
 from sitl_stub.mav import MAV
-from sitl_stub.nav import L1Loiter, bank_for_left_accel
+from sitl_stub.nav import L1Loiter
 from sitl_stub.scenario import VehicleSpec
-from sitl_stub.vehicles import VehicleTruth, wrap_pi
+from sitl_stub.vehicles import VehicleTruth
 
 FloatArray = NDArray[np.float64]
 
-# Simulated wall clock for SYSTEM_TIME: 2026-01-01T00:00:00Z plus simulated time (deterministic).
-EPOCH_UNIX_US = 1_767_225_600_000_000
 REBOOT_SILENCE_S = 2.0
 FORCE_DISARM_MAGIC = 21196.0
-
-_SENSORS = (
-    MAV.MAV_SYS_STATUS_SENSOR_3D_GYRO
-    | MAV.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-    | MAV.MAV_SYS_STATUS_SENSOR_3D_MAG
-    | MAV.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-    | MAV.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
-    | MAV.MAV_SYS_STATUS_SENSOR_GPS
-    | MAV.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-    | MAV.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-    | MAV.MAV_SYS_STATUS_SENSOR_YAW_POSITION
-    | MAV.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-    | MAV.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-    | MAV.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-    | MAV.MAV_SYS_STATUS_AHRS
-    | MAV.MAV_SYS_STATUS_SENSOR_BATTERY
-)
-_CAPABILITIES = (
-    MAV.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
-    | MAV.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-    | MAV.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-    | MAV.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-    | MAV.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
-    | MAV.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-    | MAV.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-)
-# ArduPilot reports the geofence as healthy (not breached) even when no fence is present;
-# MAVProxy announces "fence breach" when that health bit is missing.
-_HEALTH = _SENSORS | MAV.MAV_SYS_STATUS_GEOFENCE
 ACCEPTED = MAV.MAV_RESULT_ACCEPTED
 DENIED = MAV.MAV_RESULT_DENIED
 FAILED = MAV.MAV_RESULT_FAILED
@@ -352,7 +323,7 @@ class Autopilot:
         if c == MAV.MAV_CMD_SET_MESSAGE_INTERVAL:
             return self._set_interval(cmd, t_s)
         if c == MAV.MAV_CMD_GET_MESSAGE_INTERVAL:
-            name = _message_name(cmd.p1)
+            name = tm.message_name(cmd.p1)
             if name is None or not self.streams.known(name):
                 return FAILED
             self.queue(
@@ -409,7 +380,7 @@ class Autopilot:
         if not finite(cmd.p1, cmd.p2):
             self.counters["nan_fields"] += 1
             return DENIED
-        name = _message_name(cmd.p1)
+        name = tm.message_name(cmd.p1)
         if name is None or not self.streams.known(name):
             return FAILED
         self.streams.set_interval_us(name, cmd.p2, t_s)
@@ -463,7 +434,7 @@ class Autopilot:
         if msg_id == MAV.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             self.queue(self.autopilot_version())
             return True
-        name = _message_name(float(msg_id))
+        name = tm.message_name(float(msg_id))
         if name is None or (not self.streams.known(name) and name != "HOME_POSITION"):
             return False
         self._send_one_name(name, t_s, truth, wind, {})
@@ -486,101 +457,30 @@ class Autopilot:
         cache: dict[str, Any],
     ) -> None:
         ms = self.boot_ms(t_s)
-        yaw = wrap_pi(0.5 * math.pi - truth.heading_rad)
-        v = truth.vel_enu_m_s
         if name == "HEARTBEAT":
             base, custom = self.heartbeat_mode()
             if self.armed:
                 base |= MAV.MAV_MODE_FLAG_SAFETY_ARMED
-            self.queue(
-                MAV.MAVLink_heartbeat_message(
-                    MAV.MAV_TYPE_FIXED_WING,
-                    self.autopilot_id,
-                    base,
-                    custom,
-                    MAV.MAV_STATE_ACTIVE,
-                    3,
-                )
-            )
+            msg = tm.heartbeat(self.autopilot_id, base, custom)
         elif name == "GLOBAL_POSITION_INT":
-            lat, lon, alt = self._geodetic(truth, cache)
-            hdg = round(math.degrees(yaw) * 100.0) % 36000
-            self.queue(
-                MAV.MAVLink_global_position_int_message(
-                    ms,
-                    round(lat * 1e7),
-                    round(lon * 1e7),
-                    round(alt * 1000.0),
-                    round((alt - self._home_lla[2]) * 1000.0),
-                    _i16(v[1] * 100.0),
-                    _i16(v[0] * 100.0),
-                    _i16(-v[2] * 100.0),
-                    hdg,
-                )
-            )
+            msg = tm.global_position_int(ms, truth, self._geodetic(truth, cache), self._home_lla[2])
         elif name == "ATTITUDE":
-            w = truth.body_rates_flu_rad_s
-            self.queue(
-                MAV.MAVLink_attitude_message(
-                    ms,
-                    truth.roll_rad,
-                    truth.pitch_rad,
-                    yaw,
-                    float(w[0]),
-                    -float(w[1]),
-                    -float(w[2]),
-                )
-            )
+            msg = tm.attitude(ms, truth)
         elif name == "LOCAL_POSITION_NED":
-            p = truth.pos_enu_m
-            h = self.home_enu_m
-            self.queue(
-                MAV.MAVLink_local_position_ned_message(
-                    ms,
-                    float(p[1]) - h[1],
-                    float(p[0]) - h[0],
-                    -(float(p[2]) - h[2]),
-                    float(v[1]),
-                    float(v[0]),
-                    -float(v[2]),
-                )
-            )
+            msg = tm.local_position_ned(ms, truth, self.home_enu_m)
         elif name == "VFR_HUD":
-            _, _, alt = self._geodetic(truth, cache)
-            heading_deg = round(math.degrees(yaw)) % 360
-            self.queue(
-                MAV.MAVLink_vfr_hud_message(
-                    truth.airspeed_m_s, truth.ground_speed_m_s, heading_deg, 50, alt, float(v[2])
-                )
-            )
+            msg = tm.vfr_hud(truth, self._geodetic(truth, cache)[2])
         elif name == "SYS_STATUS":
-            self.queue(
-                MAV.MAVLink_sys_status_message(
-                    _SENSORS,
-                    _SENSORS,
-                    _HEALTH,
-                    250,
-                    12600,
-                    1000,
-                    80,
-                    0,
-                    min(self.bad_input_total(), 0xFFFF),
-                    0,
-                    0,
-                    0,
-                    0,
-                )
-            )
+            msg = tm.sys_status(self.bad_input_total())
         elif name == "SYSTEM_TIME":
-            self.queue(MAV.MAVLink_system_time_message(EPOCH_UNIX_US + int(t_s * 1e6), ms))
+            msg = tm.system_time(t_s, ms)
         elif name == "HOME_POSITION":
-            self.queue(self.home_position(t_s))
+            msg = self.home_position(t_s)
         elif name == "WIND":
-            w = np.zeros(3) if wind is None else wind
-            speed = math.hypot(float(w[0]), float(w[1]))
-            # Direction the wind comes FROM, degrees clockwise from North (ArduPlane send_wind).
-            direction = math.degrees(math.atan2(-float(w[0]), -float(w[1])))
-            self.queue(MAV.MAVLink_wind_message(direction, speed, float(w[2])))
+            msg = tm.wind(wind)
+        else:
+            return
+        self.queue(msg)
 
     def bad_input_total(self) -> int:
         """SYS_STATUS errors_comm: malformed or misaddressed input (not merely unhandled)."""
@@ -588,36 +488,10 @@ class Autopilot:
         return c["not_for_us"] + c["nan_fields"]
 
     def home_position(self, t_s: float) -> Any:
-        lat, lon, alt = self._home_lla
-        return MAV.MAVLink_home_position_message(
-            round(lat * 1e7),
-            round(lon * 1e7),
-            round(alt * 1000.0),
-            0.0,
-            0.0,
-            0.0,
-            [1.0, 0.0, 0.0, 0.0],
-            0.0,
-            0.0,
-            0.0,
-            EPOCH_UNIX_US + int(t_s * 1e6),
-        )
+        return tm.home_position(self._home_lla, t_s)
 
     def autopilot_version(self) -> Any:
-        uid = 0x5157_0000 + self.sysid
-        return MAV.MAVLink_autopilot_version_message(
-            _CAPABILITIES,
-            self.flight_sw_version(),
-            0,
-            0,
-            0,
-            [0] * 8,
-            [0] * 8,
-            [0] * 8,
-            0,
-            0,
-            uid,
-        )
+        return tm.autopilot_version(self.sysid, self.flight_sw_version())
 
     def flight_sw_version(self) -> int:
         return 0
@@ -629,21 +503,3 @@ class Autopilot:
 
     def here(self, truth: VehicleTruth) -> tuple[float, float]:
         return float(truth.pos_enu_m[0]), float(truth.pos_enu_m[1])
-
-    def level(self) -> Demand:
-        return Demand(bank_for_left_accel(0.0, self.roll_limit_rad))
-
-
-def _i16(x: float) -> int:
-    return max(-32768, min(32767, round(x)))
-
-
-_NAMES_BY_ID: dict[int, str] = {
-    cls.id: cls.msgname for cls in MAV.mavlink_map.values() if hasattr(cls, "msgname")
-}
-
-
-def _message_name(msg_id: float) -> str | None:
-    if not math.isfinite(msg_id) or msg_id != int(msg_id):
-        return None
-    return _NAMES_BY_ID.get(int(msg_id))
