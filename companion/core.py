@@ -23,7 +23,6 @@ from companion.core_types import (
     CoreOutput,
     LoiterSetpoint,
     Setpoint,
-    StatusText,
     SupervisionState,
     TargetSample,
     Vec3,
@@ -270,4 +269,4 @@ class CompanionCore:
         return row
 
 
-__all__ = ["STEPS_CSV_COLUMNS", "CompanionCore", "StatusText"]
+__all__ = ["STEPS_CSV_COLUMNS", "CompanionCore"]
