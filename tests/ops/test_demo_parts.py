@@ -74,3 +74,22 @@ def test_missing_scenario_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[
     rc = demo.main(["--scenario", str(tmp_path / "nope.yaml"), "--out-dir", str(tmp_path)])
     assert rc == 2
     assert "nope.yaml" in capsys.readouterr().err
+
+
+def test_report_scores_and_skips_the_plot_without_matplotlib(
+    synthetic_logdir: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    prep = demo.Prepared(synthetic_logdir / "scenario.yaml", synthetic_logdir / "c.yaml", 1, "x")
+    out = io.StringIO()
+    assert demo._report(synthetic_logdir, prep, [], no_plot=False, out=out) == 0
+    text = out.getvalue()
+    assert "capture                at t = " in text and "PASS" in text
+    assert "skipped: matplotlib is needed" in text and "pip install 'companion[plot]'" in text
+    assert "mission passed" in text
+    # A crash reported by the run fails the mission even with a good scorecard.
+    out = io.StringIO()
+    rc = demo._report(synthetic_logdir, prep, ["the daemon exited with status 1"], True, out)
+    assert rc == 1 and "MISSION FAILED: the daemon exited with status 1" in out.getvalue()
