@@ -3,371 +3,86 @@
 Every key, its unit, default and range is documented in ``sitl_stub/SCENARIOS.md``. Unknown keys
 and bad values raise :class:`ScenarioError` naming the key path, the value and what is allowed.
 Derived values (ENU start positions, a vehicle's r_min from its bank limit) are filled in here
-so that the rest of the stub reads plain numbers.
+so that the rest of the stub reads plain numbers. The value objects live in
+:mod:`sitl_stub.scenario_specs` and the key readers in :mod:`sitl_stub.scenario_schema`; every
+public name stays importable from here.
 """
 
 from __future__ import annotations
 
 import math
-import re
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal, NamedTuple
+from typing import Any
 
-import numpy as np
 import yaml
 
 from sitl_stub.geo import Origin, enu_to_geodetic, geodetic_to_enu
-
-G_M_S2 = 9.80665
-
-ARDUPILOT_MODES = frozenset(
-    {"MANUAL", "CIRCLE", "STABILIZE", "FBWA", "FBWB", "CRUISE", "AUTO", "RTL", "LOITER", "GUIDED"}
+from sitl_stub.scenario_schema import (
+    _check_number,
+    _list,
+    _Reader,
+    _StrictLoader,
+    _window_list,
 )
-PX4_MODES = frozenset(
-    {"MANUAL", "STABILIZED", "ALTCTL", "POSCTL", "MISSION", "HOLD", "RTL", "OFFBOARD"}
+from sitl_stub.scenario_specs import (
+    ARDUPILOT_MODES,
+    COMPONENT_IDS,
+    DEFAULT_LOITER_RADIUS_M,
+    DEFAULT_MODE,
+    DEFAULT_ORIGIN,
+    ENDPOINT_RE,
+    G_M_S2,
+    MOTION_KINDS,
+    PROFILE_MODES,
+    PX4_MODES,
+    FaultSpec,
+    ModeChange,
+    Model,
+    MotionKind,
+    MotionSpec,
+    Profile,
+    Reboot,
+    Scenario,
+    ScenarioError,
+    TargetMessage,
+    TargetSpec,
+    VehicleSpec,
+    Window,
+    WindSpec,
+    component_rng,
 )
-PROFILE_MODES: Mapping[str, frozenset[str]] = {"ardupilot": ARDUPILOT_MODES, "px4": PX4_MODES}
-DEFAULT_MODE = {"ardupilot": "LOITER", "px4": "HOLD"}
-# ArduPlane WP_LOITER_RAD and PX4 NAV_LOITER_RAD defaults.
-DEFAULT_LOITER_RADIUS_M = {"ardupilot": 60.0, "px4": 80.0}
-# ArduPilot SITL's default home (CMAC, Canberra).
-DEFAULT_ORIGIN = Origin(lat_deg=-35.363262, lon_deg=149.165237, alt_m=584.0)
-MOTION_KINDS = ("stationary", "straight", "turn", "waypoints", "stop_and_go", "random", "path3d")
-# Defaults: 20 m/s at a 30 deg bank limit, r_min = V^2 / (g tan 30 deg) = 70.6 m.
-_DEFAULT_R_MIN_M = 20.0**2 / (G_M_S2 * math.tan(math.radians(30.0)))
-_DEFAULT_U_MAX = 20.0 / _DEFAULT_R_MIN_M
-ENDPOINT_RE = re.compile(r"^(udpin|udpout|udp|tcpin|tcp):([A-Za-z0-9_.\-]+):(\d{1,5})$")
 
-Profile = Literal["ardupilot", "px4"]
-Model = Literal["hale", "male"]
-MotionKind = Literal[
-    "stationary", "straight", "turn", "waypoints", "stop_and_go", "random", "path3d"
+__all__ = [
+    "ARDUPILOT_MODES",
+    "COMPONENT_IDS",
+    "DEFAULT_LOITER_RADIUS_M",
+    "DEFAULT_MODE",
+    "DEFAULT_ORIGIN",
+    "ENDPOINT_RE",
+    "G_M_S2",
+    "MOTION_KINDS",
+    "PROFILE_MODES",
+    "PX4_MODES",
+    "FaultSpec",
+    "ModeChange",
+    "Model",
+    "MotionKind",
+    "MotionSpec",
+    "Origin",
+    "Profile",
+    "Reboot",
+    "Scenario",
+    "ScenarioError",
+    "TargetMessage",
+    "TargetSpec",
+    "VehicleSpec",
+    "WindSpec",
+    "Window",
+    "component_rng",
+    "load_scenario",
+    "parse_scenario",
 ]
-TargetMessage = Literal["global_position_int", "follow_target"]
-
-
-class ScenarioError(ValueError):
-    """A scenario key is unknown or its value is bad; the message names the key path."""
-
-
-class Window(NamedTuple):
-    """A time window [start_s, end_s) in simulated seconds."""
-
-    start_s: float
-    end_s: float
-
-
-class ModeChange(NamedTuple):
-    """Scripted pilot mode change (a failsafe the companion must cope with)."""
-
-    t_s: float
-    sysid: int
-    mode: str
-
-
-class Reboot(NamedTuple):
-    """Scripted autopilot reboot."""
-
-    t_s: float
-    sysid: int
-
-
-@dataclass(frozen=True)
-class VehicleSpec:
-    """One simulated aircraft. Angles: heading from East counter-clockwise (paper's theta)."""
-
-    sysid: int = 1
-    profile: Profile = "ardupilot"
-    model: Model = "hale"
-    endpoint: str = "udpin:127.0.0.1:14550"
-    start_lat_deg: float = DEFAULT_ORIGIN.lat_deg
-    start_lon_deg: float = DEFAULT_ORIGIN.lon_deg
-    start_alt_m: float = DEFAULT_ORIGIN.alt_m + 100.0
-    heading_deg: float = 0.0
-    airspeed_m_s: float = 20.0
-    roll_limit_deg: float = 30.0
-    r_min_m: float = _DEFAULT_R_MIN_M
-    bank_lag_s: float = 0.0
-    turn_efficiency: float = 1.0
-    body_rate_limits_rad_s: tuple[float, float, float] = (_DEFAULT_U_MAX,) * 3
-    mode: str = "LOITER"
-    armed: bool = True
-    guided_timeout_s: float = 3.0
-    com_of_loss_t_s: float = 1.0
-    wp_loiter_radius_m: float = 60.0
-    # Derived: start position in ENU metres from the scenario origin.
-    start_enu_m: tuple[float, float, float] = (0.0, 0.0, 100.0)
-
-    def __post_init__(self) -> None:
-        # Specs built in code (tests, tools) get the same guard rails as parsed ones.
-        checks = {
-            "airspeed_m_s": self.airspeed_m_s > 0.0,
-            "r_min_m": self.r_min_m > 0.0,
-            "roll_limit_deg": 0.0 < self.roll_limit_deg < 90.0,
-            "bank_lag_s": self.bank_lag_s >= 0.0,
-            "turn_efficiency": self.turn_efficiency > 0.0,
-            "body_rate_limits_rad_s": len(self.body_rate_limits_rad_s) == 3
-            and all(x > 0.0 for x in self.body_rate_limits_rad_s),
-            "model": self.model in ("hale", "male"),
-            "profile": self.profile in ("ardupilot", "px4"),
-        }
-        for name, ok in checks.items():
-            if not ok:
-                raise ValueError(f"VehicleSpec.{name} is invalid: {getattr(self, name)!r}")
-        for name in ("airspeed_m_s", "r_min_m", "bank_lag_s", "turn_efficiency", "heading_deg"):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"VehicleSpec.{name} must be finite, got {getattr(self, name)!r}")
-
-    @property
-    def max_turn_rate_rad_s(self) -> float:
-        """u_max = V / r_min (DESIGN.md, Scaling)."""
-        return self.airspeed_m_s / self.r_min_m
-
-
-@dataclass(frozen=True)
-class MotionSpec:
-    """Scripted target motion; which fields apply depends on ``kind`` (SCENARIOS.md)."""
-
-    kind: MotionKind = "stationary"
-    start_lat_deg: float = DEFAULT_ORIGIN.lat_deg
-    start_lon_deg: float = DEFAULT_ORIGIN.lon_deg
-    start_alt_m: float = DEFAULT_ORIGIN.alt_m
-    heading_deg: float = 0.0
-    speed_m_s: float = 5.0
-    turn_rate_deg_s: float = 3.0
-    waypoints_en_m: tuple[tuple[float, float], ...] = ()
-    corner_radius_m: float = 10.0
-    loop: bool = False
-    go_s: float = 30.0
-    stop_s: float = 10.0
-    accel_m_s2: float = 1.0
-    speed_std_m_s: float = 1.0
-    speed_tau_s: float = 20.0
-    heading_std_deg: float = 30.0
-    heading_tau_s: float = 30.0
-    climb_amplitude_m: float = 20.0
-    climb_period_s: float = 120.0
-    climb_rate_m_s: float = 0.0
-    # Derived: start position in ENU metres from the scenario origin.
-    start_enu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-
-@dataclass(frozen=True)
-class TargetSpec:
-    """Ground target: its own MAVLink system sending its position (D2 encodes ``message``)."""
-
-    sysid: int = 2
-    compid: int = 1
-    message: TargetMessage = "global_position_int"
-    rate_hz: float = 5.0
-    pos_noise_std_m: float = 1.5
-    vel_noise_std_m_s: float = 0.2
-    latency_s: float = 0.1
-    dropout_prob: float = 0.0
-    motion: MotionSpec = field(default_factory=MotionSpec)
-
-
-@dataclass(frozen=True)
-class WindSpec:
-    """Steady wind (ENU, m/s, the velocity of the air) plus horizontal OU gusts."""
-
-    east_m_s: float = 0.0
-    north_m_s: float = 0.0
-    gust_std_m_s: float = 0.0
-    gust_tau_s: float = 10.0
-
-
-@dataclass(frozen=True)
-class FaultSpec:
-    """Fault schedule; link faults are applied by D2's faults.py, target dropouts by the feed."""
-
-    link_drops: tuple[Window, ...] = ()
-    target_dropouts: tuple[Window, ...] = ()
-    duplicate_prob: float = 0.0
-    reorder_prob: float = 0.0
-    mode_changes: tuple[ModeChange, ...] = ()
-    reboots: tuple[Reboot, ...] = ()
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """A whole run: vehicles, optional target, wind, faults, duration and seed."""
-
-    name: str
-    duration_s: float
-    seed: int
-    origin_lat_deg: float
-    origin_lon_deg: float
-    origin_alt_m: float
-    vehicles: tuple[VehicleSpec, ...]
-    target: TargetSpec | None = None
-    wind: WindSpec = field(default_factory=WindSpec)
-    faults: FaultSpec = field(default_factory=FaultSpec)
-    physics_rate_hz: float = 50.0
-    description: str = ""
-
-    @property
-    def origin(self) -> Origin:
-        return Origin(self.origin_lat_deg, self.origin_lon_deg, self.origin_alt_m)
-
-    def vehicle(self, sysid: int) -> VehicleSpec:
-        for spec in self.vehicles:
-            if spec.sysid == sysid:
-                return spec
-        raise KeyError(f"no vehicle with sysid {sysid!r}")
-
-
-# Fixed component ids: a component's stream never depends on which others exist.
-COMPONENT_IDS: Mapping[str, int] = {
-    "wind": 0,
-    "target_motion": 1,
-    "target_feed": 2,
-    "faults": 3,
-    "vehicle": 4,
-    "autopilot": 5,
-    "link": 6,
-}
-
-
-def component_rng(seed: int, component: str, index: int = 0) -> np.random.Generator:
-    """The Generator of one component: ``SeedSequence(seed).spawn(..)[id].spawn(..)[index]``.
-
-    ``index`` separates instances (e.g. a vehicle's sysid). Adding a component or a vehicle does
-    not change another's stream.
-    """
-    if component not in COMPONENT_IDS:
-        raise ValueError(f"component must be one of {sorted(COMPONENT_IDS)}, got {component!r}")
-    if index < 0:
-        raise ValueError(f"index must be >= 0, got {index!r}")
-    seq = np.random.SeedSequence(entropy=seed, spawn_key=(COMPONENT_IDS[component], index))
-    return np.random.Generator(np.random.PCG64(seq))
-
-
-# --------------------------------------------------------------------------- parsing
-
-
-_MISSING = object()
-
-
-class _Reader:
-    """Reads one mapping; remembers which keys were used so the rest can be refused."""
-
-    def __init__(self, data: Any, path: str, source: str) -> None:
-        if not isinstance(data, Mapping):
-            raise ScenarioError(f"{source}: {path or '<top>'}: expected a mapping, got {data!r}")
-        self.data = data
-        self.path = path
-        self.source = source
-        self.used: set[str] = set()
-
-    def key(self, name: str) -> str:
-        return f"{self.path}.{name}" if self.path else name
-
-    def fail(self, name: str, value: Any, allowed: str) -> ScenarioError:
-        return ScenarioError(f"{self.source}: {self.key(name)} = {value!r}: allowed {allowed}")
-
-    def has(self, name: str) -> bool:
-        return name in self.data and self.data[name] is not None
-
-    def raw(self, name: str, default: Any = _MISSING) -> Any:
-        self.used.add(name)
-        if name not in self.data or self.data[name] is None:
-            if default is _MISSING:
-                raise ScenarioError(f"{self.source}: {self.key(name)} is required")
-            return default
-        return self.data[name]
-
-    def number(
-        self,
-        name: str,
-        default: Any = _MISSING,
-        lo: float = -math.inf,
-        hi: float = math.inf,
-        lo_open: bool = False,
-        hi_open: bool = False,
-    ) -> float:
-        value = self.raw(name, default)
-        return _check_number(value, lo, hi, lo_open, hi_open, lambda a: self.fail(name, value, a))
-
-    def integer(self, name: str, default: Any = _MISSING, lo: int = 0, hi: int = 2**31) -> int:
-        value = self.raw(name, default)
-        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-            raise self.fail(name, value, f"an integer in [{lo}, {hi}]")
-        return value
-
-    def string(self, name: str, default: Any = _MISSING, choices: Sequence[str] = ()) -> str:
-        value = self.raw(name, default)
-        if not isinstance(value, str):
-            raise self.fail(name, value, "a string")
-        if choices and value not in choices:
-            raise self.fail(name, value, "one of " + ", ".join(sorted(choices)))
-        return value
-
-    def boolean(self, name: str, default: Any = _MISSING) -> bool:
-        value = self.raw(name, default)
-        if not isinstance(value, bool):
-            raise self.fail(name, value, "true or false")
-        return value
-
-    def refuse(self, name: str, why: str) -> None:
-        if name in self.data:
-            raise ScenarioError(f"{self.source}: {self.key(name)}: not allowed here ({why})")
-
-    def finish(self) -> None:
-        unknown = sorted(str(k) for k in self.data if k not in self.used)
-        if unknown:
-            raise ScenarioError(
-                f"{self.source}: unknown key {self.key(unknown[0])!r}"
-                f" (allowed here: {', '.join(sorted(self.used))})"
-            )
-
-
-def _interval(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
-    return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-
-
-def _check_number(
-    value: Any, lo: float, hi: float, lo_open: bool, hi_open: bool, fail: Any
-) -> float:
-    allowed = "a finite number in " + _interval(lo, hi, lo_open, hi_open)
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise fail(allowed)
-    x = float(value)
-    if not math.isfinite(x):
-        raise fail(allowed)
-    if x < lo or x > hi or (lo_open and x == lo) or (hi_open and x == hi):
-        raise fail(allowed)
-    return x
-
-
-def _list(r: _Reader, name: str) -> list[Any]:
-    value = r.raw(name, [])
-    if not isinstance(value, list):
-        raise r.fail(name, value, "a list")
-    return value
-
-
-def _window_list(r: _Reader, name: str, duration_s: float) -> tuple[Window, ...]:
-    windows = []
-    for i, item in enumerate(_list(r, name)):
-        key = f"{r.key(name)}[{i}]"
-        ok = isinstance(item, list) and len(item) == 2
-        nums = []
-        if ok:
-            for x in item:
-                try:
-                    nums.append(_check_number(x, 0.0, duration_s, False, False, ValueError))
-                except ValueError:
-                    ok = False
-        if not ok or nums[0] >= nums[1]:
-            raise ScenarioError(
-                f"{r.source}: {key} = {item!r}: allowed [start_s, end_s] with "
-                f"0 <= start_s < end_s <= duration_s ({duration_s:g})"
-            )
-        windows.append(Window(nums[0], nums[1]))
-    return tuple(windows)
 
 
 def _start(
@@ -740,25 +455,6 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
         wind=wind,
         faults=faults,
     )
-
-
-class _StrictLoader(yaml.SafeLoader):
-    """SafeLoader that refuses a key given twice in one mapping (PyYAML keeps the last)."""
-
-
-def _no_duplicates(loader: _StrictLoader, node: yaml.MappingNode) -> dict[Any, Any]:
-    seen: set[Any] = set()
-    for key_node, _ in node.value:
-        key = loader.construct_object(key_node)
-        if key in seen:
-            raise yaml.constructor.ConstructorError(
-                None, None, f"duplicate key {key!r}", key_node.start_mark
-            )
-        seen.add(key)
-    return loader.construct_mapping(node)
-
-
-_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _no_duplicates)
 
 
 def load_scenario(path: str | Path) -> Scenario:
