@@ -367,8 +367,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             if not Path(path).is_file():
                 raise DemoError(f"no such file: {path}")
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-        out_dir = (args.out_dir or Path.cwd() / f"companion-demo-{stamp}").resolve()
-        out_dir.mkdir(parents=True, exist_ok=True)
+        if args.out_dir is not None:
+            out_dir = args.out_dir.resolve()
+            out_dir.mkdir(parents=True, exist_ok=True)
+        else:
+            out_dir = _fresh_dir(Path.cwd() / f"companion-demo-{stamp}")
         port = free_udp_port()
         prep = prepare(out_dir, Path(scenario_src), Path(config_src), args.duration, port)
     except (DemoError, OSError, yaml.YAMLError) as exc:
@@ -537,6 +540,18 @@ def _report(out_dir: Path, prep: Prepared, failures: list[str], no_plot: bool, o
         return 1
     print("\nmission passed", file=out)
     return 0
+
+
+def _fresh_dir(base: Path) -> Path:
+    """``base``, or ``base-2``, ``base-3`` ... : a directory no earlier run wrote into."""
+    for i in range(1, 1000):
+        candidate = base if i == 1 else base.with_name(f"{base.name}-{i}")
+        try:
+            candidate.mkdir(parents=True)
+        except FileExistsError:
+            continue
+        return candidate.resolve()
+    raise DemoError(f"cannot create a fresh output directory next to {base}")
 
 
 def _tail(path: Path, n: int) -> list[str]:

@@ -93,3 +93,10 @@ def test_report_scores_and_skips_the_plot_without_matplotlib(
     out = io.StringIO()
     rc = demo._report(synthetic_logdir, prep, ["the daemon exited with status 1"], True, out)
     assert rc == 1 and "MISSION FAILED: the daemon exited with status 1" in out.getvalue()
+
+
+def test_default_output_dirs_never_collide(tmp_path: Path) -> None:
+    base = tmp_path / "companion-demo-20260101-000000"
+    first, second = demo._fresh_dir(base), demo._fresh_dir(base)
+    assert first == base.resolve() and second.name == base.name + "-2"
+    assert first.is_dir() and second.is_dir()
