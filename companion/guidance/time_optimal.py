@@ -31,8 +31,8 @@ ON_CIRCLE_TOL = 1e-9
 # with O(dt^2) errors, and just off C the exact minimum time jumps to about a lap (the
 # minimum-time function is discontinuous at C, Remark 3.12).
 CAPTURE_TOL = 1e-3
-# Look-ahead costs within this many control periods of the best are ties (prefer the plan's mean
-# rate, then the previous command): smaller than any real loss, larger than rounding.
+# Look-ahead costs within this many control periods of the best are ties (prefer the previous
+# command, then the plan's mean rate): smaller than any real loss, larger than rounding.
 LOOKAHEAD_TIE = 1e-4
 # Look-ahead trial offsets from the nominal command, in units of u_max.
 _OFFSETS = (0.0, -0.02, 0.02)
@@ -284,8 +284,9 @@ def feedback_turn_rates(
     time jumps, Remark 3.12).  A leading correction shorter than dt / 100 is not flown.  The
     nominal value is then checked by one-step look-ahead: the cost dt + T(flow_u(dt)) of u in
     {nominal, nominal +- 0.02 u_max, -u_max, 0, +u_max}; the cheapest is flown, ties
-    within ``LOOKAHEAD_TIE`` dt going to the nominal value, then to the previous command (e.g.
-    on the cut locus K1).  This keeps the vehicle on the good side of the jumps of T.  After
+    within ``LOOKAHEAD_TIE`` dt going to the previous command (hysteresis: on the cut locus K1
+    and other ties the nominal value can flip with rounding from one period to the next), then
+    to the nominal value.  This keeps the vehicle on the good side of the jumps of T.  After
     arrival within the period the rate is C's, V/R; within ``CAPTURE_TOL`` of C: V/R."""
     x, y, th, rho, t_unit, sign = _normalised(
         x_m, y_m, theta_rad, radius_m, speed_m_s, direction, circle_radius_m
@@ -327,7 +328,7 @@ def feedback_turn_rates(
     is_prev = np.isclose(trial, prev[:, None], rtol=0.0, atol=1e-12)
     is_mean = np.arange(m)[None, :] == 0
     pick = np.argmin(
-        np.where(near, 0.0, 4.0) + np.where(is_mean, 0.0, 2.0) + np.where(is_prev, 0.0, 1.0), axis=1
+        np.where(near, 0.0, 4.0) + np.where(is_prev, 0.0, 2.0) + np.where(is_mean, 0.0, 1.0), axis=1
     )
     u = trial[idx, pick]
     u = np.where(_on_circle(x, y, th, rho, CAPTURE_TOL), 1.0 / rho, u)
@@ -401,8 +402,8 @@ def _feedback_scalar(x: float, y: float, th: float, rho: float, dt: float, prev:
     best = min(costs)
     ranked = [
         (0 if cst <= best + LOOKAHEAD_TIE * dt else 4)
-        + (0 if i == 0 else 2)
-        + (0 if abs(u - prev) <= 1e-12 else 1)
+        + (0 if abs(u - prev) <= 1e-12 else 2)
+        + (0 if i == 0 else 1)
         for i, (u, cst) in enumerate(zip(trial, costs, strict=True))
     ]
     return trial[ranked.index(min(ranked))]

@@ -11,7 +11,8 @@ Why not OMPL's own ``distance`` for the refinement: OMPL 2.x accepts a word whos
 squared is down to -1e-7 (taking the straight as 0) and snaps arcs within 1e-7 of 0, so near the
 end of a word's domain -- exactly where bang-bang optima sit -- it returns lengths of paths that
 miss the goal by ~1e-6 and are up to ~1e-7 shorter than any real path.  This evaluator is OMPL's
-algorithm without those tolerances; :func:`ompl_distance` is kept to cross-check it (tests).
+algorithm with a rounding-level tolerance (1e-12) instead; :class:`OmplDubins` is kept to
+cross-check it (tests).
 """
 
 from __future__ import annotations
@@ -24,6 +25,10 @@ from ompl import base as ob
 
 Array = NDArray[np.float64]
 TWO_PI = 2.0 * math.pi
+# A word is used where its straight length squared is >= -1e-12 (taken as 0), or its CCC cosine
+# within 1e-12 of [-1, 1]: an exact boundary value (a bang-bang optimum has straight length 0)
+# comes out of the formulas a rounding error below 0.  OMPL's -1e-7 is far wider (see above).
+_ROUND = 1e-12
 
 
 def _mod(a: Array) -> Array:
@@ -32,7 +37,8 @@ def _mod(a: Array) -> Array:
 
 
 def dubins_length(x0: Array, y0: Array, t0: Array, x1: Array, y1: Array, t1: Array) -> Array:
-    """Shortest Dubins length (turning radius 1), strict: a word is used only where it exists."""
+    """Shortest Dubins length (turning radius 1); a word is used only where it exists (to
+    rounding)."""
     dx, dy = x1 - x0, y1 - y0
     d = np.hypot(dx, dy)
     th = np.arctan2(dy, dx)
@@ -45,35 +51,45 @@ def dubins_length(x0: Array, y0: Array, t0: Array, x1: Array, y1: Array, t1: Arr
         # LSL
         p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sa - sb)
         w = np.arctan2(cb - ca, d + sa - sb)
-        best = np.minimum(best, np.where(p2 >= 0, _mod(w - a) + np.sqrt(p2) + _mod(b - w), np.inf))
+        best = np.minimum(
+            best,
+            np.where(
+                p2 >= -_ROUND, _mod(w - a) + np.sqrt(np.maximum(p2, 0.0)) + _mod(b - w), np.inf
+            ),
+        )
         # RSR
         p2 = 2.0 + d * d - 2.0 * cab + 2.0 * d * (sb - sa)
         w = np.arctan2(ca - cb, d - sa + sb)
-        best = np.minimum(best, np.where(p2 >= 0, _mod(a - w) + np.sqrt(p2) + _mod(w - b), np.inf))
+        best = np.minimum(
+            best,
+            np.where(
+                p2 >= -_ROUND, _mod(a - w) + np.sqrt(np.maximum(p2, 0.0)) + _mod(w - b), np.inf
+            ),
+        )
         # LSR
         p2 = -2.0 + d * d + 2.0 * cab + 2.0 * d * (sa + sb)
-        p = np.sqrt(p2)
+        p = np.sqrt(np.maximum(p2, 0.0))
         w = np.arctan2(-ca - cb, d + sa + sb) - np.arctan2(-2.0, p)
-        best = np.minimum(best, np.where(p2 >= 0, _mod(w - a) + p + _mod(w - b), np.inf))
+        best = np.minimum(best, np.where(p2 >= -_ROUND, _mod(w - a) + p + _mod(w - b), np.inf))
         # RSL
         p2 = d * d - 2.0 + 2.0 * cab - 2.0 * d * (sa + sb)
-        p = np.sqrt(p2)
+        p = np.sqrt(np.maximum(p2, 0.0))
         w = np.arctan2(ca + cb, d - sa - sb) - np.arctan2(2.0, p)
-        best = np.minimum(best, np.where(p2 >= 0, _mod(a - w) + p + _mod(b - w), np.inf))
+        best = np.minimum(best, np.where(p2 >= -_ROUND, _mod(a - w) + p + _mod(b - w), np.inf))
         # RLR
         c = (6.0 - d * d + 2.0 * cab + 2.0 * d * (sa - sb)) / 8.0
-        p = TWO_PI - np.arccos(c)
+        p = TWO_PI - np.arccos(np.clip(c, -1.0, 1.0))
         w = np.arctan2(ca - cb, d - sa + sb)
         t = _mod(a - w + 0.5 * p)
         q = _mod(a - b - t + p)
-        best = np.minimum(best, np.where(np.abs(c) <= 1.0, t + p + q, np.inf))
+        best = np.minimum(best, np.where(np.abs(c) <= 1.0 + _ROUND, t + p + q, np.inf))
         # LRL
         c = (6.0 - d * d + 2.0 * cab - 2.0 * d * (sa - sb)) / 8.0
-        p = TWO_PI - np.arccos(c)
+        p = TWO_PI - np.arccos(np.clip(c, -1.0, 1.0))
         w = np.arctan2(cb - ca, d + sa - sb)
         t = _mod(w - a + 0.5 * p)
         q = _mod(b - a - t + p)
-        best = np.minimum(best, np.where(np.abs(c) <= 1.0, t + p + q, np.inf))
+        best = np.minimum(best, np.where(np.abs(c) <= 1.0 + _ROUND, t + p + q, np.inf))
     same = (d < 1e-15) & (np.abs(np.angle(np.exp(1j * (t1 - t0)))) < 1e-15)
     return np.where(same, 0.0, best)
 
@@ -88,15 +104,31 @@ def min_time(
     y: Array,
     theta: Array,
     rho: float,
+    seeds: Array | None = None,
     chunk: int = 256,
 ) -> tuple[Array, Array]:
-    """(minimum times, arrival phi) for states (N,), in chunks to bound memory."""
+    """(minimum times, arrival phi) for states (N,), in chunks to bound memory.
+
+    ``seeds`` (N,), optional: one more arrival point per state whose Dubins length is computed
+    by this module's evaluator and taken into the minimum.  Within ~1e-9 r of C the minimum
+    sits in a dip of the length along phi narrower than any affordable sampling; seeding with
+    the planner's arrival point checks the planner's value independently there (a feasible
+    path of that length exists) while the search over all phi still fails the comparison if
+    anything shorter exists where it looks."""
     x, y, theta = (np.ravel(np.asarray(v, dtype=np.float64)) for v in (x, y, theta))
     out = [
         _min_time(x[i : i + chunk], y[i : i + chunk], theta[i : i + chunk], rho)
         for i in range(0, x.shape[0], chunk)
     ]
-    return np.concatenate([o[0] for o in out]), np.concatenate([o[1] for o in out])
+    best = np.concatenate([o[0] for o in out])
+    best_phi = np.concatenate([o[1] for o in out])
+    if seeds is not None:
+        seeds = np.ravel(np.asarray(seeds, dtype=np.float64))
+        v = to_circle(x, y, theta, rho, seeds)
+        better = v < best
+        best = np.where(better, v, best)
+        best_phi = np.where(better, np.mod(seeds, TWO_PI), best_phi)
+    return best, best_phi
 
 
 def _min_time(
@@ -104,7 +136,7 @@ def _min_time(
     y: Array,
     theta: Array,
     rho: float,
-    samples: int = 360,
+    samples: int = 1440,
     refine: int = 3,
     margin: float = 0.1,
 ) -> tuple[Array, Array]:
