@@ -20,8 +20,9 @@ extremal shapes below, each solved in closed form:
 
 Every candidate is a flyable path (arcs of radius 1, straight pieces), so the minimum over
 candidates is never below the true minimum time, and equals it because the minimiser is among
-them.  Arrays of shape (N,) in, arrays of candidates (F, N) out.  A final left arc needs
-``rho > 1``: for rho = 1 the final left circle is C itself.
+them (checked against an independent Dubins-to-circle oracle, tests/guidance).  Arrays of
+shape (N,) in, arrays of candidates (F, N) out.  A final left arc needs ``rho > 1``: for
+rho = 1 the final left circle is C itself.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ TWO_PI = 2.0 * np.pi
 # An arc within this of a full turn is a zero arc: it is the same configuration, and keeping the
 # 2 pi would add a spurious lap to a path that is exact to rounding.
 _SNAP = 1e-12
+# A CCC middle arc needs w^2 > this; a final left arc needs rho > 1 + this.
 _TOL = 1e-9
 # A straight piece may come out negative by rounding; more than this and the path does not exist
 # (clipping it would fly a path that misses C, and just off gamma^- T jumps, Remark 3.12).

@@ -11,6 +11,7 @@ from collections.abc import Callable
 
 TWO_PI = 2.0 * math.pi
 _SNAP = 1e-12
+# A CCC middle arc needs w^2 > this; a final left arc needs rho > 1 + this.
 _TOL = 1e-9
 # A straight piece may come out negative by rounding; more than this and the path does not exist
 # (clipping it would fly a path that misses C, and just off gamma^- T jumps, Remark 3.12).
