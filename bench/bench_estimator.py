@@ -277,8 +277,8 @@ def nees(runs: int, duration_s: float) -> dict[str, tuple[float, float, float, f
 def timing(n: int = 2000, repeats: int = 7) -> tuple[list[float], list[float]]:
     """Microseconds per ``update`` and per ``predict`` (20 s ahead) on a turning target.
 
-    One figure per repeat (a fresh estimator on the same samples); the caller reports the
-    best and the median, since the machine may be shared.
+    Thread CPU time (``time.thread_time``), so a shared machine's descheduling is not counted;
+    one figure per repeat (a fresh estimator on the same samples), best and median reported.
     """
     rng = np.random.default_rng(1)
     truth = constant_turn(rng, n / RATE_HZ)
@@ -287,13 +287,13 @@ def timing(n: int = 2000, repeats: int = 7) -> tuple[list[float], list[float]]:
     per_update, per_predict = [], []
     for _ in range(repeats):
         est = TargetEstimator(pos_std_m=NOISE_M)
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         for k in range(truth.shape[0]):
             est.update(k / RATE_HZ, z[k])
-        t1 = time.perf_counter()
+        t1 = time.thread_time()
         for k in range(n):
             est.predict(t_last + 20.0 + 1e-3 * k)
-        t2 = time.perf_counter()
+        t2 = time.thread_time()
         per_update.append((t1 - t0) / truth.shape[0] * 1e6)
         per_predict.append((t2 - t1) / n * 1e6)
     return per_update, per_predict
@@ -345,7 +345,7 @@ def main() -> None:
             )
     us_u, us_p = timing()
     print(
-        f"cost (best / median of {len(us_u)}): {min(us_u):.0f} / {np.median(us_u):.0f} us per "
+        f"CPU cost (best / median of {len(us_u)}): {min(us_u):.0f} / {np.median(us_u):.0f} us per "
         f"update, {min(us_p):.0f} / {np.median(us_p):.0f} us per predict (20 s ahead); "
         f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
     )
