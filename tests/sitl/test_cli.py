@@ -32,6 +32,17 @@ def _run(args: list[str], timeout_s: float = 30.0) -> subprocess.CompletedProces
     )
 
 
+def _stop(proc: subprocess.Popen[str]) -> None:
+    """SIGTERM, then SIGKILL if the stub has not exited within 10 s: never leak a process."""
+    if proc.poll() is None:
+        proc.terminate()
+    try:
+        proc.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+
+
 def _rows(path: Path) -> list[dict[str, str]]:
     with path.open() as f:
         return list(csv.DictReader(f))
@@ -152,8 +163,7 @@ def test_tcp_master_serves_a_pymavlink_client(tmp_path: Path) -> None:
                     if msg.get_srcSystem() == 1:
                         kinds.add(msg.get_type())
     finally:
-        proc.terminate()
-        proc.wait(timeout=10)
+        _stop(proc)
 
 
 def test_bad_scenario_and_bad_arguments_exit_2_naming_the_problem(tmp_path: Path) -> None:
@@ -243,5 +253,4 @@ def test_two_vehicles_each_on_its_own_endpoint_and_sysid() -> None:
     finally:
         for s in socks:
             s.close()
-        proc.terminate()
-        proc.wait(timeout=10)
+        _stop(proc)

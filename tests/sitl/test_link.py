@@ -316,3 +316,64 @@ def test_a_flood_is_read_in_bounded_batches(monkeypatch: pytest.MonkeyPatch) -> 
     finally:
         client.close()
         server.close()
+
+
+@pytest.mark.parametrize("profile", ["ardupilot", "px4"])
+def test_default_streams_rates_and_status_contents(profile: str) -> None:
+    h = Harness(scenario_dict(hale_vehicle(profile)))
+    h.run(1.0)
+    h.send(h.command_long(MAV.MAV_CMD_DO_SET_MODE, 1, 12, target=9))  # another system: bad input
+    h.run(20.0)
+    rates = h.autopilot().default_rates_hz
+    for name, hz in rates.items():
+        got = len(h.messages(name, since_s=1.0 + 1e-6))
+        assert got == pytest.approx(20.0 * hz, abs=1), name
+    status = h.messages("SYS_STATUS")[-1]
+    assert status.errors_comm == 1  # the misaddressed command, as SYS_STATUS reports it
+    assert status.onboard_control_sensors_health & MAV.MAV_SYS_STATUS_SENSOR_GPS
+    st = h.messages("SYSTEM_TIME")[-1]
+    # Simulated Unix time: 2026-01-01T00:00:00Z plus simulated seconds, boot clock alongside.
+    assert st.time_unix_usec - 1_767_225_600_000_000 == pytest.approx(st.time_boot_ms * 1e3, abs=1)
+    home = h.messages("HOME_POSITION")[-1]
+    assert (home.latitude, home.longitude, home.altitude) == (
+        round(-35.363262 * 1e7),
+        round(149.165237 * 1e7),
+        584_000,
+    )
+    assert bool(h.messages("WIND")) == (profile == "ardupilot")
+
+
+@pytest.mark.parametrize("profile", ["ardupilot", "px4"])
+def test_every_command_long_and_int_gets_exactly_one_ack_in_order(profile: str) -> None:
+    h = Harness(scenario_dict(hale_vehicle(profile)))
+    h.run(1.0)
+    lat, lon, _ = h.geodetic(0.0, 300.0)
+    commands = [
+        (MAV.MAV_CMD_SET_MESSAGE_INTERVAL, (MAV.MAVLINK_MSG_ID_ATTITUDE, 1e5)),
+        (MAV.MAV_CMD_GET_MESSAGE_INTERVAL, (MAV.MAVLINK_MSG_ID_ATTITUDE,)),
+        (MAV.MAV_CMD_REQUEST_MESSAGE, (MAV.MAVLINK_MSG_ID_HOME_POSITION,)),
+        (MAV.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, (1,)),
+        (MAV.MAV_CMD_GET_HOME_POSITION, ()),
+        (MAV.MAV_CMD_COMPONENT_ARM_DISARM, (0,)),  # disarm in flight: refused, still acked
+        (MAV.MAV_CMD_DO_SET_MODE, (1, 99)),  # no such mode
+        (MAV.MAV_CMD_DO_CHANGE_SPEED, (0, 20, -1)),
+        (MAV.MAV_CMD_NAV_LOITER_UNLIM, ()),
+        (MAV.MAV_CMD_DO_ORBIT, (120.0,)),
+        (MAV.MAV_CMD_DO_REPOSITION, (-1, 0, 80.0, 0, lat, lon, 100.0)),
+        (MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH, ()),
+        (31010, (1, 2, 3)),  # a user command nobody implements
+        (MAV.MAV_CMD_DO_SET_MODE, (1, math.nan)),  # NaN: denied
+    ]
+    sent = []
+    for command, params in commands:
+        h.send(h.command_long(command, *params))
+        sent.append(command)
+    for command in (MAV.MAV_CMD_DO_REPOSITION, MAV.MAV_CMD_DO_ORBIT, 31011):
+        h.send(h.command_int(command, (150.0, 0, 80.0, 0), lat, lon))
+        sent.append(command)
+    h.run(0.2)
+    acks = h.messages("COMMAND_ACK")
+    assert [a.command for a in acks] == sent
+    assert all((a.target_system, a.target_component) == (255, 190) for a in acks)
+    unsupported = [a.command for a in acks if a.result == MAV.MAV_RESULT_UNSUPPORTED]
+    assert 31010 in unsupported and 31011 in unsupported

@@ -197,3 +197,26 @@ def test_do_orbit_outside_hold_is_rejected_and_changes_nothing() -> None:
     assert h.acks(MAV.MAV_CMD_DO_ORBIT) == [MAV.MAV_RESULT_TEMPORARILY_REJECTED]
     assert h.autopilot().mode == before
     assert h.truth().roll_rad == 0.0
+
+
+def test_scripted_pilot_mode_change_takes_the_vehicle_out_of_offboard_and_rtl_flies_home() -> None:
+    h = Harness(
+        scenario_dict(
+            hale_vehicle("px4", turn_efficiency=1.0, start_lat_deg=-35.3560),  # ~800 m north
+            faults={"mode_changes": [{"t_s": 6.0, "sysid": 1, "mode": "POSCTL"}]},
+        )
+    )
+    h.run(1.0)
+    _in_offboard(h, rates_sp(0.0))
+    assert h.t_s < 6.0
+    stream(h, rates_sp(0.0), 7.2 - h.t_s)  # the companion keeps streaming through the switch
+    assert h.autopilot().mode == "POSCTL"  # the pilot wins; setpoints no longer fly the plane
+    assert h.heartbeat().custom_mode == custom_mode_of(*MODE_CODES["POSCTL"])
+    h.send(h.command_long(MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH))
+    h.run(1.05)
+    assert h.acks(MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH) == [MAV.MAV_RESULT_ACCEPTED]
+    assert h.heartbeat().custom_mode == custom_mode_of(*MODE_CODES["RTL"])
+    start_m = float(np.hypot(*h.truth().pos_enu_m[:2]))
+    assert start_m > 600.0
+    r = radii_about(track(h, 240.0)[-300:], (0.0, 0.0))  # the last minute: loitering over home
+    assert float(np.sqrt(np.mean((r - 80.0) ** 2))) < 5.0  # NAV_LOITER_RAD default
