@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 
 import numpy as np
-import scipy.stats  # type: ignore[import-untyped]
+import scipy.stats
 from numpy.typing import ArrayLike, NDArray
 
 from companion import validation
