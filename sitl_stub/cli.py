@@ -10,6 +10,7 @@ exit status 2 on a bad argument or scenario (the message names it).
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 from collections.abc import Sequence
@@ -68,8 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.duration is not None and not args.duration > 0.0:
-        print(f"sitl-stub: --duration {args.duration!r} must be > 0", file=sys.stderr)
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0.0):
+        print(f"sitl-stub: --duration {args.duration!r} must be finite and > 0", file=sys.stderr)
         return 2
     try:
         scenario = load_scenario(args.scenario)

@@ -21,7 +21,7 @@ class LinkFaults:
     def __init__(self, faults: FaultSpec, rng: np.random.Generator) -> None:
         self.faults = faults
         self._rng = rng
-        self._held: bytes | None = None
+        self._held: list[bytes] | None = None
         self.dropped_out = 0
         self.dropped_in = 0
         self.duplicated = 0
@@ -42,7 +42,7 @@ class LinkFaults:
         if not self.link_up(t_s):
             self.dropped_out += len(frames)
             if self._held is not None:
-                self.dropped_out += 1
+                self.dropped_out += len(self._held)
                 self._held = None
             return []
         dup_p, reo_p = self.faults.duplicate_prob, self.faults.reorder_prob
@@ -51,15 +51,15 @@ class LinkFaults:
         out: list[bytes] = []
         for frame in frames:
             u_dup, u_reo = self._rng.random(2)
-            copies = 2 if u_dup < dup_p else 1
-            self.duplicated += copies - 1
+            copies = [frame] * (2 if u_dup < dup_p else 1)
+            self.duplicated += len(copies) - 1
             if self._held is None and u_reo < reo_p:
-                self._held = frame
+                self._held = copies  # the duplicate, if any, travels with it
                 self.reordered += 1
                 continue
-            out.extend([frame] * copies)
+            out.extend(copies)
             if self._held is not None:
-                out.append(self._held)
+                out.extend(self._held)
                 self._held = None
         return out
 

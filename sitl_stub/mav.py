@@ -31,6 +31,8 @@ _MAX_DATAGRAM = 65535
 _MAX_READS_PER_POLL = 512
 # A TCP client that falls this far behind is dropped, like a dead GCS link.
 _MAX_TCP_BACKLOG = 1 << 20
+# Byte-stream parsers kept per link (one per sender address / TCP client).
+_MAX_PARSERS = 64
 _Role = Literal["master", "out"]
 
 
@@ -148,6 +150,10 @@ class TcpIn(Endpoint):
         self.host, self.port = self._server.getsockname()[:2]
         self._clients: list[socket.socket] = []
         self._backlog: dict[socket.socket, bytes] = {}
+        # Stream key per client: a new client never inherits a dropped one's parser state (the
+        # OS reuses file descriptors, so fileno() is not a key).
+        self._keys: dict[socket.socket, int] = {}
+        self._next_key = 0
 
     def sockets(self) -> list[socket.socket]:
         return [self._server, *self._clients]
@@ -163,6 +169,8 @@ class TcpIn(Endpoint):
             conn.setblocking(False)
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             self._clients.append(conn)
+            self._keys[conn] = self._next_key
+            self._next_key += 1
 
     def send(self, data: bytes) -> None:
         self._accept()
@@ -185,6 +193,7 @@ class TcpIn(Endpoint):
     def _drop(self, conn: socket.socket) -> None:
         self._clients.remove(conn)
         self._backlog.pop(conn, None)
+        self._keys.pop(conn, None)
         conn.close()
 
     def recv(self) -> list[tuple[bytes, object]]:
@@ -202,7 +211,7 @@ class TcpIn(Endpoint):
                 if not data:
                     self._drop(conn)
                     break
-                chunks.append((data, conn.fileno()))
+                chunks.append((data, ("tcp", self._keys[conn])))
         return chunks
 
     def describe(self) -> str:
@@ -273,6 +282,9 @@ class Link:
         if parser is None:
             parser = mavlink2.MAVLink(None)
             parser.robust_parsing = True  # a bad frame is counted, not raised
+            if len(self._parsers) >= _MAX_PARSERS:
+                # Many senders (a port scan, a flood from random ports): forget the oldest.
+                del self._parsers[next(iter(self._parsers))]
             self._parsers[key] = parser
         return parser
 

@@ -158,7 +158,10 @@ def _vehicle(data: Any, path: str, source: str, origin: Origin, index: int) -> V
         com_of_loss = r.number("com_of_loss_t_s", 1.0, 0.0, 60.0)
         r.refuse("guided_timeout_s", "profile ardupilot only")
         guided_timeout = 3.0
-    loiter = r.number("wp_loiter_radius_m", DEFAULT_LOITER_RADIUS_M[profile], 1.0, 32767.0)
+    # WP_LOITER_RAD / NAV_LOITER_RAD: the sign is the direction (< 0 counter-clockwise).
+    loiter = r.number("wp_loiter_radius_m", DEFAULT_LOITER_RADIUS_M[profile], -32767.0, 32767.0)
+    if abs(loiter) < 1.0:
+        raise r.fail("wp_loiter_radius_m", loiter, "a number in [-32767, -1] or [1, 32767]")
     r.finish()
     return VehicleSpec(
         sysid=sysid,

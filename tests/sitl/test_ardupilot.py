@@ -287,3 +287,15 @@ def test_loiter_entered_the_wrong_way_round_turns_into_the_commanded_direction()
     assert angular_momentum_sign(pts, (0.0, 150.0)) == -1.0
     r = radii_about(pts, (0.0, 150.0))
     assert float(np.sqrt(np.mean((r - 150.0) ** 2))) < 5.0
+
+
+def test_negative_wp_loiter_radius_loiters_counter_clockwise() -> None:
+    for radius_m, sign in ((60.0, -1.0), (-60.0, 1.0)):
+        h = Harness(
+            scenario_dict(hale_vehicle("ardupilot", mode="LOITER", wp_loiter_radius_m=radius_m))
+        )
+        h.run(0.1)
+        centre = (0.0, 0.0)  # LOITER starts where the plane is: the start point
+        pts = track(h, 90.0)[-200:]
+        assert angular_momentum_sign(pts, centre) == sign
+        assert float(np.median(radii_about(pts, centre))) > 60.0

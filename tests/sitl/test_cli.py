@@ -254,3 +254,14 @@ def test_two_vehicles_each_on_its_own_endpoint_and_sysid() -> None:
         for s in socks:
             s.close()
         _stop(proc)
+
+
+@pytest.mark.parametrize("value", ["inf", "nan", "0", "-5"])
+def test_duration_must_be_finite_and_positive(
+    value: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from sitl_stub.cli import main
+
+    scenario = str(SCENARIOS / "px4_hale_straight.yaml")
+    assert main(["--scenario", scenario, "--duration", value, "--quiet"]) == 2
+    assert "--duration" in capsys.readouterr().err

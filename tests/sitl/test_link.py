@@ -377,3 +377,53 @@ def test_every_command_long_and_int_gets_exactly_one_ack_in_order(profile: str) 
     assert all((a.target_system, a.target_component) == (255, 190) for a in acks)
     unsupported = [a.command for a in acks if a.result == MAV.MAV_RESULT_UNSUPPORTED]
     assert 31010 in unsupported and 31011 in unsupported
+
+
+def test_duplicated_frames_held_for_reordering_keep_their_copy() -> None:
+    from sitl_stub.faults import LinkFaults
+    from sitl_stub.scenario import FaultSpec, component_rng
+
+    faults = LinkFaults(FaultSpec(duplicate_prob=0.5, reorder_prob=0.5), component_rng(1, "link"))
+    sent = 0
+    out: list[bytes] = []
+    for step in range(400):
+        frames = [bytes([step % 256, k]) for k in range(3)]
+        sent += len(frames)
+        out += faults.outgoing(step * 0.02, frames)
+    out += faults.outgoing(9.0, [b"last"])  # flushes a frame still held back
+    sent += 1
+    assert faults.duplicated > 50 and faults.reordered > 50
+    assert len(out) == sent + faults.duplicated  # nothing lost, every counted copy sent
+    assert sorted(set(out)) == sorted(
+        {bytes([s % 256, k]) for s in range(400) for k in range(3)} | {b"last"}
+    )
+
+
+def test_a_new_tcp_client_never_inherits_a_dropped_clients_partial_frame() -> None:
+    server = open_endpoint("tcpin:127.0.0.1:0")
+    link = Link(sysid=1, endpoints=[server])
+    enc = MAV.MAVLink(None, 255, 190)
+    frame = MAV.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(enc)
+    port = server.port  # type: ignore[attr-defined]
+    try:
+        for _ in range(5):  # the OS tends to hand out the freed descriptor again
+            with socket.create_connection(("127.0.0.1", port), timeout=2.0) as first:
+                first.sendall(frame[:7])  # half a frame, then the client goes away
+                for _ in range(50):
+                    link.poll()
+                    if select.select(server.sockets(), [], [], 0.02)[0] == []:
+                        break
+            for _ in range(20):  # let the server notice the close
+                link.poll()
+                select.select(server.sockets(), [], [], 0.01)
+            with socket.create_connection(("127.0.0.1", port), timeout=2.0) as second:
+                second.sendall(frame)
+                got: list[object] = []
+                for _ in range(100):
+                    select.select(server.sockets(), [], [], 0.02)
+                    got += link.poll()
+                    if got:
+                        break
+                assert [m.get_type() for m in got] == ["HEARTBEAT"]  # type: ignore[attr-defined]
+    finally:
+        link.close()

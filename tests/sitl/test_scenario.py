@@ -181,6 +181,8 @@ BAD = [
     ("vehicles[0].com_of_loss_t_s", 1.0),
     ("vehicles[0].body_rate_limits_rad_s", [1, 1, 1]),
     ("vehicles[0].wp_loiter_radius_m", 0),
+    ("vehicles[0].wp_loiter_radius_m", -0.5),
+    ("vehicles[0].wp_loiter_radius_m", -40000),
     ("vehicles[1].sysid", 1),
     ("vehicles[1].mode", "GUIDED"),
     ("vehicles[1].guided_timeout_s", 3),
