@@ -201,10 +201,11 @@ def test_same_seed_same_bytes() -> None:
         faults={"duplicate_prob": 0.1, "reorder_prob": 0.1},
     )
     runs = []
-    for _ in range(2):
-        sim = Simulation(parse_scenario(data))
+    for seed in (3, 3, 4):
+        sim = Simulation(parse_scenario({**data, "seed": seed}))
         runs.append(b"".join(b"".join(sim.step()[1]) for _ in range(1000)))
     assert runs[0] == runs[1]
+    assert runs[2] != runs[0]  # the seed does reach the random parts
 
 
 def test_target_is_its_own_system_with_its_own_clock() -> None:
