@@ -30,8 +30,10 @@ def positive(name: str, value: float) -> float:
     return v
 
 
-def finite_array(name: str, value: ArrayLike, shape: tuple[int, ...] | None = None) -> NDArray[np.float64]:
-    """Return ``value`` as a float64 array; raise ``ValueError`` on a wrong shape or a non-finite entry."""
+def finite_array(
+    name: str, value: ArrayLike, shape: tuple[int, ...] | None = None
+) -> NDArray[np.float64]:
+    """``value`` as a float64 array; ``ValueError`` on a wrong shape or a non-finite entry."""
     try:
         a = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
@@ -44,7 +46,7 @@ def finite_array(name: str, value: ArrayLike, shape: tuple[int, ...] | None = No
 
 
 def direction_sign(direction: str) -> float:
-    """+1.0 for a counter-clockwise circle (the paper's C), -1.0 for clockwise (the mirror image)."""
+    """+1.0 for a counter-clockwise circle (the paper's C), -1.0 for clockwise (its mirror)."""
     if direction == "ccw":
         return 1.0
     if direction == "cw":

@@ -1,4 +1,4 @@
-"""The README's first code block holds exactly the two commands a new user runs; CI runs the second."""
+"""The README's first code block holds the two commands a new user runs; CI runs the second."""
 
 from __future__ import annotations
 
