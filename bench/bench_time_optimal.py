@@ -22,7 +22,7 @@ from companion.guidance.time_optimal import (
     plan_to_circle,
 )
 from tests.guidance import dubins_oracle
-from tests.guidance.test_time_optimal import _special_curve_states, _states
+from tests.guidance.test_time_optimal import _arrival_phi, _special_curve_states, _states
 from tests.guidance.test_time_optimal_closed_loop import DT, RADIUS, _closed_loop
 
 
@@ -88,11 +88,14 @@ def main() -> None:
             sets.append(_special_curve_states(rng, per))
         for x, y, th in sets:
             mine = plan_times(x, y, th, 1.0, 1.0, "ccw", rho)
-            ref, _ = dubins_oracle.min_time(x, y, th, rho)
+            ref, _ = dubins_oracle.min_time(x, y, th, rho, seeds=_arrival_phi(x, y, th, rho))
             rel = np.abs(mine - ref) / np.maximum(ref, 1.0)
             worst = max(worst, float(rel.max()))
             total += x.shape[0]
-    print(f"max relative error {worst:.2e} over {total} states (R/r in [1, 4])")
+    print(
+        f"max relative error {worst:.2e} over {total} states (R/r in [1, 4]; relative to "
+        "max(T, r / V); oracle seeded with the planner's arrival point as in the tests)"
+    )
 
     print("== closed loop (50 Hz, exact integration between commands) ==")
     n = 100 if quick else 500
@@ -109,7 +112,9 @@ def main() -> None:
             f"R/r={big} {direction}: {n} starts, capture/min-time max {np.max(cap / t0):.4f} "
             f"median {np.median(cap / t0):.4f}; capture - min-time max {excess.max():.2f} "
             f"control periods; (capture - 2 dt) / min-time max "
-            f"{np.max((cap - 2 * DT) / t0):.4f}; switches beyond the plan's max {np.max(sw - psw)}"
+            f"{np.max((cap - 2 * DT) / t0):.4f}; max capture / (1.01 T + 2 dt) "
+            f"{np.max(cap / (1.01 * t0 + 2 * DT)):.4f}; direction changes beyond the plan's "
+            f"switches max {np.max(sw - psw)}"
         )
 
 
