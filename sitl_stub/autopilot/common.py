@@ -114,7 +114,7 @@ class Autopilot:
         self._bank_hold_rad: float | None = 0.0
         self._started = False
         self.home_enu_m = (0.0, 0.0, 0.0)
-        # Kinematic models keep their height: the navigation modes hold the start altitude.
+        # Height the autopilot's own navigation holds (set on every mode entry).
         self.hold_altitude_m = float(spec.start_enu_m[2])
         self._home_lla = (frame.lat_deg, frame.lon_deg, frame.alt_m)
 
@@ -171,6 +171,9 @@ class Autopilot:
             return False
         if name == self.mode and self._started and why != "pilot":
             return True  # both firmwares return early for the current mode: no re-entry
+        # Loiter, HOLD, GUIDED and RTL keep the height the mode was entered at (kinematic models
+        # have no climb commands; a MALE that climbed under OFFBOARD stays up in HOLD).
+        self.hold_altitude_m = float(truth.pos_enu_m[2])
         self.enter_mode(name, t_s, truth)
         self.last_command = f"mode {name} ({why})"
         return True
@@ -404,6 +407,7 @@ class Autopilot:
             return Demand(0.0)
         if not self._started:
             self._started = True
+            self.hold_altitude_m = float(truth.pos_enu_m[2])
             self.enter_mode(self.mode, t_s, truth)
         if self._bank_hold_rad is None and self._loiter is None:
             self.enter_mode(self.mode, t_s, truth)

@@ -132,3 +132,32 @@ def test_navigation_modes_recover_an_altitude_error() -> None:
     assert up[0] < 81.0
     assert abs(up[-1] - 100.0) < ALT_TOL_M
     assert np.all(np.diff(up) > -0.05)  # climbs back without oscillating below
+
+
+def test_hold_after_an_offboard_climb_keeps_the_new_altitude() -> None:
+    h = male("px4", "HOLD", limits=(0.5, 0.2, 0.3))
+    climb = MAV.MAVLink_set_attitude_target_message(
+        0,
+        1,
+        1,
+        0x80,
+        [1, 0, 0, 0],
+        0.0,
+        0.02,
+        0.0,
+        0.5,  # FRD q > 0: nose up
+    )
+    for _ in range(30):
+        h.send(climb)
+        h.run(0.1, decode=False)
+    h.send(h.command_long(MAV.MAV_CMD_DO_SET_MODE, 1, 6, 0))
+    for _ in range(100):  # 10 s of climbing under OFFBOARD body rates
+        h.send(climb)
+        h.run(0.1, decode=False)
+    assert h.autopilot().mode == "OFFBOARD"
+    h.run(1.5, decode=False)  # setpoints stop: COM_OF_LOSS_T -> HOLD
+    assert h.autopilot().mode == "HOLD"
+    entered_m = h.autopilot().hold_altitude_m
+    assert entered_m > 120.0
+    _, up = fly(h, 60.0)
+    assert abs(up[-1] - entered_m) < ALT_TOL_M  # levels off where HOLD began, no dive back
