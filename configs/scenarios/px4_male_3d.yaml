@@ -13,7 +13,9 @@ vehicles:
     start_alt_m: 700.0
     airspeed_m_s: 20
     # A coordinated turn at 30 deg bank and 20 m/s needs (q, r) = (0.14, 0.25) rad/s in the body:
-    # the limits leave room for it, and the 30 deg bank allows r_min = 80 m.
+    # the limits leave room for it, and the 30 deg bank allows r_min = 80 m. The autopilot's own
+    # loiters keep 20 % of the rate limits for their attitude loops: they bank at most 26 deg
+    # (tightest 83 m; sitl_stub.nav.max_coordinated_bank_rad). OFFBOARD body rates are not capped.
     roll_limit_deg: 30
     r_min_m: 80
     body_rate_limits_rad_s: [0.5, 0.2, 0.3]
