@@ -106,7 +106,7 @@ def main() -> None:
         x = (big_r + dist) * np.cos(ang)
         y = (big_r + dist) * np.sin(ang)
         th = rng.uniform(-np.pi, np.pi, n)
-        t0, cap, sw, psw = _closed_loop(x, y, th, big_r, direction)
+        t0, cap, sw, psw, ch = _closed_loop(x, y, th, big_r, direction)
         excess = (cap - t0) / DT
         print(
             f"R/r={big} {direction}: {n} starts, capture/min-time max {np.max(cap / t0):.4f} "
@@ -114,7 +114,8 @@ def main() -> None:
             f"control periods; (capture - 2 dt) / min-time max "
             f"{np.max((cap - 2 * DT) / t0):.4f}; max capture / (1.01 T + 2 dt) "
             f"{np.max(cap / (1.01 * t0 + 2 * DT)):.4f}; direction changes beyond the plan's "
-            f"switches max {np.max(sw - psw)}"
+            f"switches max {np.max(sw - psw)}; command value changes beyond the plan's switches "
+            f"max {np.max(ch - psw)} median {np.median(ch - psw):.0f}"
         )
 
 

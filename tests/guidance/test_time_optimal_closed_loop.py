@@ -36,7 +36,10 @@ def _near_circle(x, y, th, big_r, direction):
 def _closed_loop(x, y, th, big_r, direction):
     """Replan every DT.  Capture: at the first tick with T(x_k) <= DT, at t_k + T(x_k) (the rest
     of the plan is shorter than a period), or at t_k if x_k is within CAPTURE_TOL of C (a
-    sampled controller cannot hit C exactly, and just off C the exact T jumps to about a lap)."""
+    sampled controller cannot hit C exactly, and just off C the exact T jumps to about a lap).
+    A switch is a change of turn direction (left / straight / right): at a switch of the plan
+    the feedback flies one period at the plan's mean rate, and small look-ahead trims change the
+    magnitude of a command without turning the other way; chattering flips the direction."""
     n = x.shape[0]
     t0 = plan_times(x, y, th, RADIUS, SPEED, direction, big_r)
     plan_switches = np.array(
@@ -47,6 +50,7 @@ def _closed_loop(x, y, th, big_r, direction):
     )
     capture = np.full(n, np.nan)
     switches = np.zeros(n, dtype=int)
+    changes = np.zeros(n, dtype=int)
     prev = np.full(n, np.nan)
     active = np.ones(n, dtype=bool)
     t = 0.0
@@ -81,10 +85,11 @@ def _closed_loop(x, y, th, big_r, direction):
             )
         )
         switches[idx] += (~np.isnan(p)) & (np.sign(u) != np.sign(p))
+        changes[idx] += (~np.isnan(p)) & (u != p)
         prev[idx] = u
         x[idx], y[idx], th[idx] = _flow(x[idx], y[idx], th[idx], u, DT)
         t += DT
-    return t0, capture, switches, plan_switches
+    return t0, capture, switches, plan_switches, changes
 
 
 @pytest.mark.parametrize(("big_r_over_r", "direction", "seed"), [(1.0, "ccw", 1), (2.5, "cw", 2)])
@@ -97,7 +102,7 @@ def test_closed_loop_capture_time_and_no_chattering(big_r_over_r, direction, see
     x = (big_r + dist) * np.cos(ang)
     y = (big_r + dist) * np.sin(ang)
     th = rng.uniform(-np.pi, np.pi, n)
-    t0, capture, switches, plan_switches = _closed_loop(x, y, th, big_r, direction)
+    t0, capture, switches, plan_switches, _ = _closed_loop(x, y, th, big_r, direction)
     assert not np.isnan(capture).any()
     ratio = (capture - 2 * DT) / t0
     print(
