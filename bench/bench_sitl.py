@@ -5,6 +5,7 @@ The vehicle streams GLOBAL_POSITION_INT and ATTITUDE at 50 Hz (set by SET_MESSAG
 companion would), the other streams at their defaults, to a UDP client on 127.0.0.1.
 
     .venv/bin/python bench/bench_sitl.py [--sim-s 900] [--truth] [--profile ardupilot|px4]
+                                         [--model hale|male]
 """
 
 from __future__ import annotations
@@ -26,7 +27,13 @@ def main() -> None:
     ap.add_argument("--sim-s", type=float, default=900.0, help="simulated seconds to run")
     ap.add_argument("--truth", action="store_true", help="also write the truth CSV (10 Hz)")
     ap.add_argument("--profile", default="ardupilot", choices=("ardupilot", "px4"))
+    ap.add_argument("--model", default="hale", choices=("hale", "male"))
     args = ap.parse_args()
+    airframe: dict[str, object] = (
+        {"turn_efficiency": 0.75, "bank_lag_s": 0.3}
+        if args.model == "hale"
+        else {"body_rate_limits_rad_s": [0.5, 0.2, 0.3]}
+    )
 
     scenario = parse_scenario(
         {
@@ -37,11 +44,10 @@ def main() -> None:
             "vehicles": [
                 {
                     "profile": args.profile,
-                    "model": "hale",
+                    "model": args.model,
                     "airspeed_m_s": 22,
                     "roll_limit_deg": 45,
-                    "turn_efficiency": 0.75,
-                    "bank_lag_s": 0.3,
+                    **airframe,
                 }
             ],
         }
@@ -78,7 +84,8 @@ def main() -> None:
     client.close()
     sim_s = runner.sim.t_s
     print(
-        f"profile {args.profile}, hale, 50 Hz physics, GLOBAL_POSITION_INT + ATTITUDE at 50 Hz"
+        f"profile {args.profile}, {args.model}, 50 Hz physics,"
+        " GLOBAL_POSITION_INT + ATTITUDE at 50 Hz"
         f"{', truth CSV 10 Hz' if args.truth else ''}"
     )
     print(f"simulated {sim_s:.0f} s in {wall:.2f} s wall, {cpu:.2f} s CPU")
