@@ -4,8 +4,10 @@ Mirrors ArduPlane's GCS_MAVLink_Plane / mode_guided behaviour:
 
 - HEARTBEAT: MAV_AUTOPILOT_ARDUPILOTMEGA, custom_mode = the Plane mode number, base_mode as
   GCS_MAVLINK_Plane::base_mode() builds it (stick mixing on: MANUAL_INPUT set in every mode).
-- GUIDED (15) only: SET_ATTITUDE_TARGET forces roll/pitch from q (body rates ignored) for
-  GUIDED_TIMEOUT, after which the plane loiters at the guided point again; COMMAND_INT
+- GUIDED (15) only: SET_ATTITUDE_TARGET forces roll/pitch from q (body rates never flown) for
+  GUIDED_TIMEOUT, each axis timed apart, after which the plane loiters at the guided point
+  again. As in GCS_MAVLINK_Plane, an axis is taken from q when the attitude bit (0x80) or that
+  axis's rate bit (0x01 roll, 0x02 pitch) is clear: only 0x83 ignores both; COMMAND_INT
   DO_REPOSITION (param3 radius > 0 applied, param4 != 0 counter-clockwise) and MISSION_ITEM_INT
   current=2 move the guided point. Outside GUIDED they are refused (COMMAND_ACK FAILED,
   MISSION_ACK MAV_MISSION_ERROR) unless DO_REPOSITION carries the CHANGE_MODE flag, which
@@ -47,7 +49,6 @@ MODE_NUMBERS: dict[str, int] = {
     "GUIDED": 15,
 }
 _MODE_NAMES = {v: k for k, v in MODE_NUMBERS.items()}
-_ATTITUDE_IGNORE = 0x80
 # NAVL1_PERIOD: ArduPlane's default is 17 s; 18 s reproduces the three loiter radii measured in
 # ArduPlane SITL (40 -> 60.5, 60 -> 78, 100 -> 116 m) within 4 % with turn_efficiency 0.75.
 NAVL1_PERIOD_S = 18.0
@@ -82,8 +83,11 @@ class ArduPlane(Autopilot):
     }
 
     def on_reboot(self) -> None:
-        self._forced: tuple[float, float] | None = None
-        self._forced_t_s = -math.inf
+        # Forced roll and pitch (rad) and when each was last set: ArduPlane times the axes apart.
+        self._forced_roll: float | None = None
+        self._forced_pitch: float | None = None
+        self._forced_roll_t_s = -math.inf
+        self._forced_pitch_t_s = -math.inf
         self._guided_radius_m: float | None = None
         self._guided_ccw = False
         self._guided_wp: tuple[float, float] | None = None
@@ -130,7 +134,7 @@ class ArduPlane(Autopilot):
     # ----- modes ----------------------------------------------------------------------------------
     def enter_mode(self, name: str, t_s: float, truth: VehicleTruth) -> None:
         self.mode = name
-        self._forced = None
+        self._clear_forced()
         radius = abs(self.spec.wp_loiter_radius_m)
         ccw = self.spec.wp_loiter_radius_m < 0.0  # WP_LOITER_RAD < 0 loiters counter-clockwise
         if name in ("MANUAL", "STABILIZE", "FBWA", "FBWB", "CRUISE"):
@@ -154,14 +158,30 @@ class ArduPlane(Autopilot):
         self.loiter_at(self._guided_wp, radius, self._guided_ccw)
 
     # ----- companion input ------------------------------------------------------------------------
+    def _clear_forced(self) -> None:
+        self._forced_roll = self._forced_pitch = None
+
     def guided_demand(self, t_s: float, truth: VehicleTruth, dt_s: float) -> Demand | None:
-        if self.mode != "GUIDED" or self._forced is None:
+        """Forced roll / pitch while fresh (ModeGuided::update), else the loiter's own demand."""
+        if self.mode != "GUIDED" or (self._forced_roll is None and self._forced_pitch is None):
             return None
-        if t_s - self._forced_t_s > self.spec.guided_timeout_s:
-            self._forced = None  # GUIDED_TIMEOUT: back to the loiter at the last guided point
+        timeout = self.spec.guided_timeout_s
+        if self._forced_roll is not None and t_s - self._forced_roll_t_s > timeout:
+            self._forced_roll = None  # GUIDED_TIMEOUT: back to the loiter at the last guided point
             self.last_command = "guided timeout"
+        if self._forced_pitch is not None and t_s - self._forced_pitch_t_s > timeout:
+            self._forced_pitch = None
+        if self._forced_roll is None and self._forced_pitch is None:
             return None
-        return Demand(self._forced[0], self._forced[1])
+        if self._forced_roll is not None:
+            bank = self._forced_roll
+        elif self._loiter is not None:
+            bank = self._loiter.bank(truth, self.roll_limit_rad, dt_s)
+        else:
+            bank = 0.0
+        if self._forced_pitch is None:
+            return Demand(bank, altitude_m=self.hold_altitude_m)
+        return Demand(bank, self._forced_pitch)
 
     def profile_message(self, msg: Any, t_s: float, truth: VehicleTruth) -> bool:
         kind = msg.get_type()
@@ -178,11 +198,15 @@ class ArduPlane(Autopilot):
         return True
 
     def _attitude_target(self, msg: Any, t_s: float) -> None:
+        """GCS_MAVLINK_Plane SET_ATTITUDE_TARGET: rates are never flown, but an axis whose
+        rate bit is clear takes its angle from q even when the attitude-ignore bit is set."""
         if self.mode != "GUIDED":
             self.counters["ignored_messages"] += 1  # Plane only takes it in GUIDED; no ack exists
             return
-        if msg.type_mask & _ATTITUDE_IGNORE:
-            self.counters["ignored_messages"] += 1  # rates only: Plane ignores body rates
+        used = ~int(msg.type_mask) & 0x87  # inverted: a set bit is an input to use
+        take_roll, take_pitch = bool(used & 0x81), bool(used & 0x82)
+        if not (take_roll or take_pitch):
+            self.counters["ignored_messages"] += 1
             return
         if not finite(*(float(c) for c in msg.q)):
             self.counters["nan_fields"] += 1
@@ -191,8 +215,11 @@ class ArduPlane(Autopilot):
         if norm < 1e-6:
             self.counters["nan_fields"] += 1
             return
-        self._forced = roll_pitch_of_quaternion([float(c) / norm for c in msg.q])
-        self._forced_t_s = t_s
+        roll, pitch = roll_pitch_of_quaternion([float(c) / norm for c in msg.q])
+        if take_roll:
+            self._forced_roll, self._forced_roll_t_s = roll, t_s
+        if take_pitch:
+            self._forced_pitch, self._forced_pitch_t_s = pitch, t_s
         self.last_command = "SET_ATTITUDE_TARGET"
 
     def _mission_item(self, msg: Any, is_int: bool, t_s: float, truth: VehicleTruth) -> None:
@@ -220,7 +247,7 @@ class ArduPlane(Autopilot):
             reply(MAV.MAV_MISSION_ERROR)  # handle_guided_request fails outside GUIDED
             return
         self._guided_wp = self.en_of(lat, lon)
-        self._forced = None
+        self._clear_forced()
         self._apply_guided()
         reply(MAV.MAV_MISSION_ACCEPTED)
 
@@ -260,7 +287,7 @@ class ArduPlane(Autopilot):
         self._guided_ccw = finite(cmd.p4) and cmd.p4 != 0.0
         if finite(cmd.p3) and cmd.p3 > 0.0:
             self._guided_radius_m = cmd.p3
-        self._forced = None
+        self._clear_forced()
         self._apply_guided()
         self.last_command = (
             f"DO_REPOSITION {lat:.7f},{lon:.7f} r={cmd.p3:g} {'ccw' if self._guided_ccw else 'cw'}"

@@ -225,16 +225,30 @@ def test_attitude_target_forces_roll_then_guided_timeout_loiters_at_the_guided_p
     assert float(np.mean(r)) == pytest.approx(78.0, rel=0.08)  # default 60 m, enlarged
 
 
-def test_attitude_target_body_rates_are_ignored() -> None:
+def test_attitude_target_body_rates_are_never_flown_and_the_mask_picks_axes_as_plane() -> None:
+    # GCS_MAVLINK_Plane inverts type_mask: roll comes from q unless BOTH the attitude bit (0x80)
+    # and the roll-rate bit (0x01) are set; body rates themselves are never flown.
     data = scenario_dict(hale_vehicle("ardupilot"))
-    control, h = Harness(data), Harness(data)
-    for _ in range(50):
-        h.send(
-            MAV.MAVLink_set_attitude_target_message(0, 1, 1, 0x80, [1, 0, 0, 0], 0.5, 0.2, 0.4, 0.5)
-        )
-        h.run(0.1, decode=False)
-        control.run(0.1, decode=False)
-    np.testing.assert_array_equal(h.truth().pos_enu_m, control.truth().pos_enu_m)
+    roll = math.radians(25.0)
+    q_roll = [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0]
+    runs = {}
+    for mask in (None, 0x83, 0x87, 0x80, 0x82):
+        h = Harness(data)
+        for _ in range(50):
+            if mask is not None:
+                sp = MAV.MAVLink_set_attitude_target_message(
+                    0, 1, 1, mask, q_roll, 0.5, 0.2, 0.4, 0.5
+                )
+                h.send(sp)
+            h.run(0.1, decode=False)
+        runs[mask] = h
+    control = runs[None].truth()
+    for mask in (0x83, 0x87):  # q and the roll/pitch rates ignored: nothing is forced
+        np.testing.assert_array_equal(runs[mask].truth().pos_enu_m, control.pos_enu_m)
+        assert runs[mask].sim.counters()[1]["ignored_messages"] == 50
+    for mask in (0x80, 0x82):  # roll-rate bit clear: the roll is taken from q, rates are not
+        assert runs[mask].truth().roll_rad == pytest.approx(roll, abs=1e-6)  # float32 q
+        assert runs[mask].autopilot().last_command == "SET_ATTITUDE_TARGET"
 
 
 def test_rtl_command_and_scripted_pilot_mode_change() -> None:
