@@ -25,8 +25,9 @@ autopilot-loiter -> LoiterSetpoint(C_{t+t*}, R, direction).
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -96,6 +97,67 @@ def coordinated_body_rates(turn_rate_rad_s: float, airspeed_m_s: float) -> Vec3:
     return np.array([0.0, math.sin(phi) * turn_rate_rad_s, math.cos(phi) * turn_rate_rad_s])
 
 
+MAX_DEAD_RECKON_S = 0.5  # older vehicle samples are used as they are (supervision judges age)
+
+
+def dead_reckon(
+    sample: VehicleSample, t_s: float, commands: Sequence[tuple[float, float]]
+) -> VehicleSample:
+    """The vehicle at ``t_s`` from an older sample: exact Dubins arcs (eq. 2.1) through the air
+    under the turn rates commanded since (``commands``: (time issued, turn rate), ascending),
+    plus the sample's wind (ground minus air velocity).
+
+    A position older than the step makes the hold chase a phantom offset of V (t - t_sample)
+    along the heading; this removes it. Attitude matrices (lyapunov3d) are rotated about the
+    world vertical only."""
+    dt = t_s - sample.t_s
+    if not 0.0 < dt <= MAX_DEAD_RECKON_S:
+        return sample
+    th0 = th = sample.heading_rad
+    va = sample.airspeed_m_s
+    air = va * np.array([math.cos(th), math.sin(th), 0.0])
+    wind = np.asarray(sample.vel_enu_m_s, dtype=np.float64) - air
+    wind[2] = float(sample.vel_enu_m_s[2])  # the climb rate is carried along as it is
+    pos = np.asarray(sample.pos_enu_m, dtype=np.float64) + wind * dt
+    t = sample.t_s
+    w = 0.0
+    for t_cmd, w_cmd in commands:
+        if t_cmd <= t:
+            w = w_cmd
+    bounds = [tc for tc, _ in commands if t < tc < t_s] + [t_s]
+    for t_next in bounds:
+        h = t_next - t
+        th1 = th + w * h
+        if abs(w * h) < 1e-9:
+            pos[:2] += va * h * np.array([math.cos(th), math.sin(th)])
+        else:
+            pos[:2] += (
+                va / w * np.array([math.sin(th1) - math.sin(th), math.cos(th) - math.cos(th1)])
+            )
+        th, t = th1, t_next
+        w = next((wc for tc, wc in reversed(commands) if tc <= t), w)
+    vel = va * np.array([math.cos(th), math.sin(th), 0.0])
+    vel[:2] += wind[:2]
+    vel[2] = wind[2]
+    rot = sample.body_to_enu
+    if rot is not None:
+        c, sn = math.cos(th - th0), math.sin(th - th0)
+        rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]]) @ rot
+    return VehicleSample(t_s, pos, vel, math.atan2(math.sin(th), math.cos(th)), va, rot)
+
+
+def _course_from_velocity(sample: VehicleSample, wind: Vec3) -> VehicleSample:
+    """The air-relative course from the sample's own velocity minus the wind estimate.
+
+    The link pairs a position with the latest attitude, which may be from another instant;
+    the velocity comes with the position (GLOBAL_POSITION_INT), so the two agree in time.
+    Kept as it is when the air velocity is too small to give a direction."""
+    air = np.asarray(sample.vel_enu_m_s, dtype=np.float64)[:2] - wind[:2]
+    if math.hypot(air[0], air[1]) < 0.3 * sample.airspeed_m_s:
+        return sample
+    return dataclasses.replace(sample, heading_rad=math.atan2(air[1], air[0]))
+
+
 def level_attitude(heading_rad: float) -> NDArray[np.float64]:
     """FLU -> ENU rotation of a level vehicle with heading theta (from East, CCW)."""
     c, s = math.cos(heading_rad), math.sin(heading_rad)
@@ -120,6 +182,7 @@ class Tracker:
         self._holding = False
         self._solved_t_s: float | None = None
         self._solved_kind = ""
+        self._commands: list[tuple[float, float]] = []  # (time issued, turn rate), recent
 
     def reset(self) -> None:
         """Forget the warm start and the previous command (call on (re)engagement)."""
@@ -129,6 +192,7 @@ class Tracker:
         self._holding = False
         self._solved_t_s = None
         self._solved_kind = ""
+        self._commands = []
 
     # -- STEP 1 ------------------------------------------------------------------------------
 
@@ -212,6 +276,9 @@ class Tracker:
             )
         g = self._cfg.guidance
         wind = np.zeros(3) if wind_enu_m_s is None else np.asarray(wind_enu_m_s, dtype=np.float64)
+        if g.law != "lyapunov3d":
+            vehicle = _course_from_velocity(vehicle, wind)
+        vehicle = dead_reckon(vehicle, t, self._commands)
         pos = np.asarray(vehicle.pos_enu_m, dtype=np.float64)
         heading = finite("vehicle.heading_rad", vehicle.heading_rad)
         attitude = level_attitude(heading) if vehicle.body_to_enu is None else vehicle.body_to_enu
@@ -270,6 +337,9 @@ class Tracker:
         else:
             turn, body = self._command(rel, heading, attitude, r, v_c)
         self._prev_turn_rate = turn
+        self._commands.append((t, turn))
+        while self._commands and self._commands[0][0] < t - 2.0 * MAX_DEAD_RECKON_S:
+            self._commands.pop(0)
         target_now = np.asarray(predict(t)[0], dtype=np.float64)
         radial = abs(math.hypot(pos[0] - target_now[0], pos[1] - target_now[1]) - r)
         setpoint, style_kind = self._setpoint(rel, heading, centre, r, turn, body, radial)

@@ -12,7 +12,7 @@ from companion.config import Config, parse_config
 from companion.core_types import LoiterSetpoint, RateSetpoint, VehicleSample, WaypointSetpoint
 from companion.guidance.lyapunov_tstar import time_to_band_2d
 from companion.guidance.time_optimal import fly_segments, plan_to_circle
-from companion.tracking import Tracker
+from companion.tracking import Tracker, dead_reckon
 
 V, R_MIN = 20.0, 80.0
 
@@ -28,10 +28,11 @@ def _cfg(**over: dict[str, object]) -> Config:
     return parse_config(data)
 
 
-def _vehicle(x: float, y: float, th: float, z: float = 100.0) -> VehicleSample:
-    return VehicleSample(
-        0.0, np.array([x, y, z]), V * np.array([math.cos(th), math.sin(th), 0]), th, V
-    )
+def _vehicle(
+    x: float, y: float, th: float, z: float = 100.0, wind: tuple[float, float] = (0.0, 0.0)
+) -> VehicleSample:
+    vel = V * np.array([math.cos(th), math.sin(th), 0.0]) + np.array([*wind, 0.0])
+    return VehicleSample(0.0, np.array([x, y, z]), vel, th, V)
 
 
 def _moving(v: tuple[float, float]) -> Callable[[float], tuple[np.ndarray, np.ndarray]]:
@@ -61,7 +62,8 @@ def test_iterations_are_bounded_and_the_last_iterate_is_used() -> None:
 def test_wind_moves_the_planning_centre_by_minus_w_t_star() -> None:
     predict = _moving((0.0, 0.0))
     wind = np.array([3.0, -2.0, 0.0])
-    res = Tracker(_cfg()).step(0.0, _vehicle(500.0, 0.0, 1.0), predict, R_MIN, wind_enu_m_s=wind)
+    veh = _vehicle(500.0, 0.0, 1.0, wind=(3.0, -2.0))  # ground velocity = air + wind
+    res = Tracker(_cfg()).step(0.0, veh, predict, R_MIN, wind_enu_m_s=wind)
     expected = np.array([10.0, -5.0]) - wind[:2] * res.t_star_s
     assert res.t_star_s > 0.0 and np.allclose(res.centre_enu_m[:2], expected)
     # and t* is the still-air minimum time to that drifted centre (the air-mass frame)
@@ -128,3 +130,33 @@ def test_loiter_style_orbits_the_predicted_centre() -> None:
 def test_refuses_a_radius_below_r_min() -> None:
     with pytest.raises(ValueError, match="radius_m"):
         Tracker(_cfg()).step(0.0, _vehicle(600.0, 200.0, 0.0), _moving((0, 0)), R_MIN - 1.0)
+
+
+def test_dead_reckoning_follows_the_commanded_arcs_and_the_wind() -> None:
+    """Against fly_segments (an independent exact integrator of eq. 2.1)."""
+    wind = np.array([2.0, -1.0, 0.0])
+    s = VehicleSample(
+        10.0, np.array([50.0, 60.0, 100.0]), V * np.array([0.0, 1.0, 0.0]) + wind, math.pi / 2, V
+    )
+    commands = [(9.9, 0.2), (10.1, -0.1), (10.5, 0.05)]
+    out = dead_reckon(s, 10.3, commands)
+    x, y, th = fly_segments(50.0, 60.0, math.pi / 2, [(0.2, 0.1), (-0.1, 0.2)], V)
+    assert np.allclose(out.pos_enu_m[:2], [x + 0.3 * wind[0], y + 0.3 * wind[1]])
+    assert out.heading_rad == pytest.approx(th) and out.t_s == 10.3
+    assert np.allclose(out.vel_enu_m_s[:2], V * np.array([math.cos(th), math.sin(th)]) + wind[:2])
+    # not older than the step, or too old to trust: unchanged
+    assert dead_reckon(s, 10.0, commands) is s
+    assert dead_reckon(s, 11.0, commands) is s
+
+
+def test_the_2d_laws_take_the_course_from_the_velocity_not_a_stale_attitude() -> None:
+    """The position and its velocity are one message; the attitude may be from another time."""
+    th_true = 0.7
+    s = VehicleSample(
+        0.0, np.array([400.0, 0.0, 100.0]), V * np.array([math.cos(th_true), math.sin(th_true), 0]),
+        th_true - 0.05, V,
+    )  # fmt: skip
+    predict = _moving((0.0, 0.0))
+    res = Tracker(_cfg()).step(0.0, s, predict, R_MIN)
+    expected = plan_to_circle(390.0, 5.0, th_true, R_MIN, V).time_s
+    assert res.t_star_s == pytest.approx(expected, abs=2e-3)
