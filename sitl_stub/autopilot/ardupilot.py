@@ -255,8 +255,10 @@ class ArduPlane(Autopilot):
         c = cmd.command
         if c == MAV.MAV_CMD_DO_REPOSITION:
             return self._reposition(cmd, t_s, truth)
-        if c in (MAV.MAV_CMD_GUIDED_CHANGE_SPEED, MAV.MAV_CMD_GUIDED_CHANGE_ALTITUDE):
-            return ACCEPTED if self.mode == "GUIDED" else FAILED
+        if c == MAV.MAV_CMD_GUIDED_CHANGE_SPEED:
+            return ACCEPTED if self.mode == "GUIDED" else FAILED  # the models keep their speed
+        if c == MAV.MAV_CMD_GUIDED_CHANGE_ALTITUDE:
+            return self._change_altitude(cmd, truth)
         if c == MAV.MAV_CMD_DO_CHANGE_SPEED:
             return ACCEPTED if self.mode in ("GUIDED", "AUTO") else FAILED
         if c == MAV.MAV_CMD_DO_CHANGE_ALTITUDE:
@@ -270,6 +272,29 @@ class ArduPlane(Autopilot):
         if c == MAV.MAV_CMD_DO_ORBIT:
             return UNSUPPORTED
         return None
+
+    def _change_altitude(self, cmd: Cmd, truth: VehicleTruth) -> int:
+        """GUIDED_CHANGE_ALTITUDE (handle_command_int_guided_slew_commands): z in the frame given,
+        only MAV_FRAME_GLOBAL (AMSL) or MAV_FRAME_GLOBAL_RELATIVE_ALT (home); -1 and 0 refused.
+        A MALE climbs to it (at most 2 m/s); a HALE keeps its altitude."""
+        if self.mode != "GUIDED":
+            return FAILED
+        if not finite(cmd.z):
+            self.counters["nan_fields"] += 1
+            return DENIED
+        if cmd.z in (-1.0, 0.0):
+            return DENIED
+        if cmd.frame == MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT:
+            amsl_m = cmd.z + self._home_lla[2]
+        elif cmd.frame == MAV.MAV_FRAME_GLOBAL:
+            amsl_m = cmd.z
+        else:
+            return DENIED
+        p = truth.pos_enu_m
+        lat, lon, _ = self.frame.to_geodetic(float(p[0]), float(p[1]), float(p[2]))
+        self.hold_altitude_m = self.frame.to_enu(lat, lon, amsl_m)[2]
+        self.last_command = f"GUIDED_CHANGE_ALTITUDE {amsl_m:.1f} m AMSL"
+        return ACCEPTED
 
     def _reposition(self, cmd: Cmd, t_s: float, truth: VehicleTruth) -> int:
         lat, lon = cmd.lat_lon_deg()

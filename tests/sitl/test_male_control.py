@@ -161,3 +161,29 @@ def test_hold_after_an_offboard_climb_keeps_the_new_altitude() -> None:
     assert entered_m > 120.0
     _, up = fly(h, 60.0)
     assert abs(up[-1] - entered_m) < ALT_TOL_M  # levels off where HOLD began, no dive back
+
+
+def test_arduplane_guided_change_altitude_moves_the_held_height_as_the_firmware_reads_it() -> None:
+    h = male("ardupilot", "GUIDED", limits=(0.5, 0.2, 0.3))
+    lat, lon, _ = h.geodetic(0.0, 0.0)
+
+    def change(z: float, frame: int) -> None:
+        h.send(h.command_int(MAV.MAV_CMD_GUIDED_CHANGE_ALTITUDE, (0, 0, 0, 0), lat, lon, z, frame))
+
+    change(130.0, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT)  # above home (the origin, 584 m)
+    change(50.0, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)  # Plane compares with the non-INT ids
+    change(0.0, MAV.MAV_FRAME_GLOBAL)  # 0 and -1 are refused as dangerous defaults
+    h.run(0.1)
+    ok, denied = MAV.MAV_RESULT_ACCEPTED, MAV.MAV_RESULT_DENIED
+    assert h.acks(MAV.MAV_CMD_GUIDED_CHANGE_ALTITUDE) == [ok, denied, denied]
+    _, up = fly(h, 40.0)
+    assert abs(up[-1] - 130.0) < ALT_TOL_M  # 30 m at <= 2 m/s: there within 40 s
+    assert np.all(np.diff(up) < 2.0 * 0.1 + 1e-6)  # climb rate limit (samples every 0.1 s)
+    change(684.0 + 20.0, MAV.MAV_FRAME_GLOBAL)  # AMSL: 20 m above the start
+    _, up = fly(h, 30.0)
+    assert abs(up[-1] - 120.0) < ALT_TOL_M
+    h.send(h.command_long(MAV.MAV_CMD_DO_SET_MODE, 1, 12))  # LOITER: holds where it is
+    h.run(0.1)
+    change(200.0, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT)
+    h.run(0.1)
+    assert h.acks(MAV.MAV_CMD_GUIDED_CHANGE_ALTITUDE)[-1] == MAV.MAV_RESULT_FAILED
