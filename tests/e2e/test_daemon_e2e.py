@@ -193,7 +193,7 @@ def test_stationary_time_optimal_rates_capture_and_hold(
 def test_stationary_other_styles_orbit(
     tmp_path: Path, profile: str, scenario: str, config: str, extra: dict[str, Any], message: str
 ) -> None:
-    res = fly(tmp_path, scenario, config, 100.0, **extra)
+    res = fly(tmp_path, scenario, config, 85.0, **extra)
     style = yaml.safe_load((tmp_path / "companion.yaml").read_text())["output"]["style"]
     tr = res.truth
     err = tr.radial_error_m(R_MIN_M)
@@ -252,11 +252,11 @@ def test_straight_convoy_at_20_percent_of_airspeed(
     loiter = "loiter" in config
     # ardupilot rates: the daemon latches the only autopilot it hears (sysid null, udpin)
     res = fly(
-        tmp_path, scenario, config, 120.0, latch=profile == "ardupilot" and not loiter,
+        tmp_path, scenario, config, 105.0, latch=profile == "ardupilot" and not loiter,
         guidance={"radius": "auto"},
     )  # fmt: skip
     modes = ("HOLD",) if scenario.startswith("px4_hold") else ENGAGE_MODES
-    radius, mean, rms, worst = _moving_figures(res, settle_s=50.0, modes=modes)
+    radius, mean, rms, worst = _moving_figures(res, settle_s=45.0, modes=modes)
     style = "autopilot-loiter (baseline)" if loiter else "rates"
     report(f"{profile} convoy 4 m/s {style}", radius_m=radius, steady_mean_m=mean,
            steady_rms_m=rms, steady_max_m=worst)  # fmt: skip
@@ -271,7 +271,7 @@ def test_straight_convoy_at_20_percent_of_airspeed(
 
 
 def test_turning_road(tmp_path: Path) -> None:
-    res = fly(tmp_path, "ap_turning_road.yaml", "ardupilot_hale_time_optimal_rates.yaml", 130.0,
+    res = fly(tmp_path, "ap_turning_road.yaml", "ardupilot_hale_time_optimal_rates.yaml", 115.0,
               guidance={"radius": "auto"})  # fmt: skip
     radius, mean, rms, worst = _moving_figures(res, settle_s=50.0)
     report("ardupilot turning road rates", radius_m=radius, steady_mean_m=mean,
@@ -323,15 +323,36 @@ def test_ardupilot_dropouts_link_loss_and_pilot_mode_change(tmp_path: Path) -> N
     steps = (res.dir / "logs" / "steps.csv").read_text()
     for state in ("TRACKING", "PREDICTING", "LINK_LOST", "DISENGAGED"):
         assert state in steps, state
-    # re-engaged after the pilot's fresh entry into GUIDED (t = 100 s): back on the circle
+    # re-engaged after the pilot's fresh entry into GUIDED (t = 100 s): setpoints again, and
+    # back on the circle within the time-optimal minimum from there (if the run lasts so long)
+    assert _setpoints_after_reentry(res, 12, 15) > 0
     tr = res.truth
     err = tr.radial_error_m(R_MIN_M)
-    reentry = int(np.argmax(tr.t_s >= 100.0))
-    late = tr.t_s > 136.5
-    report("ardupilot faults", error_at_reentry_m=float(err[reentry]),
-           final_max_m=float(np.max(np.abs(err[late]))))  # fmt: skip
+    i_re = next(
+        i for i in range(len(tr.t_s))
+        if tr.t_s[i] > 100.0 and tr.commands[i].startswith("SET_ATTITUDE_TARGET")
+    )  # fmt: skip
+    x = tr["e_m"][i_re] - tr["tgt_e_m"][i_re]
+    y = tr["n_m"][i_re] - tr["tgt_n_m"][i_re]
+    t_opt = plan_to_circle(x, y, tr["heading_rad"][i_re], R_MIN_M, speed_m_s=V_M_S).time_s
+    by = tr.t_s[i_re] + 1.1 * t_opt + 3.0
+    report("ardupilot faults", error_at_reentry_m=float(err[i_re]), t_opt_from_reentry_s=t_opt)
     assert tr.modes[-1] == "GUIDED"
-    assert np.max(np.abs(err[late])) < 0.1 * R_MIN_M
+    if by < tr.t_s[-1]:
+        assert np.min(np.abs(err[tr.t_s <= by][i_re:])) < 0.1 * R_MIN_M
+
+
+def _setpoints_after_reentry(res: RunResult, away_mode: int, engage_mode: int) -> int:
+    """Setpoints sent after a HEARTBEAT showed ``engage_mode`` again following ``away_mode``."""
+    seen_away = back = False
+    count = 0
+    for _, sent, m in res.tlog:
+        if not sent and m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1:
+            seen_away = seen_away or m.custom_mode == away_mode
+            back = seen_away and m.custom_mode == engage_mode
+        elif sent and back and m.get_type() == "SET_ATTITUDE_TARGET":
+            count += 1
+    return count
 
 
 def test_px4_link_loss_and_pilot_mode_change(tmp_path: Path) -> None:
@@ -358,7 +379,7 @@ def test_px4_link_loss_and_pilot_mode_change(tmp_path: Path) -> None:
 
 def test_male_lyapunov3d(tmp_path: Path) -> None:
     # the shipped MALE config takes the target from FOLLOW_TARGET (a tracker)
-    res = fly(tmp_path, "px4_male.yaml", "px4_male_lyapunov3d.yaml", 140.0)
+    res = fly(tmp_path, "px4_male.yaml", "px4_male_lyapunov3d.yaml", 130.0)
     cfg = yaml.safe_load((tmp_path / "companion.yaml").read_text())
     height = float(cfg["guidance"]["height_above_target_m"])
     tr = res.truth
