@@ -12,6 +12,7 @@ from typing import Any
 
 import yaml
 
+from sitl_stub.geo import Origin, geodetic_to_enu
 from sitl_stub.scenario_specs import ScenarioError, Window
 
 _MISSING = object()
@@ -134,6 +135,21 @@ def _window_list(r: _Reader, name: str, duration_s: float) -> tuple[Window, ...]
             )
         windows.append(Window(nums[0], nums[1]))
     return tuple(windows)
+
+
+def _start(
+    r: _Reader, origin: Origin, default_alt_m: float
+) -> tuple[float, float, float, tuple[float, float, float]]:
+    lat = r.number("start_lat_deg", origin.lat_deg, -90.0, 90.0, True, True)
+    lon = r.number("start_lon_deg", origin.lon_deg, -180.0, 180.0)
+    alt = r.number("start_alt_m", default_alt_m, -500.0, 30000.0)
+    enu = geodetic_to_enu(lat, lon, alt, origin)
+    if math.hypot(enu[0], enu[1]) > 100e3:
+        raise ScenarioError(
+            f"{r.source}: {r.key('start_lat_deg')}/{r.key('start_lon_deg')} = ({lat!r}, {lon!r}):"
+            " allowed within 100 km of the origin"
+        )
+    return lat, lon, alt, enu
 
 
 class _StrictLoader(yaml.SafeLoader):
