@@ -16,6 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sitl_stub.autopilot import telemetry as tm
+from sitl_stub.autopilot.commands import Cmd as Cmd  # re-exported
+from sitl_stub.autopilot.commands import finite as finite  # re-exported
 from sitl_stub.autopilot.streams import STREAM_GROUPS, Streams
 from sitl_stub.autopilot.telemetry import EPOCH_UNIX_US as EPOCH_UNIX_US  # re-exported
 from sitl_stub.autopilot.wgs84 import LocalFrame
@@ -47,36 +49,6 @@ class Demand:
     pitch_rad: float = 0.0
     rates_frd_rad_s: tuple[float, float, float] | None = None
     altitude_m: float | None = None
-
-
-@dataclass(frozen=True)
-class Cmd:
-    """COMMAND_LONG or COMMAND_INT in one shape; ``x``/``y`` are degE7 (INT) or degrees (LONG)."""
-
-    command: int
-    p1: float
-    p2: float
-    p3: float
-    p4: float
-    x: float
-    y: float
-    z: float
-    frame: int
-    is_int: bool
-    src_sys: int
-    src_comp: int
-
-    def lat_lon_deg(self) -> tuple[float, float]:
-        if self.is_int:
-            return self.x * 1e-7, self.y * 1e-7
-        return self.x, self.y
-
-    def params(self) -> tuple[float, ...]:
-        return (self.p1, self.p2, self.p3, self.p4, self.x, self.y, self.z)
-
-
-def finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)
 
 
 class Autopilot:
@@ -281,36 +253,7 @@ class Autopilot:
     def _handle_command(
         self, msg: Any, is_int: bool, t_s: float, truth: VehicleTruth, src_sys: int, src_comp: int
     ) -> None:
-        if is_int:
-            cmd = Cmd(
-                msg.command,
-                msg.param1,
-                msg.param2,
-                msg.param3,
-                msg.param4,
-                float(msg.x),
-                float(msg.y),
-                msg.z,
-                msg.frame,
-                True,
-                src_sys,
-                src_comp,
-            )
-        else:
-            cmd = Cmd(
-                msg.command,
-                msg.param1,
-                msg.param2,
-                msg.param3,
-                msg.param4,
-                msg.param5,
-                msg.param6,
-                msg.param7,
-                MAV.MAV_FRAME_GLOBAL,
-                False,
-                src_sys,
-                src_comp,
-            )
+        cmd = Cmd.of_message(msg, is_int, src_sys, src_comp)
         self.last_command = f"{'COMMAND_INT' if is_int else 'COMMAND_LONG'} {cmd.command}"
         result = self.profile_command(cmd, t_s, truth)
         if result is None:
