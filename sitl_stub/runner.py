@@ -319,7 +319,6 @@ class Runner:
         except Exception:
             self.close()
             raise
-        self._sockets = [s for run in self.sim.vehicles for s in run.link.sockets()]
 
     def describe(self) -> list[str]:
         return [
@@ -356,7 +355,8 @@ class Runner:
                 wait_s = deadline - time.monotonic()
                 if wait_s <= 0.0:
                     break
-                wait_readable(self._sockets, wait_s)
+                # Asked each time: TCP clients come and go (a new client's commands wake us too).
+                wait_readable([s for r in sim.vehicles for s in r.link.sockets()], wait_s)
                 for run in sim.vehicles:  # decode now; applied at the next step boundary
                     run.inbox.extend(run.link.poll())
         return time.monotonic() - start
