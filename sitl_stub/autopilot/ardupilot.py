@@ -69,6 +69,9 @@ class ArduPlane(Autopilot):
     autopilot_id: ClassVar[int] = MAV.MAV_AUTOPILOT_ARDUPILOTMEGA
     profile: ClassVar[str] = "ardupilot"
     modes: ClassVar[tuple[str, ...]] = tuple(MODE_NUMBERS)
+    # GCS_MAVLINK::handle_set_mode acks with the message id (11), "extraordinarily improper"
+    # as its own comment says, not with MAV_CMD_DO_SET_MODE.
+    set_mode_ack_command: ClassVar[int] = MAV.MAVLINK_MSG_ID_SET_MODE
     # Stub defaults (ArduPilot's SRx_ defaults are per port); every one is settable.
     default_rates_hz: ClassVar[dict[str, float]] = {
         "HEARTBEAT": 1.0,
@@ -113,9 +116,20 @@ class ArduPlane(Autopilot):
         return base, MODE_NUMBERS[self.mode]
 
     def mode_from_set_mode(self, base_mode: float, custom: float, sub: float) -> str | None:
+        if not finite(base_mode) or not int(base_mode) & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return None  # _set_mode_common only takes custom modes
         if not finite(custom) or custom != int(custom):
             return None
         return _MODE_NAMES.get(int(custom))
+
+    def _handle_set_mode(
+        self, msg: Any, t_s: float, truth: VehicleTruth, src_sys: int, src_comp: int
+    ) -> None:
+        if not int(msg.base_mode) & MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            self.counters["unsupported_commands"] += 1
+            self.ack(self.set_mode_ack_command, UNSUPPORTED, src_sys, src_comp)
+            return
+        super()._handle_set_mode(msg, t_s, truth, src_sys, src_comp)
 
     def flight_sw_version(self) -> int:
         return (4 << 24) | (5 << 16) | (7 << 8) | 255  # 4.5.7 official

@@ -58,6 +58,8 @@ class Autopilot:
     profile: ClassVar[str]
     default_rates_hz: ClassVar[dict[str, float]]
     modes: ClassVar[tuple[str, ...]]
+    # The ``command`` of the COMMAND_ACK that answers a SET_MODE message.
+    set_mode_ack_command: ClassVar[int] = MAV.MAV_CMD_DO_SET_MODE
 
     def __init__(self, spec: VehicleSpec, frame: LocalFrame, physics_rate_hz: float) -> None:
         self.spec = spec
@@ -242,7 +244,7 @@ class Autopilot:
     ) -> None:
         name = self.mode_from_set_mode(float(msg.base_mode), float(msg.custom_mode), math.nan)
         result = self._apply_mode_request(name, t_s, truth)
-        self.ack(MAV.MAV_CMD_DO_SET_MODE, result, src_sys, src_comp)
+        self.ack(self.set_mode_ack_command, result, src_sys, src_comp)
 
     def _apply_mode_request(self, name: str | None, t_s: float, truth: VehicleTruth) -> int:
         if name is None or not self.set_mode(name, t_s, truth, "command"):

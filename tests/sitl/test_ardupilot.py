@@ -60,6 +60,12 @@ def test_mode_changes_by_do_set_mode_and_set_mode_are_acked() -> None:
     h.send(MAV.MAVLink_set_mode_message(1, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 11))
     h.run(1.1)
     assert h.heartbeat().custom_mode == 11
+    # GCS_MAVLINK::handle_set_mode acks a SET_MODE with command = its message id, 11.
+    assert h.acks(MAV.MAVLINK_MSG_ID_SET_MODE) == [MAV.MAV_RESULT_ACCEPTED]
+    h.send(MAV.MAVLink_set_mode_message(1, 0, 12))  # no CUSTOM_MODE flag: not a mode change
+    h.run(0.1)
+    assert h.acks(MAV.MAVLINK_MSG_ID_SET_MODE)[-1] == MAV.MAV_RESULT_UNSUPPORTED
+    assert h.autopilot().mode == "RTL"
     h.send(h.command_long(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 99))
     h.run(1.1)
     assert h.acks(MAV.MAV_CMD_DO_SET_MODE)[-1] == MAV.MAV_RESULT_FAILED
