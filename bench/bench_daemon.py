@@ -225,7 +225,9 @@ def main(argv: list[str] | None = None) -> int:
     lat_ms = np.array(latencies) * 1e3
     cpu_pct = 100.0 * (cpu1 - cpu0) / (wall1 - wall0)
     log = err_path.read_text(errors="replace")
-    own = re.search(r"latency p50 ([0-9.]+) ms p99 ([0-9.]+) ms", log)
+    own = re.search(
+        r"latency p50 ([0-9.]+) ms p99 ([0-9.]+) ms \(CPU p50 ([0-9.]+) ms p99 ([0-9.]+) ms\)", log
+    )
     print(f"bench_daemon: law {args.law}, {args.rate_hz:g} Hz, {args.seconds:g} s measured")
     if len(lat_ms):
         print(
@@ -235,7 +237,10 @@ def main(argv: list[str] | None = None) -> int:
             f"without a setpoint before the next)"
         )
     if own:
-        print(f"  daemon's own (decoded -> written, whole run): p50 {own[1]} ms  p99 {own[2]} ms")
+        print(
+            f"  daemon's own (decoded -> written, whole run): wall p50 {own[1]} ms  p99 {own[2]} "
+            f"ms; its CPU in between p50 {own[3]} ms  p99 {own[4]} ms"
+        )
     print(f"  CPU: {cpu_pct:.1f} % of one core per second of flight")
     decode_us, encode_us = link_layer_cost_us()
     print(

@@ -71,7 +71,16 @@ def _cmd_check_config(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _single_threaded_blas() -> None:
+    """One BLAS/OpenMP thread: the core's matrices are 4x4, and idle OpenBLAS workers spin,
+    which cost the daemon 35 % of a core at 50 Hz (bench/bench_daemon.py). Set before numpy
+    is imported; an operator's explicit setting wins."""
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
+    _single_threaded_blas()
     from companion.app.daemon import run
     from companion.config import ConfigError, load_config
 

@@ -114,10 +114,12 @@ class Daemon:
         self.period_s = 1.0 / config.output.rate_hz
         self.state: SupervisionState | None = None
         self.steps = 0
-        self.latency_s: deque[float] = deque(maxlen=200_000)
+        self.latency_s: deque[float] = deque(maxlen=200_000)  # wall: arrival -> sent
+        self.latency_cpu_s: deque[float] = deque(maxlen=200_000)  # this thread's CPU in between
         self._stop = threading.Event()
         self._next_step_t: float | None = None
         self._fresh_arrival: float | None = None  # perf_counter of an unanswered vehicle sample
+        self._fresh_arrival_cpu = 0.0  # thread_time at that arrival
         self._last_hb_rx_mono: float | None = None
         self._last_hb_tx_mono = -math.inf
         self._last_watchdog_mono = -math.inf
@@ -248,6 +250,7 @@ class Daemon:
             if isinstance(ev, VehicleSample):
                 self.core.on_vehicle(ev)
                 self._fresh_arrival = time.perf_counter()
+                self._fresh_arrival_cpu = time.thread_time()
                 self._last_vehicle_mono = mono
             elif isinstance(ev, TargetSample):
                 self.core.on_target(ev)
@@ -388,6 +391,7 @@ class Daemon:
             self._send(m)
         if msgs and self._fresh_arrival is not None:
             self.latency_s.append(time.perf_counter() - self._fresh_arrival)
+            self.latency_cpu_s.append(time.thread_time() - self._fresh_arrival_cpu)
         self._fresh_arrival = None
         for st in out.status_texts:
             _log.log(_severity_level(st.severity), "status: %s", st.text)
@@ -446,16 +450,25 @@ class Daemon:
 
     def _log_summary(self) -> None:
         rej = dict(self.decoder.rejected)
-        lat = sorted(self.latency_s)
-        p50 = lat[len(lat) // 2] * 1e3 if lat else math.nan
-        p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))] * 1e3 if lat else math.nan
+        p50, p99 = _percentiles_ms(self.latency_s)
+        c50, c99 = _percentiles_ms(self.latency_cpu_s)
         _log.info(
-            "stopped after %d steps; latency p50 %.3f ms p99 %.3f ms; rejected %s",
+            "stopped after %d steps; latency p50 %.3f ms p99 %.3f ms (CPU p50 %.3f ms p99 "
+            "%.3f ms); rejected %s",
             self.steps,
             p50,
             p99,
+            c50,
+            c99,
             rej or "nothing",
         )
+
+
+def _percentiles_ms(values: deque[float]) -> tuple[float, float]:
+    v = sorted(values)
+    if not v:
+        return math.nan, math.nan
+    return v[len(v) // 2] * 1e3, v[min(len(v) - 1, int(0.99 * len(v)))] * 1e3
 
 
 def _severity_level(severity: int) -> int:
