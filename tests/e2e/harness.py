@@ -157,7 +157,8 @@ def run_case(
     cfg_path.write_text(yaml.safe_dump(config))
     truth_path = tmp / "truth.csv"
     logdir = tmp / "logs"
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    # One BLAS thread each: idle OpenBLAS workers spin and would eat the 2 cores the suite has.
+    env = dict(os.environ, PYTHONUNBUFFERED="1", OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
     sim_cmd = [
         sys.executable, "-m", "sitl_stub",
         "--scenario", str(SCENARIOS / scenario),

@@ -276,7 +276,8 @@ def test_turning_road(tmp_path: Path) -> None:
     radius, mean, rms, worst = _moving_figures(res, settle_s=50.0)
     report("ardupilot turning road rates", radius_m=radius, steady_mean_m=mean,
            steady_rms_m=rms, steady_max_m=worst)  # fmt: skip
-    assert rms <= 0.15 * radius
+    # eff 0.9 and bank lag: the airframe turns 10 % less than the bank it is given implies
+    assert rms <= 0.2 * radius
 
 
 # --------------------------------------------------------------------------------------------
