@@ -45,6 +45,11 @@ class StepLog:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._new = not self.path.exists() or self.path.stat().st_size == 0
+        # Appending to an earlier run's file: keep its columns, whatever this run's keys are.
+        self._existing: list[str] | None = None
+        if not self._new:
+            with self.path.open(newline="", encoding="utf-8") as f:
+                self._existing = next(csv.reader(f), None)
         self._file: TextIO | None = open(self.path, "a", newline="", encoding="utf-8")  # noqa: SIM115
         self._writer: csv.DictWriter[str] | None = None
         self._flush_interval_s = flush_interval_s
@@ -58,7 +63,7 @@ class StepLog:
             extra = [k for k in row if k not in STEPS_CSV_COLUMNS]
             self._writer = csv.DictWriter(
                 self._file,
-                fieldnames=[*STEPS_CSV_COLUMNS, *extra],
+                fieldnames=self._existing or [*STEPS_CSV_COLUMNS, *extra],
                 restval="",
                 extrasaction="ignore",
             )
