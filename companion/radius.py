@@ -8,7 +8,7 @@
   minus its air velocity (airspeed along the air-relative heading). Both velocities are low-pass
   filtered (time constant ``radius_smoothing_s``) and the radius only moves when the wanted value
   differs from the current one by more than ``radius_hysteresis_m``, so the orbit does not jitter
-  with the estimate.
+  with the estimate; it then slews to the new value at ``RADIUS_SLEW_M_S`` instead of jumping.
 """
 
 from __future__ import annotations
@@ -22,6 +22,8 @@ from companion.config import GuidanceConfig, VehicleConfig
 from companion.validation import finite, finite_array
 
 Vec2 = NDArray[np.float64]
+
+RADIUS_SLEW_M_S = 2.0  # auto: how fast the orbit radius moves to a new wanted value
 
 
 def flyable_radius_m(r_min_m: float, airspeed_m_s: float, relative_speed_m_s: float) -> float:
@@ -44,6 +46,7 @@ class RadiusPolicy:
         self._target_vel: Vec2 | None = None
         self._wind: Vec2 | None = None
         self._radius_m: float | None = None
+        self._moving = False
 
     @property
     def wind_enu_m_s(self) -> Vec2 | None:
@@ -55,6 +58,7 @@ class RadiusPolicy:
         self._target_vel = None
         self._wind = None
         self._radius_m = None
+        self._moving = False
 
     def update(
         self,
@@ -96,8 +100,16 @@ class RadiusPolicy:
             flyable_radius_m(self._v.r_min_m, self._v.airspeed_m_s, float(np.hypot(*rel)))
             + self._g.radius_margin_m
         )
-        if self._radius_m is None or abs(wanted - self._radius_m) > self._g.radius_hysteresis_m:
+        if self._radius_m is None:
             self._radius_m = wanted
+        elif self._moving or abs(wanted - self._radius_m) > self._g.radius_hysteresis_m:
+            # Slew, not jump: a step in R is a step in radial error the orbit must recover from.
+            step = RADIUS_SLEW_M_S * dt
+            if abs(wanted - self._radius_m) <= step:
+                self._radius_m, self._moving = wanted, False
+            else:
+                self._radius_m += math.copysign(step, wanted - self._radius_m)
+                self._moving = True
         return self._radius_m
 
 

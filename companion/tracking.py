@@ -63,6 +63,9 @@ HOLD_ENTER_FRACTION = 0.02
 HOLD_ENTER_HEADING_RAD = math.radians(10.0)
 HOLD_EXIT_FRACTION = 0.10
 HOLD_EXIT_HEADING_RAD = math.radians(60.0)
+# The vector field (R > r_min or a moving centre) pulls back from further out than re-planning
+# to a moving circle would; leave it only beyond this.
+HOLD_EXIT_FRACTION_FIELD = 0.25
 HOLD_APPROACH_FRACTION = 0.3  # inward course angle atan(e / (this R)) for a radial error e
 HOLD_HEADING_GAIN_1_S = 1.0  # turn rate per rad of course error
 SLIDE_MAX_SPEED = 0.02  # centre slower than this fraction of V: the R = r_min slide law
@@ -291,9 +294,12 @@ class Tracker:
         # The centre's velocity through the air mass (the laws' frame).
         v_c = np.asarray(predict(t)[1], dtype=np.float64)[:2] - wind[:2]
         centre_now = self._centre(t, 0.0, predict, wind, altitude_m)
-        if g.law == "time-optimal":
+        # The autopilot flies its own orbit in the loiter style: the law is not flown, only
+        # STEP 1-2's predicted centre C_{t+t*} is used, so there is no hold to latch.
+        flies_law = self._cfg.output.style != "autopilot-loiter"
+        if g.law == "time-optimal" and flies_law:
             hold_turn = self._circle_hold(pos - centre_now, heading, r, v_c)
-        elif self._in_band(pos - centre_now, r):
+        elif flies_law and self._in_band(pos - centre_now, r):
             # Lyapunov laws in C's band: t* = 0, the law itself keeps the circle (§4.2).
             t_star, centre, converged, iterations, kind = 0.0, centre_now, True, 0, "in-band"
         if hold_turn is not None:
@@ -318,6 +324,7 @@ class Tracker:
                 self._solved_t_s, self._solved_kind = t, kind
             if (
                 g.law == "time-optimal"
+                and flies_law
                 and prev_t_star < ARRIVAL_S
                 and t_star > prev_t_star + ARRIVAL_JUMP_S
             ):
@@ -337,7 +344,9 @@ class Tracker:
         else:
             turn, body = self._command(rel, heading, attitude, r, v_c)
         self._prev_turn_rate = turn
-        self._commands.append((t, turn))
+        # Only rate setpoints are flown as commanded; otherwise dead-reckon straight.
+        if self._cfg.output.style == "rates":
+            self._commands.append((t, turn))
         while self._commands and self._commands[0][0] < t - 2.0 * MAX_DEAD_RECKON_S:
             self._commands.pop(0)
         target_now = np.asarray(predict(t)[0], dtype=np.float64)
@@ -440,7 +449,7 @@ class Tracker:
         err = _wrap(course - heading)
         e = abs(d - r)
         if self._holding:
-            self._holding = e <= HOLD_EXIT_FRACTION * r and abs(err) <= HOLD_EXIT_HEADING_RAD
+            self._holding = e <= HOLD_EXIT_FRACTION_FIELD * r and abs(err) <= HOLD_EXIT_HEADING_RAD
         else:
             self._holding = e <= HOLD_ENTER_FRACTION * r and abs(err) <= HOLD_ENTER_HEADING_RAD
         if not self._holding:

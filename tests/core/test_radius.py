@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from companion.config import parse_config
-from companion.radius import RadiusPolicy, flyable_radius_m
+from companion.radius import RADIUS_SLEW_M_S, RadiusPolicy, flyable_radius_m
 
 V, R_MIN = 20.0, 80.0
 
@@ -59,14 +59,17 @@ def test_auto_does_not_jitter_with_a_noisy_speed_estimate() -> None:
     for k in range(2000):  # 100 s at 20 Hz, 4 m/s East with 0.5 m/s noise per axis
         v = np.array([4.0, 0.0, 0.0]) + rng.normal(0.0, 0.5, 3)
         radii.append(p.update(0.05 * k, v))
-    late = np.array(radii[600:])
-    assert len(np.unique(late)) <= 2  # at most one step after settling
+    late = np.array(radii[1000:])
+    moves = np.diff(late)[np.diff(late) != 0.0]
+    # settled: at most one slow slew in one direction, not a jitter following the noise
+    assert np.all(moves > 0.0) or np.all(moves < 0.0)
+    assert np.ptp(late) <= 3.0 + 0.5
     wanted = flyable_radius_m(R_MIN, V, 4.0) + 5.0
     assert abs(late[-1] - wanted) <= 3.0 + 0.5
     # without hysteresis and smoothing it would follow the noise every step
     q = _policy("auto", radius_margin_m=5.0, radius_hysteresis_m=0.0, radius_smoothing_s=0.0)
     raw = [q.update(0.05 * k, np.array([4.0, 0, 0]) + rng.normal(0.0, 0.5, 3)) for k in range(200)]
-    assert len(np.unique(raw)) > 100
+    assert len(np.unique(raw)) > 50
 
 
 def test_auto_follows_a_real_change_of_speed() -> None:
@@ -74,6 +77,9 @@ def test_auto_follows_a_real_change_of_speed() -> None:
     for k in range(400):
         r = p.update(0.05 * k, np.zeros(3))
     assert r == pytest.approx(R_MIN)
+    radii = [r]
     for k in range(400, 1400):  # the target speeds up to 6 m/s for 50 s (10 time constants)
-        r = p.update(0.05 * k, np.array([6.0, 0.0, 0.0]))
-    assert abs(r - flyable_radius_m(R_MIN, V, 6.0)) <= 2.0
+        radii.append(p.update(0.05 * k, np.array([6.0, 0.0, 0.0])))
+    assert abs(radii[-1] - flyable_radius_m(R_MIN, V, 6.0)) <= 2.0
+    # it slews, it does not jump: a step in R would be a step in radial error
+    assert np.max(np.abs(np.diff(radii))) <= RADIUS_SLEW_M_S * 0.05 + 1e-9
