@@ -117,7 +117,10 @@ class Daemon:
         self.latency_s: deque[float] = deque(maxlen=200_000)  # wall: arrival -> sent
         self.latency_cpu_s: deque[float] = deque(maxlen=200_000)  # this thread's CPU in between
         self._stop = threading.Event()
-        self._next_step_t: float | None = None
+        self._last_step_t: float | None = None
+        self._last_sample_t: float | None = None
+        self._answered_sample_t: float | None = None  # stamp of the last sample a step answered
+        self._sample_interval_s: float | None = None  # smoothed spacing of vehicle samples
         self._fresh_arrival: float | None = None  # perf_counter of an unanswered vehicle sample
         self._fresh_arrival_cpu = 0.0  # thread_time at that arrival
         self._last_hb_rx_mono: float | None = None
@@ -221,8 +224,9 @@ class Daemon:
     def _wait_s(self) -> float:
         wait = _MAX_WAIT_S
         clock = self.decoder.clock
-        if self._next_step_t is not None and clock.started:
-            wait = min(wait, clock.mono_at(self._next_step_t) - self._mono())
+        if self._last_step_t is not None and clock.started:
+            due_t = self._last_step_t + self._fallback_s()
+            wait = min(wait, clock.mono_at(due_t) - self._mono())
         return max(0.0, wait)
 
     def _wait(self, timeout_s: float) -> None:
@@ -251,6 +255,11 @@ class Daemon:
                 self.core.on_vehicle(ev)
                 self._fresh_arrival = time.perf_counter()
                 self._fresh_arrival_cpu = time.thread_time()
+                if self._last_sample_t is not None and ev.t_s > self._last_sample_t:
+                    dt = ev.t_s - self._last_sample_t
+                    ema = self._sample_interval_s
+                    self._sample_interval_s = dt if ema is None else 0.8 * ema + 0.2 * dt
+                self._last_sample_t = ev.t_s
                 self._last_vehicle_mono = mono
             elif isinstance(ev, TargetSample):
                 self.core.on_target(ev)
@@ -337,22 +346,45 @@ class Daemon:
             )
         return self.encoder
 
+    def _samples_drive(self) -> bool:
+        """Vehicle samples come at least as often as steps: answer each one as it arrives."""
+        dt = self._sample_interval_s
+        return dt is not None and dt <= 1.1 * self.period_s
+
+    def _fallback_s(self) -> float:
+        """Vehicle time after the last step at which the clock steps without a new sample."""
+        return 1.5 * self.period_s if self._samples_drive() else self.period_s
+
     def _maybe_step(self, mono: float) -> None:
+        """Step at ``output.rate_hz`` of vehicle time, aligned on vehicle-sample arrivals.
+
+        When samples come at least as often as steps, a fresh sample is answered at once if its
+        stamp is at least 3/4 of a period after the last answered one (faster samples are
+        decimated to about the rate); the clock steps only if samples stop for 1.5 periods,
+        and the next sample re-aligns the phase. Slower samples: the clock keeps the rate and
+        a fresh sample arriving past half a period is answered at once.
+        """
         clock = self.decoder.clock
         if not clock.started or self._ensure_encoder() is None:
             return
         t = clock.now(mono)
-        if self._next_step_t is None:
-            self._next_step_t = t
-        due = t >= self._next_step_t or (
-            self._fresh_arrival is not None and t >= self._next_step_t - 0.5 * self.period_s
-        )
+        last = self._last_step_t
+        fresh = self._fresh_arrival is not None
+        sample_t = self._last_sample_t
+        if last is None:
+            due = True
+        elif self._samples_drive() and fresh and sample_t is not None:
+            anchor = self._answered_sample_t
+            due = anchor is None or sample_t - anchor >= 0.75 * self.period_s
+        else:
+            since = t - last
+            due = since >= self._fallback_s() or (fresh and since >= 0.5 * self.period_s)
         if not due:
             return
         self._step(t)
-        self._next_step_t += self.period_s
-        if self._next_step_t < t:
-            self._next_step_t = t + self.period_s  # fell behind: do not burst to catch up
+        self._last_step_t = t
+        if fresh:
+            self._answered_sample_t = sample_t
 
     def _time_boot_ms(self, t_s: float) -> int:
         last = self.decoder.last_time_boot_ms
