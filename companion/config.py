@@ -30,6 +30,10 @@ LogLevel = Literal["DEBUG", "INFO", "WARNING", "ERROR"]
 RadiusChoice = Literal["min", "auto"]
 
 GRAVITY_M_S2 = 9.80665
+# ArduPlane's default WP_LOITER_RAD: a guided point closer than this is circled, not flown to.
+ARDUPLANE_WP_LOITER_RAD_M = 60.0
+# Waypoint-style carrots must lie well beyond that circle (DESIGN.md "How the autopilots ...").
+ARDUPLANE_MIN_CARROT_M = 2.0 * ARDUPLANE_WP_LOITER_RAD_M
 
 
 class ConfigError(ValueError):
@@ -106,10 +110,19 @@ class VehicleConfig:
     roll_limit_deg: float = field(
         default=45.0,
         metadata=_meta(
-            "bank limit; r_min must be flyable within it: V^2 / (g tan limit) <= r_min",
+            "bank limit; r_min must be flyable within it: V^2 / (eta g tan limit) <= r_min",
             unit="deg",
             lo=5.0,
             hi=80.0,
+        ),
+    )
+    turn_efficiency: float = field(
+        default=1.0,
+        metadata=_meta(
+            "eta: the airframe turns at eta g tan(bank) / V (ArduPlane SITL plane: 0.75); "
+            "ardupilot rates send bank atan(V w / (eta g))",
+            lo=0.3,
+            hi=1.0,
         ),
     )
     roll_rate_max_rad_s: float = field(
@@ -513,15 +526,22 @@ def _parse_section(name: str, cls: type, data: Any) -> Any:
     return cls(**kwargs)
 
 
+def bank_limited_radius_m(v: VehicleConfig) -> float:
+    """V^2 / (eta g tan(roll limit)): the tightest turn the airframe flies at its bank limit."""
+    return v.airspeed_m_s**2 / (
+        v.turn_efficiency * GRAVITY_M_S2 * math.tan(math.radians(v.roll_limit_deg))
+    )
+
+
 def _cross_checks(cfg: Config) -> None:
     """Constraints between keys (DESIGN.md "Physical limits worth knowing")."""
     v = cfg.vehicle
-    r_bank_m = v.airspeed_m_s**2 / (GRAVITY_M_S2 * math.tan(math.radians(v.roll_limit_deg)))
+    r_bank_m = bank_limited_radius_m(v)
     if v.r_min_m < r_bank_m:
         raise ConfigError(
             f"vehicle.r_min_m = {v.r_min_m!r} is not flyable within vehicle.roll_limit_deg = "
-            f"{v.roll_limit_deg!r} at vehicle.airspeed_m_s = {v.airspeed_m_s!r}: allowed "
-            f"[{r_bank_m:.1f}, 5000] m"
+            f"{v.roll_limit_deg!r} at vehicle.airspeed_m_s = {v.airspeed_m_s!r} with "
+            f"vehicle.turn_efficiency = {v.turn_efficiency!r}: allowed [{r_bank_m:.1f}, 5000] m"
         )
     g = cfg.guidance
     if not isinstance(g.radius, str) and g.radius < v.r_min_m:
@@ -549,6 +569,29 @@ def _cross_checks(cfg: Config) -> None:
             f"link.source_compid = {cfg.link.source_compid!r} equals link.autopilot_compid: "
             f"allowed any other value in [1, 255] (191 = onboard computer)"
         )
+
+
+def config_warnings(cfg: Config) -> list[str]:
+    """Accepted but doubtful settings, one sentence each naming the key (for check-config / logs).
+
+    ArduPlane circles a guided point at WP_LOITER_RAD instead of flying through it, so a
+    waypoint-style carrot inside that circle is orbited and the plane drifts off the target.
+    """
+    v, o = cfg.vehicle, cfg.output
+    out: list[str] = []
+    if v.profile == "ardupilot" and o.style == "waypoints":
+        carrot_m = o.lookahead_m if o.lookahead_m is not None else o.lookahead_s * v.airspeed_m_s
+        if carrot_m < ARDUPLANE_MIN_CARROT_M:
+            key = "output.lookahead_m" if o.lookahead_m is not None else "output.lookahead_s"
+            value = o.lookahead_m if o.lookahead_m is not None else o.lookahead_s
+            out.append(
+                f"{key} = {value!r} puts the carrot {carrot_m:.0f} m ahead, not well beyond "
+                f"ArduPlane's WP_LOITER_RAD (default {ARDUPLANE_WP_LOITER_RAD_M:g} m): the plane "
+                f"may circle the carrot; use a carrot >= {ARDUPLANE_MIN_CARROT_M:g} m "
+                f"(lookahead_s >= {ARDUPLANE_MIN_CARROT_M / v.airspeed_m_s:.1f} s at "
+                f"vehicle.airspeed_m_s = {v.airspeed_m_s!r}), or twice WP_LOITER_RAD if larger"
+            )
+    return out
 
 
 def parse_config(data: Mapping[str, Any] | None, source: str = "<dict>") -> Config:
@@ -604,10 +647,22 @@ def reference_markdown() -> str:
         "Unknown keys and out-of-range values are refused at start-up (`companion check-config`).",
         "The `origin` section is optional: without it the autopilot's HOME_POSITION is used.",
         "",
-        "Cross-key rules: `vehicle.r_min_m` >= V^2 / (g tan `vehicle.roll_limit_deg`);",
+        "Cross-key rules: `vehicle.r_min_m` >= V^2 / (eta g tan `vehicle.roll_limit_deg`),",
+        "eta = `vehicle.turn_efficiency`;",
         "a numeric `guidance.radius` >= `vehicle.r_min_m`;",
         "`lyapunov3d` needs `vehicle.model: male` and `guidance.direction: ccw`;",
-        "`link.source_compid` != `link.autopilot_compid`.",
+        "`link.source_compid` != `link.autopilot_compid`;",
+        "for ArduPlane waypoints (`vehicle.profile: ardupilot`, `output.style: waypoints`) the",
+        "carrot (`output.lookahead_m`, else `output.lookahead_s` x V) must exceed WP_LOITER_RAD:",
+        "ArduPlane circles a guided point at WP_LOITER_RAD (default 60 m) instead of flying",
+        "through it, so a carrot inside that circle is orbited and the plane drifts away from",
+        "the target. Use a carrot of at least 2 x 60 m = 120 m (6 s at 20 m/s), or twice the",
+        "autopilot's WP_LOITER_RAD if it is larger; `config_warnings` flags shorter ones.",
+        "",
+        "`vehicle.turn_efficiency` (eta) is for airframes that turn at eta g tan(bank) / V",
+        "instead of g tan(bank) / V (ArduPlane SITL's plane model: about 0.75). It changes the",
+        "ArduPlane rate encoding (bank = atan(V w / (eta g)), clipped to the roll limit) and the",
+        "r_min check above; PX4 takes body rates and is unaffected.",
         "",
         "| key | type | unit | default | min | max | meaning |",
         "|---|---|---|---|---|---|---|",

@@ -1,4 +1,4 @@
-# ArduPlane, HALE, time-optimal plan flown as a carrot point 3 s ahead on the planned path
+# ArduPlane, HALE, time-optimal plan flown as a carrot point 8 s (160 m) ahead on the planned path
 # (DO_REPOSITION in GUIDED, altitude kept). Radius "auto" leaves room for a moving target.
 link:
   autopilot: "udpin:127.0.0.1:14550"
@@ -20,6 +20,6 @@ guidance:
 output:
   style: waypoints
   rate_hz: 10
-  lookahead_s: 3.0
+  lookahead_s: 8.0
   ardupilot_waypoint_message: do_reposition
   command_period_s: 1.0

@@ -2,8 +2,10 @@
 
 Mirrors DESIGN.md "How the autopilots take commands":
 
-- ardupilot, rates: SET_ATTITUDE_TARGET, roll phi = atan(V w / g) in q (pitch 0), body rates
-  ignored (Plane reads roll and pitch from q only).
+- ardupilot, rates: SET_ATTITUDE_TARGET, roll phi = atan(V w / (eta g)) in q (pitch 0), clipped
+  to the roll limit, body rates ignored (Plane reads roll and pitch from q only). eta is the
+  airframe's turn efficiency: it turns at eta g tan(phi) / V (ArduPlane SITL's plane ~0.75), so
+  the bank is raised until the turn is the one asked for.
 - px4, rates: SET_ATTITUDE_TARGET body rates in FRD + thrust, type_mask 0x80 (attitude ignored).
 - ardupilot, waypoints / loiter: COMMAND_INT MAV_CMD_DO_REPOSITION (or MISSION_ITEM_INT with
   current = 2), param2 = 0: never the CHANGE_MODE flag; param3 radius, param4 != 0 = CCW.
@@ -81,6 +83,7 @@ class SetpointEncoder:
         target_component: int,
         airspeed_m_s: float,
         roll_limit_deg: float = 45.0,
+        turn_efficiency: float = 1.0,
         ardupilot_waypoint_message: str = "do_reposition",
         command_period_s: float = 1.0,
         thrust: float = 0.5,
@@ -94,6 +97,10 @@ class SetpointEncoder:
                 "ardupilot_waypoint_message must be 'do_reposition' or 'mission_item_int', "
                 f"got {ardupilot_waypoint_message!r}"
             )
+        if not (isinstance(turn_efficiency, (int, float)) and 0.0 < turn_efficiency <= 1.0):
+            raise ValueError(f"turn_efficiency must be in (0, 1], got {turn_efficiency!r}")
+        if not (isinstance(roll_limit_deg, (int, float)) and 0.0 < roll_limit_deg < 90.0):
+            raise ValueError(f"roll_limit_deg must be in (0, 90) deg, got {roll_limit_deg!r}")
         self.profile = profile
         self.style = style
         self.frame = frame
@@ -101,6 +108,7 @@ class SetpointEncoder:
         self.target_component = target_component
         self.airspeed_m_s = airspeed_m_s
         self.roll_limit_rad = math.radians(roll_limit_deg)
+        self.turn_efficiency = float(turn_efficiency)
         self.waypoint_message = ardupilot_waypoint_message
         self.command_period_s = command_period_s
         self.thrust = thrust
@@ -158,7 +166,7 @@ class SetpointEncoder:
         if self.profile == "ardupilot":
             v = sp.airspeed_m_s or (vehicle.airspeed_m_s if vehicle else self.airspeed_m_s)
             # A left turn (w > 0) is a negative (left-wing-down) roll in FRD.
-            roll = -math.atan(v * sp.turn_rate_rad_s / GRAVITY_M_S2)
+            roll = -math.atan(v * sp.turn_rate_rad_s / (self.turn_efficiency * GRAVITY_M_S2))
             roll = max(-self.roll_limit_rad, min(self.roll_limit_rad, roll))
             yaw = heading_to_yaw_ned(vehicle.heading_rad) if vehicle else 0.0
             q = euler_ned_to_quat(roll, 0.0, yaw)

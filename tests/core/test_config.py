@@ -161,3 +161,46 @@ def test_docs_config_md_lists_every_key_and_is_current() -> None:
     for s in key_specs():
         assert f"`{s.path}`" in text, s.path
     assert text == cfgmod.reference_markdown()
+
+
+@pytest.mark.parametrize("bad", [0.29, 1.01, 0.0])
+def test_turn_efficiency_out_of_range_is_refused_naming_the_key(bad: float) -> None:
+    with pytest.raises(ConfigError) as exc:
+        parse_config({"vehicle": {"turn_efficiency": bad}}, source="x.yaml")
+    msg = str(exc.value)
+    assert "vehicle.turn_efficiency" in msg and repr(bad) in msg and "[0.3, 1]" in msg
+
+
+def test_r_min_check_uses_the_turn_efficiency() -> None:
+    # V = 20, 45 deg: the tightest turn is V^2 / (eta g tan 45) = 40.79 / eta m.
+    base = {"airspeed_m_s": 20.0, "roll_limit_deg": 45.0, "r_min_m": 60.0}
+    r_bank = 20.0**2 / (0.6 * cfgmod.GRAVITY_M_S2)  # 67.98 m > 60
+    assert cfgmod.bank_limited_radius_m(
+        parse_config({"vehicle": {**base, "r_min_m": 70.0, "turn_efficiency": 0.6}}).vehicle
+    ) == pytest.approx(r_bank)
+    assert parse_config({"vehicle": {**base, "turn_efficiency": 0.75}}).vehicle.r_min_m == 60.0
+    with pytest.raises(ConfigError) as exc:
+        parse_config({"vehicle": {**base, "turn_efficiency": 0.6}})
+    msg = str(exc.value)
+    assert "vehicle.r_min_m" in msg and "vehicle.turn_efficiency = 0.6" in msg
+    assert f"[{r_bank:.1f}, 5000]" in msg
+
+
+def test_ardupilot_waypoint_carrot_inside_loiter_radius_is_warned() -> None:
+    def warn(output: dict[str, object], profile: str = "ardupilot") -> list[str]:
+        out = {"style": "waypoints", **output}
+        return cfgmod.config_warnings(
+            parse_config({"vehicle": {"profile": profile}, "output": out})
+        )
+
+    w = warn({"lookahead_s": 3.0})  # 60 m at 20 m/s: on ArduPlane's WP_LOITER_RAD
+    assert len(w) == 1 and "output.lookahead_s" in w[0] and "WP_LOITER_RAD" in w[0]
+    assert "output.lookahead_m = 100.0" in warn({"lookahead_m": 100.0})[0]
+    assert warn({"lookahead_s": 6.0}) == []  # 120 m = 2 x 60 m
+    assert warn({"lookahead_s": 3.0}, profile="px4") == []  # PX4 flies through the point
+    assert cfgmod.config_warnings(parse_config({"output": {"style": "rates"}})) == []
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
+def test_shipped_configs_raise_no_warning(path: Path) -> None:
+    assert cfgmod.config_warnings(load_config(path)) == []

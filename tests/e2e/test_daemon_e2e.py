@@ -177,7 +177,7 @@ def test_stationary_time_optimal_rates_capture_and_hold(
         # not flown to; the shipped 3 s (60 m) is exactly that radius.
         (
             "ardupilot", "ap_stationary.yaml", "ardupilot_hale_waypoints.yaml",
-            {"output": {"lookahead_s": 8.0}}, "COMMAND_INT",
+            {}, "COMMAND_INT",
         ),
         (
             "px4", "px4_stationary.yaml", "px4_hale_rates.yaml",

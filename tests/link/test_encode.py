@@ -88,6 +88,57 @@ def test_ardupilot_rates_roll_clipped_to_limit() -> None:
     assert quat_to_euler_ned(m.q)[0] == pytest.approx(-math.radians(60.0), abs=1e-6)
 
 
+@pytest.mark.parametrize("eta", [1.0, 0.75, 0.5])
+def test_ardupilot_rates_bank_compensates_turn_efficiency(eta: float) -> None:
+    # The airframe turns at eta g tan(phi) / V: phi = atan(V w / (eta g)) gives back w.
+    w = 0.12
+    m = one(
+        enc("ardupilot", turn_efficiency=eta).encode(
+            RateSetpoint(w), state=TRACK, t_s=1, time_boot_ms=1, vehicle=vehicle()
+        )
+    )
+    roll = quat_to_euler_ned(m.q)[0]
+    assert roll == pytest.approx(-math.atan(22.0 * w / (eta * GRAVITY_M_S2)), abs=1e-6)
+    flown = eta * GRAVITY_M_S2 * math.tan(-roll) / 22.0
+    assert flown == pytest.approx(w, rel=1e-6)
+
+
+def test_ardupilot_rates_turn_efficiency_still_clipped_to_roll_limit() -> None:
+    # 22 * 0.4 / (0.5 g) = 1.79 -> 60.8 deg > 60: clipped; with eta 1, 41.9 deg: not clipped.
+    sp = RateSetpoint(0.4)
+    clipped = one(
+        enc("ardupilot", turn_efficiency=0.5).encode(
+            sp, state=TRACK, t_s=1, time_boot_ms=1, vehicle=vehicle()
+        )
+    )
+    assert quat_to_euler_ned(clipped.q)[0] == pytest.approx(-math.radians(60.0), abs=1e-6)
+    free = one(enc("ardupilot").encode(sp, state=TRACK, t_s=1, time_boot_ms=1, vehicle=vehicle()))
+    assert quat_to_euler_ned(free.q)[0] > -math.radians(59.0)
+
+
+@pytest.mark.parametrize("eta", [0.0, -0.5, 1.5, float("nan")])
+def test_turn_efficiency_out_of_range_refused(eta: float) -> None:
+    with pytest.raises(ValueError, match="turn_efficiency"):
+        enc("ardupilot", turn_efficiency=eta)
+
+
+def test_px4_rates_ignore_turn_efficiency() -> None:
+    sp = RateSetpoint(0.1, body_rates_flu_rad_s=np.array([0.05, 0.02, 0.1]))
+    a, b = (
+        one(
+            enc("px4", turn_efficiency=e).encode(
+                sp, state=TRACK, t_s=1, time_boot_ms=1, vehicle=None
+            )
+        )
+        for e in (1.0, 0.6)
+    )
+    assert (a.body_roll_rate, a.body_pitch_rate, a.body_yaw_rate) == (
+        b.body_roll_rate,
+        b.body_pitch_rate,
+        b.body_yaw_rate,
+    )
+
+
 def test_px4_rates_body_rates_frd() -> None:
     sp = RateSetpoint(0.1, body_rates_flu_rad_s=np.array([0.05, 0.02, 0.1]))
     m = one(enc("px4").encode(sp, state=TRACK, t_s=1, time_boot_ms=1, vehicle=vehicle()))
