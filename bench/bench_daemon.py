@@ -100,6 +100,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup", type=float, default=5.0, help="unmeasured start (s)")
     ap.add_argument("--rate-hz", type=float, default=50.0, help="telemetry and control rate")
     ap.add_argument("--law", default="time-optimal", choices=["time-optimal", "lyapunov2d"])
+    ap.add_argument(
+        "--profile", default=None, help="run the daemon under cProfile, writing stats here"
+    )
     args = ap.parse_args(argv)
 
     import pymap3d
@@ -122,8 +125,10 @@ def main(argv: list[str] | None = None) -> int:
     (tmp / "bench.yaml").write_text(yaml.safe_dump(cfg))
     err_path = tmp / "daemon.stderr"
     with err_path.open("wb") as err:
+        prof = ["-m", "cProfile", "-o", str(Path(args.profile).resolve())] if args.profile else []
+        cmd = [sys.executable, *prof, "-m", "companion.app.cli", "run", "--config"]
         proc = subprocess.Popen(
-            [sys.executable, "-m", "companion.app.cli", "run", "--config", str(tmp / "bench.yaml")],
+            [*cmd, str(tmp / "bench.yaml")],
             cwd=REPO, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True,
         )  # fmt: skip
     enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)

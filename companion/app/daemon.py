@@ -3,17 +3,20 @@
 One iteration: wait for a packet or the next step; decode what arrived into the core; every
 ``1 / output.rate_hz`` of *vehicle* time call ``core.step`` and send what it decided; then the
 housekeeping (our HEARTBEAT at 1 Hz, systemd's watchdog, stream requests, link-loss checks).
-A step is taken as soon as a fresh vehicle position arrives if it is due within half a period,
-so a setpoint leaves right after the state it answers. The heartbeat and the watchdog are only
-sent from here: a stuck loop stops both. Setpoint None sends nothing at all.
+Vehicle samples streamed at about the step rate are each answered as they arrive (a setpoint
+leaves right after the state it answers); faster streams are decimated to the rate. The
+heartbeat and the watchdog are only sent from here: a stuck loop stops both. Setpoint None sends
+nothing at all.
 """
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import select
 import signal
+import statistics
 import threading
 import time
 from collections import deque
@@ -44,6 +47,9 @@ HEARTBEAT_PERIOD_S = 1.0
 STREAM_RETRY_S = 5.0
 HOME_WAIT_S = 5.0
 _MAX_WAIT_S = 0.05
+# Spacing of vehicle samples: the median of this many recent stamp differences, so one gap or
+# one burst (a late stream catching up) does not switch the scheduling mode.
+_INTERVAL_WINDOW = 15
 
 
 class Core(Protocol):
@@ -120,7 +126,8 @@ class Daemon:
         self._last_step_t: float | None = None
         self._last_sample_t: float | None = None
         self._answered_sample_t: float | None = None  # stamp of the last sample a step answered
-        self._sample_interval_s: float | None = None  # smoothed spacing of vehicle samples
+        self._intervals: deque[float] = deque(maxlen=_INTERVAL_WINDOW)  # recent sample spacings
+        self._sample_interval_s: float | None = None  # their median
         self._fresh_arrival: float | None = None  # perf_counter of an unanswered vehicle sample
         self._fresh_arrival_cpu = 0.0  # thread_time at that arrival
         self._last_hb_rx_mono: float | None = None
@@ -192,6 +199,11 @@ class Daemon:
         if stop_event is not None:
             self._stop = stop_event
         self.open()
+        # Start-up (numpy, scipy via filterpy, pymavlink's dialect) leaves ~10^5 long-lived
+        # objects; a full collection traversing them pauses the loop for tens of ms. Frozen,
+        # the collector only scans what the run itself allocates.
+        gc.collect()
+        gc.freeze()
         try:
             while not self._stop.is_set():
                 self.iterate()
@@ -256,9 +268,8 @@ class Daemon:
                 self._fresh_arrival = time.perf_counter()
                 self._fresh_arrival_cpu = time.thread_time()
                 if self._last_sample_t is not None and ev.t_s > self._last_sample_t:
-                    dt = ev.t_s - self._last_sample_t
-                    ema = self._sample_interval_s
-                    self._sample_interval_s = dt if ema is None else 0.8 * ema + 0.2 * dt
+                    self._intervals.append(ev.t_s - self._last_sample_t)
+                    self._sample_interval_s = statistics.median(self._intervals)
                 self._last_sample_t = ev.t_s
                 self._last_vehicle_mono = mono
             elif isinstance(ev, TargetSample):
@@ -358,11 +369,12 @@ class Daemon:
     def _maybe_step(self, mono: float) -> None:
         """Step at ``output.rate_hz`` of vehicle time, aligned on vehicle-sample arrivals.
 
-        When samples come at least as often as steps, a fresh sample is answered at once if its
-        stamp is at least 3/4 of a period after the last answered one (faster samples are
-        decimated to about the rate); the clock steps only if samples stop for 1.5 periods,
-        and the next sample re-aligns the phase. Slower samples: the clock keeps the rate and
-        a fresh sample arriving past half a period is answered at once.
+        Samples at about the rate (median spacing 3/4 to 1.1 periods) are each answered at
+        once, a late one and the on-time one after it alike; faster ones are decimated: a fresh
+        sample is answered if its stamp is at least 3/4 of a period after the last answered one.
+        Either way the clock steps only if samples stop for 1.5 periods, and the next sample
+        re-aligns the phase. Slower samples: the clock keeps the rate and a fresh sample
+        arriving past half a period is answered at once.
         """
         clock = self.decoder.clock
         if not clock.started or self._ensure_encoder() is None:
@@ -375,7 +387,10 @@ class Daemon:
             due = True
         elif self._samples_drive() and fresh and sample_t is not None:
             anchor = self._answered_sample_t
-            due = anchor is None or sample_t - anchor >= 0.75 * self.period_s
+            dt = self._sample_interval_s
+            every = dt is not None and dt >= 0.75 * self.period_s
+            gap = math.inf if anchor is None else sample_t - anchor
+            due = gap > 0.0 and (every or gap >= 0.75 * self.period_s)
         else:
             since = t - last
             due = since >= self._fallback_s() or (fresh and since >= 0.5 * self.period_s)
