@@ -13,6 +13,9 @@ vehicle:
   airspeed_m_s: 20.0
   r_min_m: 80.0
   roll_limit_deg: 45.0
+  # the scenario's airframe turns at 0.75 g tan(bank) / V, as ArduPlane SITL's plane does
+  # (DESIGN.md): the bank sent for a turn rate w is atan(V w / (0.75 g)).
+  turn_efficiency: 0.75
 target:
   source: global_position_int
   sysid: 2
@@ -22,11 +25,13 @@ target:
 guidance:
   law: time-optimal
   # A target driving at 5 m/s under a 4 m/s wind: the exact r_min circle is not flyable
-  # (DESIGN.md "Physical limits": R >= r (1 + v / V)^2). The simulated ArduPlane turns at
-  # 0.75 g tan(bank) / V (DESIGN.md, measured on ArduPlane SITL) while the rate setpoints assume
-  # g tan(bank) / V, so at u_max it turns like r = 80 / 0.75 = 107 m: flyable from
-  # 107 (1 + (5 + 3.9) / 20)^2 = 223 m; 240 m leaves room for the gusts.
-  # (radius: auto estimates the speeds online but moves R mid-orbit.)
+  # (DESIGN.md "Physical limits": R >= r (1 + v / V)^2). With the bank compensated for
+  # vehicle.turn_efficiency the airframe turns at u_max = V / r_min (80 m at 34 deg), and
+  # radius: auto (r_min (1 + |v - W| / V)^2 + 5 m, 157-167 m measured) passes. That needs the
+  # daemon to hand vehicle.turn_efficiency to the setpoint encoder (companion/app/daemon.py);
+  # until it does, the plane turns only 75 % of the rate asked for, i.e. like r = 80 / 0.75 =
+  # 107 m, flyable from 107 (1 + (5 + 3.9) / 20)^2 = 223 m, and auto (~170 m) is NOT captured.
+  # 240 m passes either way.
   radius: 240.0
   direction: ccw
 output:
