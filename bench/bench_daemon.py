@@ -17,6 +17,7 @@ target at 5 Hz, and measures
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import os
 import re
@@ -38,11 +39,11 @@ ORIGIN = (-35.363262, 149.165237, 584.0)
 G = 9.80665
 
 
-def _cpu_s(pid: int) -> float:
-    """utime + stime of ``pid`` in seconds (Linux /proc)."""
+def _cpu_s(pid: int) -> tuple[float, float]:
+    """(utime, stime) of ``pid`` in seconds (Linux /proc)."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     ticks = os.sysconf("SC_CLK_TCK")
-    return (int(fields[11]) + int(fields[12])) / ticks
+    return int(fields[11]) / ticks, int(fields[12]) / ticks
 
 
 def _roll_of_q(q: list[float]) -> float:
@@ -150,8 +151,13 @@ def main(argv: list[str] | None = None) -> int:
         roll = 0.0
         tgt = pymap3d.enu2geodetic(300.0, 250.0, 0.0, *ORIGIN)
         period = 1.0 / args.rate_hz
+        # The bench's own collector must not stall it mid-measurement either.
+        gc.collect()
+        gc.freeze()
         t0 = time.monotonic()
         k = 0
+        late: list[float] = []  # how late each tick was sent (the bench's own jitter)
+        skipped = 0
         pending: float | None = None  # send time of the GPI awaiting its setpoint
         latencies: list[float] = []
         misses = 0
@@ -165,7 +171,14 @@ def main(argv: list[str] | None = None) -> int:
             if cpu0 is None and t >= args.warmup:
                 cpu0, wall0 = _cpu_s(proc.pid), now
                 latencies.clear()
-                misses = 0
+                late.clear()
+                misses = skipped = 0
+            # An autopilot stream drops a late tick rather than sending two back to back.
+            behind = int((t - k * period) / period)
+            if behind >= 1:
+                k += behind
+                skipped += behind
+            late.append(t - k * period)
             # integrate the airframe at the telemetry rate
             w = -G * math.tan(roll) / 20.0
             w = max(-0.25, min(0.25, w))
@@ -228,7 +241,9 @@ def main(argv: list[str] | None = None) -> int:
         sock.close()
     assert cpu0 is not None and wall0 is not None
     lat_ms = np.array(latencies) * 1e3
-    cpu_pct = 100.0 * (cpu1 - cpu0) / (wall1 - wall0)
+    user_pct = 100.0 * (cpu1[0] - cpu0[0]) / (wall1 - wall0)
+    sys_pct = 100.0 * (cpu1[1] - cpu0[1]) / (wall1 - wall0)
+    late_ms = np.array(late) * 1e3
     log = err_path.read_text(errors="replace")
     own = re.search(
         r"latency p50 ([0-9.]+) ms p99 ([0-9.]+) ms \(CPU p50 ([0-9.]+) ms p99 ([0-9.]+) ms\)", log
@@ -246,7 +261,16 @@ def main(argv: list[str] | None = None) -> int:
             f"  daemon's own (decoded -> written, whole run): wall p50 {own[1]} ms  p99 {own[2]} "
             f"ms; its CPU in between p50 {own[3]} ms  p99 {own[4]} ms"
         )
-    print(f"  CPU: {cpu_pct:.1f} % of one core per second of flight")
+    print(
+        f"  CPU: {user_pct + sys_pct:.1f} % of one core per second of flight "
+        f"(user {user_pct:.1f} %, system {sys_pct:.1f} %)"
+    )
+    if len(late_ms):
+        print(
+            f"  bench's own send lateness: p50 {np.percentile(late_ms, 50):.3f} ms  p99 "
+            f"{np.percentile(late_ms, 99):.3f} ms  max {late_ms.max():.3f} ms; {skipped} ticks "
+            f"dropped for lateness"
+        )
     decode_us, encode_us = link_layer_cost_us()
     print(
         f"  link layer alone (in-process): GLOBAL_POSITION_INT decode {decode_us:.1f} us, "

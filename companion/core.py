@@ -77,6 +77,10 @@ class CompanionCore:
         self._hold_centre: Vec3 | None = None
         self._hold_radius_m: float | None = None
         self._last_named_t_s: float | None = None
+        # Forecasts of the unchanged filter, by time: the tracker's countdown between t*
+        # re-solves asks for the same absolute time every step. This step's and the last's.
+        self._preds: dict[float, TargetPrediction] = {}
+        self._preds_prev: dict[float, TargetPrediction] = {}
 
     # -- inputs ------------------------------------------------------------------------------
 
@@ -85,7 +89,18 @@ class CompanionCore:
 
     def on_target(self, s: TargetSample) -> None:
         """Estimator update (§4.2 STEP 0); refused samples are counted in estimator.rejections."""
+        self._preds, self._preds_prev = {}, {}
         self.estimator.update(s.t_s, s.pos_enu_m, s.vel_enu_m_s)
+
+    def _predict(self, t_s: float) -> TargetPrediction:
+        """``estimator.predict``, remembered while the filter is unchanged (callers copy)."""
+        p = self._preds.get(t_s)
+        if p is None:
+            p = self._preds_prev.get(t_s)
+            if p is None:
+                p = self.estimator.predict(t_s)
+            self._preds[t_s] = p
+        return p
 
     def on_autopilot_status(self, s: AutopilotStatus) -> None:
         self._status = s
@@ -107,10 +122,11 @@ class CompanionCore:
         last = self.estimator.last_update_t_s
         prediction_ok = False
         if pred is not None:
-            cov = pred.pos_cov_m2[:2, :2]
-            prediction_ok = math.sqrt(float(np.linalg.eigvalsh(cov)[-1])) < (
-                cfg.target.max_predict_std_m
-            )
+            # largest eigenvalue of the symmetric horizontal block, in closed form
+            c = pred.pos_cov_m2
+            a, b, d = float(c[0, 0]), float(c[1, 0]), float(c[1, 1])
+            lam = 0.5 * (a + d) + math.hypot(0.5 * (a - d), b)
+            prediction_ok = math.sqrt(max(lam, 0.0)) < cfg.target.max_predict_std_m
         return SupervisorInputs(
             link_up=self._link_up,
             armed=st is not None and st.armed,
@@ -124,7 +140,8 @@ class CompanionCore:
     def step(self, t_s: float) -> CoreOutput:
         """One control step at vehicle time ``t_s`` (§4.2 STEP 1-3 under supervision)."""
         t = finite("t_s", t_s)
-        pred = self.estimator.predict(t) if self.estimator.initialised else None
+        self._preds_prev, self._preds = self._preds, {}
+        pred = self._predict(t) if self.estimator.initialised else None
         decision = self.supervisor.step(self._inputs(t, pred))
         setpoint: Setpoint | None = None
         result: TrackResult | None = None
@@ -168,13 +185,12 @@ class CompanionCore:
 
     def _track(self, t: float, pred: TargetPrediction, veh: VehicleSample) -> TrackResult:
         radius = self._radius(t, pred, veh)
-        est = self.estimator
         alt = None if self.config.guidance.law == "lyapunov3d" else self._circle_altitude(veh)
         wind = self.radius_policy.wind_enu_m_s
         wind3 = None if wind is None else np.array([wind[0], wind[1], 0.0])
 
         def predict(tt: float) -> tuple[Vec3, Vec3]:
-            p = pred if tt == t else est.predict(tt)
+            p = pred if tt == t else self._predict(tt)
             return p.pos_enu_m, p.vel_enu_m_s
 
         return self.tracker.step(t, veh, predict, radius, altitude_m=alt, wind_enu_m_s=wind3)
@@ -183,7 +199,7 @@ class CompanionCore:
         """Loiter at the last good estimate: the filtered position at the last accepted sample."""
         if self._hold_centre is None:
             last = self.estimator.last_update_t_s
-            c = self.estimator.predict(last if last is not None else t).pos_enu_m.copy()
+            c = self._predict(last if last is not None else t).pos_enu_m.copy()
             g = self.config.guidance
             if g.law == "lyapunov3d":
                 c[2] += g.height_above_target_m

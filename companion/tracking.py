@@ -184,6 +184,7 @@ class Tracker:
         self._prev_turn_rate: float | None = None
         self._holding = False
         self._solved_t_s: float | None = None
+        self._solved_at_s = 0.0  # t + t* of the last re-solve: C's time, fixed while t* counts down
         self._solved_kind = ""
         self._commands: list[tuple[float, float]] = []  # (time issued, turn rate), recent
 
@@ -245,11 +246,17 @@ class Tracker:
     # -- STEP 1 + 2 --------------------------------------------------------------------------
 
     def _centre(
-        self, t_s: float, t_star: float, predict: Predictor, wind: Vec3, alt_m: float | None
+        self,
+        t_s: float,
+        t_star: float,
+        predict: Predictor,
+        wind: Vec3,
+        alt_m: float | None,
+        at_s: float | None = None,
     ) -> Vec3:
         """C_{t+t*}: z(t + t*) - W t*, at the circle's altitude (3D: present target altitude
-        plus ``height_above_target_m``; 2D: ``alt_m``)."""
-        c = np.array(predict(t_s + t_star)[0], dtype=np.float64)
+        plus ``height_above_target_m``; 2D: ``alt_m``). ``at_s``: t + t* when already known."""
+        c = np.array(predict(t_s + t_star if at_s is None else at_s)[0], dtype=np.float64)
         c[:2] -= wind[:2] * t_star
         if self._cfg.guidance.law == "lyapunov3d":
             # The target's present altitude: a climb-rate estimate extrapolated over t* would
@@ -316,12 +323,16 @@ class Tracker:
             ):
                 # Between re-solves the plan's own clock runs: t* decreases with time.
                 t_star, converged, iterations, kind = prev_t_star, True, 0, self._solved_kind
-                centre = self._centre(t, t_star, predict, wind, altitude_m)
+                # The same instant as at the re-solve (t + t* is constant while t* counts down):
+                # passed as it is, the forecast there is the one already made.
+                at = self._solved_at_s if t_star > 0.0 else None
+                centre = self._centre(t, t_star, predict, wind, altitude_m, at_s=at)
             else:
                 t_star, centre, converged, iterations, kind = self._solve_t_star(
                     t, pos, heading, attitude, r, predict, wind, altitude_m
                 )
                 self._solved_t_s, self._solved_kind = t, kind
+                self._solved_at_s = t + t_star
             if (
                 g.law == "time-optimal"
                 and flies_law
