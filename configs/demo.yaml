@@ -25,14 +25,10 @@ target:
 guidance:
   law: time-optimal
   # A target driving at 5 m/s under a 4 m/s wind: the exact r_min circle is not flyable
-  # (DESIGN.md "Physical limits": R >= r (1 + v / V)^2). With the bank compensated for
-  # vehicle.turn_efficiency the airframe turns at u_max = V / r_min (80 m at 34 deg), and
-  # radius: auto (r_min (1 + |v - W| / V)^2 + 5 m, 157-167 m measured) passes. That needs the
-  # daemon to hand vehicle.turn_efficiency to the setpoint encoder (companion/app/daemon.py);
-  # until it does, the plane turns only 75 % of the rate asked for, i.e. like r = 80 / 0.75 =
-  # 107 m, flyable from 107 (1 + (5 + 3.9) / 20)^2 = 223 m, and auto (~170 m) is NOT captured.
-  # 240 m passes either way.
-  radius: 240.0
+  # (DESIGN.md "Physical limits": R >= r_min (1 + |v - W| / V)^2). With the bank compensated
+  # for vehicle.turn_efficiency the airframe turns at V / r_min, and auto picks the smallest
+  # flyable circle plus guidance.radius_margin_m (157-167 m measured on this scenario).
+  radius: auto
   direction: ccw
 output:
   style: rates

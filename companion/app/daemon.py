@@ -352,6 +352,7 @@ class Daemon:
                 target_component=pinned[1],
                 airspeed_m_s=self.config.vehicle.airspeed_m_s,
                 roll_limit_deg=self.config.vehicle.roll_limit_deg,
+                turn_efficiency=self.config.vehicle.turn_efficiency,
                 ardupilot_waypoint_message=out.ardupilot_waypoint_message,
                 command_period_s=out.command_period_s,
             )
