@@ -59,7 +59,7 @@ def _summary(cfg: object) -> str:
 
 
 def _cmd_check_config(args: argparse.Namespace) -> int:
-    from companion.config import ConfigError, load_config
+    from companion.config import ConfigError, config_warnings, load_config
 
     try:
         cfg = load_config(args.file)
@@ -68,6 +68,8 @@ def _cmd_check_config(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     print(f"{args.file}: valid")
     print(_summary(cfg))
+    for warning in config_warnings(cfg):
+        print(f"warning: {warning}", file=sys.stderr)
     return EXIT_OK
 
 
@@ -82,7 +84,7 @@ def _single_threaded_blas() -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     _single_threaded_blas()
     from companion.app.daemon import run
-    from companion.config import ConfigError, load_config
+    from companion.config import ConfigError, config_warnings, load_config
 
     try:
         cfg = load_config(args.config)
@@ -90,6 +92,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"companion: {exc}", file=sys.stderr)
         return EXIT_USAGE
     _setup_logging(args.log_level or cfg.log.level)
+    for warning in config_warnings(cfg):
+        logging.getLogger("companion").warning("config: %s", warning)
     notifier = _notifier()
     return run(cfg, log_dir=args.log_dir, notifier=notifier)
 

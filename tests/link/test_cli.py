@@ -30,6 +30,20 @@ def test_check_config_refusal_exits_2_naming_the_key(
     assert "output.rate_hz" in err and "500" in err
 
 
+def test_check_config_warns_about_a_carrot_inside_the_loiter_circle(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    shipped = (REPO / "configs" / "ardupilot_hale_waypoints.yaml").read_text()
+    assert cli.main(["check-config", str(REPO / "configs" / "ardupilot_hale_waypoints.yaml")]) == 0
+    assert "warning" not in capsys.readouterr().err
+    short = tmp_path / "short.yaml"
+    short.write_text(shipped.replace("lookahead_s: 8.0", "lookahead_s: 3.0"))
+    assert "lookahead_s: 3.0" in short.read_text()
+    assert cli.main(["check-config", str(short)]) == 0
+    err = capsys.readouterr().err
+    assert "warning" in err and "output.lookahead_s" in err and "WP_LOITER_RAD" in err
+
+
 def test_run_with_bad_config_exits_2(tmp_path: Path) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text("link: {nope: 1}\n")
