@@ -163,18 +163,16 @@ def test_stationary_time_optimal_rates_capture_and_hold(
     assert abs(t_cap - t_opt) <= 0.05 * t_opt
     assert res.sent("SET_ATTITUDE_TARGET")
     assert res.sent("NAMED_VALUE_FLOAT") and res.sent("STATUSTEXT")
-    # Held within 2 % of r over the whole last lap. Known core limitation (reported): its
-    # 'circle-hold' commands u_max open loop, so an offset of the flown circle left at arrival
-    # (1.6 to 3.3 m measured) is not corrected; that shows as XFAIL with the figure.
-    if last_worst > 0.02 * R_MIN_M:
-        pytest.xfail(f"last lap max radial error {last_worst:.2f} m > 2 % of r (core circle-hold)")
+    # Held within 2 % of r over the whole last lap (the core's circle hold slides the
+    # vehicle's turning centre onto the circle's centre, so an arrival offset is corrected).
+    assert last_worst <= 0.02 * R_MIN_M, f"last lap max radial error {last_worst:.2f} m"
 
 
 @pytest.mark.parametrize(
     ("profile", "scenario", "config", "extra", "message"),
     [
-        # lookahead 8 s (160 m): a carrot inside ArduPlane's loiter radius (60 m) is circled,
-        # not flown to; the shipped 3 s (60 m) is exactly that radius.
+        # the shipped lookahead (8 s, 160 m): a carrot inside ArduPlane's loiter radius
+        # (60 m) would be circled, not flown to.
         (
             "ardupilot", "ap_stationary.yaml", "ardupilot_hale_waypoints.yaml",
             {}, "COMMAND_INT",
