@@ -104,6 +104,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--profile", default=None, help="run the daemon under cProfile, writing stats here"
     )
+    ap.add_argument(
+        "--fifo",
+        action="store_true",
+        help="daemon and bench SCHED_FIFO 10 (as a unit with CPUSchedulingPolicy=fifo)",
+    )
     args = ap.parse_args(argv)
 
     import pymap3d
@@ -127,7 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     err_path = tmp / "daemon.stderr"
     with err_path.open("wb") as err:
         prof = ["-m", "cProfile", "-o", str(Path(args.profile).resolve())] if args.profile else []
-        cmd = [sys.executable, *prof, "-m", "companion.app.cli", "run", "--config"]
+        fifo = ["chrt", "-f", "10"] if args.fifo else []
+        cmd = [*fifo, sys.executable, *prof, "-m", "companion.app.cli", "run", "--config"]
         proc = subprocess.Popen(
             [*cmd, str(tmp / "bench.yaml")],
             cwd=REPO, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True,
@@ -154,6 +160,8 @@ def main(argv: list[str] | None = None) -> int:
         # The bench's own collector must not stall it mid-measurement either.
         gc.collect()
         gc.freeze()
+        if args.fifo:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
         t0 = time.monotonic()
         k = 0
         late: list[float] = []  # how late each tick was sent (the bench's own jitter)
@@ -248,7 +256,10 @@ def main(argv: list[str] | None = None) -> int:
     own = re.search(
         r"latency p50 ([0-9.]+) ms p99 ([0-9.]+) ms \(CPU p50 ([0-9.]+) ms p99 ([0-9.]+) ms\)", log
     )
-    print(f"bench_daemon: law {args.law}, {args.rate_hz:g} Hz, {args.seconds:g} s measured")
+    print(
+        f"bench_daemon: law {args.law}, {args.rate_hz:g} Hz, {args.seconds:g} s measured"
+        + (", daemon and bench SCHED_FIFO 10" if args.fifo else "")
+    )
     if len(lat_ms):
         print(
             f"  latency GPI out -> SET_ATTITUDE_TARGET in (2 loopback hops): "
