@@ -66,7 +66,7 @@ def link_layer_cost_us(n: int = 2000) -> tuple[float, float]:
     )  # fmt: skip
     enc_ = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
     parser = mav2.MAVLink(None)
-    msgs = []
+    msgs: list[object] = []
     for i in range(n):
         raw = mav2.MAVLink_global_position_int_message(
             1000 + 20 * i, -353632620 + i, 1491652370, 684000, 100000, 0, 2000, 0, 9000

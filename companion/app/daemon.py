@@ -158,11 +158,13 @@ class Daemon:
             self._tlog = TlogWriter(self.log_dir / "companion.tlog")
             self._steplog = StepLog(self.log_dir / "steps.csv")
         sysid = self.config.link.autopilot_sysid or 1
+        # Without a tlog, no packet's bytes are copied out for it.
+        hook = self._on_packet if self._tlog is not None else None
         self.autopilot = MavConnection(
             self.config.link.autopilot,
             source_system=sysid,
             source_component=self.config.link.source_compid,
-            on_packet=self._on_packet,
+            on_packet=hook,
             name="autopilot",
         )
         if self.config.target.link:
@@ -170,7 +172,7 @@ class Daemon:
                 self.config.target.link,
                 source_system=sysid,
                 source_component=self.config.link.source_compid,
-                on_packet=self._on_packet,
+                on_packet=hook,
                 name="target",
             )
         _log.info(
