@@ -65,6 +65,7 @@ class TruthLog:
     def __init__(self, path: str | Path, origin: Origin | None = None) -> None:
         self.path = Path(path)
         self.origin = origin
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file: IO[str] | None = self.path.open("w", newline="", encoding="utf-8")
         self._writer = csv.writer(self._file)
         self._writer.writerow(COLUMNS)

@@ -263,16 +263,22 @@ def _child_env(extra: dict[str, str]) -> dict[str, str]:
 
 @contextlib.contextmanager
 def _sigterm_as_interrupt() -> Iterator[None]:
-    """SIGTERM to the demo behaves like Ctrl-C, so the finally blocks stop the children."""
+    """SIGTERM and SIGINT to the demo behave like Ctrl-C, so the finally blocks stop the children.
+
+    SIGINT is set explicitly: a shell without job control starts background jobs with SIGINT
+    ignored, and the demo would then not stop on ``kill -INT``.
+    """
 
     def handler(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, handler)
+    previous_term = signal.signal(signal.SIGTERM, handler)
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGTERM, previous_term)
+        signal.signal(signal.SIGINT, previous_int)
 
 
 class Progress:

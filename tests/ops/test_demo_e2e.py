@@ -70,7 +70,12 @@ def test_short_demo_writes_logs_scores_and_cleans_up(
     assert _processes_mentioning(str(out_dir)) == []
 
 
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def test_ctrl_c_stops_both_children(tmp_path: Path) -> None:
+    """Also when started as a job-less shell starts a background job: with SIGINT ignored."""
     out_dir = tmp_path / "run"
     code = "import sys; from companion.app.demo import main; sys.exit(main(sys.argv[1:]))"
     proc = subprocess.Popen(
@@ -88,6 +93,7 @@ def test_ctrl_c_stops_both_children(tmp_path: Path) -> None:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=_ignore_sigint,
     )
     try:
         deadline = time.monotonic() + 60.0

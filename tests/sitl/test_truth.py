@@ -51,6 +51,12 @@ def test_round_trip(tmp_path: Path) -> None:
             assert row["tgt_vel_e_m_s"] == tgt.vel_enu_m_s[0]
 
 
+def test_missing_parent_directories_are_created(tmp_path: Path) -> None:
+    path = tmp_path / "run" / "deep" / "truth.csv"
+    TruthLog(path).close()
+    assert path.read_text(encoding="utf-8").startswith("t_s,")
+
+
 def test_without_origin_geodetic_columns_are_empty(tmp_path: Path) -> None:
     veh = HaleVehicle(VehicleSpec())
     log = TruthLog(tmp_path / "t.csv")
