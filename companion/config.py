@@ -32,7 +32,7 @@ RadiusChoice = Literal["min", "auto"]
 GRAVITY_M_S2 = 9.80665
 # ArduPlane's default WP_LOITER_RAD: a guided point closer than this is circled, not flown to.
 ARDUPLANE_WP_LOITER_RAD_M = 60.0
-# Waypoint-style carrots must lie well beyond that circle (DESIGN.md "How the autopilots ...").
+# Waypoint-style carrots must lie well beyond that circle (docs/design.md "How the autopilots ...").
 ARDUPLANE_MIN_CARROT_M = 2.0 * ARDUPLANE_WP_LOITER_RAD_M
 
 
@@ -53,7 +53,7 @@ def _meta(
 
 @dataclass(frozen=True)
 class LinkConfig:
-    """The MAVLink connection to the autopilot (DESIGN.md "Identity on the link")."""
+    """The MAVLink connection to the autopilot (docs/design.md "Identity on the link")."""
 
     autopilot: str = field(
         default="udpin:127.0.0.1:14550",
@@ -89,7 +89,7 @@ class LinkConfig:
 
 @dataclass(frozen=True)
 class VehicleConfig:
-    """The airframe: speed, turning limits, autopilot profile (DESIGN.md "Scaling")."""
+    """The airframe: speed, turning limits, autopilot profile (docs/design.md "Scaling")."""
 
     profile: Profile = field(
         default="ardupilot", metadata=_meta("autopilot firmware: ardupilot (Plane) or px4")
@@ -136,7 +136,7 @@ class VehicleConfig:
 
     @property
     def turn_rate_max_rad_s(self) -> float:
-        """u_max = V / r_min (DESIGN.md "Scaling")."""
+        """u_max = V / r_min (docs/design.md "Scaling")."""
         return self.airspeed_m_s / self.r_min_m
 
     @property
@@ -285,7 +285,7 @@ class GuidanceConfig:
 
 @dataclass(frozen=True)
 class OutputConfig:
-    """How setpoints reach the autopilot (DESIGN.md "How the autopilots take commands")."""
+    """How setpoints reach the autopilot (docs/design.md "How the autopilots take commands")."""
 
     style: Style = field(
         default="rates",
@@ -534,7 +534,7 @@ def bank_limited_radius_m(v: VehicleConfig) -> float:
 
 
 def _cross_checks(cfg: Config) -> None:
-    """Constraints between keys (DESIGN.md "Physical limits worth knowing")."""
+    """Constraints between keys (docs/design.md "Physical limits worth knowing")."""
     v = cfg.vehicle
     r_bank_m = bank_limited_radius_m(v)
     if v.r_min_m < r_bank_m:
@@ -625,8 +625,17 @@ def load_config(path: str | Path) -> Config:
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{p}: not valid YAML: {exc}") from None
-    return parse_config(data, source=str(p))
+        where = str(exc).replace('"<unicode string>"', f'"{p}"')
+        raise ConfigError(f"{p}: not valid YAML: {where}") from None
+    if data is None:
+        # Every key has a default, but a flight program started on an empty file is a mistake.
+        raise ConfigError(f"{p}: the config file is empty (see docs/config.md)")
+    try:
+        return parse_config(data, source=str(p))
+    except ConfigError as exc:
+        if str(exc).startswith(str(p)):
+            raise
+        raise ConfigError(f"{p}: {exc}") from None
 
 
 def to_mapping(cfg: Config) -> dict[str, Any]:
