@@ -33,7 +33,7 @@ class VehicleSample:
 class TargetSample:
     """One target report (GLOBAL_POSITION_INT from the target's sysid, or FOLLOW_TARGET).
 
-    ``t_s`` is the arrival time mapped onto the vehicle's time base (DESIGN.md "Time").
+    ``t_s`` is the arrival time mapped onto the vehicle's time base (docs/design.md "Time").
     """
 
     t_s: float

@@ -1,4 +1,6 @@
-"""The orbit radius policy, ``guidance.radius`` (issue 6 "Radius", DESIGN.md "Physical limits").
+"""The orbit radius policy, ``guidance.radius``.
+
+Issue 6 "Radius"; docs/design.md "Physical limits".
 
 - ``min``: the paper's exact minimum turning radius r_min.
 - a number: that radius (config loading refuses one below r_min).

@@ -14,7 +14,7 @@ vehicle:
   r_min_m: 80.0
   roll_limit_deg: 45.0
   # the scenario's airframe turns at 0.75 g tan(bank) / V, as ArduPlane SITL's plane does
-  # (DESIGN.md): the bank sent for a turn rate w is atan(V w / (0.75 g)).
+  # (docs/design.md): the bank sent for a turn rate w is atan(V w / (0.75 g)).
   turn_efficiency: 0.75
 target:
   source: global_position_int
@@ -25,7 +25,7 @@ target:
 guidance:
   law: time-optimal
   # A target driving at 5 m/s under a 4 m/s wind: the exact r_min circle is not flyable
-  # (DESIGN.md "Physical limits": R >= r_min (1 + |v - W| / V)^2). With the bank compensated
+  # (docs/design.md "Physical limits": R >= r_min (1 + |v - W| / V)^2). With the bank compensated
   # for vehicle.turn_efficiency the airframe turns at V / r_min, and auto picks the smallest
   # flyable circle plus guidance.radius_margin_m (157-167 m measured on this scenario).
   radius: auto

@@ -1,6 +1,6 @@
 """WGS84 local tangent plane (ENU) for the simulator, written apart from companion/ on purpose.
 
-One origin per scenario; positions inside the stub are ENU metres from it (DESIGN.md, Geodesy).
+One origin per scenario; positions inside the stub are ENU metres from it (docs/design.md, Geodesy).
 """
 
 from __future__ import annotations

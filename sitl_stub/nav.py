@@ -9,7 +9,7 @@ the firmware, not copied:
   v_t^2 / rho plus a PD term on the radial error. It has no integral term, so a plane that turns
   less than asked (turn efficiency < 1) settles *outside* the commanded circle: with ArduPlane's
   default NAVL1_PERIOD and the 0.75 efficiency of ArduPlane SITL's plane model, 60 m becomes
-  ~78 m, as measured in real SITL (DESIGN.md).
+  ~78 m, as measured in real SITL (docs/design.md).
 - with ``integral_gain`` > 0 the same law removes the steady radial error, as PX4's NPFG orbit
   does (PX4 SITL: 0.7 m RMS around a fixed point).
 - :func:`goto_bank`: PX4's go-to-point for fixed wing in OFFBOARD: steer the course at the

@@ -118,7 +118,7 @@ class VehicleSpec:
 
     @property
     def max_turn_rate_rad_s(self) -> float:
-        """u_max = V / r_min (DESIGN.md, Scaling)."""
+        """u_max = V / r_min (docs/design.md, Scaling)."""
         return self.airspeed_m_s / self.r_min_m
 
 

@@ -1,4 +1,4 @@
-"""ENU/NED, heading/yaw, FLU/FRD and quaternion conversions (DESIGN.md "Conventions").
+"""ENU/NED, heading/yaw, FLU/FRD and quaternion conversions (docs/design.md "Conventions").
 
 The core uses the paper's frames: world ENU, body FLU, heading theta from East,
 counter-clockwise. MAVLink uses world NED, body FRD, yaw clockwise from North. These functions

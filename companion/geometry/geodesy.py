@@ -1,4 +1,4 @@
-"""One local tangent plane (ENU) per mission on the WGS84 ellipsoid (DESIGN.md "Geodesy").
+"""One local tangent plane (ENU) per mission on the WGS84 ellipsoid (docs/design.md "Geodesy").
 
 A flat-earth sphere is off by metres per kilometre; pymap3d's geodetic2enu / enu2geodetic are
 exact on the ellipsoid, so an orbit far from home is still round.

@@ -1,9 +1,10 @@
 """Paper §2.1: the smooth Lyapunov-LaSalle turn-rate law for the Dubins model (eq. 2.1-2.4).
 
-Written once in nondimensional units (DESIGN.md "Scaling": lengths / r_min, times x V / r_min, so
-speed 1 and u_max = 1) and scaled back to SI. In reduced coordinates (eq. before 2.3)
-x_bar = cos(theta) x + sin(theta) y and y_bar = -sin(theta) x + cos(theta) y + R, where R is the
-circle's radius; the Lyapunov function V = x_bar^2 + y_bar^2 has V' = 2 x_bar (1 - R u).
+Written once in nondimensional units (docs/design.md "Scaling": lengths / r_min, times
+x V / r_min, so speed 1 and u_max = 1) and scaled back to SI. In reduced coordinates
+(eq. before 2.3) x_bar = cos(theta) x + sin(theta) y and y_bar = -sin(theta) x + cos(theta) y + R,
+where R is the circle's radius; the Lyapunov function V = x_bar^2 + y_bar^2 has
+V' = 2 x_bar (1 - R u).
 
 Paper's case R = r_min (eq. 2.4 with the paper's example k-bar, applied in nondimensional units):
 u = a for x_bar <= -eps, u = u_max for x_bar >= 0, and in between the C-infinity transition

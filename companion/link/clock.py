@@ -1,4 +1,4 @@
-"""Vehicle time from the autopilot's time_boot_ms (DESIGN.md "Time").
+"""Vehicle time from the autopilot's time_boot_ms (docs/design.md "Time").
 
 Vehicle time between two messages is extrapolated from the monotonic clock (handed in, never
 read here) scaled by the observed rate of vehicle time over monotonic time, so a simulator

@@ -1,4 +1,4 @@
-"""One pymavlink connection, MAVLink 2 from the first byte (DESIGN.md "Identity on the link").
+"""One pymavlink connection, MAVLink 2 from the first byte (docs/design.md "Identity on the link").
 
 pymavlink speaks MAVLink 1 until it hears MAVLink 2 unless ``MAVLINK20`` is in the environment
 when the dialect is loaded, and its default source ids (255, 0) impersonate a ground station;

@@ -1,4 +1,6 @@
-"""MAVLink messages -> core_types (DESIGN.md "Conventions": NED/FRD, degE7, mm, cm/s, cdeg -> SI).
+"""MAVLink messages -> core_types: NED/FRD, degE7, mm, cm/s, cdeg -> SI.
+
+docs/design.md "Conventions".
 
 The decoder holds the little state decoding needs: the latest attitude and airspeed (joined to
 each GLOBAL_POSITION_INT), the vehicle clock, the pinned autopilot and the target filter. It

@@ -1,6 +1,6 @@
 """core_types setpoints -> MAVLink messages, per autopilot profile and output style.
 
-Mirrors DESIGN.md "How the autopilots take commands":
+Mirrors docs/design.md "How the autopilots take commands":
 
 - ardupilot, rates: SET_ATTITUDE_TARGET, roll phi = atan(V w / (eta g)) in q (pitch 0), clipped
   to the roll limit, body rates ignored (Plane reads roll and pitch from q only). eta is the
@@ -145,7 +145,7 @@ class SetpointEncoder:
     def proof_of_life(self, *, time_boot_ms: int, vehicle: VehicleSample | None) -> list[Any]:
         """PX4's pre-OFFBOARD stream: a neutral setpoint PX4 ignores outside OFFBOARD.
 
-        PX4 enters OFFBOARD only after setpoints have streamed above 2 Hz (DESIGN.md "How the
+        PX4 enters OFFBOARD only after setpoints have streamed above 2 Hz (docs/design.md "How the
         autopilots take commands"), so the pilot's switch can succeed. Rates: zero body rates
         (wings level); waypoints: a point 500 m straight ahead at the current altitude.
         """

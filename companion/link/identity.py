@@ -1,4 +1,4 @@
-"""Who may change what the daemon believes (DESIGN.md "Identity on the link").
+"""Who may change what the daemon believes (docs/design.md "Identity on the link").
 
 Only the pinned autopilot moves the vehicle state; only the configured target ids move the target.
 The autopilot is pinned by (sysid, compid) from the config, or latched when exactly one

@@ -90,7 +90,7 @@ def mode_name(profile: str, custom_mode: int) -> str:
 
 
 def engage_mode(profile: str, style: str) -> str:
-    """The mode in which the daemon may command (DESIGN.md "How the autopilots take commands").
+    """The mode in which the daemon may command (docs/design.md "How the autopilots take commands").
 
     ArduPlane takes every style only in GUIDED. PX4 takes setpoint streams only in OFFBOARD; its
     own orbit (DO_ORBIT, the autopilot-loiter baseline) is flown in HOLD.

@@ -1,4 +1,6 @@
-"""What the daemon asks of the autopilot, and its own HEARTBEAT (DESIGN.md "Identity on the link").
+"""What the daemon asks of the autopilot, and its own HEARTBEAT.
+
+docs/design.md "Identity on the link".
 
 Streams are asked for with MAV_CMD_SET_MESSAGE_INTERVAL (both firmwares) and, for ArduPilot,
 also REQUEST_DATA_STREAM (older ArduPilot and SR* stream groups). These, HOME_POSITION requests

@@ -1,4 +1,4 @@
-"""ArduPlane as a companion meets it (DESIGN.md "How the autopilots take commands").
+"""ArduPlane as a companion meets it (docs/design.md "How the autopilots take commands").
 
 Mirrors ArduPlane's GCS_MAVLink_Plane / mode_guided behaviour:
 

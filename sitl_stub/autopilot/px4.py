@@ -1,4 +1,6 @@
-"""PX4 (fixed wing, v1.16) as a companion meets it (DESIGN.md "How the autopilots take commands").
+"""PX4 (fixed wing, v1.16) as a companion meets it.
+
+docs/design.md "How the autopilots take commands".
 
 - HEARTBEAT: MAV_AUTOPILOT_PX4, custom_mode packs the main mode in bits 16-23 and the sub mode in
   bits 24-31 (px4_custom_mode union); base_mode flags as PX4's commander reports them.

@@ -2,7 +2,7 @@
 
 Pure functions of their arguments. NED/FRD and wire units (degE7, mm, cm/s, cdeg) appear only
 here: position (e, n, u) -> (x_ned, y_ned, z_ned) = (n, e, -u), yaw_ned = pi/2 - heading,
-body rates p_frd = p_flu, q_frd = -q_flu, r_frd = -r_flu (DESIGN.md, Conventions).
+body rates p_frd = p_flu, q_frd = -q_flu, r_frd = -r_flu (docs/design.md, Conventions).
 """
 
 from __future__ import annotations

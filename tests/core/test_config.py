@@ -144,6 +144,28 @@ def test_load_config_refuses_bad_yaml_and_missing_file(tmp_path: Path) -> None:
         load_config(p)
 
 
+def test_load_config_names_the_file_in_every_refusal(tmp_path: Path) -> None:
+    p = tmp_path / "site.yaml"
+    for text, key in (
+        ("output:\n  rate_hz: 500\n", "output.rate_hz"),
+        ("vehicle:\n  air_speed: 20\n", "vehicle.air_speed"),
+        ("guidance: [unclosed\n", "line 1"),
+    ):
+        p.write_text(text)
+        with pytest.raises(ConfigError) as info:
+            load_config(p)
+        message = str(info.value)
+        assert message.startswith(str(p)), message
+        assert key in message and "<unicode string>" not in message, message
+
+
+def test_an_empty_config_file_is_refused(tmp_path: Path) -> None:
+    p = tmp_path / "empty.yaml"
+    p.write_text("# nothing here\n")
+    with pytest.raises(ConfigError, match=r"empty\.yaml: the config file is empty"):
+        load_config(p)
+
+
 def test_every_key_has_unit_doc_default_and_bounds_where_numeric() -> None:
     for s in key_specs():
         assert s.doc, s.path

@@ -1,4 +1,4 @@
-"""The pure core does no I/O: walk its imports (architecture "Layers", DESIGN.md "Shape")."""
+"""The pure core does no I/O: walk its imports (architecture "Layers", docs/design.md "Shape")."""
 
 from __future__ import annotations
 

@@ -97,7 +97,7 @@ def test_lyapunov2d_converges_to_the_circle() -> None:
         f"\nlyapunov2d stationary: first within 5 % r at {first:.1f} s; "
         f"max error over 250-300 s {err[t > 250].max():.2f} m"
     )
-    # slow near C, as the paper's own example (DESIGN.md): but it gets there and stays
+    # slow near C, as the paper's own example (docs/design.md): but it gets there and stays
     assert err[t > 250.0].max() < 0.06 * R_MIN
     assert err[t > 250.0].max() < err[t < 10.0].min()
 

@@ -1,4 +1,4 @@
-"""Encoding setpoints per profile and style (DESIGN.md "How the autopilots take commands")."""
+"""Encoding setpoints per profile and style (docs/design.md "How the autopilots take commands")."""
 
 from __future__ import annotations
 

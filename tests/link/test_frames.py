@@ -1,4 +1,4 @@
-"""Frames and geodesy: round trips and the conventions of DESIGN.md "Conventions"."""
+"""Frames and geodesy: round trips and the conventions of docs/design.md "Conventions"."""
 
 from __future__ import annotations
 

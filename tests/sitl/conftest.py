@@ -23,7 +23,7 @@ MAV = mavlink2
 
 
 def hale_vehicle(profile: str, **over: Any) -> dict[str, Any]:
-    """ArduPlane SITL's plane as measured (DESIGN.md): 22 m/s, roll limit 65 deg, eff. 0.75."""
+    """ArduPlane SITL's plane as measured (docs/design.md): 22 m/s, roll limit 65 deg, eff. 0.75."""
     v: dict[str, Any] = {
         "profile": profile,
         "model": "hale",

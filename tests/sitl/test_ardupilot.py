@@ -1,4 +1,4 @@
-"""ArduPlane profile: the rules a companion meets on the real firmware (DESIGN.md, issue 5)."""
+"""ArduPlane profile: the rules a companion meets on the real firmware (docs/design.md, issue 5)."""
 
 from __future__ import annotations
 
@@ -100,7 +100,7 @@ def _loiter_radius(commanded_m: float, efficiency: float) -> float:
 def test_do_reposition_loiter_is_enlarged_as_real_arduplane_sitl_flew_it(
     commanded_m: float, measured_m: float
 ) -> None:
-    # Real ArduPlane SITL (DESIGN.md): 40 -> 60.5 m, 60 -> 78 m, 100 -> 116 m.
+    # Real ArduPlane SITL (docs/design.md): 40 -> 60.5 m, 60 -> 78 m, 100 -> 116 m.
     assert _loiter_radius(commanded_m, 0.75) == pytest.approx(measured_m, rel=0.06)
 
 

@@ -1,4 +1,4 @@
-"""PX4 profile: OFFBOARD entry and loss, setpoint styles, HOLD orbit (DESIGN.md, issue 5)."""
+"""PX4 profile: OFFBOARD entry and loss, setpoint styles, HOLD orbit (docs/design.md, issue 5)."""
 
 from __future__ import annotations
 
