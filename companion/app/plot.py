@@ -77,6 +77,8 @@ class _Run:
 
 def _load(log_dir: Path) -> tuple[_Run, Columns, Columns | None]:
     steps_path = log_dir / "steps.csv"
+    if not log_dir.is_dir():
+        raise ValueError(f"LOGDIR {str(log_dir)!r} does not exist or is not a directory")
     if not steps_path.exists():
         raise ValueError(f"LOGDIR {str(log_dir)!r} has no steps.csv")
     steps = read_columns(steps_path)
@@ -274,7 +276,10 @@ def render(
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``companion plot``; 0 on success, 1 on a bad log dir, 2 without matplotlib."""
-    parser = argparse.ArgumentParser(prog="companion plot", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="companion plot",
+        description="Ground track with the circle, and radial error with the supervision states.",
+    )
     parser.add_argument("logdir", help="directory with steps.csv (and truth.csv)")
     parser.add_argument("--out", help="PNG to write (default LOGDIR/plot.png)")
     parser.add_argument("--title", help="figure title")

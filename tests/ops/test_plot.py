@@ -48,6 +48,9 @@ def test_state_segments() -> None:
 
 def test_bad_log_dir_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     pytest.importorskip("matplotlib")
+    missing = tmp_path / "no-such-run"
+    assert plot.main([str(missing)]) == 1
+    assert "no-such-run" in (err := capsys.readouterr().err) and "does not exist" in err
     assert plot.main([str(tmp_path)]) == 1
     assert "has no steps.csv" in capsys.readouterr().err
     (tmp_path / "steps.csv").write_text("t_s,state\n")
