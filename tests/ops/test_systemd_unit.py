@@ -76,11 +76,11 @@ def _verify(unit: Path) -> subprocess.CompletedProcess[str]:
 )
 def test_systemd_analyze_verify_passes(tmp_path: Path) -> None:
     # verify also checks that ExecStart's binary exists: point it at this interpreter's
-    # `companion` script (installed by pip install -e) instead of /usr/local/bin.
+    # `companion` script (installed by pip install -e) instead of /opt/companion/venv.
     exe = Path(sys.executable).with_name("companion")
     if not exe.exists():
         pytest.skip(f"no companion entry point next to {sys.executable} (pip install -e . first)")
-    text = UNIT.read_text().replace("/usr/local/bin/companion", str(exe))
+    text = UNIT.read_text().replace("/opt/companion/venv/bin/companion", str(exe))
     unit = tmp_path / "companion.service"
     unit.write_text(text)
     result = _verify(unit)
