@@ -11,31 +11,7 @@ import time
 from pathlib import Path
 from typing import TextIO
 
-STEPS_CSV_COLUMNS: tuple[str, ...] = (
-    "t_s",
-    "state",
-    "veh_e_m",
-    "veh_n_m",
-    "veh_u_m",
-    "veh_heading_rad",
-    "veh_speed_m_s",
-    "tgt_e_m",
-    "tgt_n_m",
-    "tgt_u_m",
-    "tgt_vel_e_m_s",
-    "tgt_vel_n_m_s",
-    "tgt_cov_ee_m2",
-    "tgt_cov_nn_m2",
-    "tgt_cov_en_m2",
-    "t_star_s",
-    "centre_e_m",
-    "centre_n_m",
-    "centre_u_m",
-    "circle_radius_m",
-    "cmd_turn_rate_rad_s",
-    "cmd_kind",
-    "radial_error_m",
-)
+from companion.core import STEPS_CSV_COLUMNS
 
 
 class StepLog:
