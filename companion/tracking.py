@@ -91,12 +91,15 @@ class TrackResult:
     kind: str  # "rates" / "waypoints" / "loiter" plus the plan kind, for the log
 
 
-def coordinated_body_rates(turn_rate_rad_s: float, airspeed_m_s: float) -> Vec3:
+def coordinated_body_rates(
+    turn_rate_rad_s: float, airspeed_m_s: float, turn_efficiency: float = 1.0
+) -> Vec3:
     """FLU body rates of the steady coordinated turn at ``turn_rate_rad_s`` (> 0 left):
-    Rx(phi)^T (0, 0, w) with the bank phi = -atan(V w / g) (a left turn banks left). These,
-    not R^T (0, 0, w) at the current bank, are what a rate controller must hold for that
-    turn: at any other bank they yield another world turn rate."""
-    phi = -math.atan(airspeed_m_s * turn_rate_rad_s / GRAVITY_M_S2)
+    Rx(phi)^T (0, 0, w) with the bank phi = -atan(V w / (eta g)) (a left turn banks left; an
+    airframe that turns at eta g tan(phi) / V needs the larger bank, as the ArduPlane roll
+    encoding assumes). These, not R^T (0, 0, w) at the current bank, are what a rate
+    controller must hold for that turn: at any other bank they yield another world turn rate."""
+    phi = -math.atan(airspeed_m_s * turn_rate_rad_s / (turn_efficiency * GRAVITY_M_S2))
     return np.array([0.0, math.sin(phi) * turn_rate_rad_s, math.cos(phi) * turn_rate_rad_s])
 
 
@@ -633,7 +636,7 @@ class Tracker:
         style = self._cfg.output.style
         if style == "rates":
             if body is None:
-                body = coordinated_body_rates(turn, self._speed)
+                body = coordinated_body_rates(turn, self._speed, self._cfg.vehicle.turn_efficiency)
             return RateSetpoint(turn, body, self._speed), "rates"
         if style == "autopilot-loiter":
             return LoiterSetpoint(centre.copy(), radius_m, self._sign > 0), "loiter"

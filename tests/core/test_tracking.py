@@ -12,7 +12,7 @@ from companion.config import Config, parse_config
 from companion.core_types import LoiterSetpoint, RateSetpoint, VehicleSample, WaypointSetpoint
 from companion.guidance.lyapunov_tstar import time_to_band_2d
 from companion.guidance.time_optimal import fly_segments, plan_to_circle
-from companion.tracking import Tracker, dead_reckon
+from companion.tracking import Tracker, coordinated_body_rates, dead_reckon
 
 V, R_MIN = 20.0, 80.0
 
@@ -160,3 +160,15 @@ def test_the_2d_laws_take_the_course_from_the_velocity_not_a_stale_attitude() ->
     res = Tracker(_cfg()).step(0.0, s, predict, R_MIN)
     expected = plan_to_circle(390.0, 5.0, th_true, R_MIN, V).time_s
     assert res.t_star_s == pytest.approx(expected, abs=2e-3)
+
+
+@pytest.mark.parametrize("eta", [1.0, 0.75])
+def test_coordinated_body_rates_bank_for_the_airframe_turn_efficiency(eta: float) -> None:
+    """The body rates are (0, w sin phi, w cos phi) at the bank an airframe turning at
+    eta g tan(phi) / V needs for w; their norm is w, and that bank gives back w."""
+    w, v, g = 0.2, 20.0, 9.80665
+    body = coordinated_body_rates(w, v, eta)
+    phi = math.atan2(body[1], body[2])  # left turn, left bank: phi < 0
+    assert body[0] == 0.0
+    assert math.isclose(float(np.linalg.norm(body)), w, rel_tol=1e-12)
+    assert math.isclose(eta * g * math.tan(-phi) / v, w, rel_tol=1e-12)
