@@ -9,57 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-STEP_COLUMNS = [
-    "t_s",
-    "state",
-    "veh_e_m",
-    "veh_n_m",
-    "veh_u_m",
-    "veh_heading_rad",
-    "veh_speed_m_s",
-    "tgt_e_m",
-    "tgt_n_m",
-    "tgt_u_m",
-    "tgt_vel_e_m_s",
-    "tgt_vel_n_m_s",
-    "tgt_cov_ee_m2",
-    "tgt_cov_nn_m2",
-    "tgt_cov_en_m2",
-    "t_star_s",
-    "centre_e_m",
-    "centre_n_m",
-    "centre_u_m",
-    "circle_radius_m",
-    "cmd_turn_rate_rad_s",
-    "cmd_kind",
-    "radial_error_m",
-]
-TRUTH_COLUMNS = [
-    "t_s",
-    "sysid",
-    "e_m",
-    "n_m",
-    "u_m",
-    "lat_deg",
-    "lon_deg",
-    "alt_m",
-    "heading_rad",
-    "roll_rad",
-    "pitch_rad",
-    "airspeed_m_s",
-    "ground_speed_m_s",
-    "mode",
-    "armed",
-    "tgt_e_m",
-    "tgt_n_m",
-    "tgt_u_m",
-    "tgt_lat_deg",
-    "tgt_lon_deg",
-    "tgt_alt_m",
-    "tgt_vel_e_m_s",
-    "tgt_vel_n_m_s",
-    "last_command",
-]
+from companion.core import STEPS_CSV_COLUMNS
+from sitl_stub.truth import COLUMNS as TRUTH_CSV_COLUMNS
+
+STEP_COLUMNS = list(STEPS_CSV_COLUMNS)
+TRUTH_COLUMNS = list(TRUTH_CSV_COLUMNS)  # the simulator's own columns, as the demo reads them
 R_M = 250.0
 
 
