@@ -24,7 +24,7 @@ Model = Literal["hale", "male"]
 TargetSource = Literal["global_position_int", "follow_target"]
 Law = Literal["time-optimal", "lyapunov2d", "lyapunov3d"]
 Direction = Literal["ccw", "cw"]
-Style = Literal["rates", "waypoints", "autopilot-loiter"]
+Style = Literal["rates", "waypoints", "path", "autopilot-loiter"]
 WaypointMessage = Literal["do_reposition", "mission_item_int"]
 LogLevel = Literal["DEBUG", "INFO", "WARNING", "ERROR"]
 RadiusChoice = Literal["min", "auto"]
@@ -289,7 +289,10 @@ class OutputConfig:
 
     style: Style = field(
         default="rates",
-        metadata=_meta("rates, waypoints (carrot on the planned path), autopilot-loiter"),
+        metadata=_meta(
+            "ardupilot: rates (roll), waypoints (carrot on the planned path), autopilot-loiter; "
+            "px4: path (offboard position + velocity + acceleration), autopilot-loiter"
+        ),
     )
     rate_hz: float = field(
         default=20.0, metadata=_meta("control-step rate (§4.2 STEP 4)", unit="Hz", lo=10.0, hi=50.0)
@@ -564,11 +567,37 @@ def _cross_checks(cfg: Config) -> None:
             f"guidance.direction = {g.direction!r} is not available with guidance.law = "
             f"'lyapunov3d' (eq. 2.8-2.11 are written for C, counter-clockwise): allowed 'ccw'"
         )
+    o = cfg.output
+    allowed_styles = _STYLES_BY_PROFILE[v.profile]
+    if o.style not in allowed_styles:
+        raise ConfigError(
+            f"output.style = {o.style!r} is not available with vehicle.profile = "
+            f"{v.profile!r}: {_STYLE_REFUSALS[(v.profile, o.style)]}; allowed "
+            + ", ".join(repr(s) for s in allowed_styles)
+        )
     if cfg.link.source_compid == cfg.link.autopilot_compid:
         raise ConfigError(
             f"link.source_compid = {cfg.link.source_compid!r} equals link.autopilot_compid: "
             f"allowed any other value in [1, 255] (191 = onboard computer)"
         )
+
+
+# docs/design.md "How the autopilots take commands": what each firmware really flies.
+_STYLES_BY_PROFILE: dict[str, tuple[str, ...]] = {
+    "ardupilot": ("rates", "waypoints", "autopilot-loiter"),
+    "px4": ("path", "autopilot-loiter"),
+}
+_STYLE_REFUSALS: dict[tuple[str, str], str] = {
+    ("ardupilot", "path"): "ArduPlane flies SET_POSITION_TARGET_GLOBAL_INT only as an altitude",
+    ("px4", "rates"): (
+        "PX4 flies body rates with a fixed thrust, bypassing TECS (real PX4 SITL fell from 98 m "
+        "to 55 m and slowed to 8.5 m/s)"
+    ),
+    ("px4", "waypoints"): (
+        "PX4 flies a lone position setpoint as a go-to point and circles over it at its "
+        "tightest turn; 'path' carries the plan with its tangent and curvature"
+    ),
+}
 
 
 def config_warnings(cfg: Config) -> list[str]:

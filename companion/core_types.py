@@ -86,7 +86,21 @@ class LoiterSetpoint:
     ccw: bool
 
 
-Setpoint = RateSetpoint | WaypointSetpoint | LoiterSetpoint
+@dataclass(frozen=True)
+class PathSetpoint:
+    """A point of the path to fly, its velocity and its lateral acceleration (ENU, physical).
+
+    The path goes through ``pos_enu_m`` along ``vel_enu_m_s`` (ground velocity) and curves with
+    ``accel_enu_m_s2`` (normal to the velocity, toward the turn's centre: |a| = |v| w for a turn
+    rate w). The link layer encodes it as the autopilot reads it (PX4: docs/design.md).
+    """
+
+    pos_enu_m: Vec3
+    vel_enu_m_s: Vec3
+    accel_enu_m_s2: Vec3
+
+
+Setpoint = RateSetpoint | WaypointSetpoint | LoiterSetpoint | PathSetpoint
 
 
 @dataclass(frozen=True)

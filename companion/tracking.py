@@ -18,8 +18,10 @@ Each call is one control step at time ``t_s`` (STEP 4 is the caller repeating it
   ``height_above_target_m`` above the target. Once on the circle t* is ~0 and the centre is the
   moving target itself: the paper's quasi-static approach, re-planned every step.
 
-Output styles: rates -> RateSetpoint; waypoints -> a carrot ``lookahead`` ahead on the planned path
-(the plan's segments, or the Lyapunov law flown forward), or ahead on the circle once on it;
+Output styles: rates -> RateSetpoint; path -> PathSetpoint (the commanded turn as a path through
+the vehicle's position, its tangent and curvature); waypoints -> a carrot ``lookahead`` ahead on
+the planned path (the plan's segments, or the Lyapunov law flown forward), or ahead on the
+circle once on it;
 autopilot-loiter -> LoiterSetpoint(C_{t+t*}, R, direction).
 """
 
@@ -36,6 +38,7 @@ from numpy.typing import NDArray
 from companion.config import GRAVITY_M_S2, Config
 from companion.core_types import (
     LoiterSetpoint,
+    PathSetpoint,
     RateSetpoint,
     Setpoint,
     VehicleSample,
@@ -358,14 +361,18 @@ class Tracker:
         else:
             turn, body = self._command(rel, heading, attitude, r, v_c)
         self._prev_turn_rate = turn
-        # Only rate setpoints are flown as commanded; otherwise dead-reckon straight.
-        if self._cfg.output.style == "rates":
+        # Rate and path setpoints are flown as commanded; otherwise dead-reckon straight.
+        if self._cfg.output.style in ("rates", "path"):
             self._commands.append((t, turn))
         while self._commands and self._commands[0][0] < t - 2.0 * MAX_DEAD_RECKON_S:
             self._commands.pop(0)
         target_now = np.asarray(predict(t)[0], dtype=np.float64)
         radial = abs(math.hypot(pos[0] - target_now[0], pos[1] - target_now[1]) - r)
-        setpoint, style_kind = self._setpoint(rel, heading, centre, r, turn, body, radial)
+        setpoint: Setpoint
+        if self._cfg.output.style == "path":
+            setpoint, style_kind = self._path(pos, heading, attitude, centre, turn, wind), "path"
+        else:
+            setpoint, style_kind = self._setpoint(rel, heading, centre, r, turn, body, radial)
         return TrackResult(
             setpoint=setpoint,
             t_star_s=t_star,
@@ -618,6 +625,32 @@ class Tracker:
         return float((attitude @ u)[2]), u
 
     # -- output styles -----------------------------------------------------------------------
+
+    def _path(
+        self,
+        pos: Vec3,
+        heading: float,
+        attitude: NDArray[np.float64],
+        centre: Vec3,
+        turn_rate_rad_s: float,
+        wind: Vec3,
+    ) -> PathSetpoint:
+        """The path the law flies from here: through the vehicle's position, along its ground
+        velocity V e(theta) + W, curving with the air-mass turn's acceleration V w (left normal).
+
+        Whatever the law (§3 plan, eq. 2.4, eq. 2.9-2.11's yaw rate, the circle hold), the
+        autopilot's path follower then turns at the commanded rate: a lateral-acceleration
+        interface that keeps the autopilot's own height and airspeed control (PX4: TECS).
+        The altitude is C's; lyapunov3d's climb enters through the velocity's up component.
+        """
+        v = self._speed
+        e = np.array([math.cos(heading), math.sin(heading), 0.0])
+        left = np.array([-math.sin(heading), math.cos(heading), 0.0])
+        vel = v * e + np.array([wind[0], wind[1], 0.0])
+        if self._cfg.guidance.law == "lyapunov3d":
+            vel[2] = v * float(attitude[2, 0])
+        point = np.array([pos[0], pos[1], centre[2]])
+        return PathSetpoint(point, vel, v * turn_rate_rad_s * left)
 
     def _lookahead_m(self) -> float:
         o = self._cfg.output

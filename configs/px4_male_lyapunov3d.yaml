@@ -1,5 +1,6 @@
 # PX4 fixed-wing, MALE (3D model on SO(3), §2.2), Lyapunov body-rate law eq. 2.9-2.11, the
-# circle 100 m above the target, FLU body rates in OFFBOARD.
+# circle 100 m above the target, flown as offboard path setpoints in OFFBOARD (the law's turn
+# as the path's curvature, its climb as the velocity's up component; TECS holds the airspeed).
 link:
   autopilot: "udpin:127.0.0.1:14540"
   autopilot_sysid: 1
@@ -23,5 +24,5 @@ guidance:
   sigma: 4.0
   height_above_target_m: 100.0
 output:
-  style: rates
+  style: path
   rate_hz: 25

@@ -2,11 +2,16 @@
 
 Mirrors docs/design.md "How the autopilots take commands":
 
-- ardupilot, rates: SET_ATTITUDE_TARGET, roll phi = atan(V w / (eta g)) in q (pitch 0), clipped
-  to the roll limit, body rates ignored (Plane reads roll and pitch from q only). eta is the
-  airframe's turn efficiency: it turns at eta g tan(phi) / V (ArduPlane SITL's plane ~0.75), so
+- ardupilot, rates: SET_ATTITUDE_TARGET, type_mask 0xC6, roll phi = atan(V w / (eta g)) in q,
+  clipped to the roll limit. GCS_MAVLINK_Plane::handle_set_attitude_target forces roll, pitch
+  AND yaw whenever the attitude bit (0x80) is clear, and a forced yaw is a rudder command
+  (Plane::calc_nav_yaw_coordinated): only "attitude ignored, roll-rate bit clear" forces the roll
+  alone, leaving pitch and throttle to TECS and the rudder to the yaw damper. eta is the
+  airframe's turn efficiency: it turns at eta g tan(phi) / V (ArduPlane SITL's plane ~0.70), so
   the bank is raised until the turn is the one asked for.
-- px4, rates: SET_ATTITUDE_TARGET body rates in FRD + thrust, type_mask 0x80 (attitude ignored).
+- px4, path: SET_POSITION_TARGET_GLOBAL_INT, type_mask 0x0C00 (position, velocity and
+  acceleration), flown by FixedwingPositionControl::control_auto_path (NPFG + TECS): see
+  :meth:`SetpointEncoder._path`.
 - ardupilot, waypoints / loiter: COMMAND_INT MAV_CMD_DO_REPOSITION (or MISSION_ITEM_INT with
   current = 2), param2 = 0: never the CHANGE_MODE flag; param3 radius, param4 != 0 = CCW.
 - px4, waypoints: SET_POSITION_TARGET_GLOBAL_INT (go-to-point, OFFBOARD); px4 autopilot-loiter:
@@ -29,6 +34,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from companion.core_types import (
     LoiterSetpoint,
+    PathSetpoint,
     RateSetpoint,
     Setpoint,
     StatusText,
@@ -36,7 +42,7 @@ from companion.core_types import (
     VehicleSample,
     WaypointSetpoint,
 )
-from companion.geometry.frames import euler_ned_to_quat, flu_to_frd, heading_to_yaw_ned
+from companion.geometry.frames import enu_to_ned, euler_ned_to_quat, flu_to_frd
 from companion.geometry.geodesy import LocalFrame
 
 GRAVITY_M_S2 = 9.80665
@@ -47,11 +53,24 @@ MAV_DO_REPOSITION_FLAGS_CHANGE_MODE = 1
 MAV_FRAME_GLOBAL = 0
 MAV_FRAME_GLOBAL_INT = 5
 # SET_ATTITUDE_TARGET type_mask bits
-ATT_IGNORE_BODY_RATES = 0x07
+ATT_IGNORE_ROLL_RATE = 0x01
+ATT_IGNORE_PITCH_RATE = 0x02
+ATT_IGNORE_YAW_RATE = 0x04
 ATT_IGNORE_THROTTLE = 0x40
 ATT_IGNORE_ATTITUDE = 0x80
+# ArduPlane: roll alone from q (attitude ignored, roll-rate bit clear): 0xC6.
+ARDUPLANE_ROLL_ONLY = (
+    ATT_IGNORE_ATTITUDE | ATT_IGNORE_PITCH_RATE | ATT_IGNORE_YAW_RATE | ATT_IGNORE_THROTTLE
+)
 # SET_POSITION_TARGET_*: ignore velocity, acceleration, yaw and yaw rate (position only).
 POS_TARGET_POSITION_ONLY = 0x0DF8
+# Position, velocity and acceleration used; yaw and yaw rate ignored (PX4 AUTO_PATH).
+POS_TARGET_PATH = 0x0C00
+# PX4 v1.16 FixedwingPositionControl::Run (offboard trajectory_setpoint branch) signs the path
+# curvature as -v_hat x a_n_hat (NED), the opposite of navigateLoiter's (+1/r clockwise): a
+# physical turn's acceleration gives NPFG the feed-forward of the opposite turn. The normal part
+# is mirrored about the velocity so that NPFG's feed-forward is the turn we ask for.
+PX4_PATH_NORMAL_SIGN = -1.0
 # Below this move (m) a loiter centre is not worth a new command.
 _LOITER_RESEND_MOVE_M = 1.0
 # The latched altitude follows the setpoint only when it moves by more than this (m).
@@ -90,8 +109,10 @@ class SetpointEncoder:
     ) -> None:
         if profile not in ("ardupilot", "px4"):
             raise ValueError(f"profile must be 'ardupilot' or 'px4', got {profile!r}")
-        if style not in ("rates", "waypoints", "autopilot-loiter"):
-            raise ValueError(f"style must be rates, waypoints or autopilot-loiter, got {style!r}")
+        if style not in ("rates", "waypoints", "path", "autopilot-loiter"):
+            raise ValueError(
+                f"style must be rates, waypoints, path or autopilot-loiter, got {style!r}"
+            )
         if ardupilot_waypoint_message not in ("do_reposition", "mission_item_int"):
             raise ValueError(
                 "ardupilot_waypoint_message must be 'do_reposition' or 'mission_item_int', "
@@ -139,8 +160,11 @@ class SetpointEncoder:
         if isinstance(setpoint, WaypointSetpoint):
             return self._waypoint(setpoint, t_s, time_boot_ms)
         if isinstance(setpoint, LoiterSetpoint):
-            return self._loiter(setpoint, state, t_s, time_boot_ms)
-        raise ValueError(f"setpoint must be a Rate/Waypoint/LoiterSetpoint, got {setpoint!r}")
+            return self._loiter(setpoint, state, t_s, time_boot_ms, vehicle)
+        if isinstance(setpoint, PathSetpoint):
+            self._last_cmd = None
+            return [self._path(setpoint, time_boot_ms)]
+        raise ValueError(f"setpoint must be a Rate/Waypoint/Loiter/PathSetpoint, got {setpoint!r}")
 
     def proof_of_life(self, *, time_boot_ms: int, vehicle: VehicleSample | None) -> list[Any]:
         """PX4's pre-OFFBOARD stream: a neutral setpoint PX4 ignores outside OFFBOARD.
@@ -155,6 +179,11 @@ class SetpointEncoder:
             return [self._rates(RateSetpoint(0.0, np.zeros(3)), time_boot_ms, vehicle)]
         if vehicle is None:
             return []
+        if self.style == "path":
+            # Straight ahead at the current height: wings level until the pilot engages.
+            e = np.array([math.cos(vehicle.heading_rad), math.sin(vehicle.heading_rad), 0.0])
+            straight = PathSetpoint(vehicle.pos_enu_m, self.airspeed_m_s * e, np.zeros(3))
+            return [self._path(straight, time_boot_ms)]
         ahead = vehicle.pos_enu_m + 500.0 * np.array(
             [math.cos(vehicle.heading_rad), math.sin(vehicle.heading_rad), 0.0]
         )
@@ -168,13 +197,14 @@ class SetpointEncoder:
             # A left turn (w > 0) is a negative (left-wing-down) roll in FRD.
             roll = -math.atan(v * sp.turn_rate_rad_s / (self.turn_efficiency * GRAVITY_M_S2))
             roll = max(-self.roll_limit_rad, min(self.roll_limit_rad, roll))
-            yaw = heading_to_yaw_ned(vehicle.heading_rad) if vehicle else 0.0
-            q = euler_ned_to_quat(roll, 0.0, yaw)
+            # Pitch and yaw in q are not read under 0xC6; zero them so that no reading of the
+            # mask could turn them into a pitch demand or a rudder deflection.
+            q = euler_ned_to_quat(roll, 0.0, 0.0)
             return mav2.MAVLink_set_attitude_target_message(
                 time_boot_ms,
                 self.target_system,
                 self.target_component,
-                ATT_IGNORE_BODY_RATES | ATT_IGNORE_THROTTLE,
+                ARDUPLANE_ROLL_ONLY,
                 [float(c) for c in q],
                 0.0,
                 0.0,
@@ -246,12 +276,19 @@ class SetpointEncoder:
         return [self._reposition(lat, lon, alt, radius_m=0.0, ccw=False)]
 
     def _loiter(
-        self, sp: LoiterSetpoint, state: SupervisionState, t_s: float, time_boot_ms: int
+        self,
+        sp: LoiterSetpoint,
+        state: SupervisionState,
+        t_s: float,
+        time_boot_ms: int,
+        vehicle: VehicleSample | None = None,
     ) -> list[Any]:
         lat, lon, alt = self._geodetic(np.asarray(sp.centre_enu_m, dtype=float))
+        if self.profile == "px4" and self.style == "path":
+            # PX4 leaves OFFBOARD without a >2 Hz stream: stream the circle itself as a path.
+            return [self._path(self._circle_path(sp, vehicle), time_boot_ms)]
         if self.profile == "px4" and self.style != "autopilot-loiter":
-            # PX4 leaves OFFBOARD without a >2 Hz stream: hold by streaming the point itself
-            # (PX4 circles over a position target at its tightest turn).
+            # PX4 circles over a lone position target at its tightest turn.
             return [self._position_target(lat, lon, alt, time_boot_ms)]
         key: tuple[float, ...] = (float(lat), float(lon), alt, round(sp.radius_m, 1), float(sp.ccw))
         last = self._last_cmd
@@ -265,6 +302,61 @@ class SetpointEncoder:
         if self.profile == "px4":
             return [self._orbit(lat, lon, alt, sp.radius_m, sp.ccw)]
         return [self._reposition(lat, lon, alt, radius_m=sp.radius_m, ccw=sp.ccw)]
+
+    def _circle_path(self, sp: LoiterSetpoint, vehicle: VehicleSample | None) -> PathSetpoint:
+        """The loiter circle as a path: its point nearest the vehicle, the tangent there in the
+        orbit's direction at the airspeed, and the centripetal acceleration V^2 / R."""
+        c = np.asarray(sp.centre_enu_m, dtype=float)
+        pos = c + np.array([sp.radius_m, 0.0, 0.0]) if vehicle is None else vehicle.pos_enu_m
+        phi = math.atan2(pos[1] - c[1], pos[0] - c[0])
+        radial = np.array([math.cos(phi), math.sin(phi), 0.0])
+        sign = 1.0 if sp.ccw else -1.0
+        tangent = sign * np.array([-radial[1], radial[0], 0.0])
+        v = self.airspeed_m_s
+        point = c + sp.radius_m * radial
+        point[2] = c[2]
+        return PathSetpoint(point, v * tangent, -(v * v / sp.radius_m) * radial)
+
+    def _path(self, sp: PathSetpoint, time_boot_ms: int) -> Any:
+        """PX4 offboard path: SET_POSITION_TARGET_GLOBAL_INT, type_mask 0x0C00.
+
+        mavlink_receiver.cpp handle_message_set_position_target_global_int takes lat/lon/alt
+        (AMSL in MAV_FRAME_GLOBAL_INT), NED velocity and acceleration; with the velocity finite
+        FixedwingPositionControl flies FW_POSCTRL_MODE_AUTO_PATH (control_auto_path): NPFG
+        follows the line through the point along the velocity with the curvature taken from
+        the acceleration's normal part (PX4_PATH_NORMAL_SIGN), TECS holds the altitude and the
+        airspeed. The altitude is latched like the other position styles'.
+        """
+        lat, lon, alt = self._geodetic(np.asarray(sp.pos_enu_m, dtype=float))
+        vel = np.asarray(sp.vel_enu_m_s, dtype=float)
+        acc = np.asarray(sp.accel_enu_m_s2, dtype=float)
+        speed_h = math.hypot(vel[0], vel[1])
+        if speed_h > 1e-6:
+            t_hat = np.array([vel[0] / speed_h, vel[1] / speed_h, 0.0])
+            along = float(acc @ t_hat)
+            normal = acc - along * t_hat
+            normal[2] = 0.0
+            acc = along * t_hat + PX4_PATH_NORMAL_SIGN * normal + np.array([0.0, 0.0, acc[2]])
+        v_ned = enu_to_ned(vel)
+        a_ned = enu_to_ned(acc)
+        return mav2.MAVLink_set_position_target_global_int_message(
+            time_boot_ms,
+            self.target_system,
+            self.target_component,
+            MAV_FRAME_GLOBAL_INT,
+            POS_TARGET_PATH,
+            lat,
+            lon,
+            alt,
+            float(v_ned[0]),
+            float(v_ned[1]),
+            float(v_ned[2]),
+            float(a_ned[0]),
+            float(a_ned[1]),
+            float(a_ned[2]),
+            0.0,
+            0.0,
+        )
 
     @staticmethod
     def _moved_m(a: tuple[float, ...], b: tuple[float, ...]) -> float:

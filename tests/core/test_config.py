@@ -28,7 +28,7 @@ def test_round_trip_through_yaml_with_every_section(tmp_path: Path) -> None:
         "vehicle": {"profile": "px4", "model": "male", "airspeed_m_s": 25, "r_min_m": 90.0},
         "target": {"source": "follow_target", "sysid": 9, "compid": 1, "link": "udpin:0.0.0.0:1"},
         "guidance": {"law": "lyapunov3d", "radius": 120, "eps_m": 4.5},
-        "output": {"style": "waypoints", "rate_hz": 50, "lookahead_m": 80.0},
+        "output": {"style": "path", "rate_hz": 50, "lookahead_m": 80.0},
         "origin": {"lat_deg": -35.36, "lon_deg": 149.16, "alt_m": 584.0},
         "log": {"dir": "/var/log/companion", "named_value_rate_hz": 2.0, "level": "DEBUG"},
     }
@@ -57,7 +57,7 @@ def test_the_required_configs_are_shipped() -> None:
         "ardupilot_hale_time_optimal_rates.yaml",
         "ardupilot_hale_waypoints.yaml",
         "ardupilot_hale_autopilot_loiter.yaml",
-        "px4_hale_rates.yaml",
+        "px4_hale_path.yaml",
         "px4_male_lyapunov3d.yaml",
         "px4_hale_autopilot_loiter.yaml",
     ):
@@ -208,6 +208,22 @@ def test_r_min_check_uses_the_turn_efficiency() -> None:
     assert f"[{r_bank:.1f}, 5000]" in msg
 
 
+@pytest.mark.parametrize(
+    ("profile", "style", "why"),
+    [
+        ("px4", "rates", "bypassing TECS"),
+        ("px4", "waypoints", "go-to point"),
+        ("ardupilot", "path", "altitude"),
+    ],
+)
+def test_styles_the_firmware_does_not_fly_are_refused(profile: str, style: str, why: str) -> None:
+    with pytest.raises(ConfigError) as exc:
+        parse_config({"vehicle": {"profile": profile}, "output": {"style": style}})
+    msg = str(exc.value)
+    assert f"output.style = {style!r}" in msg and f"vehicle.profile = {profile!r}" in msg
+    assert why in msg and "allowed" in msg
+
+
 def test_ardupilot_waypoint_carrot_inside_loiter_radius_is_warned() -> None:
     def warn(output: dict[str, object], profile: str = "ardupilot") -> list[str]:
         out = {"style": "waypoints", **output}
@@ -219,7 +235,6 @@ def test_ardupilot_waypoint_carrot_inside_loiter_radius_is_warned() -> None:
     assert len(w) == 1 and "output.lookahead_s" in w[0] and "WP_LOITER_RAD" in w[0]
     assert "output.lookahead_m = 100.0" in warn({"lookahead_m": 100.0})[0]
     assert warn({"lookahead_s": 6.0}) == []  # 120 m = 2 x 60 m
-    assert warn({"lookahead_s": 3.0}, profile="px4") == []  # PX4 flies through the point
     assert cfgmod.config_warnings(parse_config({"output": {"style": "rates"}})) == []
 
 

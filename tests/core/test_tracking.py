@@ -172,3 +172,34 @@ def test_coordinated_body_rates_bank_for_the_airframe_turn_efficiency(eta: float
     assert body[0] == 0.0
     assert math.isclose(float(np.linalg.norm(body)), w, rel_tol=1e-12)
     assert math.isclose(eta * g * math.tan(-phi) / v, w, rel_tol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("x", "y", "th"), [(700.0, 250.0, 2.0), (0.0, -80.0, 0.0), (300.0, 0, 1.0)]
+)
+def test_path_style_is_the_rate_law_as_a_path_through_the_vehicle(
+    x: float, y: float, th: float
+) -> None:
+    """output.style path: the same turn rate as rates, as the path's curvature w / V (its
+    acceleration V w along the left normal), through the vehicle, at C's altitude."""
+    from companion.core_types import PathSetpoint
+
+    predict = _moving((3.0, 1.0))
+    path_cfg = _cfg(vehicle={"profile": "px4"}, output={"style": "path"})
+    wind = np.array([2.0, -1.0, 0.0])
+    res = Tracker(path_cfg).step(
+        0.0, _vehicle(x, y, th, wind=(2.0, -1.0)), predict, R_MIN, altitude_m=120.0,
+        wind_enu_m_s=wind,
+    )  # fmt: skip
+    rates = Tracker(_cfg()).step(
+        0.0, _vehicle(x, y, th, wind=(2.0, -1.0)), predict, R_MIN, altitude_m=120.0,
+        wind_enu_m_s=wind,
+    )  # fmt: skip
+    sp = res.setpoint
+    assert isinstance(sp, PathSetpoint)
+    assert res.turn_rate_rad_s == pytest.approx(rates.turn_rate_rad_s)
+    assert np.allclose(sp.pos_enu_m, [x, y, 120.0])
+    e = np.array([math.cos(th), math.sin(th), 0.0])
+    assert np.allclose(sp.vel_enu_m_s, V * e + wind)  # the ground velocity of the air path
+    left = np.array([-math.sin(th), math.cos(th), 0.0])
+    assert np.allclose(sp.accel_enu_m_s2, V * res.turn_rate_rad_s * left)

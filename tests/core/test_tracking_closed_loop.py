@@ -104,7 +104,10 @@ def test_lyapunov2d_converges_to_the_circle() -> None:
 
 def test_lyapunov3d_reaches_the_altitude_band_and_the_circle() -> None:
     cfg = load_config(ROOT_CONFIGS / "px4_male_lyapunov3d.yaml")
-    cfg = dataclasses.replace(cfg, output=dataclasses.replace(cfg.output, rate_hz=20.0))
+    # The law itself: its body rates flown as commanded (the shipped path style turns them
+    # into a path for PX4's own controllers, which is flown against the simulator).
+    out = dataclasses.replace(cfg.output, rate_hz=20.0, style="rates")
+    cfg = dataclasses.replace(cfg, output=out)
     log = fly(cfg, duration_s=200.0, start=(400.0, 200.0, 0.0), start_alt_m=50.0)
     t = np.array(log.t_s)
     p = np.array(log.pos)

@@ -135,7 +135,7 @@ def report(name: str, **figures: float) -> None:
     ("profile", "scenario", "config"),
     [
         ("ardupilot", "ap_stationary.yaml", "ardupilot_hale_time_optimal_rates.yaml"),
-        ("px4", "px4_stationary.yaml", "px4_hale_rates.yaml"),
+        ("px4", "px4_stationary.yaml", "px4_hale_path.yaml"),
     ],
 )
 def test_stationary_time_optimal_rates_capture_and_hold(
@@ -161,7 +161,8 @@ def test_stationary_time_optimal_rates_capture_and_hold(
         within_2pct_after_s=(settled[-1] - tr.t_s[j]) if settled else 0.0,
     )  # fmt: skip
     assert abs(t_cap - t_opt) <= 0.05 * t_opt
-    assert res.sent("SET_ATTITUDE_TARGET")
+    setpoint = "SET_ATTITUDE_TARGET" if profile == "ardupilot" else "SET_POSITION_TARGET_GLOBAL_INT"
+    assert res.sent(setpoint)
     assert res.sent("NAMED_VALUE_FLOAT") and res.sent("STATUSTEXT")
     # Held within 2 % of r over the whole last lap (the core's circle hold slides the
     # vehicle's turning centre onto the circle's centre, so an arrival offset is corrected).
@@ -176,10 +177,6 @@ def test_stationary_time_optimal_rates_capture_and_hold(
         (
             "ardupilot", "ap_stationary.yaml", "ardupilot_hale_waypoints.yaml",
             {}, "COMMAND_INT",
-        ),
-        (
-            "px4", "px4_stationary.yaml", "px4_hale_rates.yaml",
-            {"output": {"style": "waypoints"}}, "SET_POSITION_TARGET_GLOBAL_INT",
         ),
         (
             "ardupilot", "ap_stationary.yaml", "ardupilot_hale_autopilot_loiter.yaml", {},
@@ -239,7 +236,7 @@ def _moving_figures(
     ("profile", "scenario", "config"),
     [
         ("ardupilot", "ap_convoy.yaml", "ardupilot_hale_time_optimal_rates.yaml"),
-        ("px4", "px4_convoy.yaml", "px4_hale_rates.yaml"),
+        ("px4", "px4_convoy.yaml", "px4_hale_path.yaml"),
         ("ardupilot", "ap_convoy.yaml", "ardupilot_hale_autopilot_loiter.yaml"),
         ("px4", "px4_hold_convoy.yaml", "px4_hale_autopilot_loiter.yaml"),
     ],
@@ -255,7 +252,9 @@ def test_straight_convoy_at_20_percent_of_airspeed(
     )  # fmt: skip
     modes = ("HOLD",) if scenario.startswith("px4_hold") else ENGAGE_MODES
     radius, mean, rms, worst = _moving_figures(res, settle_s=45.0, modes=modes)
-    style = "autopilot-loiter (baseline)" if loiter else "rates"
+    style = (
+        "autopilot-loiter (baseline)" if loiter else ("rates" if profile == "ardupilot" else "path")
+    )
     report(f"{profile} convoy 4 m/s {style}", radius_m=radius, steady_mean_m=mean,
            steady_rms_m=rms, steady_max_m=worst)  # fmt: skip
     # auto: r_min (1 + v/V)^2 + margin = 115 m + margin for v/V = 0.2
@@ -355,7 +354,7 @@ def _setpoints_after_reentry(res: RunResult, away_mode: int, engage_mode: int) -
 
 
 def test_px4_link_loss_and_pilot_mode_change(tmp_path: Path) -> None:
-    res = fly(tmp_path, "px4_faults.yaml", "px4_hale_rates.yaml", 100.0)
+    res = fly(tmp_path, "px4_faults.yaml", "px4_hale_path.yaml", 100.0)
     assert "link lost" in res.daemon_log and "link regained" in res.daemon_log
     offboard = 6 << 16
     n = _setpoints_after_mode_change(
@@ -388,8 +387,8 @@ def test_male_lyapunov3d(tmp_path: Path) -> None:
     mean, rms, _worst = steady(tr, err, tr.t_s[i0] + 80.0)
     _, z_rms, _z_worst = steady(tr, dz, tr.t_s[i0] + 80.0)
     report("px4 male lyapunov3d", steady_mean_m=mean, steady_rms_m=rms, height_rms_m=z_rms)
-    assert res.sent("SET_ATTITUDE_TARGET")
-    assert all(m.type_mask == 0x80 for m in res.sent("SET_ATTITUDE_TARGET"))
+    assert res.sent("SET_POSITION_TARGET_GLOBAL_INT") and not res.sent("SET_ATTITUDE_TARGET")
+    assert all(m.type_mask == 0x0C00 for m in res.sent("SET_POSITION_TARGET_GLOBAL_INT"))
     assert rms <= 0.25 * R_MIN_M and z_rms <= 20.0
 
 

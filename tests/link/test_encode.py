@@ -70,13 +70,14 @@ def test_ardupilot_rates_bank_angle(w: float) -> None:
         )
     )
     assert m.get_type() == "SET_ATTITUDE_TARGET"
-    assert m.type_mask & 0x07 == 0x07  # body rates ignored: Plane reads q only
-    assert not m.type_mask & 0x80
+    # handle_set_attitude_target: attitude ignored with the roll-rate bit clear forces the roll
+    # alone (pitch stays TECS's, no yaw becomes a rudder command); throttle stays TECS's.
+    assert m.type_mask == 0xC6
     roll, pitch, yaw = quat_to_euler_ned(m.q)
     # positive turn rate = left turn = left wing down = negative FRD roll; V from the vehicle
     assert roll == pytest.approx(-math.atan(22.0 * w / GRAVITY_M_S2), abs=1e-6)
     assert pitch == pytest.approx(0.0, abs=1e-6)
-    assert yaw == pytest.approx(math.pi / 2 - 0.3, abs=1e-6)
+    assert yaw == pytest.approx(0.0, abs=1e-6)
 
 
 def test_ardupilot_rates_roll_clipped_to_limit() -> None:
@@ -366,3 +367,53 @@ def test_px4_proof_of_life_before_offboard() -> None:
     # ArduPlane needs no proof of life, and PX4's own orbit is flown in HOLD without one.
     assert enc("ardupilot", "rates").proof_of_life(time_boot_ms=5, vehicle=v) == []
     assert enc("px4", "autopilot-loiter").proof_of_life(time_boot_ms=5, vehicle=v) == []
+
+
+def px4_curvature(m: object) -> float:
+    """The path curvature PX4 v1.16 derives from a trajectory setpoint, as its source does
+    (FixedwingPositionControl::Run, offboard branch): NED, > 0 for NPFG's clockwise turn."""
+    v = np.array([m.vx, m.vy])  # type: ignore[attr-defined]
+    a = np.array([m.afx, m.afy])  # type: ignore[attr-defined]
+    v_hat = v / np.linalg.norm(v)
+    a_n = a - (a @ v_hat) * v_hat
+    if np.linalg.norm(a_n) < 1e-9:
+        return 0.0
+    a_hat = a_n / np.linalg.norm(a_n)
+    direction = -(v_hat[0] * a_hat[1] - v_hat[1] * a_hat[0])
+    loiter_radius = direction * float(v @ v) / float(np.linalg.norm(a_n))
+    return 1.0 / loiter_radius
+
+
+@pytest.mark.parametrize("w", [0.15, -0.1, 0.0])
+def test_px4_path_carries_point_velocity_and_the_curvature_npfg_flies(w: float) -> None:
+    from companion.core_types import PathSetpoint
+
+    heading = 0.4
+    e = np.array([math.cos(heading), math.sin(heading), 0.0])
+    left = np.array([-math.sin(heading), math.cos(heading), 0.0])
+    sp = PathSetpoint(np.array([30.0, -40.0, 120.0]), 20.0 * e, 20.0 * w * left)
+    m = one(enc("px4", "path").encode(sp, state=TRACK, t_s=1, time_boot_ms=1000, vehicle=None))
+    assert m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT"
+    assert m.type_mask == 0x0C00 and m.coordinate_frame == 5  # pos + vel + acc, AMSL
+    pos = FRAME.to_enu(m.lat_int * 1e-7, m.lon_int * 1e-7, m.alt)
+    assert np.allclose(pos, [30.0, -40.0, 120.0], atol=0.02)
+    # NED velocity: north = V sin(heading), east = V cos(heading), no climb
+    assert (m.vx, m.vy, m.vz) == pytest.approx((20 * math.sin(heading), 20 * math.cos(heading), 0))
+    # A left turn (w > 0, ENU) is NPFG's counter-clockwise, negative curvature: -w / V.
+    assert px4_curvature(m) == pytest.approx(-w / 20.0, rel=1e-5, abs=1e-9)
+
+
+def test_px4_path_holding_streams_the_circle_and_proof_of_life_flies_straight() -> None:
+    e = enc("px4", "path")
+    v = vehicle(heading=0.0)  # at the origin, 100 m east of the centre below
+    hold = LoiterSetpoint(np.array([-100.0, 0.0, 150.0]), 100.0, True)
+    m = one(e.encode(hold, state=SupervisionState.HOLDING, t_s=0, time_boot_ms=1, vehicle=v))
+    assert m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT" and m.type_mask == 0x0C00
+    pos = FRAME.to_enu(m.lat_int * 1e-7, m.lon_int * 1e-7, m.alt)
+    assert np.allclose(pos, [0.0, 0.0, 150.0], atol=0.02)  # the circle's point nearest the aircraft
+    assert (m.vx, m.vy) == pytest.approx((20.0, 0.0), abs=1e-6)  # counter-clockwise: north
+    assert px4_curvature(m) == pytest.approx(-1.0 / 100.0, rel=1e-6)
+    (p,) = enc("px4", "path").proof_of_life(time_boot_ms=5, vehicle=v)
+    p = wire(p)
+    assert p.type_mask == 0x0C00 and px4_curvature(p) == 0.0
+    assert (p.vx, p.vy) == pytest.approx((0.0, 20.0), abs=1e-6)  # heading east

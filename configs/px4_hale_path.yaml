@@ -1,5 +1,6 @@
-# PX4 fixed-wing, HALE, time-optimal synthesis, body-rate setpoints in OFFBOARD
-# (SET_ATTITUDE_TARGET, type_mask 0x80; the stream must stay above 2 Hz).
+# PX4 fixed-wing, HALE, time-optimal synthesis, offboard path setpoints in OFFBOARD
+# (SET_POSITION_TARGET_GLOBAL_INT position + velocity + acceleration, flown by NPFG with TECS
+# holding height and airspeed; the stream must stay above 2 Hz).
 link:
   autopilot: "udpin:127.0.0.1:14540"
   autopilot_sysid: 1
@@ -16,5 +17,5 @@ guidance:
   law: time-optimal
   radius: min
 output:
-  style: rates
+  style: path
   rate_hz: 25
