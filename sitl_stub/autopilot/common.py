@@ -119,6 +119,10 @@ class Autopilot:
     def tick(self, t_s: float, truth: VehicleTruth) -> None:
         """Timeouts and failsafes, before the demand is computed."""
 
+    def attitude_target_stamp_ms(self, t_s: float) -> int:
+        """time_boot_ms of ATTITUDE_TARGET: the setpoint's stamp (here: now)."""
+        return self.boot_ms(t_s)
+
     # ----- time and identity ---------------------------------------------------------------------
     def boot_s(self, t_s: float) -> float:
         return max(0.0, t_s - self._boot_t0_s)
@@ -427,6 +431,8 @@ class Autopilot:
             msg = self.home_position(t_s)
         elif name == "WIND":
             msg = tm.wind(wind)
+        elif name == "ATTITUDE_TARGET":
+            msg = tm.attitude_target(self.attitude_target_stamp_ms(t_s), truth)
         else:
             return
         self.queue(msg)

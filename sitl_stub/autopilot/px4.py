@@ -86,6 +86,7 @@ class Px4(Autopilot):
         "VFR_HUD": 4.0,
         "SYSTEM_TIME": 1.0,
         "HOME_POSITION": 0.5,
+        "ATTITUDE_TARGET": 10.0,  # mavlink_main.cpp: 10 Hz on the onboard link
     }
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
@@ -96,6 +97,12 @@ class Px4(Autopilot):
         self._sp: _Setpoint | None = None
         self._sp_t_s = -math.inf
         self._stream_start_s = math.inf
+
+    def attitude_target_stamp_ms(self, t_s: float) -> int:
+        """Boot time of the last setpoint received (0 before any), frozen while none arrives:
+        PX4's MavlinkStreamAttitudeTarget re-sends the last att_sp with its own timestamp
+        (zeroed if none), streams/ATTITUDE_TARGET.hpp."""
+        return self.boot_ms(self._sp_t_s) if math.isfinite(self._sp_t_s) else 0
 
     def make_loiter(self, centre_en_m: tuple[float, float], radius_m: float, ccw: bool) -> L1Loiter:
         return L1Loiter(centre_en_m, radius_m, ccw, integral_gain=ORBIT_INTEGRAL_GAIN)

@@ -101,6 +101,25 @@ def attitude(boot_ms: int, truth: VehicleTruth) -> Any:
     )
 
 
+def attitude_target(boot_ms: int, truth: VehicleTruth) -> Any:
+    """ATTITUDE_TARGET stamped ``boot_ms``, the *setpoint's* time, not now (PX4 sends
+    att_sp.timestamp, streams/ATTITUDE_TARGET.hpp); the target is the true attitude and rates."""
+    half_r, half_p, half_y = 0.5 * truth.roll_rad, 0.5 * truth.pitch_rad, 0.5 * yaw_ned_rad(truth)
+    cr, sr = math.cos(half_r), math.sin(half_r)
+    cp, sp = math.cos(half_p), math.sin(half_p)
+    cy, sy = math.cos(half_y), math.sin(half_y)
+    q = [
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ]
+    w = truth.body_rates_flu_rad_s
+    return MAV.MAVLink_attitude_target_message(
+        boot_ms, 0, q, float(w[0]), -float(w[1]), -float(w[2]), 0.5
+    )
+
+
 def local_position_ned(
     boot_ms: int, truth: VehicleTruth, home_enu_m: tuple[float, float, float]
 ) -> Any:
