@@ -6,6 +6,8 @@ The decoder holds the little state decoding needs: the latest attitude and airsp
 each GLOBAL_POSITION_INT), the vehicle clock, the pinned autopilot and the target filter. It
 never reads a clock itself: every call carries the arrival time (monotonic seconds).
 Messages that would poison the core (lat = lon = 0, non-finite fields) are refused and counted.
+Only ``CLOCK_SOURCES`` feed the vehicle clock; a state message stamped on a time base the clock
+has not confirmed yet is refused (``rejected["unconfirmed_time_base"]``).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from companion.geometry.frames import (
     yaw_ned_to_heading,
 )
 from companion.geometry.geodesy import LocalFrame
-from companion.link.clock import VehicleClock
+from companion.link.clock import Stamp, VehicleClock
 from companion.link.identity import AutopilotPin, TargetFilter
 from companion.link.modes import decode_heartbeat, engage_mode
 
@@ -34,6 +36,25 @@ FOLLOW_TARGET_VEL = 2  # est_capabilities bit 1: velocity
 _UINT16_MAX = 65535
 # An attitude older than this (vehicle s) is not joined to a position report.
 _ATTITUDE_MAX_AGE_S = 1.0
+# Messages whose time_boot_ms is the instant of the vehicle's own state (estimator, sensors, the
+# boot clock itself), the only ones fed to the vehicle clock. Setpoint echoes are not: PX4 stamps
+# ATTITUDE_TARGET and POSITION_TARGET_LOCAL_NED with the setpoint's own timestamp
+# (streams/ATTITUDE_TARGET.hpp, POSITION_TARGET_LOCAL_NED.hpp), frozen while none arrives.
+CLOCK_SOURCES = frozenset(
+    {
+        "ATTITUDE",
+        "ATTITUDE_QUATERNION",
+        "GLOBAL_POSITION_INT",
+        "LOCAL_POSITION_NED",
+        "SYSTEM_TIME",
+        "SCALED_IMU",
+        "SCALED_IMU2",
+        "SCALED_IMU3",
+        "SCALED_PRESSURE",
+        "SCALED_PRESSURE2",
+        "SCALED_PRESSURE3",
+    }
+)
 
 
 @dataclass(frozen=True)
@@ -105,11 +126,15 @@ class LinkDecoder:
                 self.rejected["foreign_" + mtype.lower()] += 1
             return []
         events: list[Decoded] = []
-        t_boot = getattr(msg, "time_boot_ms", None)
-        if t_boot is not None:
-            if self.clock.observe(int(t_boot), mono_s):
+        if mtype in CLOCK_SOURCES:
+            t_boot = int(msg.time_boot_ms)
+            stamp = self.clock.observe(t_boot, mono_s, mtype)
+            if stamp is Stamp.PENDING:
+                self.rejected["unconfirmed_time_base"] += 1
+                return events
+            if stamp is Stamp.REBOOT:
                 events.append(LinkEvent("reboot", sysid, compid))
-            self.last_time_boot_ms = int(t_boot)
+            self.last_time_boot_ms = t_boot
         if mtype == "GLOBAL_POSITION_INT":
             events.extend(self._vehicle_position(msg))
         elif mtype == "ATTITUDE":
