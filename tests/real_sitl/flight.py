@@ -1,0 +1,299 @@
+"""One real-firmware flight: the daemon, a scripted target on its own link, and the score.
+
+The target is a path in the autopilot's own time (its time_boot_ms as the pilot link sees it,
+so a ``--speedup`` SITL drives it at the right rate), published as GLOBAL_POSITION_INT from
+system 2 at 5 Hz. The score comes from the autopilot's own GLOBAL_POSITION_INT and VFR_HUD on
+the pilot link, never from the daemon's view.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import math
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pymap3d
+import yaml
+from pymavlink import mavutil
+
+from tests.real_sitl.firmware import Pilot, process
+
+REPO = Path(__file__).resolve().parents[2]
+TARGET_SYSID = 2
+
+
+# ------------------------------------------------------------------------------------------
+# Scripted targets: ENU metres from home as a function of seconds since the engagement.
+
+
+@dataclass(frozen=True)
+class Polyline:
+    """Constant speed along straight legs through ``points_en_m``; ``turn_radius_m`` > 0
+    rounds a 180-degree reversal (a U-turn) into a half circle of that radius."""
+
+    points_en_m: tuple[tuple[float, float], ...]
+    speed_m_s: float
+    start_delay_s: float = 0.0
+
+    def at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        s = max(0.0, t_s - self.start_delay_s) * self.speed_m_s
+        pts = [np.array(p, dtype=float) for p in self.points_en_m]
+        for a, b in itertools.pairwise(pts):
+            leg = float(np.linalg.norm(b - a))
+            if s <= leg or b is pts[-1]:
+                u = (b - a) / leg
+                moving = s <= leg and t_s >= self.start_delay_s
+                p = a + min(s, leg) * u
+                return p, (u * self.speed_m_s if moving else np.zeros(2))
+            s -= leg
+        return pts[-1], np.zeros(2)
+
+
+def u_turn_road(speed_m_s: float, north_m: float = 700.0) -> Polyline:
+    """East 900 m, a U-turn (a 30 m wide loop of straight legs), back west."""
+    n = north_m
+    return Polyline(
+        ((-300.0, n), (600.0, n), (615.0, n + 15.0), (600.0, n + 30.0), (-400.0, n + 30.0)),
+        speed_m_s,
+    )
+
+
+def convoy_corners(speed_m_s: float, north_m: float = 700.0) -> Polyline:
+    """A road with three right-angle corners."""
+    n = north_m
+    return Polyline(
+        ((-300.0, n), (300.0, n), (300.0, n + 500.0), (-200.0, n + 500.0), (-200.0, n + 1100.0)),
+        speed_m_s,
+    )
+
+
+def still(north_m: float = 700.0) -> Polyline:
+    return Polyline(((0.0, north_m), (0.0, north_m + 1.0)), 0.0)
+
+
+# ------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Record:
+    """The autopilot's own telemetry during the flight (vehicle time, ENU from home)."""
+
+    t_s: list[float] = field(default_factory=list)
+    pos: list[tuple[float, float, float]] = field(default_factory=list)
+    tgt: list[tuple[float, float]] = field(default_factory=list)
+    mode: list[int] = field(default_factory=list)
+    airspeed_t_s: list[float] = field(default_factory=list)
+    airspeed_m_s: list[float] = field(default_factory=list)
+    engaged_t_s: float | None = None
+    statustexts: list[str] = field(default_factory=list)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return np.array(self.t_s), np.array(self.pos), np.array(self.tgt)
+
+
+def daemon_config(base: str, daemon_link: str, target_port: int, **over: dict[str, Any]) -> dict:
+    cfg = yaml.safe_load((REPO / "configs" / base).read_text())
+    cfg["link"]["autopilot"] = daemon_link
+    cfg.setdefault("target", {})
+    cfg["target"].update(
+        source="global_position_int", sysid=TARGET_SYSID, link=f"udpin:127.0.0.1:{target_port}"
+    )
+    for section, values in over.items():
+        cfg.setdefault(section, {}).update(values)
+    return cfg
+
+
+@contextlib.contextmanager
+def daemon(workdir: Path, cfg: dict[str, Any]) -> Iterator[subprocess.Popen[bytes]]:
+    path = workdir / "companion.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    cmd = [
+        sys.executable,
+        "-m",
+        "companion.app.cli",
+        "run",
+        "--config",
+        str(path),
+        "--log-dir",
+        str(workdir / "log"),
+    ]
+    with process(cmd, REPO, workdir / "daemon.log") as proc:
+        yield proc
+
+
+def fly(
+    pilot: Pilot,
+    target: Polyline,
+    target_port: int,
+    *,
+    engage: Callable[[], None],
+    engage_mode: int,
+    duration_s: float,
+    daemon_proc: subprocess.Popen[bytes],
+    engage_after_s: float = 10.0,
+    events: dict[float, Callable[[], None]] | None = None,
+    wall_limit_s: float = 1800.0,
+) -> Record:
+    """Publish the target, engage as the pilot after ``engage_after_s`` of vehicle time, and
+    record ``duration_s`` of vehicle time after the engagement; ``events`` run at vehicle
+    seconds after the engagement (e.g. a pilot mode change)."""
+    assert pilot.last is not None
+    home = pilot.last.get("HOME_POSITION")
+    gpi = pilot.last["GLOBAL_POSITION_INT"]
+    if home is not None:
+        lat0, lon0, alt0 = home.latitude * 1e-7, home.longitude * 1e-7, home.altitude * 1e-3
+    else:
+        lat0, lon0 = gpi.lat * 1e-7, gpi.lon * 1e-7
+        alt0 = (gpi.alt - gpi.relative_alt) * 1e-3
+    tgt_link = mavutil.mavlink_connection(
+        f"udpout:127.0.0.1:{target_port}", source_system=TARGET_SYSID, source_component=1
+    )
+    tgt_link.mav.WIRE_PROTOCOL_VERSION = "2.0"
+    rec = Record()
+    t0 = pilot.time_boot_s()
+    assert t0 is not None
+    engage_at = t0 + engage_after_s
+    pending = dict(sorted((events or {}).items()))
+    last_pub = -math.inf
+    last_engage_try = -math.inf
+    wall_end = time.monotonic() + wall_limit_s
+
+    def on_msg(m: Any) -> None:
+        kind = m.get_type()
+        if kind == "GLOBAL_POSITION_INT" and rec.engaged_t_s is not None:
+            t = m.time_boot_ms / 1000.0
+            e, n, u = pymap3d.geodetic2enu(
+                m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3, lat0, lon0, alt0
+            )
+            p, _ = target.at(t - rec.engaged_t_s)
+            rec.t_s.append(t)
+            rec.pos.append((float(e), float(n), float(u)))
+            rec.tgt.append((float(p[0]), float(p[1])))
+            rec.mode.append(pilot.mode() or -1)
+        elif kind == "VFR_HUD" and rec.engaged_t_s is not None:
+            t = pilot.time_boot_s()
+            if t is not None:
+                rec.airspeed_t_s.append(t)
+                rec.airspeed_m_s.append(float(m.airspeed))
+        elif kind == "STATUSTEXT":
+            rec.statustexts.append(str(m.text))
+
+    while time.monotonic() < wall_end:
+        if daemon_proc.poll() is not None:
+            raise AssertionError(f"the daemon exited with {daemon_proc.returncode}")
+        pilot.pump(0.02, on_msg)
+        t = pilot.time_boot_s()
+        if t is None:
+            continue
+        since = t - (rec.engaged_t_s if rec.engaged_t_s is not None else engage_at)
+        if t - last_pub >= 0.2:
+            last_pub = t
+            p, v = target.at(max(0.0, since) if rec.engaged_t_s is not None else 0.0)
+            lat, lon, alt = pymap3d.enu2geodetic(p[0], p[1], 0.0, lat0, lon0, alt0)
+            tgt_link.mav.global_position_int_send(
+                int(t * 1000) & 0xFFFFFFFF,
+                round(lat * 1e7),
+                round(lon * 1e7),
+                round(alt * 1000),
+                0,
+                round(v[1] * 100),
+                round(v[0] * 100),
+                0,
+                65535,
+            )
+        if rec.engaged_t_s is None:
+            if t >= engage_at and t - last_engage_try >= 2.0:
+                last_engage_try = t
+                engage()
+            if pilot.mode() == engage_mode and t >= engage_at:
+                rec.engaged_t_s = t
+            continue
+        while pending and since >= next(iter(pending)):
+            pending.pop(next(iter(pending)))()
+        if since >= duration_s:
+            return rec
+    raise AssertionError(f"flight not done within {wall_limit_s:.0f} s of wall time")
+
+
+# ------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Score:
+    capture_s: float  # first entry into the band that is then kept (inf: never)
+    steady_rms_m: float
+    steady_max_m: float
+    height_min_m: float
+    height_max_m: float
+    airspeed_min_m_s: float
+    airspeed_max_m_s: float
+    flown_radius_m: float
+
+    def line(self) -> str:
+        return (
+            f"capture {self.capture_s:.1f} s, steady RMS {self.steady_rms_m:.2f} m, max "
+            f"{self.steady_max_m:.2f} m, flown radius {self.flown_radius_m:.1f} m, height "
+            f"{self.height_min_m:.1f}..{self.height_max_m:.1f} m, airspeed "
+            f"{self.airspeed_min_m_s:.1f}..{self.airspeed_max_m_s:.1f} m/s"
+        )
+
+
+def score(
+    rec: Record,
+    radius_m: float,
+    band_fraction: float = 0.05,
+    steady_after_s: float = 0.0,
+    alt_ref_m: float | None = None,
+) -> Score:
+    """Radial error |d - R| to the target's true position; capture = the first time after
+    which the error stays inside ``band_fraction`` R; steady figures from capture +
+    ``steady_after_s`` (one lap is a fair choice) to the end."""
+    t, pos, tgt = rec.arrays()
+    assert rec.engaged_t_s is not None and t.size
+    d = np.hypot(pos[:, 0] - tgt[:, 0], pos[:, 1] - tgt[:, 1])
+    err = np.abs(d - radius_m)
+    outside = np.flatnonzero(err > band_fraction * radius_m)
+    if outside.size == 0:
+        k = 0
+    elif outside[-1] == err.size - 1:
+        k = err.size  # not inside at the end: never captured
+    else:
+        k = int(outside[-1]) + 1
+    captured = k < err.size
+    capture_s = float(t[k] - rec.engaged_t_s) if captured else math.inf
+    start = (t[k] + steady_after_s) if captured else t[-1] - 60.0
+    sel = t >= start
+    if not sel.any():
+        sel = t >= t[-1] - 10.0
+    h = pos[sel, 2]
+    a_t, a = np.array(rec.airspeed_t_s), np.array(rec.airspeed_m_s)
+    a_sel = a[a_t >= t[0] + 20.0] if a.size else np.array([math.nan])
+    del alt_ref_m
+    return Score(
+        capture_s=capture_s,
+        steady_rms_m=float(np.sqrt(np.mean(err[sel] ** 2))),
+        steady_max_m=float(err[sel].max()),
+        height_min_m=float(h.min()),
+        height_max_m=float(h.max()),
+        airspeed_min_m_s=float(a_sel.min()) if a_sel.size else math.nan,
+        airspeed_max_m_s=float(a_sel.max()) if a_sel.size else math.nan,
+        flown_radius_m=float(np.mean(d[sel])),
+    )
+
+
+def report(name: str, text: str) -> None:
+    """Print, and append to ``REAL_SITL_REPORT`` when set (for docs/real_sitl.md)."""
+    print(f"\nREAL_SITL {name}: {text}")
+    out = os.environ.get("REAL_SITL_REPORT")
+    if out:
+        with open(out, "a", encoding="utf-8") as f:
+            f.write(f"{name}: {text}\n")
