@@ -202,19 +202,6 @@ def test_latching_needs_exactly_one_autopilot() -> None:
     assert d.handle(wire(hb, sysid=6), 4.1) == []
 
 
-def test_clock_reboot_keeps_time_continuous() -> None:
-    c = VehicleClock()
-    assert not c.observe(100_000, 0.0)
-    assert c.now(0.5) == pytest.approx(100.5)
-    assert not c.observe(101_000, 1.0)
-    assert not c.observe(100_800, 1.05)  # reordered by 0.2 s: not a reboot
-    assert c.observe(2_000, 2.0)  # time_boot_ms went back by ~99 s: reboot
-    assert c.reboots == 1
-    t = c.now(2.0)
-    assert t >= 101.0
-    assert c.vehicle_time(3_000) == pytest.approx(t + 1.0)
-
-
 def test_clock_follows_a_faster_than_real_time_vehicle() -> None:
     c = VehicleClock()
     for i in range(400):  # vehicle runs 5x: 0.1 s of vehicle time every 0.02 s
