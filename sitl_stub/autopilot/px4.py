@@ -6,9 +6,12 @@ docs/design.md "How the autopilots take commands".
   bits 24-31 (px4_custom_mode union); base_mode flags as PX4's commander reports them.
 - OFFBOARD (main 6) is entered only if setpoints have streamed above 2 Hz for
   ``OFFBOARD_MIN_STREAM_S``; an earlier request is acked ACCEPTED and the mode stays (measured on
-  PX4 v1.16 SITL). In OFFBOARD: SET_ATTITUDE_TARGET body rates (type_mask 0x80) or attitude,
-  SET_POSITION_TARGET_GLOBAL_INT / _LOCAL_NED flown as go-to-point (loiter bits 0x3000 dropped,
-  so it circles over the point at its tightest turn). After COM_OF_LOSS_T without a setpoint it
+  PX4 v1.16 SITL). In OFFBOARD: SET_ATTITUDE_TARGET body rates (type_mask 0x80) or attitude;
+  SET_POSITION_TARGET_GLOBAL_INT / _LOCAL_NED read as mavlink_receiver.cpp does
+  (:meth:`Px4._position_target`): position + velocity = FW_POSCTRL_MODE_AUTO_PATH, flown by
+  :mod:`sitl_stub.npfg` (NPFG on the point and tangent, the curvature from the acceleration with
+  the firmware's sign), position alone = go-to-point (loiter bits 0x3000 are not read, so it
+  circles over the point at its tightest turn). After COM_OF_LOSS_T without a setpoint it
   falls back to HOLD.
 - HOLD (AUTO.LOITER): loiter at NAV_LOITER_RAD (positive = clockwise); MAV_CMD_DO_ORBIT
   (param1 radius, sign = direction, positive clockwise; x/y centre) re-centres it. The orbit
@@ -18,7 +21,7 @@ docs/design.md "How the autopilots take commands".
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
 from typing import Any, ClassVar
 
 from sitl_stub.autopilot.ardupilot import roll_pitch_of_quaternion
@@ -33,6 +36,17 @@ from sitl_stub.autopilot.common import (
 )
 from sitl_stub.mav import MAV
 from sitl_stub.nav import L1Loiter, course_bank, goto_bank
+from sitl_stub.npfg import (
+    FW_AIRSPD_MAX,
+    FW_AIRSPD_TRIM,
+    Npfg,
+    NpfgParams,
+    RollSlewRate,
+    control_interval_s,
+    normalized,
+    offboard_loiter_radius_m,
+    path_curvature,
+)
 from sitl_stub.vehicles import VehicleTruth
 
 MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO, MAIN_OFFBOARD, MAIN_STABILIZED = 1, 2, 3, 4, 6, 7
@@ -51,10 +65,17 @@ _MODE_BY_CODE = {v: k for k, v in MODE_CODES.items()}
 OFFBOARD_MIN_STREAM_S = 2.0  # PX4 docs: "more than a second"; 1.5 s was refused on v1.16 SITL
 STREAM_MAX_GAP_S = 0.5  # above 2 Hz
 ORBIT_INTEGRAL_GAIN = 0.01
+# POSITION_TARGET_TYPEMASK bits
 _POS_IGNORE = 0x7
 _VEL_IGNORE = 0x38
+_ACC_IGNORE = 0x1C0
+_FORCE_SET = 0x200
+_LOITER_BITS = 0x3000  # not POSITION_TARGET_TYPEMASK bits: v1.16's receiver never reads them
 _ATT_IGNORE = 0x80
-_GLOBAL_FRAMES = (0, 3, 10, 5, 6, 11)
+# handle_message_set_position_target_global_int takes a position only in these frames
+# (MAV_FRAME_GLOBAL_INT, _RELATIVE_ALT_INT, _TERRAIN_ALT_INT); any other frame with a position
+# is refused ("invalid coordinate frame"), a frame without a position is not checked.
+_FRAME_GLOBAL_INT, _FRAME_GLOBAL_RELATIVE_ALT_INT, _FRAME_GLOBAL_TERRAIN_ALT_INT = 5, 6, 11
 _INT32_MAX = 2**31 - 1
 
 
@@ -65,10 +86,18 @@ def custom_mode_of(main: int, sub: int) -> int:
 
 @dataclass(frozen=True)
 class _Setpoint:
-    kind: str  # "rates" | "attitude" | "point" | "course"
+    """One offboard setpoint: rates (a, b, c FRD), attitude (a roll, b pitch), course (a),
+    point / path (a east, b north, ENU metres; ``alt_m`` ENU up of pos_sp.alt; a path also has
+    ``vel_ned_m_s`` and ``loiter_radius_m`` as FixedwingPositionControl::Run() computes it)."""
+
+    kind: str  # "rates" | "attitude" | "point" | "course" | "path"
     a: float = 0.0
     b: float = 0.0
     c: float = 0.0
+    _: KW_ONLY
+    alt_m: float = math.nan
+    vel_ned_m_s: tuple[float, float, float] = (math.nan, math.nan, math.nan)
+    loiter_radius_m: float = math.nan
 
 
 class Px4(Autopilot):
@@ -97,6 +126,11 @@ class Px4(Autopilot):
         self._sp: _Setpoint | None = None
         self._sp_t_s = -math.inf
         self._stream_start_s = math.inf
+        # FixedwingPositionControl's NPFG instance and roll slew (parameters at their defaults,
+        # FW_R_LIM = the vehicle's roll limit).
+        self._npfg = Npfg(NpfgParams(roll_limit_rad=self.roll_limit_rad))
+        self._roll_slew = RollSlewRate()
+        self._path_active = False
 
     def attitude_target_stamp_ms(self, t_s: float) -> int:
         """Boot time of the last setpoint received (0 before any), frozen while none arrives:
@@ -190,8 +224,12 @@ class Px4(Autopilot):
 
     def guided_demand(self, t_s: float, truth: VehicleTruth, dt_s: float) -> Demand | None:
         if self.mode != "OFFBOARD" or self._sp is None:
+            self._path_active = False
             return None
         sp = self._sp
+        if sp.kind == "path":
+            return self._control_auto_path(truth, sp, dt_s)
+        self._path_active = False
         if sp.kind == "rates":
             return Demand(rates_frd_rad_s=(sp.a, sp.b, sp.c))
         if sp.kind == "attitude":
@@ -201,6 +239,34 @@ class Px4(Autopilot):
         else:
             bank = course_bank(truth, sp.a, self.roll_limit_rad)
         return Demand(bank, altitude_m=self.hold_altitude_m)
+
+    def _control_auto_path(self, truth: VehicleTruth, sp: _Setpoint, dt_s: float) -> Demand:
+        """FixedwingPositionControl::control_auto_path (FW_POSCTRL_MODE_AUTO_PATH).
+
+        curvature = 1 / loiter_radius (0 if NaN); navigatePathTangent -> NPFG guideToPath on
+        (vehicle, ground velocity, wind, unit velocity of the setpoint, setpoint point,
+        curvature); roll = NPFG's roll setpoint, then Run()'s roll slew (FW_PN_R_SLEW_MAX).
+        TECS holds pos_sp.alt and the airspeed: the altitude goes to the airframe's height hold
+        (a ``hale`` keeps its height anyway), the airspeed is the vehicle's. NPFG's nominal
+        airspeed is the vehicle's airspeed, its maximum that times FW_AIRSPD_MAX /
+        FW_AIRSPD_TRIM (20 / 15, the defaults). Frames: local NED (north, east).
+        """
+        dt = control_interval_s(dt_s)
+        vel, air = truth.vel_enu_m_s, truth.air_vel_enu_m_s
+        ground_vel = (float(vel[1]), float(vel[0]))
+        wind = (float(vel[1] - air[1]), float(vel[0] - air[0]))
+        pos = (float(truth.pos_enu_m[1]), float(truth.pos_enu_m[0]))
+        self._npfg.set_airspeed_nom(truth.airspeed_m_s)
+        self._npfg.set_airspeed_max(truth.airspeed_m_s * FW_AIRSPD_MAX / FW_AIRSPD_TRIM)
+        curvature = path_curvature(sp.loiter_radius_m)
+        tangent = normalized((sp.vel_ned_m_s[0], sp.vel_ned_m_s[1]))
+        self._npfg.navigate_path_tangent(pos, (sp.b, sp.a), tangent, ground_vel, wind, curvature)
+        if not self._path_active:
+            # The slew starts from the roll flown when the position controller takes over.
+            self._roll_slew.set_forced_value(truth.roll_rad)
+            self._path_active = True
+        roll = self._roll_slew.update(self._npfg.roll_setpoint, dt)
+        return Demand(roll, altitude_m=sp.alt_m)
 
     # ----- companion input ------------------------------------------------------------------------
     def _setpoint(self, sp: _Setpoint, t_s: float, what: str) -> None:
@@ -238,32 +304,81 @@ class Px4(Autopilot):
         return False
 
     def _position_target(self, msg: Any, kind: str, t_s: float) -> None:
-        mask = msg.type_mask & ~0x3000  # v1.16's receiver drops the loiter bits
+        """mavlink_receiver.cpp handle_message_set_position_target_global_int / _local_ned, then
+        FixedwingPositionControl::Run()'s offboard branch and set_control_mode_current.
+
+        Receiver: a type_mask bit makes its field NaN (GLOBAL_INT: any of the X/Y/Z bits drops
+        the whole position); GLOBAL_INT alt -> local z = ref_alt - alt (frame 5), = (home.alt -
+        alt) - ref_alt (frame 6, as the source writes it; the same as ref_alt - (home.alt + alt)
+        here, where home is the EKF origin), = ref_alt - (alt + terrain) (frame 11; the stub's
+        terrain is flat at home); other frames with a position are refused. A message with an
+        acceleration and the FORCE bit is refused. Refused messages are no proof of life.
+        Position controller: position and velocity all finite -> AUTO_PATH ("path", with
+        loiter_radius from the acceleration, :func:`sitl_stub.npfg.offboard_loiter_radius_m`);
+        position only -> AUTO (go-to-point). Velocity without a position steers the course
+        (the stub's own reading). pos_sp.alt = ref_alt - z.
+        """
+        mask = msg.type_mask & ~_LOITER_BITS
+        nan = math.nan
+
+        def used(bit: int, value: float) -> float:
+            return nan if mask & bit else float(value)
+
+        ref_alt = self._home_lla[2]  # the EKF origin is home, the scenario origin
         if kind == "SET_POSITION_TARGET_GLOBAL_INT":
-            if msg.coordinate_frame not in _GLOBAL_FRAMES:
-                self.counters["ignored_messages"] += 1
-                return
-        elif msg.coordinate_frame != MAV.MAV_FRAME_LOCAL_NED:
-            self.counters["ignored_messages"] += 1
-            return
-        if not mask & _POS_IGNORE:
-            if kind == "SET_POSITION_TARGET_GLOBAL_INT":
+            e = n = z = nan
+            if not mask & _POS_IGNORE:
+                frame = msg.coordinate_frame
                 lat, lon = msg.lat_int * 1e-7, msg.lon_int * 1e-7
+                if frame not in (
+                    _FRAME_GLOBAL_INT,
+                    _FRAME_GLOBAL_RELATIVE_ALT_INT,
+                    _FRAME_GLOBAL_TERRAIN_ALT_INT,
+                ):
+                    self.counters["ignored_messages"] += 1
+                    return
                 if abs(lat) > 90.0 or abs(lon) > 180.0:
                     self.counters["nan_fields"] += 1
                     return
                 e, n = self.en_of(lat, lon)
+                if frame == _FRAME_GLOBAL_INT:
+                    z = ref_alt - float(msg.alt)
+                elif frame == _FRAME_GLOBAL_RELATIVE_ALT_INT:
+                    z = (self._home_lla[2] - float(msg.alt)) - ref_alt
+                else:
+                    z = ref_alt - (float(msg.alt) + self._home_lla[2])
+        else:
+            if msg.coordinate_frame != MAV.MAV_FRAME_LOCAL_NED:
+                self.counters["ignored_messages"] += 1  # BODY_NED (velocity only) not emulated
+                return
+            x, y, z = used(0x1, msg.x), used(0x2, msg.y), used(0x4, msg.z)
+            e, n = y + self.home_enu_m[0], x + self.home_enu_m[1]
+        vel = (used(0x8, msg.vx), used(0x10, msg.vy), used(0x20, msg.vz))
+        acc = (used(0x40, msg.afx), used(0x80, msg.afy), used(0x100, msg.afz))
+        has_pos = not all(math.isnan(c) for c in (e, n, z))
+        has_vel = not all(math.isnan(c) for c in vel)
+        has_acc = not all(math.isnan(c) for c in acc)
+        if has_acc and mask & _FORCE_SET:
+            self.counters["ignored_messages"] += 1  # "force not supported"
+            return
+        if not (has_pos or has_vel or has_acc):
+            self.counters["ignored_messages"] += 1
+            return
+        if finite(e, n, z):
+            alt_up = (ref_alt - z) - self.frame.alt_m  # pos_sp.alt, as ENU up
+            if finite(*vel):
+                radius = offboard_loiter_radius_m(vel, acc)
+                sp = _Setpoint("path", e, n, alt_m=alt_up, vel_ned_m_s=vel, loiter_radius_m=radius)
+                self._setpoint(sp, t_s, f"{kind} path")
             else:
-                if not finite(msg.x, msg.y):
-                    self.counters["nan_fields"] += 1
-                    return
-                e, n = msg.y + self.home_enu_m[0], msg.x + self.home_enu_m[1]
-            self._setpoint(_Setpoint("point", e, n), t_s, f"{kind} point")
-        elif not mask & _VEL_IGNORE:
-            if not finite(msg.vx, msg.vy) or math.hypot(msg.vx, msg.vy) < 1e-3:
+                self._setpoint(_Setpoint("point", e, n, alt_m=alt_up), t_s, f"{kind} point")
+        elif has_pos and not has_vel:
+            self.counters["nan_fields"] += 1  # a position with a NaN in it, nothing else
+        elif not mask & (0x8 | 0x10):
+            if not finite(vel[0], vel[1]) or math.hypot(vel[0], vel[1]) < 1e-3:
                 self.counters["nan_fields"] += 1
                 return
-            course = math.atan2(msg.vx, msg.vy)  # NED (vx north, vy east) -> ENU course
+            course = math.atan2(vel[0], vel[1])  # NED (vx north, vy east) -> ENU course
             self._setpoint(_Setpoint("course", course), t_s, f"{kind} velocity")
         else:
             self.counters["ignored_messages"] += 1

@@ -161,6 +161,109 @@ def test_position_setpoint_circles_over_the_point_and_loiter_bits_are_dropped() 
     np.testing.assert_array_equal(finals[0], finals[1])
 
 
+def _global_sp(
+    h: Harness,
+    type_mask: int,
+    frame: int = MAV.MAV_FRAME_GLOBAL_INT,
+    alt: float | None = None,
+    e: float = 600.0,
+    n: float = 400.0,
+    vel_ned: tuple[float, float, float] = (22.0, 0.0, 0.0),
+    acc_ned: tuple[float, float, float] = (0.0, -(22.0**2) / 150.0, 0.0),
+) -> object:
+    lat, lon, _ = h.geodetic(e, n)
+    if alt is None:
+        alt = h.sim.frame.alt_m + 100.0
+    return MAV.MAVLink_set_position_target_global_int_message(
+        0, 1, 1, frame, type_mask, round(lat * 1e7), round(lon * 1e7), alt,
+        *vel_ned, *acc_ned, 0.0, 0.0,
+    )  # fmt: skip
+
+
+def _local_sp(h: Harness, type_mask: int, x: float, y: float, z: float) -> object:
+    return MAV.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, MAV.MAV_FRAME_LOCAL_NED, type_mask, x, y, z,
+        22.0, 0.0, 0.0, 0.0, 3.0, 0.0, 0.0, 0.0,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("frame", ["GLOBAL_INT", "GLOBAL_RELATIVE_ALT_INT", "LOCAL_NED"])
+def test_path_setpoint_altitude_goes_to_the_height_hold_from_every_frame(frame: str) -> None:
+    """pos_sp.alt = ref_alt - z, z from the receiver's per-frame formula (home = EKF origin)."""
+    h = px4()
+    if frame == "GLOBAL_INT":
+        msg = _global_sp(h, 0x0C00, alt=h.sim.frame.alt_m + 130.0)  # AMSL
+    elif frame == "GLOBAL_RELATIVE_ALT_INT":
+        msg = _global_sp(h, 0x0C00, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, alt=130.0)
+    else:
+        msg = _local_sp(h, 0x0C00, 400.0, 600.0, -130.0)
+    _in_offboard(h, msg)
+    ap = h.autopilot()
+    assert ap.last_command.endswith(" path")
+    demand = ap.guided_demand(h.t_s, h.truth(), h.sim.dt_s)
+    assert demand.altitude_m == pytest.approx(130.0, abs=1e-3)
+
+
+def test_type_mask_chooses_auto_path_go_to_point_or_course() -> None:
+    """set_control_mode_current: position + all-finite velocity = AUTO_PATH, position = AUTO."""
+    h = px4()
+    ap = h.autopilot()
+    for mask, what in [
+        (0x0C00, "path"),
+        (0x0DC0, "path"),  # no acceleration: loiter_radius NaN, curvature 0
+        (0x0C20, "point"),  # vz ignored: the velocity is not all finite
+        (0x0DF8, "point"),
+        (0x0C04, "velocity"),  # GLOBAL_INT: any of X/Y/Z ignored drops the whole position
+    ]:
+        h.send(_global_sp(h, mask))
+        h.run(0.05)
+        assert ap.last_command.endswith(" " + what), (hex(mask), ap.last_command)
+    h.send(_local_sp(h, 0x0C04, 400.0, 600.0, -100.0))  # LOCAL_NED z ignored: not all finite
+    h.run(0.05)
+    assert ap.last_command.endswith(" velocity")
+
+
+def test_refused_setpoints_are_no_proof_of_life() -> None:
+    """Receiver: a position in a frame other than 5/6/11 and an acceleration with the FORCE bit
+    are refused before offboard_control_mode is published: OFFBOARD stays unavailable."""
+    for msg_of in (
+        lambda h: _global_sp(h, 0x0C00, MAV.MAV_FRAME_GLOBAL),
+        lambda h: _global_sp(h, 0x0C00, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT),
+        lambda h: _global_sp(h, 0x0C00 | 0x200),
+    ):
+        h = px4()
+        before = h.autopilot().counters["ignored_messages"]
+        stream(h, msg_of(h), 3.0)
+        request_offboard(h)
+        h.run(1.05)
+        assert h.autopilot().mode == "HOLD"
+        assert h.autopilot().counters["ignored_messages"] - before == 30
+    h = px4()
+    h.send(_global_sp(h, 0x0DF8 | 0x200))  # FORCE without an acceleration: a plain point
+    h.run(0.05)
+    assert h.autopilot().last_command.endswith(" point")
+    h.send(_global_sp(h, 0x0C07, MAV.MAV_FRAME_GLOBAL))  # no position: the frame is not checked
+    h.run(0.05)
+    assert h.autopilot().last_command.endswith(" velocity")
+
+
+def test_path_setpoint_flies_the_line_and_a_male_climbs_to_its_altitude() -> None:
+    male = {"profile": "px4", "model": "male", "airspeed_m_s": 20.0, "roll_limit_deg": 30.0}
+    h = Harness(scenario_dict({**male, "mode": "HOLD"}))
+    h.run(1.0)
+    alt = h.sim.frame.alt_m + 120.0
+    msg = _global_sp(
+        h, 0x0C00, alt=alt, e=300.0, n=0.0, vel_ned=(20.0, 0.0, 0.0), acc_ned=(0, 0, 0)
+    )
+    _in_offboard(h, msg)
+    for _ in range(12):
+        stream(h, msg, 10.0)
+    tr = h.truth()
+    assert float(tr.pos_enu_m[2]) == pytest.approx(120.0, abs=1.0)
+    assert float(tr.pos_enu_m[0]) == pytest.approx(300.0, abs=1.0)  # on the northbound line
+    assert float(tr.vel_enu_m_s[1]) > 19.0
+
+
 def _orbit(h: Harness, e: float, n: float, radius: float) -> None:
     lat, lon, _ = h.geodetic(e, n)
     h.send(h.command_int(MAV.MAV_CMD_DO_ORBIT, (radius, 0, 0, 0), lat, lon))
