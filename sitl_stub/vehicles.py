@@ -8,12 +8,15 @@ body_to_enu = Rz(heading) Ry(-pitch) Rx(roll).
 Air-relative kinematics: the air velocity follows the body x axis at the airspeed; the ground
 velocity is air velocity + wind. Over a step the wind is held constant, which the HALE model
 then integrates exactly (closed-form arcs: a trochoid over ground).
+
+The HALE airframe also has a longitudinal state (height, airspeed) and a rudder, for what
+ArduPlane does with forced attitudes (:class:`HaleInputs`, :class:`HaleVehicle`).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,6 +24,54 @@ from numpy.typing import NDArray
 from sitl_stub.scenario import G_M_S2, VehicleSpec
 
 FloatArray = NDArray[np.float64]
+
+# HALE airframe constants (calibration in HaleVehicle's docstring).
+TRIM_PITCH_DEG = 2.5  # level-flight pitch at the trim airspeed, wings level
+SLIP_AT_FULL_RUDDER_DEG = 10.0  # sideslip of a full rudder deflection
+RUDDER_CANCELS_BANK_DEG = 39.0  # full rudder against this bank leaves no turn (trim airspeed)
+RUDDER_DRAG_G = 0.1  # extra drag / weight of a full rudder deflection at the trim airspeed
+LIFT_TO_DRAG = 10.0  # drag / weight = 1 / L/D at the trim airspeed (idle glide sink V / 10)
+CLIMB_MAX_M_S = 5.0  # TECS_CLMB_MAX: climb rate at full throttle and trim airspeed
+SINK_MAX_M_S = 5.0  # TECS_SINK_MAX
+TECS_TIME_CONST_S = 5.0  # TECS_TIME_CONST: height and energy errors close with it
+MIN_AIRSPEED_FRACTION = 0.25  # numerical floor of the airspeed (no stall is modelled)
+
+
+@dataclass(frozen=True)
+class HaleInputs:
+    """What the autopilot asks of a HALE airframe besides the bank (ENU up, SI units).
+
+    ``altitude_m``: TECS's height demand; None keeps the one it last had (at first the start
+    height). ``pitch_rad``: a forced pitch (> 0 nose up); None lets TECS fly the pitch.
+    ``rudder``: a forced rudder deflection in [-1, 1], > 0 yaws the nose right; 0 is the
+    coordinated turn. ``throttle``: a forced throttle in [0, 1]; None is TECS's throttle.
+    """
+
+    altitude_m: float | None = None
+    pitch_rad: float | None = None
+    rudder: float = 0.0
+    throttle: float | None = None
+
+    def check(self) -> None:
+        for name in ("altitude_m", "pitch_rad", "throttle"):
+            value = getattr(self, name)
+            if value is not None and not math.isfinite(value):
+                raise ValueError(f"HaleInputs.{name} must be finite or None, got {value!r}")
+        if not (math.isfinite(self.rudder) and -1.0 <= self.rudder <= 1.0):
+            raise ValueError(f"HaleInputs.rudder must be in [-1, 1], got {self.rudder!r}")
+        if self.throttle is not None and not 0.0 <= self.throttle <= 1.0:
+            raise ValueError(f"HaleInputs.throttle must be in [0, 1], got {self.throttle!r}")
+
+
+class InputPort:
+    """A HALE airframe's input register: the autopilot leaves its :class:`HaleInputs` here in
+    its update (reached through :attr:`VehicleTruth.input_port`), the model reads them at its
+    next step. The simulation loop hands the model only the bank."""
+
+    __slots__ = ("inputs",)
+
+    def __init__(self) -> None:
+        self.inputs = HaleInputs()
 
 
 @dataclass(frozen=True)
@@ -38,6 +89,8 @@ class VehicleTruth:
     airspeed_m_s: float
     turn_rate_rad_s: float  # d(heading)/dt, > 0 turns left
     body_rates_flu_rad_s: FloatArray
+    # HALE only: where the autopilot leaves the airframe's other inputs (not part of the state).
+    input_port: InputPort | None = field(default=None, compare=False, repr=False)
 
     @property
     def ground_speed_m_s(self) -> float:
@@ -115,13 +168,58 @@ def _check_step(dt_s: float, wind_enu_m_s: FloatArray) -> FloatArray:
 
 
 class HaleVehicle:
-    """Dubins vehicle, eq. 2.1, at constant altitude and airspeed V.
+    """Dubins vehicle, eq. 2.1, with a longitudinal state (height h, airspeed V) and a rudder.
 
-    Bank command (rad, > 0 right wing down, clipped to roll_limit_deg) -> first-order lag
-    (time constant bank_lag_s, exact) -> turn rate -eff g tan(bank) / V clipped to
-    +-V / r_min -> exact circular arc of the air-relative path, plus wind * dt. While the bank
-    is still settling, the step's arc uses the Simpson mean of the turn rate over the step
-    (exact once the bank has settled, and always without lag).
+    Horizontal (eq. 2.1): bank command (rad, > 0 right wing down, clipped to roll_limit_deg) ->
+    first-order lag (time constant bank_lag_s, exact) -> turn rate -(eff g tan(bank) + a_r
+    delta (V / V_t)^2) / V clipped to +-V / r_min -> exact circular arc of the horizontal air
+    path (speed V cos(gamma)), plus wind * dt. While the bank is still settling the step's arc
+    uses the Simpson mean of the turn rate over the step (exact once settled, and without lag).
+    With nothing longitudinal moving (h at TECS's demand, V = V_t the trim airspeed, rudder 0,
+    pitch not forced) this is the constant-speed level model, arcs exact.
+
+    Rudder (ArduPlane's forced yaw, Plane::calc_nav_yaw_coordinated: commanded_rudder =
+    forced_rpy_cd.z, +-4500 full scale; delta = clip(yaw_cd / 4500, -1, 1), > 0 nose right):
+    a side acceleration a_r delta (V / V_t)^2 that adds to the turn (skid) or cancels it (slip),
+    with a_r = eff g tan(RUDDER_CANCELS_BANK_DEG): a full rudder against a 39 deg bank leaves no
+    turn at the trim airspeed, as real ArduPlane SITL flew it ("banked 39 degrees and flew a
+    straight line"). With the current heading sent as the yaw the rudder turns the aircraft
+    until the NED yaw reaches +-180 deg (due south), where it flips sign and cancels the bank on
+    each side: a straight line. The rudder's sideslip (SLIP_AT_FULL_RUDDER_DEG delta) tilts the
+    flight path by beta delta sin(bank) (climbs in a skid, sinks in a slip, the pitch held) and
+    its drag RUDDER_DRAG_G delta^2 (V / V_t)^2 (times the weight) costs energy.
+
+    Longitudinal, E = h + V^2 / (2 g) the specific energy (m), dot(E) its rate (m/s):
+
+    - TECS flies the pitch (``HaleInputs.pitch_rad`` None): it closes the energy balance
+      B = h - V^2 / (2 g) (TECS_SPDWEIGHT 1) while the throttle closes E: h' = (dot(E) +
+      (B* - B) / tau) / 2, limited to SINK_MAX / CLIMB_MAX, tau = TECS_TIME_CONST_S, h* =
+      ``HaleInputs.altitude_m``, B* = h* - V_t^2 / (2 g). With TECS's throttle too (unsaturated)
+      this is h' = (h* - h) / tau with V -> V_t at the same rate: first-order returns.
+    - Forced pitch theta: h' = V sin(gamma), gamma = theta - theta_t (V_t / V)^2 / cos(bank) +
+      beta delta sin(bank). theta_t = TRIM_PITCH_DEG is the pitch of level flight at the trim
+      airspeed (the angle of attack that carries the weight; it grows as 1 / V^2 and with the
+      load factor of the bank), so a forced pitch of 0 sinks: ModeGuided::update replaces
+      TECS's pitch by the forced one and nothing holds the height.
+    - Throttle: dot(E) = P_T - P_D - P_R (specific powers, m/s): parasitic drag P_D = (V_t /
+      LIFT_TO_DRAG) (V / V_t)^3, rudder drag P_R, full throttle P_T = V_t / LIFT_TO_DRAG +
+      CLIMB_MAX. TECS's throttle holds the total energy: dot(E) = (E* - E) / tau within what the
+      throttle can give (0 .. full), E* = h* + V_t^2 / (2 g); a forced throttle T gives P_T = T
+      times full throttle. V' = g (dot(E) - h') / V (kept >= MIN_AIRSPEED_FRACTION V_t; no stall).
+
+    So with TECS in charge h and V return to h* and V_t (the trim airspeed), as real SITL held
+    them (+-1 m); with the pitch forced, the energy TECS's throttle holds is traded between
+    height and airspeed by the forced pitch, and a saturated rudder adds slip and drag. The
+    attitude's pitch is the flight-path angle gamma (body x on the air velocity: the angle of
+    attack is not in the attitude). Integrated with the midpoint rule per step (bank and inputs
+    as above), exact at the fixed point.
+
+    Calibration against real ArduPlane SITL (22 m/s, turn efficiency 0.75), qualitative: with
+    0x47 and the heading in q (roll 39 deg, pitch 0, full rudder against the bank at the wrap)
+    the stub flies straight and sinks ~80 m a minute while speeding up to ~29 m/s (real: straight,
+    -11 m in 360 s: the stub overstates the sink); with roll 30 deg, pitch 0 and a yaw of 170 deg
+    (full rudder with the bank: a skid) it climbs ~10 m and slows to ~17 m/s (real: +23 m,
+    8.3 m/s); with only the roll forced (0xC6) it turns at eff g tan(bank) / V and holds h, V.
     """
 
     def __init__(self, spec: VehicleSpec) -> None:
@@ -136,19 +234,79 @@ class HaleVehicle:
         self._turn_rate = 0.0
         self._wind = np.zeros(3)
         self._roll_limit = math.radians(spec.roll_limit_deg)
+        self._airspeed = float(spec.airspeed_m_s)
+        self._climb = 0.0  # mean vertical speed over the last step
+        self._altitude_target = float(spec.start_enu_m[2])  # TECS's last height demand
+        self.input_port = InputPort()
+        v_t = spec.airspeed_m_s
+        self._rudder_accel = (
+            spec.turn_efficiency * G_M_S2 * math.tan(math.radians(RUDDER_CANCELS_BANK_DEG))
+        )
+        self._drag_power = v_t / LIFT_TO_DRAG  # P_D at the trim airspeed
+        self._full_power = self._drag_power + CLIMB_MAX_M_S
 
-    def turn_rate_for_bank(self, bank_rad: float) -> float:
-        """Coordinated turn, scaled by the turn efficiency, limited to V / r_min."""
-        v = self.spec.airspeed_m_s
-        w = -self.spec.turn_efficiency * G_M_S2 * math.tan(bank_rad) / v
-        u_max = self.spec.max_turn_rate_rad_s
+    def turn_rate_for_bank(
+        self, bank_rad: float, airspeed_m_s: float | None = None, rudder: float = 0.0
+    ) -> float:
+        """Coordinated turn scaled by the turn efficiency, plus the rudder's side acceleration,
+        limited to V / r_min (> 0 turns left; ``airspeed_m_s`` None: the trim airspeed)."""
+        v = self.spec.airspeed_m_s if airspeed_m_s is None else airspeed_m_s
+        accel = self.spec.turn_efficiency * G_M_S2 * math.tan(bank_rad)
+        if rudder != 0.0:
+            accel += self._rudder_accel * rudder * (v / self.spec.airspeed_m_s) ** 2
+        w = -accel / v
+        u_max = v / self.spec.r_min_m
         return max(-u_max, min(u_max, w))
 
-    def step(self, dt_s: float, wind_enu_m_s: FloatArray, *, bank_cmd_rad: float) -> None:
-        """Advance by ``dt_s`` with the wind held constant over the step."""
+    def _longitudinal_rates(
+        self, h: float, v: float, bank: float, inputs: HaleInputs, h_star: float
+    ) -> tuple[float, float]:
+        """(h', V') of the model in the docstring."""
+        v_t = self.spec.airspeed_m_s
+        delta = inputs.rudder
+        ratio = v / v_t
+        drag = self._drag_power * ratio**3
+        if delta != 0.0:
+            drag += RUDDER_DRAG_G * delta * delta * v * ratio * ratio
+        height_error = h_star - h
+        kinetic_error = (v_t * v_t - v * v) / (2.0 * G_M_S2)
+        if inputs.throttle is None:
+            e_dot = (height_error + kinetic_error) / TECS_TIME_CONST_S
+            e_dot = max(-drag, min(self._full_power - drag, e_dot))
+        else:
+            e_dot = inputs.throttle * self._full_power - drag
+        if inputs.pitch_rad is None:
+            b_dot = (height_error - kinetic_error) / TECS_TIME_CONST_S
+            h_dot = max(-SINK_MAX_M_S, min(CLIMB_MAX_M_S, 0.5 * (e_dot + b_dot)))
+        else:
+            trim = math.radians(TRIM_PITCH_DEG) / (ratio * ratio * math.cos(bank))
+            gamma = inputs.pitch_rad - trim
+            if delta != 0.0:
+                gamma += math.radians(SLIP_AT_FULL_RUDDER_DEG) * delta * math.sin(bank)
+            h_dot = v * math.sin(max(-0.5 * math.pi, min(0.5 * math.pi, gamma)))
+        return h_dot, G_M_S2 * (e_dot - h_dot) / v
+
+    def step(
+        self,
+        dt_s: float,
+        wind_enu_m_s: FloatArray,
+        *,
+        bank_cmd_rad: float,
+        inputs: HaleInputs | None = None,
+    ) -> None:
+        """Advance by ``dt_s`` with the wind held constant over the step.
+
+        ``inputs`` None: the ones the autopilot left in :attr:`input_port`.
+        """
         wind = _check_step(dt_s, wind_enu_m_s)
         if not math.isfinite(bank_cmd_rad):
             raise ValueError(f"bank_cmd_rad must be finite, got {bank_cmd_rad!r}")
+        if inputs is None:
+            inputs = self.input_port.inputs
+        inputs.check()
+        if inputs.altitude_m is not None:
+            self._altitude_target = inputs.altitude_m
+        h_star = self._altitude_target
         cmd = max(-self._roll_limit, min(self._roll_limit, bank_cmd_rad))
         b0 = self._bank
         tau = self.spec.bank_lag_s
@@ -157,36 +315,57 @@ class HaleVehicle:
             def bank_at(t: float) -> float:
                 return cmd + (b0 - cmd) * math.exp(-t / tau)
 
-            b1 = bank_at(dt_s)
+            b_mid, b1 = bank_at(0.5 * dt_s), bank_at(dt_s)
+        else:
+            b_mid = b1 = cmd
+        # Longitudinal: midpoint rule (a fixed point stays exactly where it is).
+        h0, v0 = float(self._pos[2]), self._airspeed
+        k1h, k1v = self._longitudinal_rates(h0, v0, b0, inputs, h_star)
+        hm = h0 + 0.5 * dt_s * k1h
+        vm = max(MIN_AIRSPEED_FRACTION * self.spec.airspeed_m_s, v0 + 0.5 * dt_s * k1v)
+        k2h, k2v = self._longitudinal_rates(hm, vm, b_mid, inputs, h_star)
+        h1 = h0 + dt_s * k2h
+        v1 = max(MIN_AIRSPEED_FRACTION * self.spec.airspeed_m_s, v0 + dt_s * k2v)
+        v_mid = 0.5 * (v0 + v1)
+        delta = inputs.rudder
+        if tau > 0.0:
             # Mean turn rate over the step (Simpson on the exact bank history).
             w = (
-                self.turn_rate_for_bank(b0)
-                + 4.0 * self.turn_rate_for_bank(bank_at(0.5 * dt_s))
-                + self.turn_rate_for_bank(b1)
+                self.turn_rate_for_bank(b0, v_mid, delta)
+                + 4.0 * self.turn_rate_for_bank(b_mid, v_mid, delta)
+                + self.turn_rate_for_bank(b1, v_mid, delta)
             ) / 6.0
         else:
-            b1 = cmd
-            w = self.turn_rate_for_bank(cmd)
+            w = self.turn_rate_for_bank(cmd, v_mid, delta)
+        climb = (h1 - h0) / dt_s
+        # Mean horizontal air speed over the step (V exactly when level at constant speed).
+        v_h = v_mid if climb == 0.0 else math.sqrt(max(0.0, v_mid * v_mid - climb * climb))
         half = 0.5 * w * dt_s
         # Exact arc: integral of V (cos, sin)(psi0 + w s) ds = V dt sinc(w dt/2) (cos, sin)(mid).
         sinc = math.sin(half) / half if abs(half) > 1e-6 else 1.0 - half * half / 6.0
-        chord = self.spec.airspeed_m_s * dt_s * sinc
+        chord = v_h * dt_s * sinc
         mid = self._heading + half
         self._pos[0] += chord * math.cos(mid) + wind[0] * dt_s
         self._pos[1] += chord * math.sin(mid) + wind[1] * dt_s
+        self._pos[2] = h1
         self._heading = wrap_pi(self._heading + w * dt_s)
         self._bank_rate = (b1 - b0) / dt_s
         self._bank = b1
         self._turn_rate = w
+        self._airspeed = v1
+        self._climb = climb
         self._wind = wind
         self._t_s += dt_s
 
     def truth(self) -> VehicleTruth:
-        v = self.spec.airspeed_m_s
-        air = np.array([v * math.cos(self._heading), v * math.sin(self._heading), 0.0])
+        v = self._airspeed
+        climb = max(-v, min(v, self._climb))
+        gamma = math.asin(climb / v) if climb != 0.0 else 0.0
+        v_h = v * math.cos(gamma)
+        air = np.array([v_h * math.cos(self._heading), v_h * math.sin(self._heading), climb])
         ground = air + np.array([self._wind[0], self._wind[1], 0.0])
-        r = attitude_matrix(self._heading, 0.0, self._bank)
-        # Body rates of a level turn: R^T (0, 0, turn rate) plus the roll rate.
+        r = attitude_matrix(self._heading, gamma, self._bank)
+        # Body rates of a turn: R^T (0, 0, turn rate) plus the roll rate.
         rates = r[2, :] * self._turn_rate
         rates[0] += self._bank_rate
         return VehicleTruth(
@@ -196,11 +375,12 @@ class HaleVehicle:
             air_vel_enu_m_s=air,
             body_to_enu=r,
             roll_rad=self._bank,
-            pitch_rad=0.0,
+            pitch_rad=gamma,
             heading_rad=self._heading,
             airspeed_m_s=v,
             turn_rate_rad_s=self._turn_rate,
             body_rates_flu_rad_s=rates,
+            input_port=self.input_port,
         )
 
 

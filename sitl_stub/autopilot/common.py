@@ -24,7 +24,7 @@ from sitl_stub.autopilot.wgs84 import LocalFrame
 from sitl_stub.mav import MAV
 from sitl_stub.nav import L1Loiter
 from sitl_stub.scenario import VehicleSpec
-from sitl_stub.vehicles import VehicleTruth
+from sitl_stub.vehicles import HaleInputs, VehicleTruth
 
 FloatArray = NDArray[np.float64]
 
@@ -43,12 +43,20 @@ class Demand:
 
     ``altitude_m`` (ENU up): the autopilot's own navigation holds this height (a MALE airframe
     then pitches for it instead of holding ``pitch_rad``); None when the pitch is forced.
+    ``airframe``: what a HALE airframe flies besides the bank (ArduPlane's forced pitch, rudder
+    and throttle, :class:`sitl_stub.vehicles.HaleInputs`); None: TECS holds ``altitude_m`` (or
+    the height it last held) and the trim airspeed.
     """
 
     bank_rad: float = 0.0
     pitch_rad: float = 0.0
     rates_frd_rad_s: tuple[float, float, float] | None = None
     altitude_m: float | None = None
+    airframe: HaleInputs | None = None
+
+    def hale_inputs(self) -> HaleInputs:
+        """The :class:`HaleInputs` a HALE airframe flies for this demand."""
+        return self.airframe if self.airframe is not None else HaleInputs(self.altitude_m)
 
 
 class Autopilot:
@@ -348,7 +356,17 @@ class Autopilot:
 
     # ----- per step -------------------------------------------------------------------------------
     def update(self, t_s: float, truth: VehicleTruth, dt_s: float) -> Demand:
-        """Timeouts, scripted reboots and the navigation demand for this physics step."""
+        """Timeouts, scripted reboots and the navigation demand for this physics step.
+
+        A HALE airframe gets the demand's other inputs (:meth:`Demand.hale_inputs`) through its
+        truth's input port, read at its next step; the simulation loop hands it only the bank.
+        """
+        demand = self._demand(t_s, truth, dt_s)
+        if truth.input_port is not None:
+            truth.input_port.inputs = demand.hale_inputs()
+        return demand
+
+    def _demand(self, t_s: float, truth: VehicleTruth, dt_s: float) -> Demand:
         if self._pending_reboot_s is not None and t_s >= self._pending_reboot_s:
             self._pending_reboot_s = None
             self.reboot(t_s, truth)

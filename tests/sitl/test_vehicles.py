@@ -11,6 +11,8 @@ from scipy.integrate import quad, solve_ivp
 
 from sitl_stub.scenario import G_M_S2, VehicleSpec
 from sitl_stub.vehicles import (
+    TECS_TIME_CONST_S,
+    HaleInputs,
     HaleVehicle,
     MaleVehicle,
     attitude_matrix,
@@ -227,3 +229,103 @@ def test_make_vehicle_and_bad_input() -> None:
         hale_spec(r_min_m=0.0)
     with pytest.raises(ValueError, match="airspeed_m_s"):
         hale_spec(airspeed_m_s=math.nan)
+
+
+# ----- HALE longitudinal state and rudder (ArduPlane's forced inputs) ------------------------
+
+
+def test_tecs_returns_to_its_height_first_order_at_the_trim_airspeed() -> None:
+    veh = HaleVehicle(hale_spec())
+    inputs = HaleInputs(altitude_m=110.0)  # 10 m up: 2 m/s at first, inside TECS_CLMB_MAX
+    for k in range(1, 1501):
+        veh.step(0.02, ZERO, bank_cmd_rad=0.0, inputs=inputs)
+        t = veh.truth()
+        expected = 110.0 - 10.0 * math.exp(-k * 0.02 / TECS_TIME_CONST_S)
+        assert float(t.pos_enu_m[2]) == pytest.approx(expected, abs=1e-5)
+        assert t.airspeed_m_s == 20.0  # TECS's throttle adds exactly the climb's energy
+    assert t.pitch_rad == pytest.approx(math.asin(float(t.vel_enu_m_s[2]) / 20.0))
+
+
+def test_tecs_brings_the_airspeed_back_after_a_forced_throttle() -> None:
+    veh = HaleVehicle(hale_spec())
+    for _ in range(500):  # 10 s at full throttle, TECS's pitch sharing the energy out
+        veh.step(0.02, ZERO, bank_cmd_rad=0.0, inputs=HaleInputs(throttle=1.0))
+    t = veh.truth()
+    assert t.airspeed_m_s > 22.0 and float(t.pos_enu_m[2]) > 105.0
+    for _ in range(1500):  # 30 s = 6 time constants of TECS again
+        veh.step(0.02, ZERO, bank_cmd_rad=0.0)
+    t = veh.truth()
+    assert t.airspeed_m_s == pytest.approx(20.0, abs=0.05)
+    assert float(t.pos_enu_m[2]) == pytest.approx(100.0, abs=0.2)
+
+
+def test_forced_trim_pitch_is_level_and_pitch_zero_trades_height_for_airspeed() -> None:
+    trim = HaleVehicle(hale_spec())
+    level = HaleVehicle(hale_spec())
+    for _ in range(500):
+        trim.step(0.02, ZERO, bank_cmd_rad=0.0, inputs=HaleInputs(pitch_rad=math.radians(2.5)))
+        level.step(0.02, ZERO, bank_cmd_rad=0.0)
+    np.testing.assert_allclose(trim.truth().pos_enu_m, level.truth().pos_enu_m, atol=1e-9)
+    assert trim.truth().airspeed_m_s == pytest.approx(20.0, abs=1e-12)
+    veh = HaleVehicle(hale_spec())
+    e0 = 100.0 + 20.0**2 / (2 * G_M_S2)
+    for _ in range(1500):  # 30 s at pitch 0, TECS's throttle holding the energy
+        veh.step(0.02, ZERO, bank_cmd_rad=0.0, inputs=HaleInputs(100.0, pitch_rad=0.0))
+    t = veh.truth()
+    assert float(t.pos_enu_m[2]) < 90.0  # sinks: level flight needs the trim pitch
+    assert t.airspeed_m_s > 24.0
+    energy = float(t.pos_enu_m[2]) + t.airspeed_m_s**2 / (2 * G_M_S2)
+    assert energy == pytest.approx(e0, abs=1e-3)
+    assert t.pitch_rad < 0.0 and float(t.vel_enu_m_s[2]) < 0.0
+
+
+def test_a_full_rudder_against_a_39_degree_bank_cancels_the_turn() -> None:
+    # Calibration (real ArduPlane SITL, 0x47 with the heading in q): "banked 39 degrees and
+    # flew a straight line"; calc_nav_yaw_coordinated flies the forced yaw as the rudder.
+    spec = hale_spec(turn_efficiency=0.75, roll_limit_deg=60.0, r_min_m=5.0)
+    bank = math.radians(39.0)  # right wing down: a right turn
+    for rudder, factor in ((-1.0, 0.0), (0.0, 1.0), (1.0, 2.0), (-0.5, 0.5)):
+        veh = HaleVehicle(spec)
+        veh.step(0.02, ZERO, bank_cmd_rad=bank, inputs=HaleInputs(rudder=rudder))
+        coordinated = -0.75 * G_M_S2 * math.tan(bank) / 20.0
+        assert veh.truth().turn_rate_rad_s == pytest.approx(factor * coordinated, abs=1e-12)
+
+
+def test_rudder_drag_costs_energy_and_a_skid_climbs_a_slip_sinks() -> None:
+    ends = {}
+    for rudder in (1.0, 0.0, -1.0):
+        veh = HaleVehicle(hale_spec(roll_limit_deg=60.0, r_min_m=5.0))
+        for _ in range(500):  # 10 s at the trim pitch, 30 deg right bank, throttle at trim
+            veh.step(
+                0.02,
+                ZERO,
+                bank_cmd_rad=math.radians(30.0),
+                inputs=HaleInputs(pitch_rad=math.radians(2.5), rudder=rudder, throttle=2 / 7),
+            )
+        t = veh.truth()
+        up = float(t.pos_enu_m[2])
+        ends[rudder] = (up, up + t.airspeed_m_s**2 / (2 * G_M_S2))
+    assert ends[1.0][0] > ends[0.0][0] > ends[-1.0][0]  # skid (with the bank) up, slip down
+    assert ends[1.0][0] > 100.0
+    # Wings level at the trim pitch and throttle the rudder's drag alone costs energy:
+    # dot(E) = -RUDDER_DRAG_G V_t = -2 m/s.
+    veh = HaleVehicle(hale_spec())
+    veh.step(0.02, ZERO, bank_cmd_rad=0.0, inputs=HaleInputs(None, math.radians(2.5), 1.0, 2 / 7))
+    t = veh.truth()
+    energy = float(t.pos_enu_m[2]) + t.airspeed_m_s**2 / (2 * G_M_S2)
+    assert energy - (100.0 + 20.0**2 / (2 * G_M_S2)) == pytest.approx(-0.04, rel=5e-3)
+
+
+def test_input_port_carries_the_autopilot_inputs_to_the_next_step() -> None:
+    veh = HaleVehicle(hale_spec())
+    truth = veh.truth()
+    assert truth.input_port is veh.input_port
+    truth.input_port.inputs = HaleInputs(altitude_m=120.0)
+    veh.step(1.0, ZERO, bank_cmd_rad=0.0)
+    assert float(veh.truth().pos_enu_m[2]) > 100.0
+    with pytest.raises(ValueError, match="rudder"):
+        veh.step(0.1, ZERO, bank_cmd_rad=0.0, inputs=HaleInputs(rudder=1.5))
+    with pytest.raises(ValueError, match="throttle"):
+        veh.step(0.1, ZERO, bank_cmd_rad=0.0, inputs=HaleInputs(throttle=-0.1))
+    with pytest.raises(ValueError, match="pitch_rad"):
+        veh.step(0.1, ZERO, bank_cmd_rad=0.0, inputs=HaleInputs(pitch_rad=math.nan))
