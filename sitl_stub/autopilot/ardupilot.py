@@ -4,14 +4,20 @@ Mirrors ArduPlane's GCS_MAVLink_Plane / mode_guided behaviour:
 
 - HEARTBEAT: MAV_AUTOPILOT_ARDUPILOTMEGA, custom_mode = the Plane mode number, base_mode as
   GCS_MAVLINK_Plane::base_mode() builds it (stick mixing on: MANUAL_INPUT set in every mode).
-- GUIDED (15) only: SET_ATTITUDE_TARGET forces roll/pitch from q (body rates never flown) for
-  GUIDED_TIMEOUT, each axis timed apart, after which the plane loiters at the guided point
-  again. As in GCS_MAVLINK_Plane, an axis is taken from q when the attitude bit (0x80) or that
-  axis's rate bit (0x01 roll, 0x02 pitch) is clear: only 0x83 ignores both; COMMAND_INT
-  DO_REPOSITION (param3 radius > 0 applied, param4 != 0 counter-clockwise) and MISSION_ITEM_INT
-  current=2 move the guided point. Outside GUIDED they are refused (COMMAND_ACK FAILED,
-  MISSION_ACK MAV_MISSION_ERROR) unless DO_REPOSITION carries the CHANGE_MODE flag, which
-  switches to GUIDED as the firmware does.
+- GUIDED (15) only: SET_ATTITUDE_TARGET as GCS_MAVLINK_Plane::handle_set_attitude_target
+  reads it (type_mask inverted, attitude_mask = ~type_mask & 0x87): the roll, pitch and yaw of
+  q (Euler, NED) are forced when the attitude bit 0x80 or that axis's rate bit (0x01 roll, 0x02
+  pitch, 0x04 yaw) is clear, so a clear 0x80 forces all three; the throttle (thrust) is forced
+  when 0x40 is clear; body rates are never flown. Each input is held for GUIDED_TIMEOUT from
+  its last update, timed apart, after which TECS and the loiter at the guided point take over
+  again. The forced pitch replaces TECS's pitch (ModeGuided::update), the forced yaw is a
+  rudder deflection, not a heading (Plane::calc_nav_yaw_coordinated: commanded_rudder =
+  forced_rpy_cd.z, +-4500 full scale), the forced throttle replaces TECS's; a HALE airframe
+  flies them (:class:`sitl_stub.vehicles.HaleVehicle`).
+- COMMAND_INT DO_REPOSITION (param3 radius > 0 applied, param4 != 0 counter-clockwise) and
+  MISSION_ITEM_INT current=2 move the guided point. Outside GUIDED they are refused
+  (COMMAND_ACK FAILED, MISSION_ACK MAV_MISSION_ERROR) unless DO_REPOSITION carries the
+  CHANGE_MODE flag, which switches to GUIDED as the firmware does.
 - loiter: the L1 law of :class:`sitl_stub.nav.L1Loiter` (no integral term), so the flown circle
   is larger than the commanded one when the airframe turns less than asked.
 """
@@ -33,7 +39,7 @@ from sitl_stub.autopilot.common import (
 )
 from sitl_stub.mav import MAV
 from sitl_stub.nav import L1Loiter
-from sitl_stub.vehicles import VehicleTruth
+from sitl_stub.vehicles import HaleInputs, VehicleTruth
 
 # ArduPlane Mode::Number for the modes the stub flies.
 MODE_NUMBERS: dict[str, int] = {
@@ -53,14 +59,37 @@ _MODE_NAMES = {v: k for k, v in MODE_NUMBERS.items()}
 # ArduPlane SITL (40 -> 60.5, 60 -> 78, 100 -> 116 m) within 4 % with turn_efficiency 0.75.
 NAVL1_PERIOD_S = 18.0
 NAVL1_DAMPING = 0.75
+# PTCH_LIM_MAX_DEG / PTCH_LIM_MIN_DEG defaults: ModeGuided::update constrains a forced pitch.
+PITCH_LIMIT_MAX_DEG = 20.0
+PITCH_LIMIT_MIN_DEG = -25.0
+# Plane::calc_nav_yaw_coordinated: the rudder output is constrained to +-4500 (full scale).
+RUDDER_FULL_SCALE_CD = 4500.0
+# SET_ATTITUDE_TARGET type_mask bits, as inverted by handle_set_attitude_target: an input is
+# used when its bit in ~type_mask is set.
+ROLL_BITS, PITCH_BITS, YAW_BITS, THROTTLE_BIT = 0x81, 0x82, 0x84, 0x40
+
+
+def euler_of_quaternion(q: Any) -> tuple[float, float, float]:
+    """Roll, pitch, yaw (rad, NED/FRD, Z-Y-X) of an attitude quaternion (w, x, y, z), as
+    Quaternion::get_euler_roll / _pitch / _yaw compute them."""
+    w, x, y, z = (float(c) for c in q)
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
 
 
 def roll_pitch_of_quaternion(q: Any) -> tuple[float, float]:
     """Roll and pitch (rad) of a NED/FRD attitude quaternion (w, x, y, z)."""
-    w, x, y, z = (float(c) for c in q)
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    roll, pitch, _ = euler_of_quaternion(q)
     return roll, pitch
+
+
+def rudder_of_yaw(yaw_rad: float) -> float:
+    """The rudder deflection (-1..1, > 0 nose right) a forced yaw commands: forced_rpy_cd.z
+    taken as commanded_rudder and constrained to +-4500 (calc_nav_yaw_coordinated)."""
+    yaw_cd = math.degrees(yaw_rad) * 100.0
+    return max(-1.0, min(1.0, yaw_cd / RUDDER_FULL_SCALE_CD))
 
 
 class ArduPlane(Autopilot):
@@ -86,11 +115,9 @@ class ArduPlane(Autopilot):
     }
 
     def on_reboot(self) -> None:
-        # Forced roll and pitch (rad) and when each was last set: ArduPlane times the axes apart.
-        self._forced_roll: float | None = None
-        self._forced_pitch: float | None = None
-        self._forced_roll_t_s = -math.inf
-        self._forced_pitch_t_s = -math.inf
+        # SET_ATTITUDE_TARGET inputs, axis -> (value, time set); ArduPlane times each apart:
+        # roll, pitch (rad), rudder (-1..1, the forced yaw), throttle (0..1).
+        self._forced: dict[str, tuple[float, float]] = {}
         self._guided_radius_m: float | None = None
         self._guided_ccw = False
         self._guided_wp: tuple[float, float] | None = None
@@ -143,6 +170,8 @@ class ArduPlane(Autopilot):
             "NAVL1_PERIOD": NAVL1_PERIOD_S,
             "NAVL1_DAMPING": NAVL1_DAMPING,
             "GUID_TIMEOUT": self.spec.guided_timeout_s,
+            "PTCH_LIM_MAX_DEG": PITCH_LIMIT_MAX_DEG,
+            "PTCH_LIM_MIN_DEG": PITCH_LIMIT_MIN_DEG,
         }
 
     # ----- modes ----------------------------------------------------------------------------------
@@ -173,29 +202,40 @@ class ArduPlane(Autopilot):
 
     # ----- companion input ------------------------------------------------------------------------
     def _clear_forced(self) -> None:
-        self._forced_roll = self._forced_pitch = None
+        self._forced.clear()
+
+    def forced_inputs(self, t_s: float) -> dict[str, float]:
+        """The SET_ATTITUDE_TARGET inputs in force at ``t_s``: ``roll``, ``pitch`` (rad),
+        ``rudder`` (-1..1, > 0 nose right), ``throttle`` (0..1); absent when not forced."""
+        if self.mode != "GUIDED":
+            return {}
+        timeout = self.spec.guided_timeout_s
+        return {axis: v for axis, (v, t_set) in self._forced.items() if t_s - t_set <= timeout}
 
     def guided_demand(self, t_s: float, truth: VehicleTruth, dt_s: float) -> Demand | None:
-        """Forced roll / pitch while fresh (ModeGuided::update), else the loiter's own demand."""
-        if self.mode != "GUIDED" or (self._forced_roll is None and self._forced_pitch is None):
+        """Forced inputs while fresh (ModeGuided::update, calc_nav_yaw_coordinated), the loiter
+        and TECS for the rest; None when nothing is forced."""
+        if self.mode != "GUIDED" or not self._forced:
             return None
-        timeout = self.spec.guided_timeout_s
-        if self._forced_roll is not None and t_s - self._forced_roll_t_s > timeout:
-            self._forced_roll = None  # GUIDED_TIMEOUT: back to the loiter at the last guided point
-            self.last_command = "guided timeout"
-        if self._forced_pitch is not None and t_s - self._forced_pitch_t_s > timeout:
-            self._forced_pitch = None
-        if self._forced_roll is None and self._forced_pitch is None:
+        forced = self.forced_inputs(t_s)
+        if len(forced) < len(self._forced):
+            self._forced = {a: self._forced[a] for a in forced}
+            self.last_command = "guided timeout"  # back to the loiter at the last guided point
+        if not forced:
             return None
-        if self._forced_roll is not None:
-            bank = self._forced_roll
+        roll, pitch = forced.get("roll"), forced.get("pitch")
+        if roll is not None:
+            bank = roll
         elif self._loiter is not None:
             bank = self._loiter.bank(truth, self.roll_limit_rad, dt_s)
         else:
             bank = 0.0
-        if self._forced_pitch is None:
-            return Demand(bank, altitude_m=self.hold_altitude_m)
-        return Demand(bank, self._forced_pitch)
+        airframe = HaleInputs(
+            self.hold_altitude_m, pitch, forced.get("rudder", 0.0), forced.get("throttle")
+        )
+        if pitch is None:
+            return Demand(bank, altitude_m=self.hold_altitude_m, airframe=airframe)
+        return Demand(bank, pitch, airframe=airframe)
 
     def profile_message(self, msg: Any, t_s: float, truth: VehicleTruth) -> bool:
         kind = msg.get_type()
@@ -212,28 +252,39 @@ class ArduPlane(Autopilot):
         return True
 
     def _attitude_target(self, msg: Any, t_s: float) -> None:
-        """GCS_MAVLINK_Plane SET_ATTITUDE_TARGET: rates are never flown, but an axis whose
-        rate bit is clear takes its angle from q even when the attitude-ignore bit is set."""
+        """GCS_MAVLINK_Plane::handle_set_attitude_target: type_mask inverted; roll, pitch and
+        yaw each forced from q when 0x80 or its rate bit is clear (0x80 clear: all three), the
+        throttle from thrust when 0x40 is clear; body rates are never flown."""
         if self.mode != "GUIDED":
             self.counters["ignored_messages"] += 1  # Plane only takes it in GUIDED; no ack exists
             return
-        used = ~int(msg.type_mask) & 0x87  # inverted: a set bit is an input to use
-        take_roll, take_pitch = bool(used & 0x81), bool(used & 0x82)
-        if not (take_roll or take_pitch):
+        used = ~int(msg.type_mask) & 0xFF
+        axes = [a for a, bits in (("roll", ROLL_BITS), ("pitch", PITCH_BITS), ("rudder", YAW_BITS))
+                if used & bits]  # fmt: skip
+        take_throttle = bool(used & THROTTLE_BIT)
+        if not (axes or take_throttle):
             self.counters["ignored_messages"] += 1
             return
-        if not finite(*(float(c) for c in msg.q)):
-            self.counters["nan_fields"] += 1
-            return
-        norm = math.sqrt(sum(float(c) ** 2 for c in msg.q))
-        if norm < 1e-6:
-            self.counters["nan_fields"] += 1
-            return
-        roll, pitch = roll_pitch_of_quaternion([float(c) / norm for c in msg.q])
-        if take_roll:
-            self._forced_roll, self._forced_roll_t_s = roll, t_s
-        if take_pitch:
-            self._forced_pitch, self._forced_pitch_t_s = pitch, t_s
+        values: dict[str, float] = {}
+        if axes:
+            if not finite(*(float(c) for c in msg.q)):
+                self.counters["nan_fields"] += 1
+                return
+            norm = math.sqrt(sum(float(c) ** 2 for c in msg.q))
+            if norm < 1e-6:
+                self.counters["nan_fields"] += 1
+                return
+            roll, pitch, yaw = euler_of_quaternion([float(c) / norm for c in msg.q])
+            lo, hi = math.radians(PITCH_LIMIT_MIN_DEG), math.radians(PITCH_LIMIT_MAX_DEG)
+            angles = {"roll": roll, "pitch": max(lo, min(hi, pitch)), "rudder": rudder_of_yaw(yaw)}
+            values.update((a, angles[a]) for a in axes)
+        if take_throttle:
+            if not finite(float(msg.thrust)):
+                self.counters["nan_fields"] += 1
+                return
+            values["throttle"] = max(0.0, min(1.0, float(msg.thrust)))  # forced_throttle, %
+        for axis, value in values.items():
+            self._forced[axis] = (value, t_s)
         self.last_command = "SET_ATTITUDE_TARGET"
 
     def _mission_item(self, msg: Any, is_int: bool, t_s: float, truth: VehicleTruth) -> None:
@@ -290,7 +341,7 @@ class ArduPlane(Autopilot):
     def _change_altitude(self, cmd: Cmd, truth: VehicleTruth) -> int:
         """GUIDED_CHANGE_ALTITUDE (handle_command_int_guided_slew_commands): z in the frame given,
         only MAV_FRAME_GLOBAL (AMSL) or MAV_FRAME_GLOBAL_RELATIVE_ALT (home); -1 and 0 refused.
-        A MALE climbs to it (at most 2 m/s); a HALE keeps its altitude."""
+        A MALE climbs to it (at most 2 m/s); a HALE's TECS (at most 5 m/s, then first order)."""
         if self.mode != "GUIDED":
             return FAILED
         if not finite(cmd.z):

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
 from pymavlink import mavutil
 
 from sitl_stub.autopilot.ardupilot import MODE_NUMBERS
+from sitl_stub.scenario import G_M_S2
 from tests.sitl.conftest import (
     MAV,
     Harness,
@@ -231,30 +233,219 @@ def test_attitude_target_forces_roll_then_guided_timeout_loiters_at_the_guided_p
     assert float(np.mean(r)) == pytest.approx(78.0, rel=0.08)  # default 60 m, enlarged
 
 
-def test_attitude_target_body_rates_are_never_flown_and_the_mask_picks_axes_as_plane() -> None:
-    # GCS_MAVLINK_Plane inverts type_mask: roll comes from q unless BOTH the attitude bit (0x80)
-    # and the roll-rate bit (0x01) are set; body rates themselves are never flown.
+def quat_ned(roll: float, pitch: float, yaw: float) -> list[float]:
+    """Z-Y-X Euler angles (rad, NED/FRD) -> quaternion (w, x, y, z), as a companion builds q."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return [
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ]
+
+
+def attitude_target(mask: int, q: list[float], thrust: float = 0.0) -> object:
+    return MAV.MAVLink_set_attitude_target_message(0, 1, 1, mask, q, 0.5, 0.2, 0.4, thrust)
+
+
+ALL_FORCED = {"roll", "pitch", "rudder", "throttle"}
+
+
+@pytest.mark.parametrize(
+    ("mask", "forced"),
+    [
+        (0x00, ALL_FORCED),
+        (0x07, ALL_FORCED),  # rates ignored, 0x80 clear: q forces roll, pitch and yaw
+        (0x47, ALL_FORCED - {"throttle"}),  # the daemon's old rate style
+        (0x46, ALL_FORCED - {"throttle"}),
+        (0x80, ALL_FORCED),  # attitude ignored, but each rate bit clear forces its angle
+        (0x83, {"rudder", "throttle"}),  # yaw-rate and throttle bits clear
+        (0x87, {"throttle"}),
+        (0xC6, {"roll"}),  # the daemon's rate style now: roll alone
+        (0xC5, {"pitch"}),
+        (0xC3, {"rudder"}),
+        (0xC7, set()),
+        (0xFF, set()),
+    ],
+)
+def test_attitude_target_mask_forces_inputs_as_handle_set_attitude_target(
+    mask: int, forced: set[str]
+) -> None:
+    # GCS_MAVLINK_Plane::handle_set_attitude_target inverts type_mask; attitude_mask =
+    # ~type_mask & 0b10000111; roll when attitude_mask & 0b10000001, pitch & 0b10000010, yaw
+    # & 0b10000100 (so a clear 0x80 forces all three); throttle when 0x40 is clear.
+    h = guided()
+    roll, pitch, yaw = math.radians(25.0), math.radians(5.0), math.radians(20.0)
+    h.send(attitude_target(mask, quat_ned(roll, pitch, yaw), thrust=0.3))
+    h.run(0.04, decode=False)
+    got = h.autopilot().forced_inputs(h.t_s)
+    assert set(got) == forced
+    expected = {"roll": roll, "pitch": pitch, "rudder": 2000.0 / 4500.0, "throttle": 0.3}
+    for axis in forced:
+        assert got[axis] == pytest.approx(expected[axis], abs=1e-6)  # float32 q and thrust
+    ignored = h.sim.counters()[1]["ignored_messages"]
+    assert ignored == (0 if forced else 1)
+
+
+def test_attitude_target_body_rates_are_never_flown() -> None:
     data = scenario_dict(hale_vehicle("ardupilot"))
     roll = math.radians(25.0)
-    q_roll = [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0]
+    q_roll = quat_ned(roll, 0.0, 0.0)
     runs = {}
-    for mask in (None, 0x83, 0x87, 0x80, 0x82):
+    for mask in (None, 0xC7, 0xFF, 0xC6):
         h = Harness(data)
         for _ in range(50):
             if mask is not None:
-                sp = MAV.MAVLink_set_attitude_target_message(
-                    0, 1, 1, mask, q_roll, 0.5, 0.2, 0.4, 0.5
-                )
-                h.send(sp)
+                h.send(attitude_target(mask, q_roll))
             h.run(0.1, decode=False)
         runs[mask] = h
     control = runs[None].truth()
-    for mask in (0x83, 0x87):  # q and the roll/pitch rates ignored: nothing is forced
+    for mask in (0xC7, 0xFF):  # every input ignored: nothing is forced, the rates neither
         np.testing.assert_array_equal(runs[mask].truth().pos_enu_m, control.pos_enu_m)
         assert runs[mask].sim.counters()[1]["ignored_messages"] == 50
-    for mask in (0x80, 0x82):  # roll-rate bit clear: the roll is taken from q, rates are not
-        assert runs[mask].truth().roll_rad == pytest.approx(roll, abs=1e-6)  # float32 q
-        assert runs[mask].autopilot().last_command == "SET_ATTITUDE_TARGET"
+    t = runs[0xC6].truth()  # roll from q; the rates (0.5, 0.2, 0.4 rad/s) are not flown
+    assert t.roll_rad == pytest.approx(roll, abs=1e-6)
+    assert t.turn_rate_rad_s == pytest.approx(-0.75 * G_M_S2 * math.tan(roll) / 22.0, rel=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("yaw_deg", "rudder"), [(170.0, 1.0), (-170.0, -1.0), (20.0, 20.0 / 45.0), (0.0, 0.0)]
+)
+def test_forced_yaw_is_a_rudder_deflection_not_a_heading(yaw_deg: float, rudder: float) -> None:
+    # Plane::calc_nav_yaw_coordinated: commanded_rudder = forced_rpy_cd.z (centidegrees of the
+    # Euler yaw), constrained to +-4500: a yaw of 45 degrees or more is a full rudder.
+    h = guided()
+    h.send(attitude_target(0xC3, quat_ned(0.0, 0.0, math.radians(yaw_deg))))
+    h.run(0.04, decode=False)
+    assert h.autopilot().forced_inputs(h.t_s) == {"rudder": pytest.approx(rudder, abs=1e-6)}
+
+
+def test_forced_inputs_lapse_apart_after_guided_timeout_and_tecs_recovers() -> None:
+    h = guided()
+    q = quat_ned(math.radians(30.0), 0.0, math.radians(170.0))
+    for _ in range(200):  # 20 s of the old rate style: pitch 0 and a full rudder forced
+        h.send(attitude_target(0x47, q))
+        h.run(0.1, decode=False)
+    h.run(0.9, decode=False)
+    h.send(attitude_target(0x87, q, thrust=0.8))  # throttle alone, 1 s after the last 0x47
+    h.run(0.1, decode=False)
+    assert h.truth().pos_enu_m[2] > 105.0  # the skid climbed (see the skid test)
+    assert set(h.autopilot().forced_inputs(h.t_s)) == ALL_FORCED
+    h.run(2.2, decode=False)  # GUIDED_TIMEOUT (3 s) after the last 0x47, not after the 0x87
+    assert set(h.autopilot().forced_inputs(h.t_s)) == {"throttle"}
+    h.run(1.0, decode=False)
+    assert h.autopilot().forced_inputs(h.t_s) == {}
+    h.run(60.0, decode=False)  # TECS again: back to its height and the trim airspeed
+    t = h.truth()
+    assert float(t.pos_enu_m[2]) == pytest.approx(100.0, abs=0.5)
+    assert t.airspeed_m_s == pytest.approx(22.0, rel=0.01)
+
+
+def test_forced_throttle_alone_leaves_the_pitch_to_tecs_and_moves_the_energy() -> None:
+    energy = {}
+    for thrust in (0.0, 1.0):
+        h = guided()
+        for _ in range(100):  # 10 s
+            h.send(attitude_target(0x87, quat_ned(0.0, 0.0, 0.0), thrust=thrust))
+            h.run(0.1, decode=False)
+        t = h.truth()
+        energy[thrust] = float(t.pos_enu_m[2]) + t.airspeed_m_s**2 / (2 * G_M_S2)
+    e0 = 100.0 + 22.0**2 / (2 * G_M_S2)
+    assert energy[0.0] < e0 - 10.0  # idle: TECS's pitch shares the energy loss out
+    assert energy[1.0] > e0 + 10.0
+
+
+def _fly_attitude_targets(
+    mask: int, roll_deg: float, yaw_of: Callable[[Harness], float], seconds: float
+) -> tuple[Harness, np.ndarray]:
+    """Send SET_ATTITUDE_TARGET at 10 Hz as the daemon does; (t, up, airspeed, heading) rows."""
+    h = guided(heading_deg=90.0)
+    roll = math.radians(roll_deg)
+    rows = []
+    for _ in range(round(seconds * 10)):
+        h.send(attitude_target(mask, quat_ned(roll, 0.0, yaw_of(h))))
+        h.run(0.1)
+        t = h.truth()
+        rows.append((h.t_s, float(t.pos_enu_m[2]), t.airspeed_m_s, t.heading_rad))
+    return h, np.array(rows)
+
+
+def _mean_turn_rate(rows: np.ndarray, since_s: float) -> float:
+    """Mean heading rate (rad/s, > 0 left) from ``since_s`` on, from the unwrapped heading."""
+    tail = rows[rows[:, 0] >= since_s]
+    psi = np.unwrap(tail[:, 3])
+    return float((psi[-1] - psi[0]) / (tail[-1, 0] - tail[0, 0]))
+
+
+BANK_DEG = 30.0
+# eta g tan(bank) / V of the measured airframe (turn efficiency 0.75, 22 m/s); > 0 left.
+COORDINATED_RATE = -0.75 * G_M_S2 * math.tan(math.radians(BANK_DEG)) / 22.0
+
+
+def test_old_rate_style_0x47_with_the_heading_in_q_fails_to_turn_and_leaves_its_height() -> None:
+    # The daemon used to send type_mask 0x47 with its roll and the current heading (ATTITUDE
+    # yaw) in q: 0x80 clear forces roll, pitch 0 and the yaw, which Plane flies as a rudder.
+    # Real ArduPlane SITL: banked 39 deg and flew a straight line, 9.6 km from the target
+    # after 360 s, 11 m lower. The stub: the rudder drives the heading to the +-180 deg wrap
+    # (due south), where it flips and cancels the bank; pitch 0 is below the trim pitch.
+    def heading_yaw(h: Harness) -> float:
+        return float(h.messages("ATTITUDE")[-1].yaw)
+
+    _, rows = _fly_attitude_targets(0x47, BANK_DEG, heading_yaw, 180.0)
+    assert abs(_mean_turn_rate(rows, 60.0)) < 0.1 * abs(COORDINATED_RATE)
+    assert math.cos(rows[-1, 3] + 0.5 * math.pi) > 0.99  # heading south, along the wrap
+    assert float(np.max(np.abs(rows[:, 1] - 100.0))) > 5.0  # well within 3 minutes
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 170.0, None])
+def test_rate_style_0xc6_turns_at_eta_g_tan_bank_over_v_and_holds_height_and_airspeed(
+    yaw_deg: float | None,
+) -> None:
+    # Real ArduPlane SITL with 0xC6 and any yaw in q: 99.8-100.0 m at 22 m/s, turning at
+    # 0.70 g tan(bank) / V (the stub's measured airframe: 0.75).
+    def yaw_of(h: Harness) -> float:
+        if yaw_deg is None:
+            return float(h.messages("ATTITUDE")[-1].yaw)  # the current heading, ignored too
+        return math.radians(yaw_deg)
+
+    h, rows = _fly_attitude_targets(0xC6, BANK_DEG, yaw_of, 120.0)
+    assert _mean_turn_rate(rows, 10.0) == pytest.approx(COORDINATED_RATE, rel=0.01)
+    assert float(np.max(np.abs(rows[:, 1] - 100.0))) < 1.0
+    assert float(np.max(np.abs(rows[:, 2] / 22.0 - 1.0))) < 0.05
+    assert set(h.autopilot().forced_inputs(h.t_s)) == {"roll"}
+
+
+def test_forced_yaw_with_the_bank_skids_climbs_and_bleeds_airspeed() -> None:
+    # Real ArduPlane SITL, 0x46 (roll, pitch and yaw forced), 30 deg of bank, yaw 170 deg in q:
+    # the airspeed fell to 8.3 m/s and the plane climbed 23 m. The stub: a full right rudder in a
+    # right bank (a skid) turns tighter, its sideslip lifts the path above the forced pitch, and
+    # TECS's throttle holds the energy, so height is bought with airspeed.
+    _, rows = _fly_attitude_targets(0x46, BANK_DEG, lambda h: math.radians(170.0), 90.0)
+    assert float(rows[-1, 1]) > 105.0
+    assert float(rows[-1, 2]) < 0.85 * 22.0
+    assert _mean_turn_rate(rows, 30.0) < 1.5 * COORDINATED_RATE  # right, and tighter
+
+
+def test_guided_change_altitude_is_flown_by_the_hale_tecs() -> None:
+    h = guided()
+    lat, lon, _ = h.geodetic(0.0, 0.0)
+    frame = MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT
+    h.send(h.command_int(MAV.MAV_CMD_GUIDED_CHANGE_ALTITUDE, (0, 0, 0, 0), lat, lon, 130.0, frame))
+    up = track_up(h, 60.0)
+    assert float(np.max(np.diff(up))) <= 5.0 * 0.1 + 1e-9  # TECS_CLMB_MAX, samples every 0.1 s
+    assert up[-1] == pytest.approx(130.0, abs=0.1)
+    assert h.truth().airspeed_m_s == pytest.approx(22.0, abs=1e-9)
+
+
+def track_up(h: Harness, seconds: float) -> np.ndarray:
+    """Run ``seconds`` and return the true height every 0.1 s."""
+    up = []
+    for _ in range(round(seconds * 10)):
+        h.run(0.1, decode=False)
+        up.append(float(h.truth().pos_enu_m[2]))
+    return np.array(up)
 
 
 def test_rtl_command_and_scripted_pilot_mode_change() -> None:
