@@ -216,8 +216,9 @@ class HaleVehicle:
 
     Calibration against real ArduPlane SITL (22 m/s, turn efficiency 0.75), qualitative: with
     0x47 and the heading in q (roll 39 deg, pitch 0, full rudder against the bank at the wrap)
-    the stub flies straight and sinks ~80 m a minute while speeding up to ~29 m/s (real: straight,
-    -11 m in 360 s: the stub overstates the sink); with roll 30 deg, pitch 0 and a yaw of 170 deg
+    the stub flies straight and, once due south, sinks 2.8 m/s at ~29 m/s (30 deg of bank: 1.9 m/s
+    at 28 m/s; real: straight, 11 m lower after 360 s: the stub overstates the sink by far, see
+    the README); with roll 30 deg, pitch 0 and a yaw of 170 deg
     (full rudder with the bank: a skid) it climbs ~10 m and slows to ~17 m/s (real: +23 m,
     8.3 m/s); with only the roll forced (0xC6) it turns at eff g tan(bank) / V and holds h, V.
     """
