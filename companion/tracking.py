@@ -73,6 +73,14 @@ HOLD_APPROACH_FRACTION = 0.3  # inward course angle atan(e / (this R)) for a rad
 HOLD_HEADING_GAIN_1_S = 1.0  # turn rate per rad of course error
 SLIDE_MAX_SPEED = 0.02  # centre slower than this fraction of V: the R = r_min slide law
 SLIDE_DEADBAND_M = 0.05  # turning-centre offsets below this are left alone (estimate noise)
+# Path style near C: the autopilot's own path follower (PX4 NPFG) is handed C itself, its point
+# nearest the vehicle with the moving circle's ground tangent and curvature, from within these
+# bands (its own cross-track loop then lands on C; the bang-bang plan into C's 2 % band
+# limit-cycles against the real roll response, +-10 m measured on PX4 SITL).
+PATH_HOLD_ENTER_FRACTION = 0.10
+PATH_HOLD_ENTER_HEADING_RAD = math.radians(45.0)
+PATH_HOLD_EXIT_FRACTION = 0.25
+PATH_HOLD_EXIT_HEADING_RAD = math.radians(75.0)
 RELATIVE_3D_MIN_SPEED = 0.1  # lyapunov3d: k3 from the relative-motion law above this fraction of V
 TSTAR_PERIOD_S = 0.2  # STEP 1-2 re-solved at 5 Hz; in between t* counts down (STEP 3 every step)
 ARRIVAL_S = 1.0  # t* below this counts as arriving ...
@@ -303,6 +311,7 @@ class Tracker:
             heading = math.atan2(attitude[1, 0], attitude[0, 0])
 
         hold_turn: float | None = None
+        circle_path: PathSetpoint | None = None
         kind = ""
         # The centre's velocity through the air mass (the laws' frame).
         v_c = np.asarray(predict(t)[1], dtype=np.float64)[:2] - wind[:2]
@@ -310,7 +319,11 @@ class Tracker:
         # The autopilot flies its own orbit in the loiter style: the law is not flown, only
         # STEP 1-2's predicted centre C_{t+t*} is used, so there is no hold to latch.
         flies_law = self._cfg.output.style != "autopilot-loiter"
-        if g.law == "time-optimal" and flies_law:
+        if self._cfg.output.style == "path" and g.law != "lyapunov3d":
+            held = self._path_hold(pos, heading, centre_now, r, v_c, wind)
+            if held is not None:
+                circle_path, hold_turn = held
+        elif g.law == "time-optimal" and flies_law:
             hold_turn = self._circle_hold(pos - centre_now, heading, r, v_c)
         elif flies_law and self._in_band(pos - centre_now, r):
             # Lyapunov laws in C's band: t* = 0, the law itself keeps the circle (§4.2).
@@ -318,6 +331,8 @@ class Tracker:
         if hold_turn is not None:
             # On C: t* = 0, C_{t+t*} is the moving centre itself (§4.2 once on the circle).
             t_star, centre, converged, iterations, kind = 0.0, centre_now, True, 0, "circle-hold"
+            if circle_path is not None:
+                kind = "circle-path"
         elif kind != "in-band":
             prev_t_star = self._warm_t_star(t)
             if (
@@ -369,7 +384,9 @@ class Tracker:
         target_now = np.asarray(predict(t)[0], dtype=np.float64)
         radial = abs(math.hypot(pos[0] - target_now[0], pos[1] - target_now[1]) - r)
         setpoint: Setpoint
-        if self._cfg.output.style == "path":
+        if circle_path is not None:
+            setpoint, style_kind = circle_path, "path"
+        elif self._cfg.output.style == "path":
             setpoint, style_kind = self._path(pos, heading, attitude, centre, turn, wind), "path"
         else:
             setpoint, style_kind = self._setpoint(rel, heading, centre, r, turn, body, radial)
@@ -481,6 +498,44 @@ class Tracker:
         u_max = self._speed / self._r_min
         u = feedforward + HOLD_HEADING_GAIN_1_S * err
         return min(max(u, -u_max), u_max)
+
+    def _path_hold(
+        self,
+        pos: Vec3,
+        heading: float,
+        centre: Vec3,
+        r: float,
+        v_c: NDArray[np.float64],
+        wind: Vec3,
+    ) -> tuple[PathSetpoint, float] | None:
+        """Path style near C (bands above, with hysteresis): C itself as the path, or None.
+
+        The point is C's nearest to the vehicle; the velocity is the ground velocity that
+        keeps the vehicle on C as C moves (the circle's vector field at zero radial error,
+        V e(course) + W); the acceleration V u_ff along the left normal, u_ff the heading rate
+        of that field along C. The returned rate is u_ff (dead reckoning, the log)."""
+        rel = pos - centre
+        d = math.hypot(rel[0], rel[1])
+        phi = math.atan2(rel[1], rel[0])
+        course_here, _ = self._hold_course(phi, d, r, v_c)
+        err = abs(_wrap(course_here - heading))
+        e = abs(d - r)
+        if self._holding:
+            self._holding = e <= PATH_HOLD_EXIT_FRACTION * r and err <= PATH_HOLD_EXIT_HEADING_RAD
+        else:
+            self._holding = e <= PATH_HOLD_ENTER_FRACTION * r and err <= PATH_HOLD_ENTER_HEADING_RAD
+        if not self._holding:
+            return None
+        course, phi_rate = self._hold_course(phi, r, r, v_c)
+        dphi = 1e-3
+        ahead, _ = self._hold_course(phi + dphi, r, r, v_c)
+        u_ff = _wrap(ahead - course) / dphi * phi_rate
+        v = self._speed
+        e_c = np.array([math.cos(course), math.sin(course), 0.0])
+        left = np.array([-math.sin(course), math.cos(course), 0.0])
+        point = np.array([centre[0] + r * math.cos(phi), centre[1] + r * math.sin(phi), centre[2]])
+        vel = v * e_c + np.array([wind[0], wind[1], 0.0])
+        return PathSetpoint(point, vel, v * u_ff * left), u_ff
 
     def _in_band(self, rel: Vec3, r: float) -> bool:
         """Lyapunov laws: within eps of C (3D: and of its altitude), with hysteresis out to

@@ -175,7 +175,7 @@ def test_coordinated_body_rates_bank_for_the_airframe_turn_efficiency(eta: float
 
 
 @pytest.mark.parametrize(
-    ("x", "y", "th"), [(700.0, 250.0, 2.0), (0.0, -80.0, 0.0), (300.0, 0, 1.0)]
+    ("x", "y", "th"), [(700.0, 250.0, 2.0), (100.0, -20.0, 0.0), (300.0, 0, 1.0)]
 )
 def test_path_style_is_the_rate_law_as_a_path_through_the_vehicle(
     x: float, y: float, th: float
@@ -203,3 +203,22 @@ def test_path_style_is_the_rate_law_as_a_path_through_the_vehicle(
     assert np.allclose(sp.vel_enu_m_s, V * e + wind)  # the ground velocity of the air path
     left = np.array([-math.sin(th), math.cos(th), 0.0])
     assert np.allclose(sp.accel_enu_m_s2, V * res.turn_rate_rad_s * left)
+
+
+def test_path_style_near_c_hands_c_itself_to_the_path_follower() -> None:
+    """Within 10 % of R and 45 degrees of the circle's course: the path is C (its point nearest
+    the vehicle), along the moving circle's ground tangent, curving at R's rate."""
+    from companion.core_types import PathSetpoint
+
+    still = _moving((0.0, 0.0))
+    tr = Tracker(_cfg(vehicle={"profile": "px4"}, output={"style": "path"}))
+    # 4 m outside C (R = 2 r_min), heading along the counter-clockwise tangent
+    res = tr.step(0.0, _vehicle(10.0 + 164.0, -5.0, math.pi / 2), still, 2 * R_MIN, altitude_m=90.0)
+    sp = res.setpoint
+    assert isinstance(sp, PathSetpoint) and res.kind == "path:circle-path"
+    assert np.allclose(sp.pos_enu_m, [10.0 + 160.0, -5.0, 90.0])
+    assert np.allclose(sp.vel_enu_m_s, [0.0, V, 0.0], atol=1e-6)
+    assert np.allclose(sp.accel_enu_m_s2, [-V * V / 160.0, 0.0, 0.0], rtol=1e-3)
+    # far off C it is the plan again
+    far = tr.step(0.05, _vehicle(10.0 + 230.0, -5.0, math.pi / 2), still, 2 * R_MIN)
+    assert far.kind.startswith("path:") and far.kind != "path:circle-path"
