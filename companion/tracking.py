@@ -201,6 +201,30 @@ class Tracker:
         self._solved_at_s = 0.0  # t + t* of the last re-solve: C's time, fixed while t* counts down
         self._solved_kind = ""
         self._commands: list[tuple[float, float]] = []  # (time issued, turn rate), recent
+        # lyapunov3d on a path: the law's own roll about the real nose (see _law_attitude)
+        self._law_roll_rad: float | None = None
+        self._law_roll_rate = 0.0
+        self._law_t_s: float | None = None
+
+    def _law_attitude(self, t: float, attitude: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The attitude the 3D law steers on a path: the real nose direction, rolled by the
+        law's own roll (its roll rate u1 integrated, from the real roll at engagement).
+
+        On a path the autopilot banks for the curvature itself, so the real roll is not the
+        law's; eq. 2.9-2.11 turn the nose by rolling, then pitching in the bank, and read back
+        on the real roll they would not. The nose (velocity direction) is the real one."""
+        x = attitude[:, 0]
+        heading = math.atan2(x[1], x[0])
+        pitch = math.asin(max(-1.0, min(1.0, float(x[2]))))
+        if self._law_roll_rad is None or self._law_t_s is None:
+            self._law_roll_rad = math.atan2(float(attitude[2, 1]), float(attitude[2, 2]))
+        else:
+            dt = max(0.0, min(t - self._law_t_s, MAX_DEAD_RECKON_S))
+            limit = math.radians(self._cfg.vehicle.roll_limit_deg)
+            roll = self._law_roll_rad + self._law_roll_rate * dt
+            self._law_roll_rad = max(-limit, min(limit, roll))
+        self._law_t_s = t
+        return _attitude_flu(heading, pitch, self._law_roll_rad)
 
     def reset(self) -> None:
         """Forget the warm start and the previous command (call on (re)engagement)."""
@@ -211,6 +235,9 @@ class Tracker:
         self._solved_t_s = None
         self._solved_kind = ""
         self._commands = []
+        self._law_roll_rad = None
+        self._law_roll_rate = 0.0
+        self._law_t_s = None
 
     # -- STEP 1 ------------------------------------------------------------------------------
 
@@ -309,6 +336,8 @@ class Tracker:
         if g.law == "lyapunov3d":
             # the horizontal laws' heading and the 3D law's attitude must agree
             heading = math.atan2(attitude[1, 0], attitude[0, 0])
+            if self._cfg.output.style == "path":
+                attitude = self._law_attitude(t, attitude)
 
         hold_turn: float | None = None
         circle_path: PathSetpoint | None = None
@@ -319,7 +348,7 @@ class Tracker:
         # The autopilot flies its own orbit in the loiter style: the law is not flown, only
         # STEP 1-2's predicted centre C_{t+t*} is used, so there is no hold to latch.
         flies_law = self._cfg.output.style != "autopilot-loiter"
-        if self._cfg.output.style == "path" and g.law != "lyapunov3d":
+        if self._cfg.output.style == "path":
             held = self._path_hold(pos, heading, centre_now, r, v_c, wind)
             if held is not None:
                 circle_path, hold_turn = held
@@ -676,6 +705,9 @@ class Tracker:
             # the motion relative to the centre (as lyapunov2d does), near-level flight.
             u3 = self._lyapunov_relative(float(rel[0]), float(rel[1]), heading, radius_m, v_c)
             u = np.array([u[0], u[1], u3])
+        if self._cfg.output.style == "path":
+            self._law_roll_rate = float(u[0])
+            return _nose_heading_rate(attitude, u), u
         # ENU yaw rate of the body rates: the z component of R u (for the 2D encodings).
         return float((attitude @ u)[2]), u
 
@@ -777,6 +809,30 @@ class Tracker:
                 th = th1
             t_left -= h
         return x, y
+
+
+def _attitude_flu(heading_rad: float, pitch_rad: float, roll_rad: float) -> NDArray[np.float64]:
+    """FLU -> ENU: Rz(heading) Ry(-pitch) Rx(roll); pitch > 0 nose up, roll > 0 right wing
+    down (a positive rotation about the forward axis lifts the left wing)."""
+    ch, sh = math.cos(heading_rad), math.sin(heading_rad)
+    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
+    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
+    rz = np.array([[ch, -sh, 0.0], [sh, ch, 0.0], [0.0, 0.0, 1.0]])
+    ry = np.array([[cp, 0.0, -sp], [0.0, 1.0, 0.0], [sp, 0.0, cp]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    return rz @ ry @ rx
+
+
+def _nose_heading_rate(attitude: NDArray[np.float64], u: Vec3) -> float:
+    """Heading rate of the nose x = R e1 under body rates u (eq. 2.5: x' = R (u x e1) =
+    u3 R e2 - u2 R e3): the course's turn a path carries (not (R u)_z, which mixes in the
+    roll rate when the nose is pitched)."""
+    x = attitude[:, 0]
+    dx = float(u[2]) * attitude[:, 1] - float(u[1]) * attitude[:, 2]
+    h2 = float(x[0] * x[0] + x[1] * x[1])
+    if h2 < 1e-9:
+        return 0.0
+    return float(x[0] * dx[1] - x[1] * dx[0]) / h2
 
 
 def _wrap(angle_rad: float) -> float:

@@ -377,14 +377,16 @@ def test_px4_link_loss_and_pilot_mode_change(tmp_path: Path) -> None:
 
 def test_male_lyapunov3d(tmp_path: Path) -> None:
     # the shipped MALE config takes the target from FOLLOW_TARGET (a tracker)
-    res = fly(tmp_path, "px4_male.yaml", "px4_male_lyapunov3d.yaml", 130.0)
+    # On a path the autopilot's TECS holds the circle's height and the law steers the turn:
+    # far from C eq. 2.4's turn rate is about a, so the circle drifts onto C slowly (§2.1).
+    res = fly(tmp_path, "px4_male.yaml", "px4_male_lyapunov3d.yaml", 380.0)
     cfg = yaml.safe_load((tmp_path / "companion.yaml").read_text())
     height = float(cfg["guidance"]["height_above_target_m"])
     tr = res.truth
     err = tr.radial_error_m(R_MIN_M)
     dz = tr["u_m"] - tr["tgt_u_m"] - height
     i0 = engage_index(tr)
-    mean, rms, _worst = steady(tr, err, tr.t_s[i0] + 80.0)
+    mean, rms, _worst = steady(tr, err, tr.t_s[i0] + 300.0)
     _, z_rms, _z_worst = steady(tr, dz, tr.t_s[i0] + 80.0)
     report("px4 male lyapunov3d", steady_mean_m=mean, steady_rms_m=rms, height_rms_m=z_rms)
     assert res.sent("SET_POSITION_TARGET_GLOBAL_INT") and not res.sent("SET_ATTITUDE_TARGET")

@@ -277,8 +277,7 @@ def takeoff_arduplane(pilot: Pilot, alt_m: float = 100.0) -> None:
 
 @contextlib.contextmanager
 def px4(workdir: Path) -> Iterator[tuple[subprocess.Popen[bytes], Pilot]]:
-    """PX4 SITL, SIH airplane (10041), run from a fresh copy of its rootfs-less start: the
-    binary with the build's etc/ in a scratch working directory (parameters start clean)."""
+    """PX4 SITL, SIH airplane (10041), in a fresh scratch rootfs (parameters start clean)."""
     build = px4_dir()
     assert build is not None
     workdir.mkdir(parents=True, exist_ok=True)
@@ -286,9 +285,12 @@ def px4(workdir: Path) -> Iterator[tuple[subprocess.Popen[bytes], Pilot]]:
     if root.exists():
         shutil.rmtree(root)
     root.mkdir()
+    (root / "etc").symlink_to(build / "etc")  # as `cd rootfs && ../bin/px4 -d` has it
+    with contextlib.suppress(FileNotFoundError):
+        Path("/tmp/px4-sock-0").unlink()  # instance 0's server socket, left by a killed px4
     env = {"PX4_SYS_AUTOSTART": "10041", "PX4_SIMULATOR": "sihsim"}
-    cmd = [str(build / "bin" / "px4"), "-d", str(build / "etc"), "-w", str(root)]
-    with process(cmd, workdir, workdir / "px4.log", env=env) as proc:
+    cmd = [str(build / "bin" / "px4"), "-d"]
+    with process(cmd, root, workdir / "px4.log", env=env) as proc:
         time.sleep(2.0)
         pilot = connect_pilot("udpin:127.0.0.1:14550", "px4")
         yield proc, pilot

@@ -95,6 +95,13 @@ class Record:
     airspeed_m_s: list[float] = field(default_factory=list)
     engaged_t_s: float | None = None
     statustexts: list[str] = field(default_factory=list)
+    # the firmware's own airspeed in its own mode before the engagement (its real trim)
+    airspeed_before_m_s: list[float] = field(default_factory=list)
+
+    @property
+    def own_airspeed_m_s(self) -> float:
+        """Median airspeed the autopilot flew on its own before the engagement."""
+        return float(np.median(self.airspeed_before_m_s[-50:]))
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return np.array(self.t_s), np.array(self.pos), np.array(self.tgt)
@@ -179,6 +186,8 @@ def fly(
             rec.pos.append((float(e), float(n), float(u)))
             rec.tgt.append((float(p[0]), float(p[1])))
             rec.mode.append(pilot.mode() or -1)
+        elif kind == "VFR_HUD" and rec.engaged_t_s is None:
+            rec.airspeed_before_m_s.append(float(m.airspeed))
         elif kind == "VFR_HUD" and rec.engaged_t_s is not None:
             t = pilot.time_boot_s()
             if t is not None:

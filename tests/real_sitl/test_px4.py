@@ -27,7 +27,6 @@ from tests.real_sitl.firmware import (
 )
 
 AIRSPEED_M_S = 14.0  # the SIH airplane flies 12-14 m/s at its 15 m/s trim
-TRIM_M_S = 15.0
 R_M = 60.0
 OFFBOARD = PX4_MAIN_OFFBOARD << 16
 HOLD = (PX4_MAIN_AUTO << 16) | (PX4_SUB_LOITER << 24)
@@ -106,7 +105,10 @@ def test_path_beats_the_do_orbit_baseline_around_a_3_m_s_target(tmp_path: Path) 
     assert np.isfinite(s.capture_s)
     assert s.steady_rms_m <= 0.02 * R_M and 2.0 * p_rms <= b_rms
     assert h0 - 5.0 <= s.height_min_m and s.height_max_m <= h0 + 5.0
-    assert s.airspeed_min_m_s >= 0.85 * TRIM_M_S and s.airspeed_max_m_s <= 1.15 * TRIM_M_S
+    # +-15 % of the airspeed PX4 flies by itself in HOLD (the SIH airplane: 12-14 m/s at its
+    # 15 m/s FW_AIRSPD_TRIM)
+    own = rec.own_airspeed_m_s
+    assert s.airspeed_min_m_s >= 0.85 * own and s.airspeed_max_m_s <= 1.15 * own
 
 
 def test_path_still_target(tmp_path: Path) -> None:

@@ -2,7 +2,7 @@
 # below the wanted circle (100 m above a stationary target), target ~390 m away.
 # The pilot switches from HOLD to OFFBOARD at 20 s. The target is reported with FOLLOW_TARGET.
 name: e2e_px4_male
-duration_s: 160
+duration_s: 400
 seed: 16
 vehicles:
   - profile: px4
