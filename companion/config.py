@@ -99,7 +99,14 @@ class VehicleConfig:
         metadata=_meta("hale: planar Dubins model (§2.1); male: 3D model on SO(3) (§2.2)"),
     )
     airspeed_m_s: float = field(
-        default=20.0, metadata=_meta("cruise airspeed V", unit="m/s", lo=3.0, hi=100.0)
+        default=20.0,
+        metadata=_meta(
+            "cruise TRUE airspeed V (in still air the ground speed; ArduPlane's AIRSPEED_CRUISE "
+            "and VFR_HUD are equivalent airspeeds, lower by EAS2TAS)",
+            unit="m/s",
+            lo=3.0,
+            hi=100.0,
+        ),
     )
     r_min_m: float = field(
         default=60.0,
@@ -123,6 +130,16 @@ class VehicleConfig:
             "ardupilot rates send bank atan(V w / (eta g))",
             lo=0.3,
             hi=1.0,
+        ),
+    )
+    response_time_s: float = field(
+        default=0.0,
+        metadata=_meta(
+            "the airframe's lag from a new turn command to the turn (its roll response): the "
+            "2D laws plan from the state this far ahead, the last command held until then",
+            unit="s",
+            lo=0.0,
+            hi=3.0,
         ),
     )
     roll_rate_max_rad_s: float = field(
