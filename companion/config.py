@@ -132,16 +132,6 @@ class VehicleConfig:
             hi=1.0,
         ),
     )
-    response_time_s: float = field(
-        default=0.0,
-        metadata=_meta(
-            "the airframe's lag from a new turn command to the turn (its roll response): the "
-            "2D laws plan from the state this far ahead, the last command held until then",
-            unit="s",
-            lo=0.0,
-            hi=3.0,
-        ),
-    )
     roll_rate_max_rad_s: float = field(
         default=0.2,
         metadata=_meta("male: roll-rate bound u1_max of eq. 2.5", unit="rad/s", lo=0.01, hi=5.0),

@@ -118,21 +118,17 @@ MAX_DEAD_RECKON_S = 0.5  # older vehicle samples are used as they are (supervisi
 
 
 def dead_reckon(
-    sample: VehicleSample,
-    t_s: float,
-    commands: Sequence[tuple[float, float]],
-    max_dt_s: float = 0.0,
+    sample: VehicleSample, t_s: float, commands: Sequence[tuple[float, float]]
 ) -> VehicleSample:
     """The vehicle at ``t_s`` from an older sample: exact Dubins arcs (eq. 2.1) through the air
     under the turn rates commanded since (``commands``: (time issued, turn rate), ascending),
-    plus the sample's wind (ground minus air velocity). Samples older than ``max_dt_s`` (at
-    least MAX_DEAD_RECKON_S) are used as they are.
+    plus the sample's wind (ground minus air velocity).
 
     A position older than the step makes the hold chase a phantom offset of V (t - t_sample)
     along the heading; this removes it. Attitude matrices (lyapunov3d) are rotated about the
     world vertical only."""
     dt = t_s - sample.t_s
-    if not 0.0 < dt <= max(max_dt_s, MAX_DEAD_RECKON_S):
+    if not 0.0 < dt <= MAX_DEAD_RECKON_S:
         return sample
     th0 = th = sample.heading_rad
     va = sample.airspeed_m_s
@@ -177,11 +173,6 @@ def _course_from_velocity(sample: VehicleSample, wind: Vec3) -> VehicleSample:
     if math.hypot(air[0], air[1]) < 0.3 * sample.airspeed_m_s:
         return sample
     return dataclasses.replace(sample, heading_rad=math.atan2(air[1], air[0]))
-
-
-def g_law_2d(config: Config) -> bool:
-    """The planar laws (time-optimal, lyapunov2d): the ones a response-time lead applies to."""
-    return config.guidance.law != "lyapunov3d"
 
 
 def level_attitude(heading_rad: float) -> NDArray[np.float64]:
@@ -328,10 +319,7 @@ class Tracker:
     ) -> TrackResult:
         """One §4.2 step. ``predict(t)`` gives the target's ENU position at time t;
         ``altitude_m`` is the 2D laws' circle altitude (None: the target's own altitude)."""
-        # The command takes effect after the airframe's response time: plan from the state then
-        # (the last command held meanwhile), so that switches and arrivals come that much early.
-        lead = self._cfg.vehicle.response_time_s if g_law_2d(self._cfg) else 0.0
-        t = finite("t_s", t_s) + lead
+        t = finite("t_s", t_s)
         r = positive("radius_m", radius_m)
         if r < self._r_min * (1.0 - 1e-9):
             raise ValueError(
@@ -341,7 +329,7 @@ class Tracker:
         wind = np.zeros(3) if wind_enu_m_s is None else np.asarray(wind_enu_m_s, dtype=np.float64)
         if g.law != "lyapunov3d":
             vehicle = _course_from_velocity(vehicle, wind)
-        vehicle = dead_reckon(vehicle, t, self._commands, MAX_DEAD_RECKON_S + lead)
+        vehicle = dead_reckon(vehicle, t, self._commands)
         pos = np.asarray(vehicle.pos_enu_m, dtype=np.float64)
         heading = finite("vehicle.heading_rad", vehicle.heading_rad)
         attitude = level_attitude(heading) if vehicle.body_to_enu is None else vehicle.body_to_enu
@@ -420,7 +408,7 @@ class Tracker:
         # Rate and path setpoints are flown as commanded; otherwise dead-reckon straight.
         if self._cfg.output.style in ("rates", "path"):
             self._commands.append((t, turn))
-        while self._commands and self._commands[0][0] < t - 2.0 * (MAX_DEAD_RECKON_S + lead):
+        while self._commands and self._commands[0][0] < t - 2.0 * MAX_DEAD_RECKON_S:
             self._commands.pop(0)
         target_now = np.asarray(predict(t)[0], dtype=np.float64)
         radial = abs(math.hypot(pos[0] - target_now[0], pos[1] - target_now[1]) - r)

@@ -153,12 +153,9 @@ def test_the_2d_laws_take_the_course_from_the_velocity_not_a_stale_attitude() ->
     """The position and its velocity are one message; the attitude may be from another time."""
     th_true = 0.7
     s = VehicleSample(
-        0.0,
-        np.array([400.0, 0.0, 100.0]),
-        V * np.array([math.cos(th_true), math.sin(th_true), 0]),
-        th_true - 0.05,
-        V,
-    )
+        0.0, np.array([400.0, 0.0, 100.0]), V * np.array([math.cos(th_true), math.sin(th_true), 0]),
+        th_true - 0.05, V,
+    )  # fmt: skip
     predict = _moving((0.0, 0.0))
     res = Tracker(_cfg()).step(0.0, s, predict, R_MIN)
     expected = plan_to_circle(390.0, 5.0, th_true, R_MIN, V).time_s
@@ -191,21 +188,13 @@ def test_path_style_is_the_rate_law_as_a_path_through_the_vehicle(
     path_cfg = _cfg(vehicle={"profile": "px4"}, output={"style": "path"})
     wind = np.array([2.0, -1.0, 0.0])
     res = Tracker(path_cfg).step(
-        0.0,
-        _vehicle(x, y, th, wind=(2.0, -1.0)),
-        predict,
-        R_MIN,
-        altitude_m=120.0,
+        0.0, _vehicle(x, y, th, wind=(2.0, -1.0)), predict, R_MIN, altitude_m=120.0,
         wind_enu_m_s=wind,
-    )
+    )  # fmt: skip
     rates = Tracker(_cfg()).step(
-        0.0,
-        _vehicle(x, y, th, wind=(2.0, -1.0)),
-        predict,
-        R_MIN,
-        altitude_m=120.0,
+        0.0, _vehicle(x, y, th, wind=(2.0, -1.0)), predict, R_MIN, altitude_m=120.0,
         wind_enu_m_s=wind,
-    )
+    )  # fmt: skip
     sp = res.setpoint
     assert isinstance(sp, PathSetpoint)
     assert res.turn_rate_rad_s == pytest.approx(rates.turn_rate_rad_s)
@@ -233,29 +222,3 @@ def test_path_style_near_c_hands_c_itself_to_the_path_follower() -> None:
     # far off C it is the plan again
     far = tr.step(0.05, _vehicle(10.0 + 230.0, -5.0, math.pi / 2), still, 2 * R_MIN)
     assert far.kind.startswith("path:") and far.kind != "path:circle-path"
-
-
-def test_response_time_plans_from_the_state_that_far_ahead_with_the_last_command_held() -> None:
-    """vehicle.response_time_s = tau: the step at t is the lag-free step at t + tau from the
-    vehicle flown on (here straight: no command yet) for tau."""
-    predict = _moving((3.0, 1.0))
-    lagged = Tracker(_cfg(vehicle={"response_time_s": 1.0}))
-    plain = Tracker(_cfg())
-    x, y, th = 700.0, 250.0, 2.0
-    res = lagged.step(
-        5.0,
-        VehicleSample(
-            5.0, np.array([x, y, 100.0]), V * np.array([math.cos(th), math.sin(th), 0.0]), th, V
-        ),
-        predict,
-        R_MIN,
-    )
-    ahead = np.array([x + V * math.cos(th), y + V * math.sin(th), 100.0])
-    ref = plain.step(
-        6.0,
-        VehicleSample(6.0, ahead, V * np.array([math.cos(th), math.sin(th), 0.0]), th, V),
-        predict,
-        R_MIN,
-    )
-    assert res.turn_rate_rad_s == pytest.approx(ref.turn_rate_rad_s)
-    assert res.t_star_s == pytest.approx(ref.t_star_s, abs=1e-6)

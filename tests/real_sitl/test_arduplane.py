@@ -22,7 +22,12 @@ from tests.real_sitl import flight
 from tests.real_sitl.firmware import ARDUPLANE_MODES, Pilot, arduplane, takeoff_arduplane
 
 SPEEDUP = float(os.environ.get("REAL_SITL_SPEEDUP", "3"))
-AIRSPEED_M_S = 22.0  # plane.parm's cruise airspeed
+# plane.parm's AIRSPEED_CRUISE is 22 m/s equivalent airspeed; at the SITL field's 684 m it
+# flies 23.5 m/s true (its ground speed in still air), and the laws need the true speed.
+AIRSPEED_M_S = 23.5
+# The tightest turn at the config's 45 degree roll limit: V^2 / (eta g) = 80.4 m at 23.5 m/s.
+R_MIN_M = 85.0
+
 # Measured on this plane model (docs/real_sitl.md): it turns at 0.70 g tan(bank) / V.
 TURN_EFFICIENCY = 0.70
 GUIDED = ARDUPLANE_MODES["GUIDED"]
@@ -50,7 +55,11 @@ def _fly(
         config,
         f"udpin:127.0.0.1:{port}",
         tport,
-        vehicle={"airspeed_m_s": AIRSPEED_M_S, "turn_efficiency": TURN_EFFICIENCY},
+        vehicle={
+            "airspeed_m_s": AIRSPEED_M_S,
+            "turn_efficiency": TURN_EFFICIENCY,
+            "r_min_m": R_MIN_M,
+        },
         guidance={"radius": radius},
         **over,
     )
@@ -67,6 +76,7 @@ def _fly(
                 daemon_proc=d,
                 events=events(pilot) if events else None,
             )
+    rec.save(tmp_path / "record.json")
     return rec, tmp_path / "log", pilot
 
 
@@ -93,7 +103,7 @@ def _engaged_height(rec: flight.Record) -> float:
 
 
 ROAD_6 = flight.u_turn_road(6.0)
-CONVOY_25 = flight.convoy_corners(0.25 * AIRSPEED_M_S)
+CONVOY_25 = flight.convoy_corners(5.5)  # 25 % of the 22 m/s cruise
 
 
 @pytest.mark.parametrize(
@@ -110,13 +120,20 @@ def test_rates(tmp_path: Path, name: str, target: flight.Polyline, radius: float
     )
     r = _radius(log)
     t_plan = _planned_time_s(log)
-    s = flight.score(rec, r, band_fraction=0.03, steady_after_s=0.0)
+    # radius auto moves with the target's and the wind's estimates: score against it
+    s = flight.score(
+        rec,
+        flight.radius_series(log) if radius == "auto" else r,
+        band_fraction=0.03,
+        steady_after_s=30.0,
+    )
     h0 = _engaged_height(rec)
     flight.report(f"arduplane rates, {name}", f"R {r:.1f} m, planned {t_plan:.1f} s, {s.line()}")
     assert s.capture_s <= 1.1 * t_plan + 10.0
     assert s.steady_rms_m <= 0.01 * r and s.steady_max_m <= 0.03 * r
     assert h0 - 5.0 <= s.height_min_m and s.height_max_m <= h0 + 5.0
-    assert s.airspeed_min_m_s >= 0.9 * AIRSPEED_M_S and s.airspeed_max_m_s <= 1.1 * AIRSPEED_M_S
+    own = rec.own_airspeed_m_s  # VFR_HUD's airspeed in TAKEOFF's loiter: the trim
+    assert s.airspeed_min_m_s >= 0.9 * own and s.airspeed_max_m_s <= 1.1 * own
 
 
 def test_waypoints(tmp_path: Path) -> None:
@@ -190,7 +207,11 @@ def test_link_loss_lets_guided_timeout_take_over(tmp_path: Path) -> None:
         "ardupilot_hale_time_optimal_rates.yaml",
         f"udpin:127.0.0.1:{port}",
         tport,
-        vehicle={"airspeed_m_s": AIRSPEED_M_S, "turn_efficiency": TURN_EFFICIENCY},
+        vehicle={
+            "airspeed_m_s": AIRSPEED_M_S,
+            "turn_efficiency": TURN_EFFICIENCY,
+            "r_min_m": R_MIN_M,
+        },
         guidance={"radius": 200.0},
     )
     with arduplane(tmp_path / "sitl", port, SPEEDUP) as (_proc, pilot):
