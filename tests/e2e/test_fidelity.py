@@ -1,0 +1,423 @@
+"""Fidelity: the real_sitl flights flown again on sitl_stub, figure by figure (docs/fidelity.md).
+
+Each case is one flight of ``tests/real_sitl/`` (firmware in ``REAL``) rebuilt for the stub:
+the scenario ``tests/e2e/scenarios/fidelity_*.yaml`` puts the aircraft in the real aircraft's
+state at the engagement (position, height, heading, from the real flight's tlog) and drives the
+same target path (``tests.real_sitl.flight``), started when the pilot engages; the daemon runs
+the same shipped config with the same overrides (link, vehicle, radius). The stub's truth.csv
+is scored with ``tests.real_sitl.flight.score``, the function that scored the real flight, and
+each figure is held against ``REAL``:
+
+    |stub - real| <= max(30 % of |real|, 2 m)       (times: 1 s; the flown radius: its offset
+                                                     from the commanded radius)
+
+A figure the stub is known not to reproduce is ``xfail(strict=True)`` (``KNOWN``) with the
+stub's measured figure and the reason: it fails the day the stub gets it right. Everything else
+fails the day the stub drifts from the firmware. Each case is flown once per session (shared
+between xdist workers) at ``SPEED`` x real time; ``-s`` prints the table rows, and
+``FIDELITY_TABLE=FILE`` appends them to FILE.
+"""
+
+from __future__ import annotations
+
+import csv
+import fcntl
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+from tests.real_sitl import flight
+
+from .harness import (
+    REPO,
+    SCENARIOS,
+    Truth,
+    assert_never_fought_the_pilot,
+    free_udp_port,
+    run_case,
+)
+
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(240)]
+
+# 8 x real time: the daemon keeps its 25 Hz path stream (200 Hz of wall time) on a loaded 2-core
+# machine; the figures are the same at 4 x. At 12 x the PX4 path case degraded (RMS 0.30 ->
+# 0.54 m): the daemon fell behind.
+SPEED = 8.0
+# The scenario time of the engagement: the pilot's switch is scripted 0.05 s before the stub's
+# 1 Hz HEARTBEAT at this time, which is when the pilot (and the daemon) see it, as in the real
+# flights (flight.fly engages on the HEARTBEAT it reads). 40 s leaves the daemon 5 s of wall
+# time at SPEED to start, stream (PX4's proof of life) and estimate the target.
+ENGAGE_S = 40.0
+FLY_S = 200.0  # simulated seconds after the engagement (the real flights: 240-300 s)
+
+FIRMWARE = {
+    "arduplane": "ArduPilot master fbb785859a36 (2024-05-12), --model plane, plane.parm",
+    "px4": "PX4 release/1.16 b67c65bfe649 (2025-07-09), SIH airplane (airframe 10041)",
+}
+PX4_VEHICLE = {"airspeed_m_s": 14.0, "r_min_m": 30.0, "roll_limit_deg": 45.0}
+AP_VEHICLE = {"airspeed_m_s": 23.5, "turn_efficiency": 0.70, "r_min_m": 85.0}
+
+
+@dataclass(frozen=True)
+class Case:
+    firmware: str
+    scenario: str
+    config: str  # configs/NAME
+    vehicle: dict[str, float]  # the daemon's vehicle overrides, as the real flight had them
+    radius_m: float
+    target: flight.Polyline  # the real flight's target, metres from home since it started
+    band_fraction: float  # flight.score's arguments, as the real test scored it
+    steady_after_s: float = 0.0
+    # When the score's clock starts (the real Record.engaged_t_s): None = the daemon's first
+    # TRACKING step (the pilot's mode switch seen in HEARTBEAT); else the scenario time at which
+    # the target starts (the DO_ORBIT baseline engages in HOLD before the target moves).
+    target_start_s: float | None = None
+
+
+CASES: dict[str, Case] = {
+    "px4_path_still": Case(
+        "px4", "fidelity_px4_path_still.yaml", "px4_hale_path.yaml", PX4_VEHICLE, 60.0,
+        flight.still(north_m=300.0), 0.05,
+    ),
+    "px4_path_u_turn": Case(
+        "px4", "fidelity_px4_path_u_turn.yaml", "px4_hale_path.yaml", PX4_VEHICLE, 60.0,
+        flight.u_turn_road(3.0, north_m=300.0), 0.05,
+    ),
+    "px4_orbit_u_turn": Case(
+        "px4", "fidelity_px4_orbit_u_turn.yaml", "px4_hale_autopilot_loiter.yaml", PX4_VEHICLE,
+        60.0, flight.u_turn_road(3.0, north_m=300.0), 0.05, target_start_s=ENGAGE_S + 6.82,
+    ),
+    "ap_rates_u_turn": Case(
+        "arduplane", "fidelity_ap_rates_u_turn.yaml", "ardupilot_hale_time_optimal_rates.yaml",
+        AP_VEHICLE, 200.0, flight.u_turn_road(6.0), 0.03, steady_after_s=30.0,
+    ),
+    # next: the ArduPlane autopilot-loiter baseline and waypoints (figures to come)
+}  # fmt: skip
+
+# The real figures (flight.score on the firmware's own GLOBAL_POSITION_INT), per case, and the
+# real aircraft's state at the engagement (ENU m from home, heading deg from East CCW), which
+# the scenario reproduces. "source" says where each set comes from.
+REAL: dict[str, dict[str, Any]] = {
+    "px4_path_still": {
+        "firmware": FIRMWARE["px4"],
+        "source": "test_px4.py::test_path_still_target, 240 s",
+        "capture_s": 4.5,
+        "steady_rms_m": 0.64,
+        "steady_max_m": 2.96,
+        "flown_radius_m": 60.0,
+        "height_range_m": 4.4,  # 92.4 .. 96.8 m
+        "engaged": {"enu_m": (43.4, 281.6, 97.3), "heading_deg": -16.1, "ground_speed_m_s": 11.7},
+    },
+    "px4_path_u_turn": {
+        "firmware": FIRMWARE["px4"],
+        "source": "test_px4.py::test_path_beats_the_do_orbit_baseline..., path, 300 s",
+        "capture_s": 28.0,
+        "steady_rms_m": 0.69,
+        "steady_max_m": 2.64,
+        "flown_radius_m": 60.0,
+        "height_range_m": 3.7,  # 93.7 .. 97.4 m
+        "engaged": {"enu_m": (36.2, 286.6, 98.0), "heading_deg": -8.9, "ground_speed_m_s": 11.6},
+    },
+    "px4_orbit_u_turn": {
+        "firmware": FIRMWARE["px4"],
+        "source": "test_px4.py::test_path_beats_the_do_orbit_baseline..., DO_ORBIT, 300 s; "
+        "RMS of the last 120 s as reported, the rest re-scored from the same flight's tlog with "
+        "today's flight.score (the report's 59.0 m radius came from the earlier capture rule)",
+        "rms_last_120s_m": 2.35,
+        "capture_s": 39.0,
+        "steady_rms_m": 2.38,
+        "steady_max_m": 4.90,
+        "flown_radius_m": 60.4,
+        "height_range_m": 4.2,  # 95.7 .. 99.9 m
+        # when the daemon engaged in HOLD, 6.82 s before the target started
+        "engaged": {"enu_m": (-0.6, 232.2, 100.7), "heading_deg": 88.7, "ground_speed_m_s": 10.0},
+    },
+    "ap_rates_u_turn": {
+        "firmware": FIRMWARE["arduplane"],
+        "source": "test_arduplane.py::test_rates[u-turn road 6 m/s, R 200 m], 300 s; "
+        "PRELIMINARY: flown with airspeed 22 / r_min 80 in the config (re-measuring at 23.5 / 85)",
+        "capture_s": 37.2,
+        "steady_rms_m": 1.49,
+        "steady_max_m": 9.45,
+        "flown_radius_m": 200.7,
+        "height_range_m": 0.7,  # 98.9 .. 99.6 m
+        "engaged": {"enu_m": (71.1, 303.8, 99.3), "heading_deg": -88.5, "ground_speed_m_s": 23.2},
+    },
+}
+
+ASSERTED = ("capture_s", "steady_rms_m", "flown_radius_m", "height_range_m", "rms_last_120s_m")
+SHOWN = ("steady_max_m",)  # in the table, not asserted
+
+# Figures the stub does not reproduce: the stub's figure at SPEED, and why (docs/fidelity.md).
+KNOWN: dict[tuple[str, str], str] = {
+    ("px4_path_still", "capture_s"): (
+        "stub 6.4-6.6 s vs 4.5 s: the SIH airplane engages at 11.7 m/s (still accelerating "
+        "after the climb, 14 m/s only ~60 s later); the stub flies its constant 14 m/s, so each "
+        "turn is 43 % wider and the capture overshoots the circle by 11 m instead of 5.5 m"
+    ),
+    ("px4_path_still", "height_range_m"): (
+        "stub 0.0 m vs 4.4 m: the stub's TECS holds the commanded height exactly; the SIH "
+        "airplane sinks 5 m in the first banked turn and wanders 2-4 m per lap"
+    ),
+    ("px4_path_u_turn", "height_range_m"): (
+        "stub 0.0 m vs 3.7 m: the stub's TECS holds the commanded height exactly; the SIH "
+        "airplane wanders 3-4 m in the banked orbit"
+    ),
+    ("px4_orbit_u_turn", "capture_s"): (
+        "stub never (inf) vs 39.0 s: the stub's DO_ORBIT is an L1 loiter (NAVL1_PERIOD 17 s, "
+        "slow integral) that swings -10 / +8 m once per lap round a centre moving 3 m/s; "
+        "PX4's NPFG orbit stays within +-5 m"
+    ),
+    ("px4_orbit_u_turn", "steady_rms_m"): (
+        "stub 6.7 m vs 2.38 m: the L1 loiter lags the moving orbit centre (see capture_s)"
+    ),
+    ("px4_orbit_u_turn", "rms_last_120s_m"): (
+        "stub 6.6 m vs 2.35 m: the L1 loiter lags the moving orbit centre (see capture_s)"
+    ),
+    ("px4_orbit_u_turn", "flown_radius_m"): (
+        "stub 56.3 m vs 60.4 m: the lagging L1 loiter flies 3.7 m inside the commanded 60 m"
+    ),
+    ("px4_orbit_u_turn", "height_range_m"): (
+        "stub 0.0 m vs 4.2 m: the stub holds the height exactly in HOLD"
+    ),
+    ("ap_rates_u_turn", "capture_s"): (
+        "stub 20.7 s vs 37.2 s: the stub's bank follows the forced roll at once (bank_lag_s 0, "
+        "the stub's default); ArduPlane's roll loop lags (plane.parm RLL2SRV_TCONST 0.25 s), "
+        "overshoots the circle by 36 m and weaves +-10 deg on the straight. The real figure is "
+        "preliminary (config 22 m/s, r_min 80): the stub with that config and bank_lag_s 0.25 "
+        "gave 32.9 s (23.5 / 85: 37.0 s)"
+    ),
+}
+
+
+class Mismatch(AssertionError):
+    """A stub figure outside the bound of the real one (the only failure KNOWN expects)."""
+
+
+class FlightError(RuntimeError):
+    """The stub flight itself went wrong (not a fidelity finding)."""
+
+
+# ---------------------------------------------------------------------------------------------
+# Flying and scoring one case.
+
+
+def daemon_config(case: Case, port: int) -> dict[str, Any]:
+    """The shipped config as tests/real_sitl/flight.daemon_config builds it: the link (here the
+    simulator on ``port``), the vehicle and the radius overridden, nothing else."""
+    cfg: dict[str, Any] = yaml.safe_load((REPO / "configs" / case.config).read_text())
+    cfg["link"]["autopilot"] = f"udpout:127.0.0.1:{port}"
+    cfg.setdefault("log", {}).pop("dir", None)
+    cfg["vehicle"].update(case.vehicle)
+    cfg["guidance"]["radius"] = case.radius_m
+    return cfg
+
+
+def first_tracking_s(log_dir: Path) -> float:
+    with (log_dir / "steps.csv").open(newline="") as f:
+        for row in csv.DictReader(f):
+            if row["state"] == "TRACKING":
+                return float(row["t_s"])
+    raise FlightError("the daemon never engaged (no TRACKING step in steps.csv)")
+
+
+def record_from_truth(tr: Truth, engaged_t_s: float) -> flight.Record:
+    """The stub's truth as the flight.Record the real flight left (vehicle time, ENU from home:
+    the scenario origin is the real home)."""
+    sel = tr.t_s >= engaged_t_s
+    rec = flight.Record()
+    rec.engaged_t_s = engaged_t_s
+    rec.t_s = [float(t) for t in tr.t_s[sel]]
+    rec.pos = [(float(e), float(n), float(u)) for e, n, u in
+               zip(tr["e_m"][sel], tr["n_m"][sel], tr["u_m"][sel], strict=True)]  # fmt: skip
+    rec.tgt = [(float(e), float(n)) for e, n in
+               zip(tr["tgt_e_m"][sel], tr["tgt_n_m"][sel], strict=True)]  # fmt: skip
+    rec.airspeed_t_s = list(rec.t_s)
+    rec.airspeed_m_s = [float(a) for a in tr["airspeed_m_s"][sel]]
+    return rec
+
+
+def check_the_scenario_is_the_real_flight(name: str, tr: Truth, tracking_s: float) -> None:
+    """The stub aircraft is where the real one was when the daemon engaged, and the stub's
+    target drives the real flight's path (tests.real_sitl.flight), else the scenario is stale."""
+    case, real = CASES[name], REAL[name]["engaged"]
+    i = int(np.searchsorted(tr.t_s, tracking_s))
+    e, n, u = real["enu_m"]
+    off = math.hypot(tr["e_m"][i] - e, tr["n_m"][i] - n)
+    turn = abs((math.degrees(tr["heading_rad"][i]) - real["heading_deg"] + 180.0) % 360.0 - 180.0)
+    if off > 3.0 or turn > 3.0 or abs(tr["u_m"][i] - u) > 1.0:
+        raise FlightError(
+            f"{name}: at the engagement (t {tr.t_s[i]:.2f} s) the stub aircraft is {off:.1f} m, "
+            f"{turn:.1f} deg, {tr['u_m'][i] - u:+.1f} m up from the real one: the daemon engaged "
+            "late (a loaded machine?) or the scenario does not match REAL"
+        )
+    start = tracking_s if case.target_start_s is None else case.target_start_s
+    worst = 0.0
+    for j in range(int(np.searchsorted(tr.t_s, start)), len(tr.t_s), 20):
+        p, _ = case.target.at(float(tr.t_s[j]) - start)
+        worst = max(worst, math.hypot(tr["tgt_e_m"][j] - p[0], tr["tgt_n_m"][j] - p[1]))
+    if worst > 0.5:
+        raise FlightError(
+            f"{name}: the stub's target is up to {worst:.1f} m off the real flight's path "
+            f"(tests.real_sitl.flight): regenerate {case.scenario} (docs/fidelity.md)"
+        )
+
+
+def fly(name: str, workdir: Path) -> dict[str, float]:
+    """Fly one case on the stub and return its figures (the keys of REAL)."""
+    case = CASES[name]
+    scenario = yaml.safe_load((SCENARIOS / case.scenario).read_text())
+    port = free_udp_port()
+    res = run_case(
+        workdir, case.scenario, daemon_config(case, port), sim_port=port, speed=SPEED,
+        duration_s=ENGAGE_S + FLY_S,
+    )  # fmt: skip
+    if res.daemon_rc != 0 or res.sim_rc != 0 or "Traceback" in res.daemon_log:
+        raise FlightError(
+            f"{name}: daemon exit {res.daemon_rc}, simulator exit {res.sim_rc}:\n"
+            f"{res.daemon_log[-3000:]}"
+        )
+    assert_never_fought_the_pilot(res)
+    tr = res.truth
+    tracking = first_tracking_s(workdir / "logs")
+    switch = float(scenario["faults"]["mode_changes"][0]["t_s"])
+    if not switch < tracking <= switch + 0.5:
+        raise FlightError(
+            f"{name}: the pilot switched at {switch:g} s, the daemon engaged at {tracking:.2f} s "
+            "(expected within 0.5 s: was it still starting? SPEED too high for this machine?)"
+        )
+    check_the_scenario_is_the_real_flight(name, tr, tracking)
+    engaged = tracking if case.target_start_s is None else case.target_start_s
+    rec = record_from_truth(tr, engaged)
+    s = flight.score(
+        rec, case.radius_m, band_fraction=case.band_fraction, steady_after_s=case.steady_after_s
+    )
+    t, pos, tgt = rec.arrays()
+    last = t >= t[-1] - 120.0
+    d_last = np.hypot(pos[last, 0] - tgt[last, 0], pos[last, 1] - tgt[last, 1])
+    return {
+        "capture_s": s.capture_s,
+        "steady_rms_m": s.steady_rms_m,
+        "steady_max_m": s.steady_max_m,
+        "flown_radius_m": s.flown_radius_m,
+        "height_range_m": s.height_max_m - s.height_min_m,
+        "rms_last_120s_m": float(np.sqrt(np.mean((d_last - case.radius_m) ** 2))),
+    }
+
+
+@pytest.fixture(scope="session")
+def fidelity_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One directory per session, shared by the xdist workers (each case flies once)."""
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent
+    out = base / "fidelity"
+    out.mkdir(exist_ok=True)
+    return out
+
+
+def flown(name: str, root: Path) -> dict[str, float]:
+    """The case's figures: flown by the first test that asks (under a file lock), then read."""
+    result = root / f"{name}.json"
+    with (root / f"{name}.lock").open("w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not result.exists():
+            try:
+                figures: dict[str, Any] = fly(name, root / name)
+            except (FlightError, AssertionError) as exc:
+                figures = {"error": f"{type(exc).__name__}: {exc}"}
+            result.write_text(json.dumps(figures))
+    figures = json.loads(result.read_text())
+    if "error" in figures:
+        raise FlightError(figures["error"])
+    return figures
+
+
+# ---------------------------------------------------------------------------------------------
+# The comparison.
+
+
+def tolerance(metric: str, real: float) -> float:
+    """max(30 % of the real figure, 2 m); 1 s for times. The flown radius is compared as its
+    offset from the commanded radius (30 % of 60 m would pass a stub flying a 42 m circle)."""
+    return max(0.3 * abs(real), 1.0 if metric.endswith("_s") else 2.0)
+
+
+def compared(name: str, metric: str, stub: float) -> tuple[float, float, float, bool]:
+    """(stub, real, ratio, within the bound) for one figure."""
+    real = float(REAL[name][metric])
+    if metric == "flown_radius_m":
+        r = CASES[name].radius_m
+        ok = abs(stub - real) <= tolerance(metric, real - r)
+    elif math.isinf(stub) or math.isinf(real):
+        ok = stub == real
+    else:
+        ok = abs(stub - real) <= tolerance(metric, real)
+    ratio = stub / real if real else math.inf
+    return stub, real, ratio, ok
+
+
+def table_row(name: str, metric: str, stub: float) -> str:
+    stub, real, ratio, ok = compared(name, metric, stub)
+    verdict = "info" if metric in SHOWN else ("match" if ok else "MISMATCH")
+    if (name, metric) in KNOWN:
+        verdict += " (known)"
+    return (
+        f"| {name} | {metric} | {stub:.2f} | {real:.2f} | {ratio:.2f} | {verdict} |"
+        if math.isfinite(stub)
+        else f"| {name} | {metric} | never | {real:.2f} | - | {verdict} |"
+    )
+
+
+def _report(line: str) -> None:
+    print(f"\nFIDELITY {line}")
+    out = os.environ.get("FIDELITY_TABLE")
+    if out:
+        with open(out, "a", encoding="utf-8") as f:
+            f.write(line + "\n")
+
+
+def _params() -> list[Any]:
+    out = []
+    for name in CASES:
+        for metric in (*ASSERTED, *SHOWN):
+            if metric not in REAL[name]:
+                continue
+            marks = []
+            if (name, metric) in KNOWN:
+                marks.append(
+                    pytest.mark.xfail(strict=True, raises=Mismatch, reason=KNOWN[(name, metric)])
+                )
+            out.append(pytest.param(name, metric, marks=marks, id=f"{name}-{metric}"))
+    return out
+
+
+@pytest.mark.parametrize(("name", "metric"), _params())
+def test_stub_matches_the_firmware(name: str, metric: str, fidelity_dir: Path) -> None:
+    stub = flown(name, fidelity_dir)[metric]
+    _report(table_row(name, metric, stub))
+    if metric in SHOWN:
+        return
+    stub, real, _ratio, ok = compared(name, metric, stub)
+    if not ok:
+        raise Mismatch(
+            f"{name} {metric}: stub {stub:.2f}, real {real:.2f} ({REAL[name]['firmware']}): "
+            f"outside max(30 %, {'1 s' if metric.endswith('_s') else '2 m'})"
+        )
+
+
+def test_every_case_has_its_real_figures_and_firmware() -> None:
+    assert set(REAL) == set(CASES)
+    for name, real in REAL.items():
+        assert real["firmware"] in FIRMWARE.values(), name
+        assert any(m in real for m in ASSERTED), name
+        assert (SCENARIOS / CASES[name].scenario).is_file(), name
+    for name, metric in KNOWN:
+        assert metric in REAL[name], (name, metric)
