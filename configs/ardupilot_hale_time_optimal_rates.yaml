@@ -1,5 +1,8 @@
 # ArduPlane, HALE (planar Dubins model), the paper's time-optimal synthesis, rate setpoints.
-# SET_ATTITUDE_TARGET roll = atan(V w / g), streamed in GUIDED only. Keys: docs/config.md.
+# SET_ATTITUDE_TARGET type_mask 0xC6: the roll atan(V w / (eta g)) alone (pitch, throttle and
+# rudder stay ArduPlane's TECS and yaw damper), streamed in GUIDED only. airspeed_m_s is the TRUE
+# airspeed; set turn_efficiency for your airframe (docs/real_sitl.md: ArduPlane SITL's plane
+# turns at 0.70 g tan(bank) / V). Keys: docs/config.md.
 link:
   autopilot: "udpin:127.0.0.1:14550"
   autopilot_sysid: 1

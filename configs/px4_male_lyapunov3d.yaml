@@ -1,6 +1,7 @@
 # PX4 fixed-wing, MALE (3D model on SO(3), §2.2), Lyapunov body-rate law eq. 2.9-2.11, the
 # circle 100 m above the target, flown as offboard path setpoints in OFFBOARD (the law's turn
-# as the path's curvature, its climb as the velocity's up component; TECS holds the airspeed).
+# as the path's curvature, on the law's own roll about the real nose; TECS holds the circle's
+# height and the airspeed).
 link:
   autopilot: "udpin:127.0.0.1:14540"
   autopilot_sysid: 1

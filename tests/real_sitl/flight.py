@@ -58,22 +58,45 @@ class Polyline:
         return pts[-1], np.zeros(2)
 
 
-def u_turn_road(speed_m_s: float, north_m: float = 700.0) -> Polyline:
-    """East 900 m, a U-turn (a 30 m wide loop of straight legs), back west."""
-    n = north_m
+def u_turn_road(speed_m_s: float, north_m: float = 700.0, turn_radius_m: float = 12.0) -> Polyline:
+    """East 900 m, a U-turn on a half circle of ``turn_radius_m`` (0.3 g at 6 m/s), back west."""
+    n, r = north_m, turn_radius_m
+    arc = tuple(
+        (600.0 + r * math.sin(math.pi * k / 12), n + r - r * math.cos(math.pi * k / 12))
+        for k in range(1, 12)
+    )
     return Polyline(
-        ((-300.0, n), (600.0, n), (615.0, n + 15.0), (600.0, n + 30.0), (-400.0, n + 30.0)),
-        speed_m_s,
+        ((-300.0, n), (600.0, n), *arc, (600.0, n + 2 * r), (-400.0, n + 2 * r)), speed_m_s
     )
 
 
-def convoy_corners(speed_m_s: float, north_m: float = 700.0) -> Polyline:
-    """A road with three right-angle corners."""
+def _rounded(points: list[tuple[float, float]], radius_m: float) -> tuple[tuple[float, float], ...]:
+    """The polyline with each corner replaced by an arc of ``radius_m`` (12 chords), as a road
+    vehicle turns: its velocity turns over seconds, not at once."""
+    out = [points[0]]
+    for p0, p1, p2 in zip(points, points[1:], points[2:], strict=False):
+        a, b, c = (np.array(q, dtype=float) for q in (p0, p1, p2))
+        u, w = (b - a) / np.linalg.norm(b - a), (c - b) / np.linalg.norm(c - b)
+        turn = math.atan2(u[0] * w[1] - u[1] * w[0], float(u @ w))
+        cut = radius_m * math.tan(abs(turn) / 2.0)
+        start = b - cut * u
+        left = np.array([-u[1], u[0]]) * math.copysign(1.0, turn)
+        centre = start + radius_m * left
+        h0 = math.atan2(start[1] - centre[1], start[0] - centre[0])
+        for k in range(13):
+            h = h0 + turn * k / 12
+            out.append((centre[0] + radius_m * math.cos(h), centre[1] + radius_m * math.sin(h)))
+    out.append(points[-1])
+    return tuple(out)
+
+
+def convoy_corners(
+    speed_m_s: float, north_m: float = 700.0, turn_radius_m: float = 15.0
+) -> Polyline:
+    """A road with three right-angle corners, each rounded to ``turn_radius_m``."""
     n = north_m
-    return Polyline(
-        ((-300.0, n), (300.0, n), (300.0, n + 500.0), (-200.0, n + 500.0), (-200.0, n + 1100.0)),
-        speed_m_s,
-    )
+    pts = [(-300.0, n), (300.0, n), (300.0, n + 500.0), (-200.0, n + 500.0), (-200.0, n + 1100.0)]
+    return Polyline(_rounded(pts, turn_radius_m), speed_m_s)
 
 
 def still(north_m: float = 700.0) -> Polyline:
@@ -102,6 +125,13 @@ class Record:
     def own_airspeed_m_s(self) -> float:
         """Median airspeed the autopilot flew on its own before the engagement."""
         return float(np.median(self.airspeed_before_m_s[-50:]))
+
+    def save(self, path: Path) -> None:
+        """The whole record as JSON, for re-scoring and the stub's fidelity table."""
+        import dataclasses
+        import json
+
+        path.write_text(json.dumps(dataclasses.asdict(self)))
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return np.array(self.t_s), np.array(self.pos), np.array(self.tgt)
@@ -256,27 +286,39 @@ class Score:
         )
 
 
+def radius_series(log_dir: Path) -> Callable[[np.ndarray], np.ndarray]:
+    """The daemon's own orbit radius over vehicle time (steps.csv), for ``radius: auto``."""
+    import csv
+
+    with (log_dir / "steps.csv").open(newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["circle_radius_m"]]
+    t = np.array([float(r["t_s"]) for r in rows])
+    r = np.array([float(r["circle_radius_m"]) for r in rows])
+    return lambda ts: np.interp(ts, t, r)
+
+
 def score(
     rec: Record,
-    radius_m: float,
+    radius_m: float | Callable[[np.ndarray], np.ndarray],
     band_fraction: float = 0.05,
     steady_after_s: float = 0.0,
-    alt_ref_m: float | None = None,
+    hold_s: float = 20.0,
 ) -> Score:
-    """Radial error |d - R| to the target's true position; capture = the first time after
-    which the error stays inside ``band_fraction`` R; steady figures from capture +
-    ``steady_after_s`` (one lap is a fair choice) to the end."""
+    """Radial error |d - R| to the target's true position; capture = the first entry into
+    ``band_fraction`` R that stays inside for ``hold_s``; steady figures (target manoeuvres
+    included) from capture + ``steady_after_s`` to the end."""
     t, pos, tgt = rec.arrays()
     assert rec.engaged_t_s is not None and t.size
     d = np.hypot(pos[:, 0] - tgt[:, 0], pos[:, 1] - tgt[:, 1])
-    err = np.abs(d - radius_m)
-    outside = np.flatnonzero(err > band_fraction * radius_m)
-    if outside.size == 0:
-        k = 0
-    elif outside[-1] == err.size - 1:
-        k = err.size  # not inside at the end: never captured
-    else:
-        k = int(outside[-1]) + 1
+    big_r = radius_m(t) if callable(radius_m) else np.full_like(t, radius_m)
+    err = np.abs(d - big_r)
+    inside = err <= band_fraction * big_r
+    k = err.size  # never captured
+    for i in np.flatnonzero(inside & ~np.r_[False, inside[:-1]]):  # each entry into the band
+        j = np.searchsorted(t, t[i] + hold_s)
+        if j < t.size and inside[i:j].all():
+            k = int(i)
+            break
     captured = k < err.size
     capture_s = float(t[k] - rec.engaged_t_s) if captured else math.inf
     start = (t[k] + steady_after_s) if captured else t[-1] - 60.0
@@ -286,7 +328,6 @@ def score(
     h = pos[sel, 2]
     a_t, a = np.array(rec.airspeed_t_s), np.array(rec.airspeed_m_s)
     a_sel = a[a_t >= t[0] + 20.0] if a.size else np.array([math.nan])
-    del alt_ref_m
     return Score(
         capture_s=capture_s,
         steady_rms_m=float(np.sqrt(np.mean(err[sel] ** 2))),

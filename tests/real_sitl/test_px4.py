@@ -67,6 +67,7 @@ def _fly(
                 duration_s=duration_s,
                 daemon_proc=d,
             )
+    rec.save(tmp_path / "record.json")
     return rec, tmp_path / "log"
 
 
