@@ -81,6 +81,9 @@ PATH_HOLD_ENTER_FRACTION = 0.10
 PATH_HOLD_ENTER_HEADING_RAD = math.radians(45.0)
 PATH_HOLD_EXIT_FRACTION = 0.25
 PATH_HOLD_EXIT_HEADING_RAD = math.radians(75.0)
+# Waypoints: the chord correction of a carrot on C stops at this half angle (a carrot more than
+# a third of a lap ahead is no pursuit of C any more).
+CARROT_MAX_HALF_ANGLE_RAD = math.pi / 3.0
 RELATIVE_3D_MIN_SPEED = 0.1  # lyapunov3d: k3 from the relative-motion law above this fraction of V
 TSTAR_PERIOD_S = 0.2  # STEP 1-2 re-solved at 5 Hz; in between t* counts down (STEP 3 every step)
 ARRIVAL_S = 1.0  # t* below this counts as arriving ...
@@ -418,7 +421,10 @@ class Tracker:
         elif self._cfg.output.style == "path":
             setpoint, style_kind = self._path(pos, heading, attitude, centre, turn, wind), "path"
         else:
-            setpoint, style_kind = self._setpoint(rel, heading, centre, r, turn, body, radial)
+            centre_vel = np.asarray(predict(t)[1], dtype=np.float64)
+            setpoint, style_kind = self._setpoint(
+                rel, heading, centre, r, turn, body, radial, centre_vel, v_c
+            )
         return TrackResult(
             setpoint=setpoint,
             t_star_s=t_star,
@@ -752,6 +758,8 @@ class Tracker:
         turn: float,
         body: Vec3 | None,
         radial_m: float,
+        centre_vel: Vec3,
+        v_c: NDArray[np.float64],
     ) -> tuple[Setpoint, str]:
         style = self._cfg.output.style
         if style == "rates":
@@ -761,15 +769,31 @@ class Tracker:
         if style == "autopilot-loiter":
             return LoiterSetpoint(centre.copy(), radius_m, self._sign > 0), "loiter"
         ahead = self._lookahead_m()
+        tau = ahead / self._speed  # the lookahead as a time
         on_circle = abs(math.hypot(rel[0], rel[1]) - radius_m) < max(
             self._cfg.guidance.eps_m, 0.02 * radius_m
         )
         if on_circle:
-            x, y = self._ahead_on_circle(float(rel[0]), float(rel[1]), radius_m, ahead)
+            # As far round C as the aircraft gets in the lookahead time, relative to the moving
+            # centre (slower when flying with it, faster against it).
+            phi = math.atan2(float(rel[1]), float(rel[0]))
+            _, phi_rate = self._hold_course(phi, radius_m, radius_m, v_c)
+            arc_m = abs(phi_rate) * radius_m * tau
+            x, y = self._ahead_on_circle(float(rel[0]), float(rel[1]), radius_m, arc_m)
+            ahead = arc_m
         elif self._cfg.guidance.law == "time-optimal":
             x, y = self._ahead_on_plan(float(rel[0]), float(rel[1]), heading, radius_m, ahead)
         else:
             x, y = self._ahead_on_law(float(rel[0]), float(rel[1]), heading, radius_m, ahead)
+        d = math.hypot(x, y)
+        if d > 0.0 and abs(d - radius_m) <= 0.01 * radius_m:
+            # A carrot on C, an arc L ahead: homing on it, the aircraft flies the chords, whose
+            # midpoints lie at R cos(L / 2R) (measured on ArduPlane SITL: R 200 m, L 188 m ->
+            # 180.8 m flown). On R / cos(L / 2R) the chords' midpoints lie on C.
+            scale = 1.0 / math.cos(min(ahead / (2.0 * radius_m), CARROT_MAX_HALF_ANGLE_RAD))
+            # and where C will be by the time the aircraft gets there (L / V later)
+            x = x * scale + float(centre_vel[0]) * tau
+            y = y * scale + float(centre_vel[1]) * tau
         return WaypointSetpoint(np.array([centre[0] + x, centre[1] + y, centre[2]])), "waypoints"
 
     def _ahead_on_circle(

@@ -71,6 +71,9 @@ POS_TARGET_PATH = 0x0C00
 # physical turn's acceleration gives NPFG the feed-forward of the opposite turn. The normal part
 # is mirrored about the velocity so that NPFG's feed-forward is the turn we ask for.
 PX4_PATH_NORMAL_SIGN = -1.0
+# ArduPlane waypoints: the carrot's loiter radius (m). Plane::update_loiter takes <= 1 m as
+# "use WP_LOITER_RAD", so 2 m is the smallest that is applied.
+ARDUPLANE_CARROT_RADIUS_M = 2.0
 # Below this move (m) a loiter centre is not worth a new command.
 _LOITER_RESEND_MOVE_M = 1.0
 # The latched altitude follows the setpoint only when it moves by more than this (m).
@@ -273,7 +276,9 @@ class SetpointEncoder:
                     0,
                 )
             ]
-        return [self._reposition(lat, lon, alt, radius_m=0.0, ccw=False)]
+        # A carrot with a tiny loiter radius: Plane::update_loiter then homes on the point
+        # instead of orbiting it at WP_LOITER_RAD (docs/design.md, waypoint style).
+        return [self._reposition(lat, lon, alt, radius_m=ARDUPLANE_CARROT_RADIUS_M, ccw=False)]
 
     def _loiter(
         self,

@@ -107,13 +107,18 @@ def test_waypoint_carrot_lies_on_the_plan_lookahead_ahead() -> None:
 
 
 def test_on_the_circle_the_carrot_is_ahead_on_the_circle() -> None:
+    """An arc L ahead, pushed out to R / cos(L / 2R): the chord from the vehicle to it then
+    has its midpoint on C (an aircraft homing on the carrot flies the chords)."""
     cfg = _cfg(output={"style": "waypoints", "lookahead_m": 40.0})
     predict = _moving((0.0, 0.0))
     # on C (ccw) at angle 0 from the centre, heading North: tangent
     res = Tracker(cfg).step(0.0, _vehicle(10.0 + R_MIN, -5.0, math.pi / 2), predict, R_MIN)
     assert isinstance(res.setpoint, WaypointSetpoint)
     phi = 40.0 / R_MIN
-    expected = [10.0 + R_MIN * math.cos(phi), -5.0 + R_MIN * math.sin(phi)]
+    rc = R_MIN / math.cos(phi / 2.0)
+    expected = [10.0 + rc * math.cos(phi), -5.0 + rc * math.sin(phi)]
+    mid = (np.array(expected) + np.array([10.0 + R_MIN, -5.0])) / 2.0
+    assert np.hypot(mid[0] - 10.0, mid[1] + 5.0) == pytest.approx(R_MIN, rel=0.03)
     assert np.allclose(res.setpoint.pos_enu_m[:2], expected)
     assert res.radial_error_m < 1e-9
 
@@ -222,3 +227,18 @@ def test_path_style_near_c_hands_c_itself_to_the_path_follower() -> None:
     # far off C it is the plan again
     far = tr.step(0.05, _vehicle(10.0 + 230.0, -5.0, math.pi / 2), still, 2 * R_MIN)
     assert far.kind.startswith("path:") and far.kind != "path:circle-path"
+
+
+def test_on_the_circle_a_moving_centres_carrot_leads_by_the_lookahead_time() -> None:
+    """Around a moving centre the carrot sits where C will be when the aircraft gets there:
+    displaced downstream by v_c L / V, at the arc the relative motion covers in L / V."""
+    cfg = _cfg(output={"style": "waypoints", "lookahead_m": 160.0})
+    here = _vehicle(10.0 + 2 * R_MIN, -5.0, math.pi / 2)
+    still = Tracker(cfg).step(0.0, here, _moving((0.0, 0.0)), 2 * R_MIN)
+    moving = Tracker(cfg).step(0.0, here, _moving((0.0, -4.0)), 2 * R_MIN)
+    assert isinstance(still.setpoint, WaypointSetpoint)
+    assert isinstance(moving.setpoint, WaypointSetpoint)
+    shift = moving.setpoint.pos_enu_m[:2] - still.setpoint.pos_enu_m[:2]
+    # flying north against a centre going south: a longer relative arc, and a lead southwards
+    assert float(shift @ np.array([0.0, -1.0])) > 0.0
+    assert np.linalg.norm(shift) > 4.0 * 160.0 / V * 0.5

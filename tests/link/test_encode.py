@@ -173,6 +173,9 @@ def test_ardupilot_waypoint_do_reposition_round_trip_and_no_mode_change() -> Non
     m = one(e.encode(WaypointSetpoint(p), state=TRACK, t_s=10.0, time_boot_ms=1, vehicle=None))
     assert m.get_type() == "COMMAND_INT" and m.command == 192 and m.frame == 0
     assert m.param2 == 0.0  # never MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+    # a 2 m loiter radius: Plane::update_loiter homes on the carrot instead of orbiting it at
+    # WP_LOITER_RAD (a radius <= 1 m means "use WP_LOITER_RAD")
+    assert m.param3 == 2.0
     back = FRAME.to_enu(m.x * 1e-7, m.y * 1e-7, m.z)
     assert np.allclose(back, p, atol=0.1)
     # re-sent at most every command_period_s, with the same altitude despite 0.5 m of jitter

@@ -106,9 +106,9 @@ def test_path_beats_the_do_orbit_baseline_around_a_3_m_s_target(tmp_path: Path) 
     assert np.isfinite(s.capture_s)
     assert s.steady_rms_m <= 0.02 * R_M and 2.0 * p_rms <= b_rms
     assert h0 - 5.0 <= s.height_min_m and s.height_max_m <= h0 + 5.0
-    # +-15 % of the airspeed PX4 flies by itself in HOLD (the SIH airplane: 12-14 m/s at its
-    # 15 m/s FW_AIRSPD_TRIM)
-    own = rec.own_airspeed_m_s
+    # +-15 % of the airspeed PX4 flies in its own orbit on the same run (the SIH airplane: 12-14
+    # m/s at its 15 m/s FW_AIRSPD_TRIM; still accelerating when it reaches HOLD after take-off)
+    own = float(np.median(base.airspeed_m_s))
     assert s.airspeed_min_m_s >= 0.85 * own and s.airspeed_max_m_s <= 1.15 * own
 
 
