@@ -79,8 +79,8 @@ SLIDE_DEADBAND_M = 0.05  # turning-centre offsets below this are left alone (est
 # limit-cycles against the real roll response, +-10 m measured on PX4 SITL).
 PATH_HOLD_ENTER_FRACTION = 0.10
 PATH_HOLD_ENTER_HEADING_RAD = math.radians(45.0)
-PATH_HOLD_EXIT_FRACTION = 0.25
-PATH_HOLD_EXIT_HEADING_RAD = math.radians(75.0)
+PATH_HOLD_EXIT_FRACTION = 0.5
+PATH_HOLD_EXIT_HEADING_RAD = math.radians(90.0)
 # Waypoints: the chord correction of a carrot on C stops at this half angle (a carrot more than
 # a third of a lap ahead is no pursuit of C any more).
 CARROT_MAX_HALF_ANGLE_RAD = math.pi / 3.0

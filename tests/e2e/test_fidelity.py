@@ -141,14 +141,14 @@ REAL: dict[str, dict[str, Any]] = {
     },
     "ap_rates_u_turn": {
         "firmware": FIRMWARE["arduplane"],
-        "source": "test_arduplane.py::test_rates[u-turn road 6 m/s, R 200 m], 300 s; "
-        "PRELIMINARY: flown with airspeed 22 / r_min 80 in the config (re-measuring at 23.5 / 85)",
-        "capture_s": 37.2,
-        "steady_rms_m": 1.49,
-        "steady_max_m": 9.45,
-        "flown_radius_m": 200.7,
-        "height_range_m": 0.7,  # 98.9 .. 99.6 m
-        "engaged": {"enu_m": (71.1, 303.8, 99.3), "heading_deg": -88.5, "ground_speed_m_s": 23.2},
+        "source": "test_arduplane.py::test_rates[u-turn road 6 m/s, R 200 m], 300 s, config "
+        "airspeed 23.5 (true) / turn_efficiency 0.70 / r_min 85",
+        "capture_s": 35.0,
+        "steady_rms_m": 0.78,
+        "steady_max_m": 6.20,
+        "flown_radius_m": 199.8,
+        "height_range_m": 0.6,  # 98.9 .. 99.5 m
+        "engaged": {"enu_m": (71.5, 298.2, 99.1), "heading_deg": -89.2, "ground_speed_m_s": 23.5},
     },
 }
 
@@ -188,11 +188,9 @@ KNOWN: dict[tuple[str, str], str] = {
         "stub 0.0 m vs 4.2 m: the stub holds the height exactly in HOLD"
     ),
     ("ap_rates_u_turn", "capture_s"): (
-        "stub 20.7 s vs 37.2 s: the stub's bank follows the forced roll at once (bank_lag_s 0, "
+        "stub ~21 s vs 35.0 s: the stub's bank follows the forced roll at once (bank_lag_s 0, "
         "the stub's default); ArduPlane's roll loop lags (plane.parm RLL2SRV_TCONST 0.25 s), "
-        "overshoots the circle by 36 m and weaves +-10 deg on the straight. The real figure is "
-        "preliminary (config 22 m/s, r_min 80): the stub with that config and bank_lag_s 0.25 "
-        "gave 32.9 s (23.5 / 85: 37.0 s)"
+        "overshoots the circle by 28 m on arrival; the stub with bank_lag_s 0.25 gave 37.0 s"
     ),
 }
 
