@@ -224,8 +224,8 @@ def test_path_style_near_c_hands_c_itself_to_the_path_follower() -> None:
     assert np.allclose(sp.pos_enu_m, [10.0 + 160.0, -5.0, 90.0])
     assert np.allclose(sp.vel_enu_m_s, [0.0, V, 0.0], atol=1e-6)
     assert np.allclose(sp.accel_enu_m_s2, [-V * V / 160.0, 0.0, 0.0], rtol=1e-3)
-    # far off C it is the plan again
-    far = tr.step(0.05, _vehicle(10.0 + 230.0, -5.0, math.pi / 2), still, 2 * R_MIN)
+    # beyond the exit band (50 % of R) it is the plan again
+    far = tr.step(0.05, _vehicle(10.0 + 300.0, -5.0, math.pi / 2), still, 2 * R_MIN)
     assert far.kind.startswith("path:") and far.kind != "path:circle-path"
 
 

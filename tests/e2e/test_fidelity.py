@@ -187,11 +187,7 @@ KNOWN: dict[tuple[str, str], str] = {
     ("px4_orbit_u_turn", "height_range_m"): (
         "stub 0.0 m vs 4.2 m: the stub holds the height exactly in HOLD"
     ),
-    ("ap_rates_u_turn", "capture_s"): (
-        "stub ~21 s vs 35.0 s: the stub's bank follows the forced roll at once (bank_lag_s 0, "
-        "the stub's default); ArduPlane's roll loop lags (plane.parm RLL2SRV_TCONST 0.25 s), "
-        "overshoots the circle by 28 m on arrival; the stub with bank_lag_s 0.25 gave 37.0 s"
-    ),
+
 }
 
 

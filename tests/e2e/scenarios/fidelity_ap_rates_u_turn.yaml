@@ -24,6 +24,7 @@ vehicles:
     airspeed_m_s: 23.5        # plane.parm AIRSPEED_CRUISE 22 m/s EAS = 23.5 m/s true at 684 m
     roll_limit_deg: 65        # ROLL_LIMIT_DEG in plane.parm
     turn_efficiency: 0.70     # measured on --model plane (docs/real_sitl.md)
+    bank_lag_s: 0.25          # plane.parm RLL2SRV_TCONST: the roll loop's time constant
     mode: FBWA
 target:
   sysid: 2
