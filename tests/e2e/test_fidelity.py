@@ -187,7 +187,6 @@ KNOWN: dict[tuple[str, str], str] = {
     ("px4_orbit_u_turn", "height_range_m"): (
         "stub 0.0 m vs 4.2 m: the stub holds the height exactly in HOLD"
     ),
-
 }
 
 
