@@ -610,12 +610,19 @@ _STYLE_REFUSALS: dict[tuple[str, str], str] = {
 def config_warnings(cfg: Config) -> list[str]:
     """Accepted but doubtful settings, one sentence each naming the key (for check-config / logs).
 
-    ArduPlane circles a guided point at WP_LOITER_RAD instead of flying through it, so a
-    waypoint-style carrot inside that circle is orbited and the plane drifts off the target.
+    ArduPlane circles a guided point at its loiter radius instead of flying through it
+    (Plane::update_loiter). DO_REPOSITION carrots carry a 2 m radius and are homed on; a
+    MISSION_ITEM_INT carrot gets WP_LOITER_RAD, so one inside that circle is orbited.
     """
     v, o = cfg.vehicle, cfg.output
     out: list[str] = []
-    if v.profile == "ardupilot" and o.style == "waypoints":
+    # DO_REPOSITION carrots carry a 2 m loiter radius (encode.py): homed on, never circled.
+    # MISSION_ITEM_INT has no radius, so WP_LOITER_RAD applies to it.
+    if (
+        v.profile == "ardupilot"
+        and o.style == "waypoints"
+        and o.ardupilot_waypoint_message == "mission_item_int"
+    ):
         carrot_m = o.lookahead_m if o.lookahead_m is not None else o.lookahead_s * v.airspeed_m_s
         if carrot_m < ARDUPLANE_MIN_CARROT_M:
             key = "output.lookahead_m" if o.lookahead_m is not None else "output.lookahead_s"

@@ -226,7 +226,7 @@ def test_styles_the_firmware_does_not_fly_are_refused(profile: str, style: str, 
 
 def test_ardupilot_waypoint_carrot_inside_loiter_radius_is_warned() -> None:
     def warn(output: dict[str, object], profile: str = "ardupilot") -> list[str]:
-        out = {"style": "waypoints", **output}
+        out = {"style": "waypoints", "ardupilot_waypoint_message": "mission_item_int", **output}
         return cfgmod.config_warnings(
             parse_config({"vehicle": {"profile": profile}, "output": out})
         )
@@ -236,6 +236,9 @@ def test_ardupilot_waypoint_carrot_inside_loiter_radius_is_warned() -> None:
     assert "output.lookahead_m = 100.0" in warn({"lookahead_m": 100.0})[0]
     assert warn({"lookahead_s": 6.0}) == []  # 120 m = 2 x 60 m
     assert cfgmod.config_warnings(parse_config({"output": {"style": "rates"}})) == []
+    # DO_REPOSITION carrots carry a 2 m loiter radius: homed on, whatever the lookahead
+    short = {"style": "waypoints", "lookahead_s": 1.0}
+    assert cfgmod.config_warnings(parse_config({"output": short})) == []
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)

@@ -37,7 +37,12 @@ def test_check_config_warns_about_a_carrot_inside_the_loiter_circle(
     assert cli.main(["check-config", str(REPO / "configs" / "ardupilot_hale_waypoints.yaml")]) == 0
     assert "warning" not in capsys.readouterr().err
     short = tmp_path / "short.yaml"
-    short.write_text(shipped.replace("lookahead_s: 8.0", "lookahead_s: 3.0"))
+    # MISSION_ITEM_INT carries no loiter radius: ArduPlane circles it at WP_LOITER_RAD
+    short.write_text(
+        shipped.replace("lookahead_s: 8.0", "lookahead_s: 3.0").replace(
+            "message: do_reposition", "message: mission_item_int"
+        )
+    )
     assert "lookahead_s: 3.0" in short.read_text()
     assert cli.main(["check-config", str(short)]) == 0
     err = capsys.readouterr().err
