@@ -44,6 +44,11 @@ from companion.core_types import (
     VehicleSample,
     WaypointSetpoint,
 )
+from companion.geometry.frames import (
+    euler_ned_to_quat,
+    heading_to_yaw_ned,
+    quat_ned_frd_to_body_to_enu,
+)
 from companion.guidance import time_optimal
 from companion.guidance.lyapunov2d import turn_rate as lyap2d_turn_rate
 from companion.guidance.lyapunov3d import body_rates
@@ -227,7 +232,8 @@ class Tracker:
             roll = self._law_roll_rad + self._law_roll_rate * dt
             self._law_roll_rad = max(-limit, min(limit, roll))
         self._law_t_s = t
-        return _attitude_flu(heading, pitch, self._law_roll_rad)
+        q = euler_ned_to_quat(self._law_roll_rad, pitch, heading_to_yaw_ned(heading))
+        return quat_ned_frd_to_body_to_enu(q)
 
     def reset(self) -> None:
         """Forget the warm start and the previous command (call on (re)engagement)."""
@@ -833,18 +839,6 @@ class Tracker:
                 th = th1
             t_left -= h
         return x, y
-
-
-def _attitude_flu(heading_rad: float, pitch_rad: float, roll_rad: float) -> NDArray[np.float64]:
-    """FLU -> ENU: Rz(heading) Ry(-pitch) Rx(roll); pitch > 0 nose up, roll > 0 right wing
-    down (a positive rotation about the forward axis lifts the left wing)."""
-    ch, sh = math.cos(heading_rad), math.sin(heading_rad)
-    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
-    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
-    rz = np.array([[ch, -sh, 0.0], [sh, ch, 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[cp, 0.0, -sp], [0.0, 1.0, 0.0], [sp, 0.0, cp]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    return rz @ ry @ rx
 
 
 def _nose_heading_rate(attitude: NDArray[np.float64], u: Vec3) -> float:

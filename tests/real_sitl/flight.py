@@ -117,7 +117,6 @@ class Record:
     airspeed_t_s: list[float] = field(default_factory=list)
     airspeed_m_s: list[float] = field(default_factory=list)
     engaged_t_s: float | None = None
-    statustexts: list[str] = field(default_factory=list)
     # the firmware's own airspeed in its own mode before the engagement (its real trim)
     airspeed_before_m_s: list[float] = field(default_factory=list)
 
@@ -223,8 +222,6 @@ def fly(
             if t is not None:
                 rec.airspeed_t_s.append(t)
                 rec.airspeed_m_s.append(float(m.airspeed))
-        elif kind == "STATUSTEXT":
-            rec.statustexts.append(str(m.text))
 
     while time.monotonic() < wall_end:
         if daemon_proc.poll() is not None:

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from tests.e2e.harness import free_udp_port
 from tests.real_sitl import flight
 from tests.real_sitl.firmware import ARDUPLANE_MODES, Pilot, arduplane, takeoff_arduplane
 
@@ -30,14 +31,9 @@ R_MIN_M = 85.0
 
 # Measured on this plane model (docs/real_sitl.md): it turns at 0.70 g tan(bank) / V.
 TURN_EFFICIENCY = 0.70
+VEHICLE = {"airspeed_m_s": AIRSPEED_M_S, "turn_efficiency": TURN_EFFICIENCY, "r_min_m": R_MIN_M}
 GUIDED = ARDUPLANE_MODES["GUIDED"]
 pytestmark = pytest.mark.timeout(2400)
-
-
-def _free_port() -> int:
-    from tests.e2e.harness import free_udp_port
-
-    return free_udp_port()
 
 
 def _fly(
@@ -50,16 +46,12 @@ def _fly(
     events: Callable[[Pilot], dict[float, Callable[[], None]]] | None = None,
     **over: dict[str, Any],
 ) -> tuple[flight.Record, Path, Pilot]:
-    port, tport = _free_port(), _free_port()
+    port, tport = free_udp_port(), free_udp_port()
     cfg = flight.daemon_config(
         config,
         f"udpin:127.0.0.1:{port}",
         tport,
-        vehicle={
-            "airspeed_m_s": AIRSPEED_M_S,
-            "turn_efficiency": TURN_EFFICIENCY,
-            "r_min_m": R_MIN_M,
-        },
+        vehicle=VEHICLE,
         guidance={"radius": radius},
         **over,
     )
@@ -152,7 +144,6 @@ def test_rates_beat_the_autopilot_loiter_baseline(tmp_path: Path) -> None:
         tmp_path / "rates", "ardupilot_hale_time_optimal_rates.yaml", ROAD_6, 240.0, radius=200.0
     )
     b = flight.score(base, 200.0, band_fraction=0.05)
-    r = flight.score(rates, 200.0, band_fraction=0.03)
     # the baseline may never settle in its band: score both over the last 120 s
     t_b, t_r = np.array(base.t_s), np.array(rates.t_s)
     rms = []
@@ -171,7 +162,6 @@ def test_rates_beat_the_autopilot_loiter_baseline(tmp_path: Path) -> None:
         f"baseline {rms[0]:.2f} m, ratio {rms[0] / max(rms[1], 1e-9):.1f}",
     )
     assert rms[1] * 5.0 <= rms[0]
-    del r
 
 
 def test_pilot_mode_change_mid_orbit_stops_the_setpoints(tmp_path: Path) -> None:
@@ -202,16 +192,12 @@ def test_pilot_mode_change_mid_orbit_stops_the_setpoints(tmp_path: Path) -> None
 def test_link_loss_lets_guided_timeout_take_over(tmp_path: Path) -> None:
     """The daemon dies mid-orbit: after GUIDED_TIMEOUT the plane loiters at its last guided
     point instead of holding the last roll (ModeGuided::update's forced-roll timeout)."""
-    port, tport = _free_port(), _free_port()
+    port, tport = free_udp_port(), free_udp_port()
     cfg = flight.daemon_config(
         "ardupilot_hale_time_optimal_rates.yaml",
         f"udpin:127.0.0.1:{port}",
         tport,
-        vehicle={
-            "airspeed_m_s": AIRSPEED_M_S,
-            "turn_efficiency": TURN_EFFICIENCY,
-            "r_min_m": R_MIN_M,
-        },
+        vehicle=VEHICLE,
         guidance={"radius": 200.0},
     )
     with arduplane(tmp_path / "sitl", port, SPEEDUP) as (_proc, pilot):
@@ -226,12 +212,12 @@ def test_link_loss_lets_guided_timeout_take_over(tmp_path: Path) -> None:
                 duration_s=150.0,
                 daemon_proc=d,
             )
+            rec.save(tmp_path / "record.json")
             d.kill()
             d.wait(10)
         t_kill = pilot.time_boot_s()
         assert t_kill is not None
-        heights, dists = [], []
-        last = rec.pos[-1]
+        heights: list[float] = []
         pilot.wait(
             "60 s after the link loss", lambda: (pilot.time_boot_s() or 0) > t_kill + 60, 200.0
         )
@@ -241,7 +227,6 @@ def test_link_loss_lets_guided_timeout_take_over(tmp_path: Path) -> None:
             assert pilot.last is not None
             g = pilot.last["GLOBAL_POSITION_INT"]
             heights.append(g.relative_alt * 1e-3)
-            dists.append(g.lat)
         mode = pilot.mode()
     flight.report(
         "arduplane link loss",
@@ -249,4 +234,3 @@ def test_link_loss_lets_guided_timeout_take_over(tmp_path: Path) -> None:
     )
     assert mode == GUIDED  # still GUIDED: loitering at the guided point, not a fly-away
     assert max(heights) - min(heights) < 15.0
-    del last, dists

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from tests.e2e.harness import free_udp_port
 from tests.real_sitl import flight
 from tests.real_sitl.firmware import (
     PX4_MAIN_AUTO,
@@ -34,12 +35,6 @@ VEHICLE = {"airspeed_m_s": AIRSPEED_M_S, "r_min_m": 30.0, "roll_limit_deg": 45.0
 pytestmark = pytest.mark.timeout(2400)
 
 
-def _free_port() -> int:
-    from tests.e2e.harness import free_udp_port
-
-    return free_udp_port()
-
-
 def _fly(
     tmp_path: Path,
     config: str,
@@ -49,7 +44,7 @@ def _fly(
     offboard: bool = True,
     **over: dict[str, Any],
 ) -> tuple[flight.Record, Path]:
-    tport = _free_port()
+    tport = free_udp_port()
     over.setdefault("vehicle", {})
     over["vehicle"] = {**VEHICLE, **over["vehicle"]}
     over.setdefault("guidance", {"radius": R_M})
@@ -182,7 +177,7 @@ def test_clock_over_ten_minutes_and_one_real_reboot(tmp_path: Path) -> None:
 
 
 def test_a_real_px4_restart_is_recognised_once(tmp_path: Path) -> None:
-    tport = _free_port()
+    tport = free_udp_port()
     cfg = flight.daemon_config(
         "px4_hale_path.yaml",
         "udpin:127.0.0.1:14540",
