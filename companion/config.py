@@ -132,6 +132,16 @@ class VehicleConfig:
             hi=1.0,
         ),
     )
+    turn_lag_s: float = field(
+        default=0.0,
+        metadata=_meta(
+            "how long the airframe's turn rate lags a commanded step (its roll time constant; "
+            "ArduPlane RLL2SRV_TCONST): the time-optimal plan's switches are led by it",
+            unit="s",
+            lo=0.0,
+            hi=3.0,
+        ),
+    )
     roll_rate_max_rad_s: float = field(
         default=0.2,
         metadata=_meta("male: roll-rate bound u1_max of eq. 2.5", unit="rad/s", lo=0.01, hi=5.0),
@@ -340,6 +350,124 @@ class OutputConfig:
 
 
 @dataclass(frozen=True)
+class EnvelopeConfig:
+    """The envelope monitor (issue 13, companion/envelope.py): when the aircraft does not do
+    what it is told, stop streaming (the autopilot's GUIDED_TIMEOUT / COM_OF_LOSS_T takes over)
+    and latch until the pilot enters the engage mode again. docs/operations.md tunes it."""
+
+    enabled: bool = field(
+        default=True,
+        metadata=_meta("run the envelope monitor while engaged (false: never trip)"),
+    )
+    height_band_m: float = field(
+        default=30.0,
+        metadata=_meta(
+            "trip when the height leaves the band from the engaged to the commanded height, "
+            "widened by this on each side",
+            unit="m",
+            lo=5.0,
+            hi=2000.0,
+        ),
+    )
+    airspeed_min_m_s: float | None = field(
+        default=None,
+        metadata=_meta(
+            "trip below this airspeed (VFR_HUD: ArduPlane's is equivalent airspeed); "
+            "null = 0.8 x vehicle.airspeed_m_s",
+            unit="m/s",
+            lo=1.0,
+            hi=200.0,
+        ),
+    )
+    airspeed_max_m_s: float | None = field(
+        default=None,
+        metadata=_meta(
+            "trip above this airspeed; null = 1.5 x vehicle.airspeed_m_s",
+            unit="m/s",
+            lo=1.0,
+            hi=300.0,
+        ),
+    )
+    airspeed_time_s: float = field(
+        default=2.0,
+        metadata=_meta(
+            "the airspeed must stay outside its limits this long to trip", unit="s", lo=0.0, hi=60.0
+        ),
+    )
+    progress_margin_s: float = field(
+        default=20.0,
+        metadata=_meta(
+            "before capture: trip when the planned arrival t + t* slips this far behind the "
+            "earliest arrival planned since engagement (or t* is infinite this long)",
+            unit="s",
+            lo=2.0,
+            hi=3600.0,
+        ),
+    )
+    orbit_error_fraction: float = field(
+        default=0.5,
+        metadata=_meta(
+            "captured once the radial error is within this fraction of R; after capture, "
+            "trip when it stays beyond for orbit_error_time_s",
+            lo=0.05,
+            hi=10.0,
+        ),
+    )
+    orbit_error_time_s: float = field(
+        default=30.0,
+        metadata=_meta(
+            "after capture: how long the radial error may stay beyond its bound",
+            unit="s",
+            lo=1.0,
+            hi=3600.0,
+        ),
+    )
+    response_fraction: float = field(
+        default=0.5,
+        metadata=_meta(
+            "rates and path styles: trip when the measured turn rate is below this fraction "
+            "of the expected one (or of the wrong sign) for response_time_s",
+            lo=0.05,
+            hi=0.95,
+        ),
+    )
+    response_time_s: float = field(
+        default=5.0,
+        metadata=_meta(
+            "net time (bad minus good) the turn response may disagree before a trip",
+            unit="s",
+            lo=0.5,
+            hi=120.0,
+        ),
+    )
+    response_lag_s: float = field(
+        default=1.0,
+        metadata=_meta(
+            "time constant of the expected response: the command through a first-order lag",
+            unit="s",
+            lo=0.0,
+            hi=30.0,
+        ),
+    )
+    stale_telemetry_s: float = field(
+        default=1.0,
+        metadata=_meta(
+            "trip when no vehicle state arrived for this long while autopilot heartbeats "
+            "still arrive (keep below link.heartbeat_timeout_s)",
+            unit="s",
+            lo=0.2,
+            hi=60.0,
+        ),
+    )
+
+    def airspeed_limits_m_s(self, airspeed_m_s: float) -> tuple[float, float]:
+        """(floor, ceiling) for cruise airspeed V: the keys, or 0.8 V and 1.5 V."""
+        lo = self.airspeed_min_m_s if self.airspeed_min_m_s is not None else 0.8 * airspeed_m_s
+        hi = self.airspeed_max_m_s if self.airspeed_max_m_s is not None else 1.5 * airspeed_m_s
+        return lo, hi
+
+
+@dataclass(frozen=True)
 class OriginConfig:
     """The mission's tangent-plane origin (WGS84); absent: the autopilot's HOME_POSITION."""
 
@@ -383,6 +511,7 @@ class Config:
     output: OutputConfig = field(default_factory=OutputConfig)
     origin: OriginConfig | None = None
     log: LogConfig = field(default_factory=LogConfig)
+    envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)
 
 
 SECTIONS: dict[str, type] = {
@@ -393,6 +522,7 @@ SECTIONS: dict[str, type] = {
     "output": OutputConfig,
     "origin": OriginConfig,
     "log": LogConfig,
+    "envelope": EnvelopeConfig,
 }
 
 
@@ -492,6 +622,10 @@ def _check_value(path: str, value: Any, tp: Any, meta: Mapping[str, Any]) -> Any
         raise ConfigError(
             f"{path} = null is not allowed: give a value ({_allowed(alts, lo, hi, unit)})"
         )
+    if bool in alts:
+        if isinstance(value, bool):
+            return value
+        raise ConfigError(f"{path} = {value!r} is not allowed: allowed true or false")
     choices = _choices(alts)
     if isinstance(value, str):
         if value in choices:
@@ -582,6 +716,12 @@ def _cross_checks(cfg: Config) -> None:
             f"{v.profile!r}: {_STYLE_REFUSALS[(v.profile, o.style)]}; allowed "
             + ", ".join(repr(s) for s in allowed_styles)
         )
+    env_lo, env_hi = cfg.envelope.airspeed_limits_m_s(v.airspeed_m_s)
+    if not env_lo < v.airspeed_m_s < env_hi:
+        raise ConfigError(
+            f"envelope.airspeed_min_m_s / airspeed_max_m_s = ({env_lo:g}, {env_hi:g}) m/s must "
+            f"bracket vehicle.airspeed_m_s = {v.airspeed_m_s!r}: allowed floor < V < ceiling"
+        )
     if cfg.link.source_compid == cfg.link.autopilot_compid:
         raise ConfigError(
             f"link.source_compid = {cfg.link.source_compid!r} equals link.autopilot_compid: "
@@ -616,6 +756,14 @@ def config_warnings(cfg: Config) -> list[str]:
     """
     v, o = cfg.vehicle, cfg.output
     out: list[str] = []
+    env = cfg.envelope
+    if env.enabled and env.stale_telemetry_s >= cfg.link.heartbeat_timeout_s:
+        out.append(
+            f"envelope.stale_telemetry_s = {env.stale_telemetry_s!r} is not below "
+            f"link.heartbeat_timeout_s = {cfg.link.heartbeat_timeout_s!r}: vehicle state that "
+            f"stops while heartbeats continue disengages (NO_VEHICLE) before the envelope "
+            f"latches"
+        )
     # DO_REPOSITION carrots carry a 2 m loiter radius (encode.py): homed on, never circled.
     # MISSION_ITEM_INT has no radius, so WP_LOITER_RAD applies to it.
     if (

@@ -4,7 +4,8 @@ The link layer hands in decoded samples (``on_*``) and calls :meth:`CompanionCor
 configured rate with the current vehicle time; the core answers with a :class:`CoreOutput`. It
 never reads a clock, a socket or a file: every method takes the time handed to it.
 
-Per step: supervision (``supervisor.TABLE``) decides the action; TRACK / PREDICT run the §4.2
+Per step: the envelope monitor (``envelope.py``) judges the engaged vehicle, then supervision
+(``supervisor.TABLE``) decides the action; TRACK / PREDICT run the §4.2
 loop (``tracking.Tracker``) on the estimator's prediction, HOLD loiters at the last good
 estimate, NONE sends nothing. Status texts come from the table; NAMED_VALUE_FLOATs
 ("radial_err", "t_star") at ``log.named_value_rate_hz``; ``log_row`` is one steps.csv row
@@ -23,11 +24,13 @@ from companion.core_types import (
     CoreOutput,
     LoiterSetpoint,
     Setpoint,
+    StatusText,
     SupervisionState,
     TargetSample,
     Vec3,
     VehicleSample,
 )
+from companion.envelope import EnvelopeMonitor, Trip
 from companion.estimation import TargetEstimator, TargetPrediction
 from companion.radius import RadiusPolicy
 from companion.supervisor import Action, Supervisor, SupervisorInputs
@@ -58,7 +61,10 @@ STEPS_CSV_COLUMNS = (
     "cmd_turn_rate_rad_s",
     "cmd_kind",
     "radial_error_m",
+    "veh_airspeed_m_s",
+    "envelope",
 )
+ENGAGED = (SupervisionState.TRACKING, SupervisionState.PREDICTING, SupervisionState.HOLDING)
 
 
 class CompanionCore:
@@ -70,6 +76,12 @@ class CompanionCore:
         self.supervisor = Supervisor()
         self.tracker = Tracker(config)
         self.radius_policy = RadiusPolicy(config.guidance, config.vehicle)
+        self.envelope = EnvelopeMonitor(
+            config.envelope, config.vehicle, config.output.style, config.guidance.law
+        )
+        self.last_trip: Trip | None = None
+        self._heartbeats_since_sample = 0
+        self._prev_state = SupervisionState.DISENGAGED
         self._vehicle: VehicleSample | None = None
         self._status: AutopilotStatus | None = None
         self._link_up = True
@@ -86,6 +98,7 @@ class CompanionCore:
 
     def on_vehicle(self, s: VehicleSample) -> None:
         self._vehicle = s
+        self._heartbeats_since_sample = 0
 
     def on_target(self, s: TargetSample) -> None:
         """Estimator update (§4.2 STEP 0); refused samples are counted in estimator.rejections."""
@@ -104,6 +117,7 @@ class CompanionCore:
 
     def on_autopilot_status(self, s: AutopilotStatus) -> None:
         self._status = s
+        self._heartbeats_since_sample += 1
 
     def on_link(self, connected: bool, t_s: float) -> None:
         """Heartbeat lost / regained. After a loss the old mode and arming state are not believed:
@@ -115,7 +129,9 @@ class CompanionCore:
 
     # -- step --------------------------------------------------------------------------------
 
-    def _inputs(self, t_s: float, pred: TargetPrediction | None) -> SupervisorInputs:
+    def _inputs(
+        self, t_s: float, pred: TargetPrediction | None, trip: Trip | None
+    ) -> SupervisorInputs:
         cfg = self.config
         st = self._status
         veh = self._vehicle
@@ -135,6 +151,7 @@ class CompanionCore:
             target_known=self.estimator.initialised,
             target_fresh=last is not None and t_s - last <= cfg.target.lost_after_s,
             prediction_ok=prediction_ok,
+            envelope_trip=trip.text if trip is not None else None,
         )
 
     def step(self, t_s: float) -> CoreOutput:
@@ -142,21 +159,43 @@ class CompanionCore:
         t = finite("t_s", t_s)
         self._preds_prev, self._preds = self._preds, {}
         pred = self._predict(t) if self.estimator.initialised else None
-        decision = self.supervisor.step(self._inputs(t, pred))
+        veh = self._vehicle
+        trip = None
+        if self.supervisor.state in ENGAGED:
+            trip = self.envelope.check(t, veh, self._heartbeats_since_sample)
+        decision = self.supervisor.step(self._inputs(t, pred, trip))
+        if decision.state is SupervisionState.TRIPPED and trip is not None:
+            self.last_trip = trip
+        else:
+            trip = None
         setpoint: Setpoint | None = None
         result: TrackResult | None = None
-        veh = self._vehicle
         if decision.action is Action.NONE or veh is None or pred is None:
             self._disengage()
         elif decision.action is Action.HOLD:
             setpoint = self._hold(t, pred, veh)
+            assert self._hold_centre is not None
+            self.envelope.note_hold(float(veh.pos_enu_m[2]), float(self._hold_centre[2]))
         else:
             self._hold_centre = None
             result = self._track(t, pred, veh)
             setpoint = result.setpoint
-        texts = decision.status_texts
+            self.envelope.note_track(
+                t,
+                vehicle_height_m=float(veh.pos_enu_m[2]),
+                height_m=float(result.centre_enu_m[2]),
+                turn_rate_rad_s=result.turn_rate_rad_s,
+                t_star_s=result.t_star_s,
+                radial_error_m=result.radial_error_m,
+                radius_m=result.radius_m,
+                replanned=decision.state is not self._prev_state,
+            )
+        self._prev_state = decision.state
+        texts: tuple[StatusText, ...] = decision.status_texts
         named = self._named_values(t, result)
         row = self._log_row(t, decision.state, veh, pred, result, setpoint)
+        if trip is not None:
+            row["envelope"] = trip.text
         return CoreOutput(
             state=decision.state,
             setpoint=setpoint,
@@ -167,6 +206,7 @@ class CompanionCore:
 
     def _disengage(self) -> None:
         self.tracker.reset()
+        self.envelope.reset()
         self._altitude_m = None
         self._hold_centre = None
 
@@ -246,6 +286,7 @@ class CompanionCore:
                 veh_u_m=float(veh.pos_enu_m[2]),
                 veh_heading_rad=float(veh.heading_rad),
                 veh_speed_m_s=float(math.hypot(veh.vel_enu_m_s[0], veh.vel_enu_m_s[1])),
+                veh_airspeed_m_s=float(veh.airspeed_m_s),
             )
         if pred is not None:
             row.update(
@@ -285,4 +326,4 @@ class CompanionCore:
         return row
 
 
-__all__ = ["STEPS_CSV_COLUMNS", "CompanionCore"]
+__all__ = ["ENGAGED", "STEPS_CSV_COLUMNS", "CompanionCore"]

@@ -57,6 +57,7 @@ class SupervisionState(Enum):
     PREDICTING = "PREDICTING"  # target stale: orbit the predicted position
     HOLDING = "HOLDING"  # target lost: loiter at the last good estimate
     LINK_LOST = "LINK_LOST"
+    TRIPPED = "TRIPPED"  # the envelope monitor stopped the setpoints: latched until re-entry
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,11 @@ Status texts are sent when the row's (state, condition) differs from the previou
 refusal ("not engaging: target stale") is said once, not every step. A mode change away from the
 engage mode maps to DISENGAGED at once (setpoint None); since engaging needs the engage mode,
 DISENGAGED is latched until the pilot enters that mode again.
+
+The envelope monitor (``companion/envelope.py``, issue 13) reports a trip as the condition
+ENVELOPE: an engaged state goes to TRIPPED at once (setpoint None, CRITICAL text naming the check
+and its values), and TRIPPED stays, whatever else happens, until the pilot leaves the engage mode
+(then DISENGAGED, from where a fresh entry engages again), as ArduPlane latches a fence breach.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from companion.core_types import StatusText, SupervisionState
 S = SupervisionState
 
 # MAV_SEVERITY
+CRITICAL = 2
 WARNING = 4
 NOTICE = 5
 INFO = 6
@@ -35,6 +41,7 @@ class Condition(Enum):
     LINK_DOWN = "link_down"
     NOT_ENGAGE_MODE = "not_engage_mode"
     DISARMED = "disarmed"
+    ENVELOPE = "envelope"  # the envelope monitor tripped (only judged while engaged)
     NO_VEHICLE = "no_vehicle"
     NO_TARGET = "no_target"  # estimator never initialised
     TARGET_FRESH = "target_fresh"
@@ -62,6 +69,7 @@ class SupervisorInputs:
     target_known: bool
     target_fresh: bool
     prediction_ok: bool  # predicted position std < target.max_predict_std_m
+    envelope_trip: str | None = None  # the monitor's trip text ("envelope: ..."), or None
 
 
 @dataclass(frozen=True)
@@ -80,6 +88,8 @@ def condition_of(i: SupervisorInputs) -> Condition:
         return Condition.NOT_ENGAGE_MODE
     if not i.armed:
         return Condition.DISARMED
+    if i.envelope_trip is not None:
+        return Condition.ENVELOPE
     if not i.vehicle_fresh:
         return Condition.NO_VEHICLE
     if not i.target_known:
@@ -95,12 +105,17 @@ C = Condition
 A = Action
 _LOST = Row(S.LINK_LOST, A.NONE, WARNING, "link lost: setpoints stopped")
 _OFF = Row(S.DISENGAGED, A.NONE)
+# The text is the monitor's own (check and values), filled in by Supervisor.step.
+ENVELOPE_TEXT = "{envelope}"
+_TRIP = Row(S.TRIPPED, A.NONE, CRITICAL, ENVELOPE_TEXT)
+_LATCHED = Row(S.TRIPPED, A.NONE)
 
 TABLE: dict[tuple[SupervisionState, Condition], Row] = {
     # DISENGAGED: engage only while armed, in the engage mode, with a fresh target.
     (S.DISENGAGED, C.LINK_DOWN): _LOST,
     (S.DISENGAGED, C.NOT_ENGAGE_MODE): _OFF,
     (S.DISENGAGED, C.DISARMED): Row(S.DISENGAGED, A.NONE, NOTICE, "not engaging: vehicle disarmed"),
+    (S.DISENGAGED, C.ENVELOPE): _OFF,  # not judged while disengaged
     (S.DISENGAGED, C.NO_VEHICLE): Row(
         S.DISENGAGED, A.NONE, NOTICE, "not engaging: no vehicle state"
     ),
@@ -114,6 +129,7 @@ TABLE: dict[tuple[SupervisionState, Condition], Row] = {
         S.DISENGAGED, A.NONE, WARNING, "disengaged: mode changed by pilot"
     ),
     (S.TRACKING, C.DISARMED): Row(S.DISENGAGED, A.NONE, WARNING, "disengaged: vehicle disarmed"),
+    (S.TRACKING, C.ENVELOPE): _TRIP,
     (S.TRACKING, C.NO_VEHICLE): Row(
         S.DISENGAGED, A.NONE, WARNING, "disengaged: vehicle state stale"
     ),
@@ -133,6 +149,7 @@ TABLE: dict[tuple[SupervisionState, Condition], Row] = {
         S.DISENGAGED, A.NONE, WARNING, "disengaged: mode changed by pilot"
     ),
     (S.PREDICTING, C.DISARMED): Row(S.DISENGAGED, A.NONE, WARNING, "disengaged: vehicle disarmed"),
+    (S.PREDICTING, C.ENVELOPE): _TRIP,
     (S.PREDICTING, C.NO_VEHICLE): Row(
         S.DISENGAGED, A.NONE, WARNING, "disengaged: vehicle state stale"
     ),
@@ -150,6 +167,7 @@ TABLE: dict[tuple[SupervisionState, Condition], Row] = {
         S.DISENGAGED, A.NONE, WARNING, "disengaged: mode changed by pilot"
     ),
     (S.HOLDING, C.DISARMED): Row(S.DISENGAGED, A.NONE, WARNING, "disengaged: vehicle disarmed"),
+    (S.HOLDING, C.ENVELOPE): _TRIP,
     (S.HOLDING, C.NO_VEHICLE): Row(
         S.DISENGAGED, A.NONE, WARNING, "disengaged: vehicle state stale"
     ),
@@ -163,11 +181,25 @@ TABLE: dict[tuple[SupervisionState, Condition], Row] = {
     (S.LINK_LOST, C.LINK_DOWN): Row(S.LINK_LOST, A.NONE),
     (S.LINK_LOST, C.NOT_ENGAGE_MODE): Row(S.DISENGAGED, A.NONE, INFO, "link regained: disengaged"),
     (S.LINK_LOST, C.DISARMED): Row(S.DISENGAGED, A.NONE, INFO, "link regained: vehicle disarmed"),
+    (S.LINK_LOST, C.ENVELOPE): Row(S.LINK_LOST, A.NONE),  # not judged while disengaged
     (S.LINK_LOST, C.NO_VEHICLE): Row(S.DISENGAGED, A.NONE, INFO, "link regained: no vehicle state"),
     (S.LINK_LOST, C.NO_TARGET): Row(S.DISENGAGED, A.NONE, INFO, "link regained: no target yet"),
     (S.LINK_LOST, C.TARGET_FRESH): Row(S.TRACKING, A.TRACK, INFO, "link regained: tracking target"),
     (S.LINK_LOST, C.TARGET_STALE): Row(S.DISENGAGED, A.NONE, INFO, "link regained: target stale"),
     (S.LINK_LOST, C.TARGET_LOST): Row(S.DISENGAGED, A.NONE, INFO, "link regained: target lost"),
+    # TRIPPED: latched; only the pilot leaving the engage mode releases it (a fresh entry then
+    # engages from DISENGAGED). A link loss or disarm does not: nothing is sent either way.
+    (S.TRIPPED, C.LINK_DOWN): _LATCHED,
+    (S.TRIPPED, C.NOT_ENGAGE_MODE): Row(
+        S.DISENGAGED, A.NONE, INFO, "envelope trip cleared: mode changed"
+    ),
+    (S.TRIPPED, C.DISARMED): _LATCHED,
+    (S.TRIPPED, C.ENVELOPE): _LATCHED,
+    (S.TRIPPED, C.NO_VEHICLE): _LATCHED,
+    (S.TRIPPED, C.NO_TARGET): _LATCHED,
+    (S.TRIPPED, C.TARGET_FRESH): _LATCHED,
+    (S.TRIPPED, C.TARGET_STALE): _LATCHED,
+    (S.TRIPPED, C.TARGET_LOST): _LATCHED,
 }
 
 
@@ -193,7 +225,8 @@ class Supervisor:
         row = TABLE[key]
         texts: tuple[StatusText, ...] = ()
         if row.text is not None and row.severity is not None and key != self._last:
-            texts = (StatusText(row.severity, row.text),)
+            text = row.text.format(envelope=inputs.envelope_trip or "envelope: tripped")
+            texts = (StatusText(row.severity, text[:MAX_STATUS_TEXT_CHARS]),)
         self._last = (row.new_state, cond)
         self.state = row.new_state
         return Decision(row.new_state, cond, row.action, texts)

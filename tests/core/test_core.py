@@ -28,6 +28,9 @@ def _core(**sections: dict[str, object]) -> CompanionCore:
         "vehicle": {"airspeed_m_s": 20.0, "r_min_m": 80.0},
         "target": {"lost_after_s": 2.0, "max_predict_std_m": 30.0},
         "log": {"named_value_rate_hz": 1.0},
+        # these feeds fly straight whatever is commanded: the envelope would (rightly) trip
+        # (tests/core/test_envelope.py tests it through the core)
+        "envelope": {"enabled": False},
     }
     for k, v in sections.items():
         base.setdefault(k, {}).update(v)

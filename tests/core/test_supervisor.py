@@ -34,6 +34,7 @@ INPUTS_FOR = {
     Condition.LINK_DOWN: replace(ALL_GOOD, link_up=False),
     Condition.NOT_ENGAGE_MODE: replace(ALL_GOOD, in_engage_mode=False),
     Condition.DISARMED: replace(ALL_GOOD, armed=False),
+    Condition.ENVELOPE: replace(ALL_GOOD, envelope_trip="envelope: height 55 m outside 68..128 m"),
     Condition.NO_VEHICLE: replace(ALL_GOOD, vehicle_fresh=False),
     Condition.NO_TARGET: replace(ALL_GOOD, target_known=False, target_fresh=False),
     Condition.TARGET_FRESH: ALL_GOOD,
@@ -48,6 +49,7 @@ PATH_TO = {
     S.PREDICTING: [Condition.TARGET_FRESH, Condition.TARGET_STALE],
     S.HOLDING: [Condition.TARGET_FRESH, Condition.TARGET_LOST],
     S.LINK_LOST: [Condition.LINK_DOWN],
+    S.TRIPPED: [Condition.TARGET_FRESH, Condition.ENVELOPE],
 }
 
 # The behaviour each row must have, written independently of TABLE: (new state, action, text?).
@@ -55,6 +57,7 @@ EXPECTED = {
     (S.DISENGAGED, Condition.LINK_DOWN): (S.LINK_LOST, Action.NONE, True),
     (S.DISENGAGED, Condition.NOT_ENGAGE_MODE): (S.DISENGAGED, Action.NONE, False),
     (S.DISENGAGED, Condition.DISARMED): (S.DISENGAGED, Action.NONE, True),
+    (S.DISENGAGED, Condition.ENVELOPE): (S.DISENGAGED, Action.NONE, False),
     (S.DISENGAGED, Condition.NO_VEHICLE): (S.DISENGAGED, Action.NONE, True),
     (S.DISENGAGED, Condition.NO_TARGET): (S.DISENGAGED, Action.NONE, True),
     (S.DISENGAGED, Condition.TARGET_FRESH): (S.TRACKING, Action.TRACK, True),
@@ -63,6 +66,7 @@ EXPECTED = {
     (S.TRACKING, Condition.LINK_DOWN): (S.LINK_LOST, Action.NONE, True),
     (S.TRACKING, Condition.NOT_ENGAGE_MODE): (S.DISENGAGED, Action.NONE, True),
     (S.TRACKING, Condition.DISARMED): (S.DISENGAGED, Action.NONE, True),
+    (S.TRACKING, Condition.ENVELOPE): (S.TRIPPED, Action.NONE, True),
     (S.TRACKING, Condition.NO_VEHICLE): (S.DISENGAGED, Action.NONE, True),
     (S.TRACKING, Condition.NO_TARGET): (S.DISENGAGED, Action.NONE, True),
     (S.TRACKING, Condition.TARGET_FRESH): (S.TRACKING, Action.TRACK, False),
@@ -71,6 +75,7 @@ EXPECTED = {
     (S.PREDICTING, Condition.LINK_DOWN): (S.LINK_LOST, Action.NONE, True),
     (S.PREDICTING, Condition.NOT_ENGAGE_MODE): (S.DISENGAGED, Action.NONE, True),
     (S.PREDICTING, Condition.DISARMED): (S.DISENGAGED, Action.NONE, True),
+    (S.PREDICTING, Condition.ENVELOPE): (S.TRIPPED, Action.NONE, True),
     (S.PREDICTING, Condition.NO_VEHICLE): (S.DISENGAGED, Action.NONE, True),
     (S.PREDICTING, Condition.NO_TARGET): (S.DISENGAGED, Action.NONE, True),
     (S.PREDICTING, Condition.TARGET_FRESH): (S.TRACKING, Action.TRACK, True),
@@ -79,6 +84,7 @@ EXPECTED = {
     (S.HOLDING, Condition.LINK_DOWN): (S.LINK_LOST, Action.NONE, True),
     (S.HOLDING, Condition.NOT_ENGAGE_MODE): (S.DISENGAGED, Action.NONE, True),
     (S.HOLDING, Condition.DISARMED): (S.DISENGAGED, Action.NONE, True),
+    (S.HOLDING, Condition.ENVELOPE): (S.TRIPPED, Action.NONE, True),
     (S.HOLDING, Condition.NO_VEHICLE): (S.DISENGAGED, Action.NONE, True),
     (S.HOLDING, Condition.NO_TARGET): (S.DISENGAGED, Action.NONE, True),
     (S.HOLDING, Condition.TARGET_FRESH): (S.TRACKING, Action.TRACK, True),
@@ -87,11 +93,22 @@ EXPECTED = {
     (S.LINK_LOST, Condition.LINK_DOWN): (S.LINK_LOST, Action.NONE, False),
     (S.LINK_LOST, Condition.NOT_ENGAGE_MODE): (S.DISENGAGED, Action.NONE, True),
     (S.LINK_LOST, Condition.DISARMED): (S.DISENGAGED, Action.NONE, True),
+    (S.LINK_LOST, Condition.ENVELOPE): (S.LINK_LOST, Action.NONE, False),
     (S.LINK_LOST, Condition.NO_VEHICLE): (S.DISENGAGED, Action.NONE, True),
     (S.LINK_LOST, Condition.NO_TARGET): (S.DISENGAGED, Action.NONE, True),
     (S.LINK_LOST, Condition.TARGET_FRESH): (S.TRACKING, Action.TRACK, True),
     (S.LINK_LOST, Condition.TARGET_STALE): (S.DISENGAGED, Action.NONE, True),
     (S.LINK_LOST, Condition.TARGET_LOST): (S.DISENGAGED, Action.NONE, True),
+    # TRIPPED: latched whatever happens, until the pilot leaves the engage mode
+    (S.TRIPPED, Condition.LINK_DOWN): (S.TRIPPED, Action.NONE, False),
+    (S.TRIPPED, Condition.NOT_ENGAGE_MODE): (S.DISENGAGED, Action.NONE, True),
+    (S.TRIPPED, Condition.DISARMED): (S.TRIPPED, Action.NONE, False),
+    (S.TRIPPED, Condition.ENVELOPE): (S.TRIPPED, Action.NONE, False),
+    (S.TRIPPED, Condition.NO_VEHICLE): (S.TRIPPED, Action.NONE, False),
+    (S.TRIPPED, Condition.NO_TARGET): (S.TRIPPED, Action.NONE, False),
+    (S.TRIPPED, Condition.TARGET_FRESH): (S.TRIPPED, Action.NONE, False),
+    (S.TRIPPED, Condition.TARGET_STALE): (S.TRIPPED, Action.NONE, False),
+    (S.TRIPPED, Condition.TARGET_LOST): (S.TRIPPED, Action.NONE, False),
 }
 
 
@@ -124,7 +141,7 @@ def test_row(state: S, cond: Condition) -> None:
         assert 0 <= t.severity <= 7
         assert 0 < len(t.text) <= sup.MAX_STATUS_TEXT_CHARS
     # Only engaged states command anything: no setpoint outside TRACKING/PREDICTING/HOLDING.
-    if new_state in (S.DISENGAGED, S.LINK_LOST):
+    if new_state in (S.DISENGAGED, S.LINK_LOST, S.TRIPPED):
         assert action is Action.NONE
     # Said once: the same inputs again give no second text (a refusal is not repeated).
     again = s.step(INPUTS_FOR[cond])
@@ -139,6 +156,22 @@ def test_mode_change_away_stops_at_once_and_latches_until_fresh_entry() -> None:
     for _ in range(5):  # target fresh, armed, but not in the engage mode: stays off
         assert s.step(INPUTS_FOR[Condition.NOT_ENGAGE_MODE]).action is Action.NONE
     assert s.step(ALL_GOOD).state is S.TRACKING  # the pilot entered the mode again
+
+
+def test_envelope_trip_is_critical_names_the_check_and_latches_until_reentry() -> None:
+    trip = INPUTS_FOR[Condition.ENVELOPE]
+    for state in (S.TRACKING, S.PREDICTING, S.HOLDING):
+        s = supervisor_in(state)
+        d = s.step(trip)
+        assert d.state is S.TRIPPED and d.action is Action.NONE
+        assert [(t.severity, t.text) for t in d.status_texts] == [
+            (sup.CRITICAL, trip.envelope_trip)
+        ]
+    s = supervisor_in(S.TRIPPED)
+    for cond in (Condition.TARGET_FRESH, Condition.LINK_DOWN, Condition.TARGET_FRESH):
+        assert s.step(INPUTS_FOR[cond]).action is Action.NONE  # a link loss does not release it
+    assert s.step(INPUTS_FOR[Condition.NOT_ENGAGE_MODE]).state is S.DISENGAGED
+    assert s.step(ALL_GOOD).state is S.TRACKING  # the pilot entered the engage mode again
 
 
 def test_link_regained_resumes_only_when_engage_conditions_hold() -> None:

@@ -1,0 +1,281 @@
+"""The envelope monitor (issue 13): does the aircraft do what it is told?
+
+Pure: a function of the samples, the commands and the times handed to it. The core asks
+:meth:`EnvelopeMonitor.check` once per engaged step, before supervision decides; a :class:`Trip`
+makes the supervisor stop the setpoints that very step (``supervisor.TABLE``, state TRIPPED) and
+latch until the pilot enters the engage mode again. The autopilot's own timeout then takes over,
+as it does for any companion that falls silent: ArduPlane's GUIDED_TIMEOUT (the forced roll
+lapses and the plane loiters at its guided point), PX4's COM_OF_LOSS_T offboard-loss failsafe.
+The monitor mirrors what the autopilots check on their own side (ArduPlane's fence:
+FENCE_ALT_MIN / FENCE_ALT_MAX, its ARSPD_FBW_MIN; PX4's offboard loss), for the one thing they
+cannot know: whether the companion's commands make sense for this airframe.
+
+Checks, first trip wins (keys: ``envelope.*``, docs/config.md; tuning: docs/operations.md):
+
+- telemetry: no vehicle sample for ``stale_telemetry_s`` while :data:`STALE_HEARTBEATS`
+  heartbeats arrived since the last one (samples stopped, the link did not);
+- height: outside [min(h_engaged, h_cmd) - band, max(h_engaged, h_cmd) + band], h_cmd the
+  circle's (or the hold's) height; h_engaged is forgotten once within the band of h_cmd;
+- airspeed: outside [floor, ceiling] for ``airspeed_time_s``;
+- response (rates and path styles only: the others hand the autopilot a point to navigate to):
+  the measured turn rate (nose heading differentiated over ~0.5 s) against the expected one, the
+  commanded turn rate through a first-order lag ``response_lag_s``; while the expected rate is
+  at least :data:`JUDGED_TURN_FRACTION` of V / r_min, a step is bad when the measured rate along
+  it is below ``response_fraction`` of it (wrong sign included). Bad time adds, good time
+  subtracts (never below 0); ``response_time_s`` of net bad time trips;
+- progress, before capture, time-optimal law only (its t* is the exact minimum time of a plan
+  that the aircraft flies, so t + t* stays put while it does; the Lyapunov laws' t* is the
+  closed loop flown forward to a centre that moves, and grows ~2 s per s on a convoy while the
+  law converges): arrival t + t* slips more than ``progress_margin_s`` behind the earliest
+  arrival planned since the plan (re)started, or t* is infinite that long;
+- orbit, after capture (radial error within ``orbit_error_fraction`` R once): the radial error
+  beyond that bound for ``orbit_error_time_s`` without a break.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+from companion.config import EnvelopeConfig, VehicleConfig
+from companion.core_types import VehicleSample
+
+# Heartbeats counted since the last vehicle sample before stale telemetry is believed: one can
+# be in flight with the last sample when a link drops; two span a heartbeat period (1 Hz).
+STALE_HEARTBEATS = 2
+# The response is judged only while the expected turn is at least this fraction of V / r_min.
+JUDGED_TURN_FRACTION = 0.3
+# Measured turn rate: the heading change over the samples of the last RATE_WINDOW_S (at least
+# RATE_MIN_SPAN_S of them, so 10-50 Hz attitude noise averages out).
+RATE_WINDOW_S = 0.6
+RATE_MIN_SPAN_S = 0.3
+RESPONSE_STYLES = ("rates", "path")
+PREFIX = "envelope: "
+
+
+@dataclass(frozen=True)
+class Trip:
+    """Why the monitor tripped: the check's name, the STATUSTEXT (<= 50 chars), the time."""
+
+    check: str  # telemetry / height / airspeed / response / progress / orbit
+    text: str
+    t_s: float
+
+
+def _wrap_pi(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+class EnvelopeMonitor:
+    """One engagement's monitor: :meth:`reset` when disengaged, :meth:`check` each engaged step,
+    :meth:`note_track` / :meth:`note_hold` with what that step commanded."""
+
+    def __init__(
+        self, cfg: EnvelopeConfig, vehicle: VehicleConfig, style: str, law: str = "time-optimal"
+    ) -> None:
+        self.cfg = cfg
+        self.judges_progress = law == "time-optimal"
+        self.floor_m_s, self.ceiling_m_s = cfg.airspeed_limits_m_s(vehicle.airspeed_m_s)
+        self.judged_turn_rad_s = JUDGED_TURN_FRACTION * vehicle.turn_rate_max_rad_s
+        self.judges_response = style in RESPONSE_STYLES
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the engagement (the next :meth:`check` starts a new one)."""
+        self._last_t_s: float | None = None
+        self._engaged_height_m: float | None = None
+        self._cmd_height_m: float | None = None
+        self._airspeed_bad_since_s: float | None = None
+        self._headings: deque[tuple[float, float]] = deque()
+        self._last_sample_t_s: float | None = None
+        self._cmd_turn_rad_s: float | None = None  # in force since the last step
+        self._expected_rad_s: float | None = None
+        self._response_bad_s = 0.0
+        self._best_arrival_s: float | None = None
+        self._inf_since_s: float | None = None
+        self._arrival_s = 0.0
+        self._t_star_s = 0.0
+        self._captured = False
+        self._orbit_bad_since_s: float | None = None
+        self._orbit_error_m = 0.0
+        self._radius_m = 0.0
+        self._plan_fresh = True
+
+    # -- what was commanded ----------------------------------------------------------------------
+
+    def note_track(
+        self,
+        t_s: float,
+        *,
+        vehicle_height_m: float,
+        height_m: float,
+        turn_rate_rad_s: float,
+        t_star_s: float,
+        radial_error_m: float,
+        radius_m: float,
+        replanned: bool = False,
+    ) -> None:
+        """A §4.2 step's command (``replanned``: the plan restarted, e.g. the target was
+        reacquired, so earlier arrivals are no promise any more). The first note of an
+        engagement fixes the engaged height (``vehicle_height_m``)."""
+        if self._engaged_height_m is None:
+            self._engaged_height_m = vehicle_height_m
+        self._cmd_height_m = height_m
+        self._cmd_turn_rad_s = turn_rate_rad_s if self.judges_response else None
+        if replanned or self._plan_fresh:
+            self._best_arrival_s = None
+            self._inf_since_s = None
+            self._plan_fresh = False
+        if radial_error_m <= self.cfg.orbit_error_fraction * radius_m:
+            self._captured = True
+        if self._captured:
+            self._best_arrival_s = None
+            self._inf_since_s = None
+            beyond = radial_error_m > self.cfg.orbit_error_fraction * radius_m
+            if not beyond:
+                self._orbit_bad_since_s = None
+            elif self._orbit_bad_since_s is None:
+                self._orbit_bad_since_s = t_s
+            self._orbit_error_m, self._radius_m = radial_error_m, radius_m
+            return
+        if not self.judges_progress:
+            return
+        if math.isfinite(t_star_s):
+            self._inf_since_s = None
+            arrival = t_s + t_star_s
+            if self._best_arrival_s is None or arrival < self._best_arrival_s:
+                self._best_arrival_s = arrival
+            self._arrival_s, self._t_star_s = arrival, t_star_s
+        elif self._inf_since_s is None:
+            self._inf_since_s = t_s
+
+    def note_hold(self, vehicle_height_m: float, height_m: float) -> None:
+        """A hold (loiter at the last estimate): the autopilot navigates, only height and
+        airspeed are judged; the plan restarts when tracking resumes."""
+        if self._engaged_height_m is None:
+            self._engaged_height_m = vehicle_height_m
+        self._cmd_height_m = height_m
+        self._cmd_turn_rad_s = None
+        self._expected_rad_s = None
+        self._plan_fresh = True
+        self._orbit_bad_since_s = None
+
+    # -- the checks ------------------------------------------------------------------------------
+
+    def check(
+        self, t_s: float, vehicle: VehicleSample | None, heartbeats_since_sample: int
+    ) -> Trip | None:
+        """Judge the step at ``t_s``; a :class:`Trip` or None. Disabled: always None."""
+        if not self.cfg.enabled or vehicle is None:
+            return None
+        dt = 0.0 if self._last_t_s is None else max(0.0, t_s - self._last_t_s)
+        self._last_t_s = t_s
+        age = t_s - vehicle.t_s
+        if age > self.cfg.stale_telemetry_s:
+            if heartbeats_since_sample >= STALE_HEARTBEATS:
+                return self._trip("telemetry", f"no vehicle state for {age:.1f} s", t_s)
+            return None
+        new_sample = self._last_sample_t_s is None or vehicle.t_s > self._last_sample_t_s
+        if new_sample:
+            self._last_sample_t_s = vehicle.t_s
+            self._headings.append((vehicle.t_s, vehicle.heading_rad))
+            while self._headings and self._headings[0][0] < vehicle.t_s - RATE_WINDOW_S:
+                self._headings.popleft()
+        for trip in (
+            self._height(t_s, vehicle),
+            self._airspeed(t_s, vehicle),
+            self._response(t_s, dt),
+            self._progress(t_s),
+        ):
+            if trip is not None:
+                return trip
+        return None
+
+    def _trip(self, check: str, what: str, t_s: float) -> Trip:
+        return Trip(check, (PREFIX + what)[:50], t_s)
+
+    def _height(self, t_s: float, v: VehicleSample) -> Trip | None:
+        h = float(v.pos_enu_m[2])
+        if self._engaged_height_m is None:
+            self._engaged_height_m = h
+        ref = self._cmd_height_m if self._cmd_height_m is not None else self._engaged_height_m
+        band = self.cfg.height_band_m
+        if abs(h - ref) <= band:
+            self._engaged_height_m = ref  # the transit is over: the band is around h_cmd
+        lo = min(self._engaged_height_m, ref) - band
+        hi = max(self._engaged_height_m, ref) + band
+        if lo <= h <= hi:
+            return None
+        return self._trip("height", f"height {h:.0f} m outside {lo:.0f}..{hi:.0f} m", t_s)
+
+    def _airspeed(self, t_s: float, v: VehicleSample) -> Trip | None:
+        a = v.airspeed_m_s
+        if self.floor_m_s <= a <= self.ceiling_m_s:
+            self._airspeed_bad_since_s = None
+            return None
+        if self._airspeed_bad_since_s is None:
+            self._airspeed_bad_since_s = t_s
+        if t_s - self._airspeed_bad_since_s < self.cfg.airspeed_time_s:
+            return None
+        lo, hi = self.floor_m_s, self.ceiling_m_s
+        return self._trip("airspeed", f"airspeed {a:.1f} m/s outside {lo:.0f}..{hi:.0f}", t_s)
+
+    def measured_turn_rate_rad_s(self) -> float | None:
+        """d(heading)/dt over the last samples (> 0 left), None without enough of them."""
+        if len(self._headings) < 2:
+            return None
+        t0, t1 = self._headings[0][0], self._headings[-1][0]
+        if t1 - t0 < RATE_MIN_SPAN_S:
+            return None
+        total = sum(
+            _wrap_pi(b[1] - a[1])
+            for a, b in zip(list(self._headings), list(self._headings)[1:], strict=False)
+        )
+        return total / (t1 - t0)
+
+    def _response(self, t_s: float, dt: float) -> Trip | None:
+        meas = self.measured_turn_rate_rad_s()
+        cmd = self._cmd_turn_rad_s
+        if cmd is None or meas is None:
+            return None
+        if self._expected_rad_s is None:
+            self._expected_rad_s = meas  # start from the aircraft's own state
+        else:
+            tau = self.cfg.response_lag_s
+            k = 1.0 if tau <= 0.0 else 1.0 - math.exp(-dt / tau)
+            self._expected_rad_s += (cmd - self._expected_rad_s) * k
+        exp = self._expected_rad_s
+        if abs(exp) < self.judged_turn_rad_s:
+            return None
+        along = meas * math.copysign(1.0, exp)
+        if along < self.cfg.response_fraction * abs(exp):
+            self._response_bad_s += dt
+        else:
+            self._response_bad_s = max(0.0, self._response_bad_s - dt)
+        if self._response_bad_s < self.cfg.response_time_s:
+            return None
+        m_deg, e_deg = math.degrees(meas), math.degrees(exp)
+        return self._trip("response", f"turn {m_deg:.0f} deg/s, expected {e_deg:.0f}", t_s)
+
+    def _progress(self, t_s: float) -> Trip | None:
+        c = self.cfg
+        if self._captured:
+            since = self._orbit_bad_since_s
+            if since is None or t_s - since < c.orbit_error_time_s:
+                return None
+            e, r, dt = self._orbit_error_m, self._radius_m, t_s - since
+            return self._trip("orbit", f"off circle {e:.0f} m for {dt:.0f} s, R {r:.0f}", t_s)
+        if self._inf_since_s is not None and t_s - self._inf_since_s > c.progress_margin_s:
+            dt = t_s - self._inf_since_s
+            return self._trip("progress", f"no progress, t* inf for {dt:.0f} s", t_s)
+        if self._best_arrival_s is None or self._inf_since_s is not None:
+            return None
+        slip = self._arrival_s - self._best_arrival_s
+        if slip <= c.progress_margin_s:
+            return None
+        what = f"no progress, t* {self._t_star_s:.0f} s, {slip:.0f} s late"
+        return self._trip("progress", what, t_s)
+
+
+__all__ = ["JUDGED_TURN_FRACTION", "STALE_HEARTBEATS", "EnvelopeMonitor", "Trip"]
