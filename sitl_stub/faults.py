@@ -3,16 +3,28 @@
 - link drop windows: nothing in, nothing out (a radio out of range);
 - duplicate_prob: a frame is sent twice; reorder_prob: a frame is held back and sent after the
   next one (both only on the vehicle -> client direction, where a radio or router does it);
-- mode changes and reboots at scripted times, each fired once.
+- mode changes and reboots at scripted times, each fired once;
+- vehicle faults in time windows (:class:`VehicleFaults`): a reversed or stuck roll, a thrust
+  loss, another turn efficiency (the airframe, :class:`sitl_stub.vehicles.HaleVehicle`), an
+  autopilot that ignores the companion's setpoints, or sends nothing but HEARTBEAT.
 
 Deterministic: the draws come from the runner's seeded Generator, one pair per frame.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
-from sitl_stub.scenario import FaultSpec, ModeChange, Reboot
+from sitl_stub.scenario import FaultSpec, ModeChange, Reboot, VehicleFault
+
+# What "ignore_setpoints" drops: every way a companion steers (docs/design.md).
+SETPOINT_MESSAGES = frozenset(
+    {"SET_ATTITUDE_TARGET", "SET_POSITION_TARGET_GLOBAL_INT", "SET_POSITION_TARGET_LOCAL_NED",
+     "MISSION_ITEM_INT", "MISSION_ITEM"}
+)  # fmt: skip
+SETPOINT_COMMANDS = frozenset({192, 34})  # MAV_CMD_DO_REPOSITION, MAV_CMD_DO_ORBIT
 
 
 class LinkFaults:
@@ -85,3 +97,39 @@ class EventSchedule:
             self._reboots.pop(0)
             reboot = True
         return modes, reboot
+
+
+class VehicleFaults:
+    """The scripted vehicle faults of one system id (``faults.vehicle_faults``)."""
+
+    def __init__(self, faults: FaultSpec, sysid: int) -> None:
+        self._faults: list[VehicleFault] = [f for f in faults.vehicle_faults if f.sysid == sysid]
+        self.dropped_setpoints = 0
+        self.dropped_telemetry = 0
+
+    def active(self, t_s: float) -> dict[str, float]:
+        """kind -> value of the faults in force at ``t_s`` (a later entry wins)."""
+        return {f.kind: f.value for f in self._faults if f.start_s <= t_s < f.end_s}
+
+    def incoming(self, t_s: float, msgs: list[Any]) -> list[Any]:
+        """The messages the autopilot takes: no setpoint while ``ignore_setpoints``."""
+        if not self._faults or "ignore_setpoints" not in self.active(t_s):
+            return msgs
+        kept = [m for m in msgs if not _is_setpoint(m)]
+        self.dropped_setpoints += len(msgs) - len(kept)
+        return kept
+
+    def outgoing(self, t_s: float, msgs: list[Any]) -> list[Any]:
+        """The messages that leave: HEARTBEAT alone while ``telemetry_stop``."""
+        if not self._faults or "telemetry_stop" not in self.active(t_s):
+            return msgs
+        kept = [m for m in msgs if m.get_type() == "HEARTBEAT"]
+        self.dropped_telemetry += len(msgs) - len(kept)
+        return kept
+
+
+def _is_setpoint(msg: Any) -> bool:
+    kind = msg.get_type()
+    if kind in SETPOINT_MESSAGES:
+        return True
+    return kind in ("COMMAND_INT", "COMMAND_LONG") and int(msg.command) in SETPOINT_COMMANDS

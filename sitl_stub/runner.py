@@ -22,7 +22,7 @@ from sitl_stub.autopilot.ardupilot import ArduPlane
 from sitl_stub.autopilot.common import Autopilot, Demand
 from sitl_stub.autopilot.px4 import Px4
 from sitl_stub.autopilot.wgs84 import LocalFrame
-from sitl_stub.faults import EventSchedule, LinkFaults
+from sitl_stub.faults import EventSchedule, LinkFaults, VehicleFaults
 from sitl_stub.mav import MAV, Link, open_endpoint, wait_readable
 from sitl_stub.nav import (
     attitude_rates_flu,
@@ -92,6 +92,7 @@ class VehicleRun:
     faults: LinkFaults
     events: EventSchedule
     truth: VehicleTruth
+    vehicle_faults: VehicleFaults
     inbox: list[Any] = field(default_factory=list)
 
 
@@ -125,6 +126,7 @@ class Simulation:
                     faults=LinkFaults(scenario.faults, component_rng(seed, "link", spec.sysid)),
                     events=EventSchedule(scenario.faults, spec.sysid),
                     truth=vehicle.truth(),
+                    vehicle_faults=VehicleFaults(scenario.faults, spec.sysid),
                 )
             )
         self.target_motion: TargetMotion | None = None
@@ -167,8 +169,11 @@ class Simulation:
         wind = self._wind_next if self._wind_next is not None else self.wind(t0)
         for run in self.vehicles:
             ap = run.autopilot
+            if isinstance(run.vehicle, HaleVehicle):
+                run.vehicle.set_faults(run.vehicle_faults.active(t0))
             if run.inbox:
                 msgs, run.inbox = run.inbox, []
+                msgs = run.vehicle_faults.incoming(t0, msgs)
                 if run.faults.incoming(t0, len(msgs)):
                     for msg in msgs:
                         try:
@@ -191,7 +196,7 @@ class Simulation:
             run.truth = run.vehicle.truth()
             ap = run.autopilot
             ap.telemetry(t1, run.truth, wind1)
-            frames = [run.link.pack(m) for m in ap.drain()]
+            frames = [run.link.pack(m) for m in run.vehicle_faults.outgoing(t1, ap.drain())]
             frames = run.faults.outgoing(t1, frames) if frames else frames
             out[run.spec.sysid] = frames + target_frames
         if self._truth_log is not None and self.step_index % self._truth_every == 0:

@@ -36,9 +36,11 @@ from sitl_stub.scenario_specs import (
     DEFAULT_ORIGIN,
     ENDPOINT_RE,
     G_M_S2,
+    HALE_ONLY_FAULTS,
     MOTION_KINDS,
     PROFILE_MODES,
     PX4_MODES,
+    VEHICLE_FAULT_KINDS,
     FaultSpec,
     ModeChange,
     Model,
@@ -50,6 +52,7 @@ from sitl_stub.scenario_specs import (
     ScenarioError,
     TargetMessage,
     TargetSpec,
+    VehicleFault,
     VehicleSpec,
     Window,
     WindSpec,
@@ -79,6 +82,7 @@ __all__ = [
     "ScenarioError",
     "TargetMessage",
     "TargetSpec",
+    "VehicleFault",
     "VehicleSpec",
     "WindSpec",
     "Window",
@@ -233,6 +237,36 @@ def _faults(
             raise m.fail("sysid", sysid, f"a vehicle's sysid ({sorted(vehicles)})")
         m.finish()
         reboots.append(Reboot(t_s, sysid))
+    vehicle_faults = []
+    for i, item in enumerate(_list(r, "vehicle_faults")):
+        m = _Reader(item, f"faults.vehicle_faults[{i}]", source)
+        kind = m.string("kind", choices=VEHICLE_FAULT_KINDS)
+        sysid = m.integer("sysid", 1, 1, 255)
+        if sysid not in vehicles:
+            raise m.fail("sysid", sysid, f"a vehicle's sysid ({sorted(vehicles)})")
+        if kind in HALE_ONLY_FAULTS and vehicles[sysid].model != "hale":
+            raise m.fail("kind", kind, "a fault of a model male vehicle: ignore_setpoints, "
+                         "telemetry_stop")  # fmt: skip
+        start_s = m.number("start_s", lo=0.0, hi=duration_s)
+        end_s = m.number("end_s", duration_s, lo=0.0, hi=duration_s)
+        if end_s <= start_s:
+            raise m.fail("end_s", end_s, f"a time after start_s ({start_s:g})")
+        if kind == "thrust_loss":
+            value = m.number("value", 0.0, 0.0, 1.0)
+        elif kind == "turn_efficiency":
+            value = m.number("value", lo=0.1, hi=1.0)
+        elif kind == "roll_stuck":  # the bank it sticks at (deg); absent: where it was
+            value = (
+                math.radians(m.number("value", math.nan, -80.0, 80.0))
+                if m.has("value")
+                else math.nan
+            )
+            m.raw("value", None)
+        else:
+            m.refuse("value", f"kind {kind} takes no value")
+            value = 0.0
+        m.finish()
+        vehicle_faults.append(VehicleFault(kind, sysid, start_s, end_s, value))
     spec = FaultSpec(
         link_drops=_window_list(r, "link_drops", duration_s),
         target_dropouts=_window_list(r, "target_dropouts", duration_s),
@@ -240,6 +274,7 @@ def _faults(
         reorder_prob=r.number("reorder_prob", 0.0, 0.0, 1.0, hi_open=True),
         mode_changes=tuple(sorted(mode_changes)),
         reboots=tuple(sorted(reboots)),
+        vehicle_faults=tuple(vehicle_faults),
     )
     r.finish()
     return spec

@@ -70,6 +70,28 @@ class Reboot(NamedTuple):
     sysid: int
 
 
+# What goes wrong with one aircraft in [start_s, end_s) (SCENARIOS.md "faults.vehicle_faults").
+VEHICLE_FAULT_KINDS = (
+    "roll_reversed",  # hale: the bank flown is minus the bank demanded (a crossed aileron)
+    "roll_stuck",  # hale: the bank stays at `value` deg, or where it was at start_s (jammed)
+    "thrust_loss",  # hale: full throttle gives `value` of its power (0: engine out)
+    "turn_efficiency",  # hale: the airframe turns at `value` g tan(bank) / V
+    "ignore_setpoints",  # the autopilot drops every companion setpoint, silently
+    "telemetry_stop",  # the autopilot sends only HEARTBEAT
+)
+HALE_ONLY_FAULTS = frozenset({"roll_reversed", "roll_stuck", "thrust_loss", "turn_efficiency"})
+
+
+class VehicleFault(NamedTuple):
+    """A scripted airframe or autopilot fault of vehicle ``sysid`` in [start_s, end_s)."""
+
+    kind: str
+    sysid: int
+    start_s: float
+    end_s: float
+    value: float = 0.0
+
+
 @dataclass(frozen=True)
 class VehicleSpec:
     """One simulated aircraft. Angles: heading from East counter-clockwise (paper's theta)."""
@@ -185,6 +207,7 @@ class FaultSpec:
     reorder_prob: float = 0.0
     mode_changes: tuple[ModeChange, ...] = ()
     reboots: tuple[Reboot, ...] = ()
+    vehicle_faults: tuple[VehicleFault, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -245,6 +245,22 @@ class HaleVehicle:
         )
         self._drag_power = v_t / LIFT_TO_DRAG  # P_D at the trim airspeed
         self._full_power = self._drag_power + CLIMB_MAX_M_S
+        self._eff = spec.turn_efficiency
+        self._faults: dict[str, float] = {}
+        self._stuck_bank: float | None = None
+
+    def set_faults(self, faults: dict[str, float]) -> None:
+        """Airframe faults in force (scenario ``faults.vehicle_faults``): ``roll_reversed`` (the
+        bank flown is minus the demand), ``roll_stuck`` (the bank stays at ``value`` rad, or
+        where it was when the fault began if NaN), ``thrust_loss`` (full throttle gives
+        ``value`` of its power), ``turn_efficiency`` (it turns at ``value`` g tan(bank) / V)."""
+        if "roll_stuck" in faults and self._stuck_bank is None:
+            stuck = faults["roll_stuck"]
+            self._stuck_bank = self._bank if math.isnan(stuck) else stuck
+        elif "roll_stuck" not in faults:
+            self._stuck_bank = None
+        self._eff = faults.get("turn_efficiency", self.spec.turn_efficiency)
+        self._faults = faults
 
     def turn_rate_for_bank(
         self, bank_rad: float, airspeed_m_s: float | None = None, rudder: float = 0.0
@@ -252,7 +268,7 @@ class HaleVehicle:
         """Coordinated turn scaled by the turn efficiency, plus the rudder's side acceleration,
         limited to V / r_min (> 0 turns left; ``airspeed_m_s`` None: the trim airspeed)."""
         v = self.spec.airspeed_m_s if airspeed_m_s is None else airspeed_m_s
-        accel = self.spec.turn_efficiency * G_M_S2 * math.tan(bank_rad)
+        accel = self._eff * G_M_S2 * math.tan(bank_rad)
         if rudder != 0.0:
             accel += self._rudder_accel * rudder * (v / self.spec.airspeed_m_s) ** 2
         w = -accel / v
@@ -271,11 +287,12 @@ class HaleVehicle:
             drag += RUDDER_DRAG_G * delta * delta * v * ratio * ratio
         height_error = h_star - h
         kinetic_error = (v_t * v_t - v * v) / (2.0 * G_M_S2)
+        full_power = self._full_power * self._faults.get("thrust_loss", 1.0)
         if inputs.throttle is None:
             e_dot = (height_error + kinetic_error) / TECS_TIME_CONST_S
-            e_dot = max(-drag, min(self._full_power - drag, e_dot))
+            e_dot = max(-drag, min(full_power - drag, e_dot))
         else:
-            e_dot = inputs.throttle * self._full_power - drag
+            e_dot = inputs.throttle * full_power - drag
         if inputs.pitch_rad is None:
             b_dot = (height_error - kinetic_error) / TECS_TIME_CONST_S
             h_dot = max(-SINK_MAX_M_S, min(CLIMB_MAX_M_S, 0.5 * (e_dot + b_dot)))
@@ -308,6 +325,10 @@ class HaleVehicle:
         if inputs.altitude_m is not None:
             self._altitude_target = inputs.altitude_m
         h_star = self._altitude_target
+        if "roll_reversed" in self._faults:
+            bank_cmd_rad = -bank_cmd_rad
+        if self._stuck_bank is not None:
+            bank_cmd_rad = self._stuck_bank
         cmd = max(-self._roll_limit, min(self._roll_limit, bank_cmd_rad))
         b0 = self._bank
         tau = self.spec.bank_lag_s
