@@ -246,6 +246,19 @@ MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_DO_REPOSITION = 192
 
 
+def envelope_trips(res: RunResult) -> list[str]:
+    """The envelope monitor's trips: its CRITICAL STATUSTEXTs as sent (issue 13)."""
+    return [m.text for m in res.sent("STATUSTEXT") if m.text.startswith("envelope:")]
+
+
+def assert_no_envelope_trip(res: RunResult) -> None:
+    """A false-alarm check for runs in which the aircraft does what it is told."""
+    trips = envelope_trips(res)
+    steps = res.dir / "logs" / "steps.csv"
+    tripped = steps.exists() and ",TRIPPED," in steps.read_text()
+    assert not trips and not tripped, f"envelope tripped: {trips}"
+
+
 def assert_never_fought_the_pilot(res: RunResult) -> None:
     """No arming, no mode change, no parameter write, no CHANGE_MODE flag: ever (issue 6)."""
     for m in res.sent():

@@ -40,6 +40,7 @@ from .harness import (
     SCENARIOS,
     Truth,
     assert_never_fought_the_pilot,
+    assert_no_envelope_trip,
     free_udp_port,
     run_case,
 )
@@ -62,7 +63,7 @@ FIRMWARE = {
     "px4": "PX4 release/1.16 b67c65bfe649 (2025-07-09), SIH airplane (airframe 10041)",
 }
 PX4_VEHICLE = {"airspeed_m_s": 14.0, "r_min_m": 30.0, "roll_limit_deg": 45.0}
-AP_VEHICLE = {"airspeed_m_s": 23.5, "turn_efficiency": 0.70, "r_min_m": 85.0}
+AP_VEHICLE = {"airspeed_m_s": 23.5, "turn_efficiency": 0.70, "r_min_m": 85.0, "turn_lag_s": 0.5}
 
 
 @dataclass(frozen=True)
@@ -278,6 +279,7 @@ def fly(name: str, workdir: Path) -> dict[str, float]:
             f"{res.daemon_log[-3000:]}"
         )
     assert_never_fought_the_pilot(res)
+    assert_no_envelope_trip(res)  # issue 13: the real flights' cases raise no false alarm
     tr = res.truth
     tracking = first_tracking_s(workdir / "logs")
     switch = float(scenario["faults"]["mode_changes"][0]["t_s"])
