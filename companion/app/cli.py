@@ -54,7 +54,24 @@ def _summary(cfg: object) -> str:
             f"guidance:  {cfg.guidance.law}, radius {radius_text}, {cfg.guidance.direction}",
             f"output:    {cfg.output.style} at {cfg.output.rate_hz:g} Hz",
             f"origin:    {origin}",
+            f"envelope:  {_envelope_text(cfg)}",
         ]
+    )
+
+
+def _envelope_text(cfg: object) -> str:
+    from companion.config import Config
+
+    assert isinstance(cfg, Config)
+    e = cfg.envelope
+    if not e.enabled:
+        return "off"
+    lo, hi = e.airspeed_limits_m_s(cfg.vehicle.airspeed_m_s)
+    return (
+        f"height +-{e.height_band_m:g} m, airspeed {lo:g}..{hi:g} m/s for {e.airspeed_time_s:g} s, "
+        f"turn >= {e.response_fraction:g} x for {e.response_time_s:g} s, progress "
+        f"{e.progress_margin_s:g} s, orbit {e.orbit_error_fraction:g} R for "
+        f"{e.orbit_error_time_s:g} s, telemetry {e.stale_telemetry_s:g} s"
     )
 
 

@@ -33,6 +33,7 @@ STATE_COLOURS = {
     "PREDICTING": "#fdd0a2",
     "HOLDING": "#fcbba1",
     "LINK_LOST": "#bcbddc",
+    "TRIPPED": "#fb6a4a",  # the envelope monitor stopped the setpoints (issue 13)
 }
 N_CIRCLES = 5  # circles drawn along the way, besides the final one
 CAPTURE_FRACTION = 0.1  # the scorecard's default band

@@ -50,6 +50,7 @@ def test_short_demo_writes_logs_scores_and_cleans_up(
 
     states = set(read_columns(out_dir / "steps.csv")["state"].tolist())
     assert {"DISENGAGED", "TRACKING"} <= states
+    assert "TRIPPED" not in states  # issue 13: the demo raises no envelope false alarm
     # The tlog holds the daemon's own packets (component 191) and the autopilot's.
     os.environ.setdefault("MAVLINK20", "1")
     from pymavlink import mavutil
