@@ -24,6 +24,7 @@ PURE = [
     "companion.geometry",
     "companion.tracking",
     "companion.supervisor",
+    "companion.envelope",
     "companion.core",
     "companion.radius",
     "companion.config",
