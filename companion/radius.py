@@ -6,11 +6,15 @@ Issue 6 "Radius"; docs/design.md "Physical limits".
 - a number: that radius (config loading refuses one below r_min).
 - ``auto``: the smallest flyable radius plus a margin. A circle carried by a target moving at
   ground velocity v_t through wind W moves through the air at v_t - W; it is flyable at airspeed
-  V only if R >= r_min (1 + |v_t - W| / V)^2. W is estimated from the vehicle's ground velocity
-  minus its air velocity (airspeed along the air-relative heading). Both velocities are low-pass
-  filtered (time constant ``radius_smoothing_s``) and the radius only moves when the wanted value
-  differs from the current one by more than ``radius_hysteresis_m``, so the orbit does not jitter
-  with the estimate; it then slews to the new value at ``RADIUS_SLEW_M_S`` instead of jumping.
+  V only if R >= r_min (1 + |v_t - W| / V)^2. W is the vehicle's ground velocity minus its air
+  velocity, fitted over laps (``estimation/wind.py``: the reported airspeed scaled to the true
+  one); |v_t - W| is low-pass filtered (time constant ``radius_smoothing_s``), and the radius only
+  moves when the wanted value differs from the current one by more than
+  ``radius_hysteresis_m``, so the orbit does not jitter with the estimates; it then slews to the
+  new value at ``RADIUS_SLEW_M_S`` instead of jumping.
+
+The wind is estimated whatever the radius choice: the tracker flies every orbit in the
+air-mass frame.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from companion.config import GuidanceConfig, VehicleConfig
+from companion.estimation.wind import WindEstimator
 from companion.validation import finite, finite_array
 
 Vec2 = NDArray[np.float64]
@@ -46,19 +51,26 @@ class RadiusPolicy:
         self._v = vehicle
         self._t_s: float | None = None
         self._target_vel: Vec2 | None = None
-        self._wind: Vec2 | None = None
+        self._speed_m_s: float | None = None  # |v_t - W|, low-passed
+        self._wind = WindEstimator(vehicle.airspeed_m_s)
         self._radius_m: float | None = None
         self._moving = False
 
     @property
     def wind_enu_m_s(self) -> Vec2 | None:
         """The filtered wind estimate (E, N), or None before the first vehicle velocity."""
-        return None if self._wind is None else self._wind.copy()
+        return self._wind.wind_enu_m_s
+
+    @property
+    def airspeed_scale(self) -> float | None:
+        """True / reported airspeed (``WindEstimator.airspeed_scale``)."""
+        return self._wind.airspeed_scale
 
     def reset(self) -> None:
         self._t_s = None
         self._target_vel = None
-        self._wind = None
+        self._speed_m_s = None
+        self._wind.reset()
         self._radius_m = None
         self._moving = False
 
@@ -72,6 +84,12 @@ class RadiusPolicy:
     ) -> float:
         """The radius to fly at ``t_s`` (m). Unknown inputs (None) keep their last estimate."""
         t = finite("t_s", t_s)
+        if (
+            vehicle_vel_enu_m_s is not None
+            and vehicle_heading_rad is not None
+            and vehicle_airspeed_m_s is not None
+        ):
+            self._wind.update(t, vehicle_vel_enu_m_s, vehicle_heading_rad, vehicle_airspeed_m_s)
         if self._g.radius == "min":
             return self._v.r_min_m
         if not isinstance(self._g.radius, str):
@@ -81,25 +99,24 @@ class RadiusPolicy:
         tau = self._g.radius_smoothing_s
         alpha = 1.0 if tau <= 0.0 else 1.0 - math.exp(-dt / tau)
         if target_vel_enu_m_s is not None:
-            vt = finite_array("target_vel_enu_m_s", target_vel_enu_m_s)[:2]
-            self._target_vel = _blend(self._target_vel, vt, alpha)
-        if (
-            vehicle_vel_enu_m_s is not None
-            and vehicle_heading_rad is not None
-            and vehicle_airspeed_m_s is not None
-        ):
-            vg = finite_array("vehicle_vel_enu_m_s", vehicle_vel_enu_m_s)[:2]
-            th = finite("vehicle_heading_rad", vehicle_heading_rad)
-            va = finite("vehicle_airspeed_m_s", vehicle_airspeed_m_s)
-            w = vg - va * np.array([math.cos(th), math.sin(th)])
-            self._wind = _blend(self._wind, w, alpha)
+            self._target_vel = finite_array("target_vel_enu_m_s", target_vel_enu_m_s)[:2]
+        wind = self._wind.wind_enu_m_s
         rel = np.zeros(2)
         if self._target_vel is not None:
             rel = rel + self._target_vel
-        if self._wind is not None:
-            rel = rel - self._wind
+        if wind is not None:
+            rel = rel - wind
+        # The speed is filtered, not the velocity: a convoy turning a corner keeps its speed,
+        # and a filtered velocity vector would shrink through the turn (to 0.71 of it at a
+        # right angle), pulling R in by 8 m at every corner (real ArduPlane SITL, 5.5 m/s).
+        speed = float(np.hypot(*rel))
+        self._speed_m_s = (
+            speed
+            if self._speed_m_s is None
+            else (self._speed_m_s + alpha * (speed - self._speed_m_s))
+        )
         wanted = (
-            flyable_radius_m(self._v.r_min_m, self._v.airspeed_m_s, float(np.hypot(*rel)))
+            flyable_radius_m(self._v.r_min_m, self._v.airspeed_m_s, self._speed_m_s)
             + self._g.radius_margin_m
         )
         if self._radius_m is None:
@@ -113,9 +130,3 @@ class RadiusPolicy:
                 self._radius_m += math.copysign(step, wanted - self._radius_m)
                 self._moving = True
         return self._radius_m
-
-
-def _blend(old: Vec2 | None, new: Vec2, alpha: float) -> Vec2:
-    if old is None:
-        return new.copy()
-    return old + alpha * (new - old)

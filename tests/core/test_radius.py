@@ -44,12 +44,12 @@ def test_auto_uses_the_wind_from_ground_minus_air_velocity() -> None:
     # heading East at airspeed 20, ground velocity (20, 3): a 3 m/s wind from the South
     r = p.update(0.0, None, np.array([20.0, 3.0, 0.0]), 0.0, 20.0)
     wind = p.wind_enu_m_s
-    assert wind is not None and np.allclose(wind, [0.0, 3.0])
-    assert r == pytest.approx(flyable_radius_m(R_MIN, V, 3.0))
+    assert wind is not None and np.allclose(wind, [0.0, 3.0], atol=0.05)
+    assert r == pytest.approx(flyable_radius_m(R_MIN, V, 3.0), abs=0.1)
     # a target drifting with the wind is still in the air mass: the still-air radius
     p2 = _policy("auto", radius_margin_m=0.0)
     r2 = p2.update(0.0, np.array([0.0, 3.0, 0.0]), np.array([20.0, 3.0, 0.0]), 0.0, 20.0)
-    assert r2 == pytest.approx(R_MIN)
+    assert r2 == pytest.approx(R_MIN, abs=0.01)
 
 
 def test_auto_does_not_jitter_with_a_noisy_speed_estimate() -> None:
@@ -83,3 +83,44 @@ def test_auto_follows_a_real_change_of_speed() -> None:
     assert abs(radii[-1] - flyable_radius_m(R_MIN, V, 6.0)) <= 2.0
     # it slews, it does not jump: a step in R would be a step in radial error
     assert np.max(np.abs(np.diff(radii))) <= RADIUS_SLEW_M_S * 0.05 + 1e-9
+
+
+def test_auto_holds_still_when_the_autopilot_reports_an_equivalent_airspeed() -> None:
+    # ArduPlane SITL: 23.5 m/s true reported as 22 m/s EAS, orbiting a convoy at 5.5 m/s in
+    # still air. Read as true, the EAS left a fake wind of 1.5 m/s along the turning heading and
+    # the radius wandered 111-137 m lap after lap; scaled to the true airspeed it holds.
+    cfg = parse_config(
+        {
+            "vehicle": {"airspeed_m_s": 23.5, "r_min_m": 85.0, "turn_efficiency": 0.7},
+            "guidance": {"radius": "auto"},
+        }
+    )
+    p = RadiusPolicy(cfg.guidance, cfg.vehicle)
+    radii = []
+    for k in range(6000):  # 300 s at 20 Hz, a lap every 40 s
+        t = 0.05 * k
+        th = 2.0 * math.pi * t / 40.0
+        vg = 23.5 * np.array([math.cos(th), math.sin(th), 0.0])
+        radii.append(p.update(t, np.array([5.5, 0.0, 0.0]), vg, th, 22.0))
+    assert p.airspeed_scale == pytest.approx(23.5 / 22.0, rel=1e-3)
+    assert max(radii) - min(radii) <= 0.5
+    assert radii[-1] == pytest.approx(flyable_radius_m(85.0, 23.5, 5.5) + 5.0, abs=0.5)
+
+
+def test_auto_keeps_its_radius_through_a_corner() -> None:
+    # a convoy at 5.5 m/s turning a right angle in 4 s keeps its speed: the wanted radius must
+    # not dip (a low-passed velocity vector shrinks to 0.71 of the speed through the turn)
+    cfg = parse_config(
+        {
+            "vehicle": {"airspeed_m_s": 23.5, "r_min_m": 85.0, "turn_efficiency": 0.7},
+            "guidance": {"radius": "auto", "radius_smoothing_s": 10.0},
+        }
+    )
+    p = RadiusPolicy(cfg.guidance, cfg.vehicle)
+    radii = []
+    for k in range(1200):  # 60 s at 20 Hz, the corner from 20 to 24 s
+        t = 0.05 * k
+        turn = min(max((t - 20.0) / 4.0, 0.0), 1.0) * math.pi / 2.0
+        vt = 5.5 * np.array([math.cos(turn), math.sin(turn), 0.0])
+        radii.append(p.update(t, vt))
+    assert max(radii) - min(radii) <= 1e-6

@@ -1,0 +1,101 @@
+"""The wind, and the true-airspeed scale of the autopilot's reported airspeed.
+
+Autopilots report an equivalent or calibrated airspeed, not the true one:
+- ArduPilot: VFR_HUD.airspeed is ``AP_Airspeed::get_airspeed()``, an EAS
+  (``GCS_MAVLINK::vfr_hud_airspeed``); ArduPlane SITL's plane flies 22 m/s EAS at 23.5 m/s true.
+- PX4: VFR_HUD.airspeed is ``airspeed_validated.calibrated_airspeed_m_s`` (``streams/VFR_HUD.hpp``).
+
+The wind triangle needs the true airspeed k a (k = EAS2TAS, about 1.07 at 780 m AMSL). Read as
+true, the reported one leaves a fake wind of (k - 1) a along the heading, which turns with the
+orbit: around a convoy at 25 % of V it moved ``radius: auto`` by +-8 m every lap.
+
+Model: v_ground = k a e(heading) + W, linear in (k, W_E, W_N), solved by weighted least
+squares over an exponential window of ``WINDOW_S``, with a prior k0 = V / a (the configured
+true airspeed is what the aircraft flies) weighing ``PRIOR_S`` seconds of data: in straight
+flight k and the along-track wind cannot be told apart and the configuration is believed; an
+orbit sweeps the heading through every direction and measures k. The window spans laps: the
+nose is not the air velocity's direction (ArduPlane SITL's plane slips in its turns, ~0.6 m/s
+across the nose), and that error turns with the heading, so it averages out over a lap instead
+of rotating the wind estimate with the orbit. Pure: time is handed in.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from companion.validation import finite, finite_array, positive
+
+Vec2 = NDArray[np.float64]
+
+WINDOW_S = 60.0  # longer than a lap (35 s at R 130 m, 23.5 m/s); the mean wind changes slowly
+PRIOR_S = 2.0  # the prior k0 = V / a weighs as much as this many seconds of data
+WIND_PRIOR_S = 1e-6  # a faint prior W = 0, only to keep the normal equations regular
+FIRST_SAMPLE_S = 0.1  # the first sample, with no interval before it, weighs this long
+SCALE_LIMITS = (0.5, 4.0)  # EAS2TAS from a sea-level sensor error to about 22 km altitude
+MAX_GAP_S = 1.0  # a longer gap between samples weighs as this long
+
+
+class WindEstimator:
+    """W and k from (ground velocity, heading, reported airspeed) samples."""
+
+    def __init__(self, airspeed_m_s: float) -> None:
+        self._v = positive("airspeed_m_s", airspeed_m_s)
+        self.reset()
+
+    def reset(self) -> None:
+        self._t_s: float | None = None
+        self._m = np.zeros((3, 3))
+        self._b = np.zeros(3)
+        self._weight_s = 0.0
+        self._airspeed_mean: float | None = None
+        self._scale: float | None = None
+        self._wind: Vec2 | None = None
+
+    @property
+    def wind_enu_m_s(self) -> Vec2 | None:
+        """The wind (E, N) over the window, or None before the first sample."""
+        return None if self._wind is None else self._wind.copy()
+
+    @property
+    def airspeed_scale(self) -> float | None:
+        """k: true airspeed / reported airspeed, or None before the first sample."""
+        return self._scale
+
+    def update(
+        self, t_s: float, vel_enu_m_s: ArrayLike, heading_rad: float, airspeed_m_s: float
+    ) -> None:
+        t = finite("t_s", t_s)
+        vg = finite_array("vel_enu_m_s", vel_enu_m_s)[:2]
+        th = finite("heading_rad", heading_rad)
+        a = finite("airspeed_m_s", airspeed_m_s)
+        if a <= 0.0:
+            return  # no airspeed: nothing to say about the wind
+        dt = FIRST_SAMPLE_S if self._t_s is None else min(max(t - self._t_s, 0.0), MAX_GAP_S)
+        self._t_s = t
+        forget = math.exp(-dt / WINDOW_S)
+        e = np.array([math.cos(th), math.sin(th)])
+        h = np.array([[a * e[0], 1.0, 0.0], [a * e[1], 0.0, 1.0]])
+        self._m = forget * self._m + dt * (h.T @ h)
+        self._b = forget * self._b + dt * (h.T @ vg)
+        self._weight_s = forget * self._weight_s + dt
+        self._airspeed_mean = (
+            a
+            if self._airspeed_mean is None or self._weight_s <= 0.0
+            else self._airspeed_mean + (dt / self._weight_s) * (a - self._airspeed_mean)
+        )
+        self._solve(self._airspeed_mean)
+
+    def _solve(self, airspeed_mean_m_s: float) -> None:
+        k0 = self._v / airspeed_mean_m_s
+        prior = np.diag([PRIOR_S * airspeed_mean_m_s**2, WIND_PRIOR_S, WIND_PRIOR_S])
+        x = np.linalg.solve(self._m + prior, self._b + prior[:, 0] * k0)
+        if not np.all(np.isfinite(x)):
+            return  # keep the last estimate
+        k = min(max(float(x[0]), SCALE_LIMITS[0]), SCALE_LIMITS[1])
+        if k != float(x[0]):
+            # at a bound: the wind that goes with the bounded scale
+            x[1:] = (self._b[1:] - self._m[1:, 0] * k) / np.maximum(np.diag(self._m)[1:], 1e-9)
+        self._scale, self._wind = k, np.array(x[1:], dtype=np.float64)
