@@ -135,12 +135,21 @@ def local_position_ned(
     )
 
 
+def isa_density_ratio(alt_m: float) -> float:
+    """rho / rho_0 of the ISA troposphere (0 to 11 km; above it, the 11 km value)."""
+    h = min(max(alt_m, -500.0), 11000.0)
+    return (1.0 - 2.25577e-5 * h) ** 4.2559
+
+
 def vfr_hud(truth: VehicleTruth, alt_m: float) -> Any:
+    """VFR_HUD with an equivalent airspeed, as both autopilots send: ArduPilot's
+    ``GCS_MAVLINK::vfr_hud_airspeed`` is ``AP_Airspeed::get_airspeed()`` (EAS), PX4's
+    ``streams/VFR_HUD.hpp`` sends ``calibrated_airspeed_m_s``; the true airspeed is higher by
+    EAS2TAS = sqrt(rho_0 / rho) (ISA here: 3.4 % at the default 684 m)."""
     heading_deg = round(math.degrees(yaw_ned_rad(truth))) % 360
     climb = float(truth.vel_enu_m_s[2])
-    return MAV.MAVLink_vfr_hud_message(
-        truth.airspeed_m_s, truth.ground_speed_m_s, heading_deg, 50, alt_m, climb
-    )
+    eas = truth.airspeed_m_s * math.sqrt(isa_density_ratio(alt_m))
+    return MAV.MAVLink_vfr_hud_message(eas, truth.ground_speed_m_s, heading_deg, 50, alt_m, climb)
 
 
 def sys_status(errors_comm: int) -> Any:

@@ -101,7 +101,11 @@ def test_telemetry_matches_the_ground_truth(profile: str) -> None:
         (truth.pos_enu_m[1], truth.pos_enu_m[0], -truth.pos_enu_m[2]), abs=1e-3
     )
     hud = h.messages("VFR_HUD")[-1]
-    assert hud.airspeed == pytest.approx(22.0)
+    # an equivalent airspeed, as both autopilots report: TAS sqrt(rho / rho_0) (ISA)
+    alt = gpi.alt * 1e-3
+    rho_ratio = (1.0 - 2.25577e-5 * alt) ** 4.2559
+    assert hud.airspeed == pytest.approx(22.0 * math.sqrt(rho_ratio), rel=1e-4)
+    assert hud.airspeed < 0.975 * 22.0  # 684 m: 3.4 % below the true airspeed
 
 
 def test_fast_wgs84_agrees_with_pymap3d() -> None:
