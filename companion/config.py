@@ -135,8 +135,9 @@ class VehicleConfig:
     turn_lag_s: float = field(
         default=0.0,
         metadata=_meta(
-            "how long the airframe's turn rate lags a commanded step (its roll time constant; "
-            "ArduPlane RLL2SRV_TCONST): the time-optimal plan's switches are led by it",
+            "how long the airframe's turn rate lags a commanded step (its roll response; "
+            "ArduPlane SITL's plane: 0.5): the time-optimal plan's switches and the R = r_min "
+            "slide law's straight pieces come this much early (rates style)",
             unit="s",
             lo=0.0,
             hi=3.0,

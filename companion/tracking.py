@@ -74,8 +74,22 @@ HOLD_EXIT_HEADING_RAD = math.radians(60.0)
 # The vector field (R > r_min or a moving centre) pulls back from further out than re-planning
 # to a moving circle would; leave it only beyond this.
 HOLD_EXIT_FRACTION_FIELD = 0.25
-HOLD_APPROACH_FRACTION = 0.3  # inward course angle atan(e / (this R)) for a radial error e
-HOLD_HEADING_GAIN_1_S = 1.0  # turn rate per rad of course error
+# ... and it takes over from the plan within this band: the plan's last bang-bang metres into
+# C's 2 % band limit-cycled against ArduPlane's roll response (28 m overshoot, real SITL).
+HOLD_ENTER_FRACTION_FIELD = 0.10
+HOLD_ENTER_HEADING_RAD_FIELD = math.radians(30.0)
+ACCEL_FF_DT_S = 0.5  # the centre's acceleration from the forecast this far ahead
+# Inward course angle atan(e / L) for a radial error e, L = this fraction of R, but no shorter
+# than V times HOLD_APPROACH_MIN_S (the radial loop stays slower than the roll's lag). From
+# 0.3 R and 1 /s, halving L and raising the gain halved the error of a 6 m/s target's U-turn
+# (stub with ArduPlane's roll lag: max 6.2 -> 3.4 m at R 200 m).
+HOLD_APPROACH_FRACTION = 0.15
+HOLD_APPROACH_MIN_S = 1.25
+HOLD_HEADING_GAIN_1_S = 2.0  # turn rate per rad of course error
+# Integral of the radial error (its time constant and bound): an airframe that turns a little
+# tighter or wider than eta says flew 0.3-0.8 m inside C on real ArduPlane SITL.
+HOLD_INTEGRAL_S = 20.0
+HOLD_INTEGRAL_MAX_FRACTION = 0.03
 SLIDE_MAX_SPEED = 0.02  # centre slower than this fraction of V: the R = r_min slide law
 SLIDE_DEADBAND_M = 0.05  # turning-centre offsets below this are left alone (estimate noise)
 # Path style near C: the autopilot's own path follower (PX4 NPFG) is handed C itself, its point
@@ -171,6 +185,59 @@ def dead_reckon(
     return VehicleSample(t_s, pos, vel, math.atan2(math.sin(th), math.cos(th)), va, rot)
 
 
+def delayed_ahead(
+    sample: VehicleSample, t_s: float, commands: Sequence[tuple[float, float]], delay_s: float
+) -> VehicleSample:
+    """The vehicle at ``t_s`` if each command takes effect ``delay_s`` after it was sent (a
+    pure delay: :func:`dead_reckon` over the commands shifted by it, in steps of at most
+    MAX_DEAD_RECKON_S)."""
+    shifted = [(tc + delay_s, w) for tc, w in commands]
+    t0 = sample.t_s
+    steps = max(1, math.ceil((t_s - t0) / (0.9 * MAX_DEAD_RECKON_S)))
+    for k in range(1, steps + 1):
+        sample = dead_reckon(sample, t0 + (t_s - t0) * k / steps, shifted)
+    return sample
+
+
+def turn_rate_from_bank(sample: VehicleSample, turn_efficiency: float) -> float | None:
+    """w = -eta g tan(roll) / V from the sample's attitude (FLU roll > 0: right wing down,
+    a right turn), or None without one."""
+    rot = sample.body_to_enu
+    if rot is None or sample.airspeed_m_s <= 0.0:
+        return None
+    roll = math.atan2(float(rot[2, 1]), float(rot[2, 2]))
+    return -turn_efficiency * GRAVITY_M_S2 * math.tan(roll) / sample.airspeed_m_s
+
+
+def turning_ahead(sample: VehicleSample, t_s: float, turn_rate_rad_s: float) -> VehicleSample:
+    """The vehicle at ``t_s`` still turning at the rate it turns now (an exact arc, eq. 2.1,
+    through the air, plus the sample's wind): where a roll loop with a lag of t_s - t_sample
+    (ArduPlane ``AP_RollController``) takes it whatever is commanded now. Made from the
+    measured rate, not from the commands, so a decision cannot feed back into its own forecast
+    (from the commands, the bang-bang plan flipped +-u_max every control period)."""
+    dt = t_s - sample.t_s
+    if dt <= 0.0:
+        return sample
+    va, th0, w = sample.airspeed_m_s, sample.heading_rad, turn_rate_rad_s
+    air0 = va * np.array([math.cos(th0), math.sin(th0), 0.0])
+    wind = np.asarray(sample.vel_enu_m_s, dtype=np.float64) - air0
+    wind[2] = float(sample.vel_enu_m_s[2])
+    pos = np.asarray(sample.pos_enu_m, dtype=np.float64) + wind * dt
+    th1 = th0 + w * dt
+    if abs(w * dt) < 1e-9:
+        pos[:2] += va * dt * np.array([math.cos(th0), math.sin(th0)])
+    else:
+        pos[:2] += va / w * np.array([math.sin(th1) - math.sin(th0), math.cos(th0) - math.cos(th1)])
+    vel = va * np.array([math.cos(th1), math.sin(th1), 0.0])
+    vel[:2] += wind[:2]
+    vel[2] = wind[2]
+    rot = sample.body_to_enu
+    if rot is not None:
+        c, sn = math.cos(th1 - th0), math.sin(th1 - th0)
+        rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]]) @ rot
+    return VehicleSample(t_s, pos, vel, math.atan2(math.sin(th1), math.cos(th1)), va, rot)
+
+
 def _course_from_velocity(sample: VehicleSample, wind: Vec3) -> VehicleSample:
     """The air-relative course from the sample's own velocity minus the wind estimate.
 
@@ -205,6 +272,8 @@ class Tracker:
         self._prev_t_star_s: float | None = None
         self._prev_turn_rate: float | None = None
         self._holding = False
+        self._radial_int_m = 0.0  # the hold's integral of the radial error (m)
+        self._int_t_s: float | None = None
         self._solved_t_s: float | None = None
         self._solved_at_s = 0.0  # t + t* of the last re-solve: C's time, fixed while t* counts down
         self._solved_kind = ""
@@ -241,6 +310,8 @@ class Tracker:
         self._prev_t_star_s = None
         self._prev_turn_rate = None
         self._holding = False
+        self._radial_int_m = 0.0
+        self._int_t_s = None
         self._solved_t_s = None
         self._solved_kind = ""
         self._commands = []
@@ -338,6 +409,7 @@ class Tracker:
         wind = np.zeros(3) if wind_enu_m_s is None else np.asarray(wind_enu_m_s, dtype=np.float64)
         if g.law != "lyapunov3d":
             vehicle = _course_from_velocity(vehicle, wind)
+        sample = vehicle
         vehicle = dead_reckon(vehicle, t, self._commands)
         pos = np.asarray(vehicle.pos_enu_m, dtype=np.float64)
         heading = finite("vehicle.heading_rad", vehicle.heading_rad)
@@ -351,9 +423,28 @@ class Tracker:
         hold_turn: float | None = None
         circle_path: PathSetpoint | None = None
         kind = ""
-        # The centre's velocity through the air mass (the laws' frame).
+        # The centre's velocity through the air mass (the laws' frame), and its acceleration.
         v_c = np.asarray(predict(t)[1], dtype=np.float64)[:2] - wind[:2]
+        a_c = np.zeros(2)
+        # Rates: the turn lags the command by vehicle.turn_lag_s, so the bang-bang decisions
+        # (the plan, the slide law) are made from the state then (``turning_ahead``): switches
+        # and arrivals come that much early. The field hold, a smooth feedback law, needs none.
+        # The plan's forecast holds the measured turn rate (``turning_ahead``: from the commands
+        # the plan fed back on itself and flipped +-u_max every period on its straight arcs);
+        # the slide law's straight pieces, once per lap, are forecast from the commands
+        # (``delayed_ahead``: held from the measured rate it missed its own straight pieces
+        # and oscillated +-4 m on real ArduPlane SITL; from the commands, 0.5-0.9 m).
+        lead = self._plan_lead_s()
+        ahead, slid = sample, sample
+        if lead > 0.0:
+            w_now = turn_rate_from_bank(sample, self._cfg.vehicle.turn_efficiency)
+            if w_now is None:  # no attitude: the rate last commanded
+                w_now = self._prev_turn_rate if self._prev_turn_rate is not None else 0.0
+            ahead = turning_ahead(sample, t + lead, w_now)
+            slid = delayed_ahead(sample, t + lead, self._commands, lead)
+        pos_ahead = np.asarray(ahead.pos_enu_m, dtype=np.float64)
         centre_now = self._centre(t, 0.0, predict, wind, altitude_m)
+        slide_state = (np.asarray(slid.pos_enu_m, dtype=np.float64) - centre_now, slid.heading_rad)
         # The autopilot flies its own orbit in the loiter style: the law is not flown, only
         # STEP 1-2's predicted centre C_{t+t*} is used, so there is no hold to latch.
         flies_law = self._cfg.output.style != "autopilot-loiter"
@@ -362,7 +453,9 @@ class Tracker:
             if held is not None:
                 circle_path, hold_turn = held
         elif g.law == "time-optimal" and flies_law:
-            hold_turn = self._circle_hold(pos - centre_now, heading, r, v_c)
+            v_ahead = np.asarray(predict(t + ACCEL_FF_DT_S)[1], dtype=np.float64)[:2] - wind[:2]
+            a_c = (v_ahead - v_c) / ACCEL_FF_DT_S
+            hold_turn = self._circle_hold(t, pos - centre_now, heading, r, v_c, a_c, slide_state)
         elif flies_law and self._in_band(pos - centre_now, r):
             # Lyapunov laws in C's band: t* = 0, the law itself keeps the circle (§4.2).
             t_star, centre, converged, iterations, kind = 0.0, centre_now, True, 0, "in-band"
@@ -372,6 +465,9 @@ class Tracker:
             if circle_path is not None:
                 kind = "circle-path"
         elif kind != "in-band":
+            tp = t + lead
+            if lead > 0.0:
+                pos, heading = pos_ahead, ahead.heading_rad
             prev_t_star = self._warm_t_star(t)
             if (
                 self._solved_t_s is not None
@@ -385,13 +481,13 @@ class Tracker:
                 # The same instant as at the re-solve (t + t* is constant while t* counts down):
                 # passed as it is, the forecast there is the one already made.
                 at = self._solved_at_s if t_star > 0.0 else None
-                centre = self._centre(t, t_star, predict, wind, altitude_m, at_s=at)
+                centre = self._centre(tp, t_star, predict, wind, altitude_m, at_s=at)
             else:
                 t_star, centre, converged, iterations, kind = self._solve_t_star(
-                    t, pos, heading, attitude, r, predict, wind, altitude_m
+                    tp, pos, heading, attitude, r, predict, wind, altitude_m
                 )
                 self._solved_t_s, self._solved_kind = t, kind
-                self._solved_at_s = t + t_star
+                self._solved_at_s = tp + t_star
             if (
                 g.law == "time-optimal"
                 and flies_law
@@ -401,8 +497,18 @@ class Tracker:
                 # Arriving, and the plan jumps to another lap: the discontinuity of the
                 # minimum-time function on gamma^- (Remark 3.12). We are on C: hold it.
                 self._holding = True
-                hold_turn = self._circle_hold(pos - centre_now, heading, r, v_c)
+                now = np.asarray(vehicle.pos_enu_m, dtype=np.float64)
+                hold_turn = self._circle_hold(
+                    t,
+                    now - centre_now,
+                    vehicle.heading_rad,
+                    r,
+                    v_c,
+                    a_c,
+                    slide_state,
+                )
                 if hold_turn is not None:
+                    pos, heading = now, vehicle.heading_rad
                     t_star, centre, converged, iterations = 0.0, centre_now, True, 0
                     kind = "circle-hold"
         self._prev_t_s = t
@@ -417,10 +523,12 @@ class Tracker:
         # Rate and path setpoints are flown as commanded; otherwise dead-reckon straight.
         if self._cfg.output.style in ("rates", "path"):
             self._commands.append((t, turn))
-        while self._commands and self._commands[0][0] < t - 2.0 * MAX_DEAD_RECKON_S:
+        keep_s = 2.0 * MAX_DEAD_RECKON_S + self._plan_lead_s()
+        while self._commands and self._commands[0][0] < t - keep_s:
             self._commands.pop(0)
         target_now = np.asarray(predict(t)[0], dtype=np.float64)
-        radial = abs(math.hypot(pos[0] - target_now[0], pos[1] - target_now[1]) - r)
+        now = np.asarray(vehicle.pos_enu_m, dtype=np.float64)
+        radial = abs(math.hypot(now[0] - target_now[0], now[1] - target_now[1]) - r)
         setpoint: Setpoint
         if circle_path is not None:
             setpoint, style_kind = circle_path, "path"
@@ -442,6 +550,13 @@ class Tracker:
             turn_rate_rad_s=turn,
             kind=f"{style_kind}:{kind}",
         )
+
+    def _plan_lead_s(self) -> float:
+        """vehicle.turn_lag_s for the time-optimal plan flown as rates, else 0."""
+        cfg = self._cfg
+        if cfg.guidance.law == "time-optimal" and cfg.output.style == "rates":
+            return cfg.vehicle.turn_lag_s
+        return 0.0
 
     def _warm_t_star(self, t: float) -> float:
         """The previous step's t* less the time elapsed since (0 without one)."""
@@ -486,15 +601,16 @@ class Tracker:
         return t_star, centre, False, g.tstar_iterations, kind
 
     def _hold_course(
-        self, phi: float, d: float, r: float, v_c: NDArray[np.float64]
+        self, phi: float, d: float, r: float, v_c: NDArray[np.float64], bias_m: float = 0.0
     ) -> tuple[float, float]:
         """Heading that makes the velocity relative to the moving centre follow the circle's
-        vector field at polar (phi, d): tangent, turned inward by atan(e / L); and the rate at
-        which the relative motion sweeps phi."""
+        vector field at polar (phi, d): tangent, turned inward by atan((e + bias) / L); and the
+        rate at which the relative motion sweeps phi."""
         sg = self._sign
         n = np.array([math.cos(phi), math.sin(phi)])
         tau = sg * np.array([-n[1], n[0]])
-        alpha = math.atan((d - r) / (HOLD_APPROACH_FRACTION * r))
+        length = max(HOLD_APPROACH_FRACTION * r, HOLD_APPROACH_MIN_S * self._speed)
+        alpha = math.atan((d - r + bias_m) / length)
         u_d = math.cos(alpha) * tau - math.sin(alpha) * n
         b = float(u_d @ v_c)
         disc = b * b - float(v_c @ v_c) + self._speed**2
@@ -505,38 +621,67 @@ class Tracker:
         return course, phi_rate
 
     def _circle_hold(
-        self, rel: Vec3, heading: float, r: float, v_c: NDArray[np.float64]
+        self,
+        t: float,
+        rel: Vec3,
+        heading: float,
+        r: float,
+        v_c: NDArray[np.float64],
+        a_c: NDArray[np.float64] | None = None,
+        lagged: tuple[Vec3, float] | None = None,
     ) -> float | None:
-        """Turn rate that holds C around a centre moving at ``v_c`` (air-mass frame), or None
-        while off C (hysteresis between the enter and exit bands).
+        """Turn rate that holds C around a centre moving at ``v_c`` with acceleration ``a_c``
+        (air-mass frame), or None while off C (hysteresis between the enter and exit bands).
 
         R = r_min around a still centre: "on C" means the vehicle's own turning circle is C, so
-        the measure is the offset |c - c'| of its turning centre (slide law). Otherwise the
-        radial error and the course error against the vector field."""
+        the measure is the offset |c - c'| of its turning centre (slide law, decided on
+        ``lagged``: (rel, heading) a turn lag later, when given). Otherwise the
+        vector field's course (with the radial error's integral), fed forward along C and along
+        the centre's acceleration, plus a proportional course correction; entered within the
+        field band (wider than the slide law's: the plan's last bang-bang metres limit-cycle
+        against a real roll response)."""
+        u_max = self._speed / self._r_min
         if (
             r <= self._r_min * (1.0 + 1e-6)
             and float(v_c @ v_c) < (SLIDE_MAX_SPEED * self._speed) ** 2
         ):
-            off = self._turning_centre_offset(rel, heading, r)
+            rel_s, heading_s = (rel, heading) if lagged is None else lagged
+            off = self._turning_centre_offset(rel_s, heading_s, r)
             dist = math.hypot(off[0], off[1])
             band = HOLD_EXIT_FRACTION if self._holding else HOLD_ENTER_FRACTION
             self._holding = dist <= band * r
-            return self._slide_turn_rate(off, heading) if self._holding else None
+            return self._slide_turn_rate(off, heading_s) if self._holding else None
         d = math.hypot(rel[0], rel[1])
         phi = math.atan2(rel[1], rel[0])
         course, phi_rate = self._hold_course(phi, d, r, v_c)
         err = _wrap(course - heading)
         e = abs(d - r)
+        was_holding = self._holding
         if self._holding:
             self._holding = e <= HOLD_EXIT_FRACTION_FIELD * r and abs(err) <= HOLD_EXIT_HEADING_RAD
         else:
-            self._holding = e <= HOLD_ENTER_FRACTION * r and abs(err) <= HOLD_ENTER_HEADING_RAD
+            self._holding = (
+                e <= HOLD_ENTER_FRACTION_FIELD * r and abs(err) <= HOLD_ENTER_HEADING_RAD_FIELD
+            )
         if not self._holding:
             return None
+        if not was_holding or self._int_t_s is None:
+            self._radial_int_m, self._int_t_s = 0.0, t
+        dt_int = min(max(t - self._int_t_s, 0.0), MAX_DEAD_RECKON_S)
+        self._int_t_s = t
+        bound = HOLD_INTEGRAL_MAX_FRACTION * r
+        integral = self._radial_int_m + (d - r) * dt_int / HOLD_INTEGRAL_S
+        self._radial_int_m = min(max(integral, -bound), bound)
+        bias = self._radial_int_m
+        course, phi_rate = self._hold_course(phi, d, r, v_c, bias)
+        err = _wrap(course - heading)
         dphi = 1e-3
-        ahead, _ = self._hold_course(phi + dphi, d, r, v_c)
+        ahead, _ = self._hold_course(phi + dphi, d, r, v_c, bias)
         feedforward = _wrap(ahead - course) / dphi * phi_rate
-        u_max = self._speed / self._r_min
+        if a_c is not None and float(a_c @ a_c) > 0.0:
+            dt = 0.1
+            later, _ = self._hold_course(phi, d, r, v_c + a_c * dt, bias)
+            feedforward += _wrap(later - course) / dt
         u = feedforward + HOLD_HEADING_GAIN_1_S * err
         return min(max(u, -u_max), u_max)
 

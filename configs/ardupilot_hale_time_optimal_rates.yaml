@@ -2,7 +2,7 @@
 # SET_ATTITUDE_TARGET type_mask 0xC6: the roll atan(V w / (eta g)) alone (pitch, throttle and
 # rudder stay ArduPlane's TECS and yaw damper), streamed in GUIDED only. airspeed_m_s is the TRUE
 # airspeed; set turn_efficiency for your airframe (docs/real_sitl.md: ArduPlane SITL's plane
-# turns at 0.70 g tan(bank) / V). Keys: docs/config.md.
+# turns at 0.70 g tan(bank) / V) and turn_lag_s for its roll response. Keys: docs/config.md.
 link:
   autopilot: "udpin:127.0.0.1:14550"
   autopilot_sysid: 1
@@ -13,6 +13,9 @@ vehicle:
   airspeed_m_s: 20.0
   r_min_m: 80.0
   roll_limit_deg: 45.0
+  # the roll loop's lag: the plan's switches come this much early (ArduPlane SITL's plane,
+  # RLL2SRV_TCONST 0.25 s and RMAX 90 deg/s: 0.5 s; docs/real_sitl.md)
+  turn_lag_s: 0.5
 target:
   source: global_position_int
   sysid: 2

@@ -1,7 +1,9 @@
 """A tiny in-process closed loop for the core: exact Dubins / SO(3) integration, no simulator.
 
 The vehicle flies the core's RateSetpoint with a zero-order hold over each control period:
-2D, the turn rate clamped to V / r_min and integrated as an exact circular arc (eq. 2.1);
+2D, the turn rate clamped to V / r_min (and, with ``turn_lag_s``, reached through a first-order
+lag, as a real roll loop reaches its bank; ``turn_gain`` times the command, as an airframe whose
+turn efficiency is not the configured one) and integrated as an exact circular arc (eq. 2.1);
 3D, the body rates clamped to their limits and integrated by the exponential map (eq. 2.5).
 The target reports its position (seeded Gaussian noise) and velocity at ``target_rate_hz``.
 """
@@ -70,6 +72,8 @@ def fly(
     pos_noise_m: float = 0.3,
     seed: int = 1,
     status: Callable[[float], AutopilotStatus] | None = None,
+    turn_lag_s: float = 0.0,
+    turn_gain: float = 1.0,
 ) -> Log:
     """Run the core against the ideal vehicle; the autopilot is armed in its engage mode."""
     rng = np.random.default_rng(seed)
@@ -85,6 +89,8 @@ def fly(
     )
     three_d = config.guidance.law == "lyapunov3d"
     log = Log()
+    w_flown = 0.0
+    lag = 1.0 - math.exp(-dt / turn_lag_s) if turn_lag_s > 0.0 else 1.0
     next_target_t = 0.0
     n = round(duration_s / dt)
     for k in range(n + 1):
@@ -96,9 +102,12 @@ def fly(
             core.on_target(TargetSample(t, zp + rng.normal(0.0, pos_noise_m, 3), zv.copy()))
             next_target_t += 1.0 / target_rate_hz
         heading = math.atan2(rot[1, 0], rot[0, 0])
-        core.on_vehicle(
-            VehicleSample(t, pos.copy(), v * rot[:, 0], heading, v, rot.copy() if three_d else None)
-        )
+        att = rot.copy() if three_d else None
+        if not three_d and turn_lag_s > 0.0:  # the bank that flies w_flown (eta = 1)
+            roll = -math.atan(v * w_flown / 9.80665)
+            c, s = math.cos(roll), math.sin(roll)
+            att = rot @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+        core.on_vehicle(VehicleSample(t, pos.copy(), v * rot[:, 0], heading, v, att))
         out = core.step(t)
         log.t_s.append(t)
         log.pos.append(pos.copy())
@@ -113,8 +122,9 @@ def fly(
                 rot = rot @ exp_so3(u * dt / 10.0)
         else:
             w = sp.turn_rate_rad_s if isinstance(sp, RateSetpoint) else 0.0
-            w = min(max(w, -u_max), u_max)
-            x, y, th = arc_step(float(pos[0]), float(pos[1]), heading, w, v, dt)
+            w = min(max(w, -u_max), u_max) * turn_gain  # an airframe turning tighter or wider
+            w_flown += lag * (w - w_flown)
+            x, y, th = arc_step(float(pos[0]), float(pos[1]), heading, w_flown, v, dt)
             pos = np.array([x, y, pos[2]])
             rot = np.array(
                 [[math.cos(th), -math.sin(th), 0.0], [math.sin(th), math.cos(th), 0.0], [0, 0, 1.0]]

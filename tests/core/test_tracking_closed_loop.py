@@ -129,3 +129,78 @@ def test_lyapunov3d_reaches_the_altitude_band_and_the_circle() -> None:
     # eq. 2.9-2.10 have no vertical damping: the first approach may overshoot; then it holds
     assert dz[t > 150.0].max() < eps
     assert err[t > 150.0].max() < eps
+
+
+def _kept_capture_s(t: np.ndarray, err: np.ndarray, band_m: float, hold_s: float = 20.0) -> float:
+    """The first entry into the band that is then kept for ``hold_s`` (inf: none)."""
+    inside = err <= band_m
+    for i in np.flatnonzero(inside & ~np.r_[False, inside[:-1]]):
+        j = int(np.searchsorted(t, t[i] + hold_s))
+        if j < t.size and inside[i:j].all():
+            return float(t[i])
+    return float("inf")
+
+
+def _lagged_cfg(radius: float | str, turn_lag_s: float) -> Config:
+    # ArduPlane SITL's plane as the real tier flies it (23.5 m/s true, r_min 85 m)
+    return parse_config(
+        {
+            "vehicle": {"airspeed_m_s": 23.5, "r_min_m": 85.0, "turn_lag_s": turn_lag_s},
+            "guidance": {"law": "time-optimal", "radius": radius},
+            "output": {"style": "rates", "rate_hz": 20},
+        }
+    )
+
+
+@pytest.mark.parametrize(
+    ("start", "radius"), [((600.0, 300.0, 0.0), 200.0), ((-500.0, 200.0, 2.0), 200.0)]
+)
+def test_a_turn_lag_led_by_the_plan_keeps_the_minimum_time(
+    start: tuple[float, float, float], radius: float
+) -> None:
+    """A roll loop that reaches its bank with a 0.5 s lag (ArduPlane: RLL2SRV_TCONST 0.25 s,
+    RMAX 90 deg/s) switches every bang late: the capture comes 8-15 % after the minimum time.
+    With vehicle.turn_lag_s the plan's switches come that much early."""
+    t_min = plan_to_circle(*start, 85.0, 23.5, "ccw", radius).time_s
+    caps = {}
+    for lead in (0.0, 0.5):
+        log = fly(_lagged_cfg(radius, lead), duration_s=t_min + 60.0, start=start, turn_lag_s=0.5)
+        t, err = np.array(log.t_s), log.radial_error_m(radius)
+        caps[lead] = _kept_capture_s(t, err, 0.03 * radius)
+        assert err[t >= caps[lead] + 20.0].max() <= 0.01 * radius
+    print(
+        f"\nstart={start}: minimum {t_min:.1f} s, capture unled {caps[0.0]:.1f} s, "
+        f"led {caps[0.5]:.1f} s"
+    )
+    assert abs(caps[0.5] - t_min) <= 0.05 * t_min
+    assert caps[0.0] > 1.07 * t_min  # the lag is real: without the lead the capture is late
+
+
+def test_a_turn_lag_led_by_the_slide_law_holds_r_min() -> None:
+    """R = r_min round a still target, the roll lagging 0.5 s: unled, the slide law's straight
+    pieces come late and C is never held (real ArduPlane SITL: flown 103 m for 85 m); led, it
+    is held within 1 % of R."""
+    start = (600.0, 300.0, 0.0)
+    held = {}
+    for lead in (0.0, 0.5):
+        log = fly(_lagged_cfg("min", lead), duration_s=150.0, start=start, turn_lag_s=0.5)
+        t, err = np.array(log.t_s), log.radial_error_m(85.0)
+        held[lead] = float(np.sqrt(np.mean(err[t >= 110.0] ** 2)))
+    print(f"\nR = r_min, last 40 s RMS: no lead {held[0.0]:.2f} m, led {held[0.5]:.2f} m")
+    assert held[0.5] <= 0.01 * 85.0
+    assert held[0.0] > 0.05 * 85.0
+
+
+def test_the_hold_integrates_away_an_airframe_that_turns_tighter_than_modelled() -> None:
+    """An airframe turning 20 % tighter than eta says: proportional course feedback alone
+    leaves it 0.29 m inside C (real ArduPlane SITL: 0.3-0.8 m inside); the radial integral
+    centres it within 0.1 m."""
+    cfg = _lagged_cfg(200.0, 0.5)
+    log = fly(cfg, duration_s=240.0, start=(600.0, 300.0, 0.0), turn_lag_s=0.5, turn_gain=1.2)
+    t = np.array(log.t_s)
+    p, z = np.array(log.pos), np.array(log.target)
+    signed = np.hypot(p[:, 0] - z[:, 0], p[:, 1] - z[:, 1]) - 200.0
+    last = signed[t >= 180.0]
+    print(f"\nturn gain 1.2: mean radial error over the last 60 s {last.mean():+.3f} m")
+    assert abs(float(last.mean())) <= 0.1
+    assert float(np.abs(last).max()) <= 0.01 * 200.0
