@@ -16,7 +16,10 @@ flight k and the along-track wind cannot be told apart and the configuration is 
 orbit sweeps the heading through every direction and measures k. The window spans laps: the
 nose is not the air velocity's direction (ArduPlane SITL's plane slips in its turns, ~0.6 m/s
 across the nose), and that error turns with the heading, so it averages out over a lap instead
-of rotating the wind estimate with the orbit. Pure: time is handed in.
+of rotating the wind estimate with the orbit. Until the window holds ``MATURE_S`` of data the
+wind is faded in from zero (from ``MATURE_S / 3``): fitted on the first, partial turns of an
+approach it was 2.4 m/s off on real ArduPlane SITL, and C_{t+t*} = z(t + t*) - W t* then moved
+the planned circle by 50 m. Pure: time is handed in.
 """
 
 from __future__ import annotations
@@ -34,6 +37,8 @@ WINDOW_S = 60.0  # longer than a lap (35 s at R 130 m, 23.5 m/s); the mean wind 
 PRIOR_S = 2.0  # the prior k0 = V / a weighs as much as this many seconds of data
 WIND_PRIOR_S = 1e-6  # a faint prior W = 0, only to keep the normal equations regular
 FIRST_SAMPLE_S = 0.1  # the first sample, with no interval before it, weighs this long
+MATURE_S = 30.0  # the wind is used in full from this much data on (about a lap)
+PRIOR_FROM_S = 5.0  # the prior's airspeed: the mean of the first seconds
 SCALE_LIMITS = (0.5, 4.0)  # EAS2TAS from a sea-level sensor error to about 22 km altitude
 MAX_GAP_S = 1.0  # a longer gap between samples weighs as this long
 
@@ -51,13 +56,18 @@ class WindEstimator:
         self._b = np.zeros(3)
         self._weight_s = 0.0
         self._airspeed_mean: float | None = None
+        self._mean_weight_s = 0.0
         self._scale: float | None = None
         self._wind: Vec2 | None = None
 
     @property
     def wind_enu_m_s(self) -> Vec2 | None:
-        """The wind (E, N) over the window, or None before the first sample."""
-        return None if self._wind is None else self._wind.copy()
+        """The wind (E, N) over the window, faded in over the first ``MATURE_S`` of data, or
+        None before the first sample."""
+        if self._wind is None:
+            return None
+        fade = min(max((self._weight_s - MATURE_S / 3.0) / (MATURE_S * 2.0 / 3.0), 0.0), 1.0)
+        return fade * self._wind
 
     @property
     def airspeed_scale(self) -> float | None:
@@ -81,11 +91,13 @@ class WindEstimator:
         self._m = forget * self._m + dt * (h.T @ h)
         self._b = forget * self._b + dt * (h.T @ vg)
         self._weight_s = forget * self._weight_s + dt
-        self._airspeed_mean = (
-            a
-            if self._airspeed_mean is None or self._weight_s <= 0.0
-            else self._airspeed_mean + (dt / self._weight_s) * (a - self._airspeed_mean)
-        )
+        if self._airspeed_mean is None:
+            self._airspeed_mean, self._mean_weight_s = a, FIRST_SAMPLE_S
+        elif self._mean_weight_s < PRIOR_FROM_S:
+            # k0 = V / (the airspeed of the first seconds), then fixed: a prior that followed
+            # the reported airspeed would scale a real loss of airspeed back up to V.
+            self._mean_weight_s += dt
+            self._airspeed_mean += (dt / self._mean_weight_s) * (a - self._airspeed_mean)
         self._solve(self._airspeed_mean)
 
     def _solve(self, airspeed_mean_m_s: float) -> None:

@@ -97,3 +97,17 @@ def test_a_slip_across_the_nose_averages_out_over_the_laps() -> None:
         if i * dt >= 60.0 and w is not None:
             worst = max(worst, float(np.hypot(*w)))
     assert worst < 0.25 * V * math.sin(slip)  # unfitted, the wind would be the whole 0.62 m/s
+
+
+def test_a_real_loss_of_airspeed_is_not_scaled_away() -> None:
+    # straight flight at 22 m/s EAS (23.5 true), then the engine fails and the airspeed decays
+    # to 16 m/s EAS over 60 s: the true airspeed estimate must follow it down (the envelope
+    # monitor's floor judges it), not be scaled back to the configured V
+    est = WindEstimator(V)
+    k0 = V / 22.0
+    for i in range(1200):  # 120 s at 10 Hz
+        t = 0.1 * i
+        eas = 22.0 if t < 60.0 else 22.0 - 6.0 * (t - 60.0) / 60.0
+        est.update(t, [0.0, k0 * eas, 0.0], math.pi / 2, eas)
+    k = est.airspeed_scale
+    assert k is not None and k * 16.0 == pytest.approx(k0 * 16.0, rel=0.01)
