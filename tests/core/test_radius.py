@@ -40,15 +40,19 @@ def test_auto_from_target_speed_plus_margin() -> None:
 
 
 def test_auto_uses_the_wind_from_ground_minus_air_velocity() -> None:
-    p = _policy("auto", radius_margin_m=0.0)
-    # heading East at airspeed 20, ground velocity (20, 3): a 3 m/s wind from the South
-    r = p.update(0.0, None, np.array([20.0, 3.0, 0.0]), 0.0, 20.0)
+    # heading East at airspeed 20, ground velocity (20, 3): a 3 m/s wind from the South, used in
+    # full once the fit holds a lap's worth of data (estimation/wind.py MATURE_S)
+    opts = {"radius_margin_m": 0.0, "radius_smoothing_s": 1.0, "radius_hysteresis_m": 0.0}
+    p, p2 = _policy("auto", **opts), _policy("auto", **opts)
+    first = p.update(0.0, None, np.array([20.0, 3.0, 0.0]), 0.0, 20.0)
+    assert first == pytest.approx(R_MIN)  # a single sample: no wind believed yet
+    for k in range(1, 601):  # 60 s at 10 Hz
+        r = p.update(0.1 * k, None, np.array([20.0, 3.0, 0.0]), 0.0, 20.0)
+        # a target drifting with the wind is still in the air mass: the still-air radius
+        r2 = p2.update(0.1 * k, np.array([0.0, 3.0, 0.0]), np.array([20.0, 3.0, 0.0]), 0.0, 20.0)
     wind = p.wind_enu_m_s
     assert wind is not None and np.allclose(wind, [0.0, 3.0], atol=0.05)
     assert r == pytest.approx(flyable_radius_m(R_MIN, V, 3.0), abs=0.1)
-    # a target drifting with the wind is still in the air mass: the still-air radius
-    p2 = _policy("auto", radius_margin_m=0.0)
-    r2 = p2.update(0.0, np.array([0.0, 3.0, 0.0]), np.array([20.0, 3.0, 0.0]), 0.0, 20.0)
     assert r2 == pytest.approx(R_MIN, abs=0.01)
 
 

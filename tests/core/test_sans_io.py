@@ -23,6 +23,7 @@ PURE = [
     "companion.estimation",
     "companion.geometry",
     "companion.tracking",
+    "companion.vehicle_forecast",
     "companion.supervisor",
     "companion.envelope",
     "companion.core",

@@ -1,0 +1,133 @@
+"""Where the vehicle is at the step's time, and where it will be a turn lag later.
+
+The link hands the tracker vehicle samples that are a little old, and a real roll loop flies
+each command late; the tracker decides from forecasts made here (paper eq. 2.1, exact arcs
+through the air plus the wind), pure functions of the sample, the commands and the time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from companion.config import GRAVITY_M_S2
+from companion.core_types import VehicleSample
+
+Vec3 = NDArray[np.float64]
+
+MAX_DEAD_RECKON_S = 0.5  # older vehicle samples are used as they are (supervision judges age)
+
+
+def dead_reckon(
+    sample: VehicleSample, t_s: float, commands: Sequence[tuple[float, float]]
+) -> VehicleSample:
+    """The vehicle at ``t_s`` from an older sample: exact Dubins arcs (eq. 2.1) through the air
+    under the turn rates commanded since (``commands``: (time issued, turn rate), ascending),
+    plus the sample's wind (ground minus air velocity).
+
+    A position older than the step makes the hold chase a phantom offset of V (t - t_sample)
+    along the heading; this removes it. Attitude matrices (lyapunov3d) are rotated about the
+    world vertical only."""
+    dt = t_s - sample.t_s
+    if not 0.0 < dt <= MAX_DEAD_RECKON_S:
+        return sample
+    th0 = th = sample.heading_rad
+    va = sample.airspeed_m_s
+    air = va * np.array([math.cos(th), math.sin(th), 0.0])
+    wind = np.asarray(sample.vel_enu_m_s, dtype=np.float64) - air
+    wind[2] = float(sample.vel_enu_m_s[2])  # the climb rate is carried along as it is
+    pos = np.asarray(sample.pos_enu_m, dtype=np.float64) + wind * dt
+    t = sample.t_s
+    w = 0.0
+    for t_cmd, w_cmd in commands:
+        if t_cmd <= t:
+            w = w_cmd
+    bounds = [tc for tc, _ in commands if t < tc < t_s] + [t_s]
+    for t_next in bounds:
+        h = t_next - t
+        th1 = th + w * h
+        if abs(w * h) < 1e-9:
+            pos[:2] += va * h * np.array([math.cos(th), math.sin(th)])
+        else:
+            pos[:2] += (
+                va / w * np.array([math.sin(th1) - math.sin(th), math.cos(th) - math.cos(th1)])
+            )
+        th, t = th1, t_next
+        w = next((wc for tc, wc in reversed(commands) if tc <= t), w)
+    vel = va * np.array([math.cos(th), math.sin(th), 0.0])
+    vel[:2] += wind[:2]
+    vel[2] = wind[2]
+    rot = sample.body_to_enu
+    if rot is not None:
+        c, sn = math.cos(th - th0), math.sin(th - th0)
+        rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]]) @ rot
+    return VehicleSample(t_s, pos, vel, math.atan2(math.sin(th), math.cos(th)), va, rot)
+
+
+def delayed_ahead(
+    sample: VehicleSample, t_s: float, commands: Sequence[tuple[float, float]], delay_s: float
+) -> VehicleSample:
+    """The vehicle at ``t_s`` if each command takes effect ``delay_s`` after it was sent (a
+    pure delay: :func:`dead_reckon` over the commands shifted by it, in steps of at most
+    MAX_DEAD_RECKON_S)."""
+    shifted = [(tc + delay_s, w) for tc, w in commands]
+    t0 = sample.t_s
+    steps = max(1, math.ceil((t_s - t0) / (0.9 * MAX_DEAD_RECKON_S)))
+    for k in range(1, steps + 1):
+        sample = dead_reckon(sample, t0 + (t_s - t0) * k / steps, shifted)
+    return sample
+
+
+def turn_rate_from_bank(sample: VehicleSample, turn_efficiency: float) -> float | None:
+    """w = -eta g tan(roll) / V from the sample's attitude (FLU roll > 0: right wing down,
+    a right turn), or None without one."""
+    rot = sample.body_to_enu
+    if rot is None or sample.airspeed_m_s <= 0.0:
+        return None
+    roll = math.atan2(float(rot[2, 1]), float(rot[2, 2]))
+    return -turn_efficiency * GRAVITY_M_S2 * math.tan(roll) / sample.airspeed_m_s
+
+
+def turning_ahead(sample: VehicleSample, t_s: float, turn_rate_rad_s: float) -> VehicleSample:
+    """The vehicle at ``t_s`` still turning at the rate it turns now (an exact arc, eq. 2.1,
+    through the air, plus the sample's wind): where a roll loop with a lag of t_s - t_sample
+    (ArduPlane ``AP_RollController``) takes it whatever is commanded now. Made from the
+    measured rate, not from the commands, so a decision cannot feed back into its own forecast
+    (from the commands, the bang-bang plan flipped +-u_max every control period)."""
+    dt = t_s - sample.t_s
+    if dt <= 0.0:
+        return sample
+    va, th0, w = sample.airspeed_m_s, sample.heading_rad, turn_rate_rad_s
+    air0 = va * np.array([math.cos(th0), math.sin(th0), 0.0])
+    wind = np.asarray(sample.vel_enu_m_s, dtype=np.float64) - air0
+    wind[2] = float(sample.vel_enu_m_s[2])
+    pos = np.asarray(sample.pos_enu_m, dtype=np.float64) + wind * dt
+    th1 = th0 + w * dt
+    if abs(w * dt) < 1e-9:
+        pos[:2] += va * dt * np.array([math.cos(th0), math.sin(th0)])
+    else:
+        pos[:2] += va / w * np.array([math.sin(th1) - math.sin(th0), math.cos(th0) - math.cos(th1)])
+    vel = va * np.array([math.cos(th1), math.sin(th1), 0.0])
+    vel[:2] += wind[:2]
+    vel[2] = wind[2]
+    rot = sample.body_to_enu
+    if rot is not None:
+        c, sn = math.cos(th1 - th0), math.sin(th1 - th0)
+        rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]]) @ rot
+    return VehicleSample(t_s, pos, vel, math.atan2(math.sin(th1), math.cos(th1)), va, rot)
+
+
+def course_from_velocity(sample: VehicleSample, wind: Vec3) -> VehicleSample:
+    """The air-relative course from the sample's own velocity minus the wind estimate.
+
+    The link pairs a position with the latest attitude, which may be from another instant;
+    the velocity comes with the position (GLOBAL_POSITION_INT), so the two agree in time.
+    Kept as it is when the air velocity is too small to give a direction."""
+    air = np.asarray(sample.vel_enu_m_s, dtype=np.float64)[:2] - wind[:2]
+    if math.hypot(air[0], air[1]) < 0.3 * sample.airspeed_m_s:
+        return sample
+    return dataclasses.replace(sample, heading_rad=math.atan2(air[1], air[0]))
