@@ -58,10 +58,19 @@ AP_BLOCKS = (
     Block("thrust loss", 184.0, 200.0, "airspeed", 15.0),
 )
 PX4_BLOCKS = (Block("roll stuck level", 70.0, 88.0, "turn", 7.5),)
+# orbit: the radial error beyond 0.5 R (40 m) from ~5 s after the fault, then
+# orbit_error_time_s (30 s). height: a +-10 m band here (the stub's glide loses ~0.3 m/s; with
+# the shipped 30 m the turn response, weaker as the airspeed decays, trips first).
+AP_ORBIT_HEIGHT_BLOCKS = (
+    Block("turn efficiency 0.55 after capture", 70.0, 112.0, "off circle", 42.0),
+    Block("thrust loss, airspeed floor 8 m/s, band 10 m", 118.0, 175.0, "height", 50.0),
+)
 
 
-def _config(name: str, port: int) -> dict[str, Any]:
+def _config(name: str, port: int, envelope: dict[str, Any] | None = None) -> dict[str, Any]:
     cfg: dict[str, Any] = yaml.safe_load((REPO / "configs" / name).read_text())
+    if envelope:
+        cfg.setdefault("envelope", {}).update(envelope)
     # heartbeat_timeout_s stays the shipped 3 s: stale vehicle state with heartbeats arriving
     # must be the envelope's (latched) before it is NO_VEHICLE's (unlatched).
     cfg["link"] = {"autopilot": f"udpout:127.0.0.1:{port}", "autopilot_sysid": 1,
@@ -98,12 +107,17 @@ def _setpoints_after_trips(res: RunResult, engage_mode: int) -> list[int]:
 
 
 def _fly_blocks(
-    tmp_path: Path, scenario: str, config: str, blocks: tuple[Block, ...], engage_mode: int
+    tmp_path: Path,
+    scenario: str,
+    config: str,
+    blocks: tuple[Block, ...],
+    engage_mode: int,
+    envelope: dict[str, Any] | None = None,
 ) -> None:
     port = free_udp_port()
     duration = float(yaml.safe_load((REPO / "tests/e2e/scenarios" / scenario).read_text())[
         "duration_s"])  # fmt: skip
-    res = run_case(tmp_path, scenario, _config(config, port), sim_port=port, speed=SPEED,
+    res = run_case(tmp_path, scenario, _config(config, port, envelope), sim_port=port, speed=SPEED,
                    duration_s=duration)  # fmt: skip
     assert res.daemon_rc == 0, res.daemon_log[-3000:]
     assert "Traceback" not in res.daemon_log, res.daemon_log[-3000:]
@@ -140,3 +154,9 @@ def test_ardupilot_envelope_trips_in_each_fault(tmp_path: Path) -> None:
 
 def test_px4_envelope_trips_in_each_fault(tmp_path: Path) -> None:
     _fly_blocks(tmp_path, "px4_envelope_faults.yaml", "px4_hale_path.yaml", PX4_BLOCKS, OFFBOARD)
+
+
+def test_ardupilot_envelope_orbit_and_height_trip(tmp_path: Path) -> None:
+    _fly_blocks(tmp_path, "ap_envelope_orbit_height.yaml",
+                "ardupilot_hale_time_optimal_rates.yaml", AP_ORBIT_HEIGHT_BLOCKS, GUIDED,
+                envelope={"airspeed_min_m_s": 8.0, "height_band_m": 10.0})  # fmt: skip

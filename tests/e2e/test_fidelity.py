@@ -143,13 +143,13 @@ REAL: dict[str, dict[str, Any]] = {
     "ap_rates_u_turn": {
         "firmware": FIRMWARE["arduplane"],
         "source": "test_arduplane.py::test_rates[u-turn road 6 m/s, R 200 m], 300 s, config "
-        "airspeed 23.5 (true) / turn_efficiency 0.70 / r_min 85",
-        "capture_s": 35.0,
-        "steady_rms_m": 0.78,
-        "steady_max_m": 6.20,
-        "flown_radius_m": 199.8,
-        "height_range_m": 0.6,  # 98.9 .. 99.5 m
-        "engaged": {"enu_m": (71.5, 298.2, 99.1), "heading_deg": -89.2, "ground_speed_m_s": 23.5},
+        "airspeed 23.5 (true) / turn_efficiency 0.70 / r_min 85 / turn_lag_s 0.5",
+        "capture_s": 20.9,
+        "steady_rms_m": 0.58,
+        "steady_max_m": 4.66,
+        "flown_radius_m": 199.7,
+        "height_range_m": 0.8,  # 99.0 .. 99.8 m
+        "engaged": {"enu_m": (71.1, 301.9, 99.2), "heading_deg": -89.7, "ground_speed_m_s": 23.6},
     },
 }
 

@@ -1,6 +1,6 @@
 # Fidelity case (4, docs/fidelity.md): the real_sitl flight "arduplane rates, u-turn road 6 m/s, R
-# 200 m" on the stub. Real engagement state (record.json, t_boot 62.4 s): ENU (71.5, 298.2) m from
-# home, 99.1 m up, heading -89.2 deg (from East, counter-clockwise), 23.47 m/s over ground. The stub
+# 200 m" on the stub. Real engagement state (record.json, t_boot 62.3 s): ENU (71.1, 301.9) m from
+# home, 99.2 m up, heading -89.7 deg (from East, counter-clockwise), 23.6 m/s over ground. The stub
 # reaches it by flying wings level in FBWA from the start for 40 s at its airspeed (the line start
 # = that state minus 40 s x airspeed along the heading), then the pilot switches to GUIDED
 # (scripted 39.95 s, seen in the 40 s HEARTBEAT). Target: flight.u_turn_road(6.0), its first leg
@@ -17,10 +17,10 @@ origin_alt_m: 584.1
 vehicles:
   - profile: ardupilot
     model: hale
-    start_lat_deg: -35.35210368
-    start_lon_deg: 149.16587957
-    start_alt_m: 683.2
-    heading_deg: -89.2
+    start_lat_deg: -35.35206962
+    start_lon_deg: 149.16596540
+    start_alt_m: 683.3
+    heading_deg: -89.7
     airspeed_m_s: 23.5        # plane.parm AIRSPEED_CRUISE 22 m/s EAS = 23.5 m/s true at 684 m
     roll_limit_deg: 65        # ROLL_LIMIT_DEG in plane.parm
     turn_efficiency: 0.70     # measured on --model plane (docs/real_sitl.md)

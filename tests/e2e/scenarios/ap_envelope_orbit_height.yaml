@@ -1,0 +1,39 @@
+# e2e (issue 13): the two checks the other fault runs do not reach first. ArduPlane-like HALE
+# orbiting a stationary target (as ap_envelope_faults.yaml), GUIDED at 42 s, C captured (R 80 m):
+#   70-112  the airframe turns at 0.55 g tan(bank) / V (above half the command, so the response
+#           check holds): the tightest circle it can fly is 145 m, 65 m off C -> orbit
+#   118-    the engine loses all thrust; the daemon's airspeed floor is set low (8 m/s) and its
+#           height band to +-10 m, so the glide leaves the band first -> height
+name: e2e_ap_envelope_orbit_height
+duration_s: 175
+seed: 22
+vehicles:
+  - profile: ardupilot
+    model: hale
+    start_lat_deg: -35.363262
+    start_lon_deg: 149.165237
+    start_alt_m: 684.0
+    heading_deg: 90
+    airspeed_m_s: 20
+    roll_limit_deg: 45
+    r_min_m: 80
+    bank_lag_s: 0.3
+    mode: LOITER
+target:
+  sysid: 2
+  rate_hz: 5
+  pos_noise_std_m: 0.5
+  vel_noise_std_m_s: 0.1
+  latency_s: 0.05
+  motion:
+    kind: stationary
+    start_lat_deg: -35.363262
+    start_lon_deg: 149.165237
+faults:
+  vehicle_faults:
+    - {kind: turn_efficiency, sysid: 1, start_s: 70, end_s: 112, value: 0.55}
+    - {kind: thrust_loss, sysid: 1, start_s: 118, value: 0}
+  mode_changes:
+    - {t_s: 42, sysid: 1, mode: GUIDED}
+    - {t_s: 112, sysid: 1, mode: LOITER}
+    - {t_s: 114, sysid: 1, mode: GUIDED}
