@@ -14,7 +14,6 @@ estimate, NONE sends nothing. Status texts come from the table; NAMED_VALUE_FLOA
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -163,7 +162,7 @@ class CompanionCore:
         veh = self._vehicle
         trip = None
         if self.supervisor.state in ENGAGED:
-            trip = self.envelope.check(t, self._true_airspeed(veh), self._heartbeats_since_sample)
+            trip = self.envelope.check(t, veh, self._heartbeats_since_sample)
         decision = self.supervisor.step(self._inputs(t, pred, trip))
         if decision.state is SupervisionState.TRIPPED and trip is not None:
             self.last_trip = trip
@@ -204,15 +203,6 @@ class CompanionCore:
             named_values=named,
             log_row=row,
         )
-
-    def _true_airspeed(self, veh: VehicleSample | None) -> VehicleSample | None:
-        """The sample with its reported (equivalent) airspeed scaled to the true one by the
-        wind fit's EAS2TAS (estimation/wind.py), so the envelope's floor and ceiling, fractions
-        of the true V, hold at any altitude (ArduPilot and PX4 report EAS / CAS)."""
-        k = self.radius_policy.airspeed_scale
-        if veh is None or k is None:
-            return veh
-        return dataclasses.replace(veh, airspeed_m_s=veh.airspeed_m_s * k)
 
     def _disengage(self) -> None:
         self.tracker.reset()

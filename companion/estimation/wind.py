@@ -38,7 +38,7 @@ PRIOR_S = 2.0  # the prior k0 = V / a weighs as much as this many seconds of dat
 WIND_PRIOR_S = 1e-6  # a faint prior W = 0, only to keep the normal equations regular
 FIRST_SAMPLE_S = 0.1  # the first sample, with no interval before it, weighs this long
 MATURE_S = 30.0  # the wind is used in full from this much data on (about a lap)
-PRIOR_FROM_S = 5.0  # the prior's airspeed: the mean of the first seconds
+PRIOR_FROM_S = 0.25  # the prior's airspeed: its mean over the engagement's first instants
 SCALE_LIMITS = (0.5, 4.0)  # EAS2TAS from a sea-level sensor error to about 22 km altitude
 MAX_GAP_S = 1.0  # a longer gap between samples weighs as this long
 
@@ -94,8 +94,10 @@ class WindEstimator:
         if self._airspeed_mean is None:
             self._airspeed_mean, self._mean_weight_s = a, FIRST_SAMPLE_S
         elif self._mean_weight_s < PRIOR_FROM_S:
-            # k0 = V / (the airspeed of the first seconds), then fixed: a prior that followed
-            # the reported airspeed would scale a real loss of airspeed back up to V.
+            # k0 = V / (the airspeed at the engagement, the autopilot's own cruise), then
+            # fixed: a prior that followed the reported airspeed would scale a real loss of
+            # airspeed back up to V (averaged over 5 s, it hid PX4's fixed-thrust slow-down
+            # from the envelope's floor on real SITL: tripped late, 20 m lower, by the turn).
             self._mean_weight_s += dt
             self._airspeed_mean += (dt / self._mean_weight_s) * (a - self._airspeed_mean)
         self._solve(self._airspeed_mean)

@@ -111,3 +111,15 @@ def test_a_real_loss_of_airspeed_is_not_scaled_away() -> None:
         est.update(t, [0.0, k0 * eas, 0.0], math.pi / 2, eas)
     k = est.airspeed_scale
     assert k is not None and k * 16.0 == pytest.approx(k0 * 16.0, rel=0.01)
+
+
+def test_an_airspeed_lost_from_the_engagement_on_is_not_scaled_away() -> None:
+    # PX4 with a fixed thrust: engaged at its 13.5 m/s cruise (14 true), the airspeed decays at
+    # once by 1 m/s every second; the true airspeed estimate must fall with it
+    est = WindEstimator(14.0)
+    k0 = 14.0 / 13.5
+    for i in range(60):  # 6 s at 10 Hz
+        cas = 13.5 - 1.0 * 0.1 * i
+        est.update(0.1 * i, [k0 * cas, 0.0, 0.0], 0.0, cas)
+    k = est.airspeed_scale
+    assert k is not None and k == pytest.approx(k0, rel=0.01)
