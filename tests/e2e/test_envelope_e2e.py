@@ -63,7 +63,7 @@ PX4_BLOCKS = (Block("roll stuck level", 70.0, 88.0, "turn", 7.5),)
 # the shipped 30 m the turn response, weaker as the airspeed decays, trips first).
 AP_ORBIT_HEIGHT_BLOCKS = (
     Block("turn efficiency 0.55 after capture", 70.0, 112.0, "off circle", 42.0),
-    Block("thrust loss, airspeed floor 8 m/s, band 10 m", 118.0, 175.0, "height", 50.0),
+    Block("thrust loss, airspeed floor 8 m/s, band 10 m", 118.0, 145.0, "height", 26.0),
 )
 
 

@@ -5,7 +5,7 @@
 #   118-    the engine loses all thrust; the daemon's airspeed floor is set low (8 m/s) and its
 #           height band to +-10 m, so the glide leaves the band first -> height
 name: e2e_ap_envelope_orbit_height
-duration_s: 175
+duration_s: 145
 seed: 22
 vehicles:
   - profile: ardupilot
