@@ -167,6 +167,8 @@ class Tracker:
         self._holding = False
         self._radial_int_m = 0.0  # the hold's integral of the radial error (m)
         self._int_t_s: float | None = None
+        self._accel = np.zeros(2)  # the centre's forecast acceleration, and when it was made
+        self._accel_t_s: float | None = None
         self._solved_t_s: float | None = None
         self._solved_at_s = 0.0  # t + t* of the last re-solve: C's time, fixed while t* counts down
         self._solved_kind = ""
@@ -205,6 +207,7 @@ class Tracker:
         self._holding = False
         self._radial_int_m = 0.0
         self._int_t_s = None
+        self._accel_t_s = None
         self._solved_t_s = None
         self._solved_kind = ""
         self._commands = []
@@ -346,8 +349,7 @@ class Tracker:
             if held is not None:
                 circle_path, hold_turn = held
         elif g.law == "time-optimal" and flies_law:
-            v_ahead = np.asarray(predict(t + ACCEL_FF_DT_S)[1], dtype=np.float64)[:2] - wind[:2]
-            a_c = (v_ahead - v_c) / ACCEL_FF_DT_S
+            a_c = self._centre_acceleration(t, v_c, predict, wind)
             hold_turn = self._circle_hold(t, pos - centre_now, heading, r, v_c, a_c, slide_state)
         elif flies_law and self._in_band(pos - centre_now, r):
             # Lyapunov laws in C's band: t* = 0, the law itself keeps the circle (§4.2).
@@ -443,6 +445,17 @@ class Tracker:
             turn_rate_rad_s=turn,
             kind=f"{style_kind}:{kind}",
         )
+
+    def _centre_acceleration(
+        self, t: float, v_c: NDArray[np.float64], predict: Predictor, wind: Vec3
+    ) -> NDArray[np.float64]:
+        """The centre's acceleration from the forecast ACCEL_FF_DT_S ahead, re-made at the
+        t* re-solve rate (a forecast per step doubled the estimator's share of the step)."""
+        if self._accel_t_s is None or not 0.0 <= t - self._accel_t_s < TSTAR_PERIOD_S:
+            v_ahead = np.asarray(predict(t + ACCEL_FF_DT_S)[1], dtype=np.float64)[:2] - wind[:2]
+            self._accel = (v_ahead - v_c) / ACCEL_FF_DT_S
+            self._accel_t_s = t
+        return self._accel
 
     def _plan_lead_s(self) -> float:
         """vehicle.turn_lag_s for the time-optimal plan flown as rates, else 0."""

@@ -41,6 +41,7 @@ MATURE_S = 30.0  # the wind is used in full from this much data on (about a lap)
 PRIOR_FROM_S = 0.25  # the prior's airspeed: its mean over the engagement's first instants
 SCALE_LIMITS = (0.5, 4.0)  # EAS2TAS from a sea-level sensor error to about 22 km altitude
 MAX_GAP_S = 1.0  # a longer gap between samples weighs as this long
+SOLVE_PERIOD_S = 0.2  # the fit is re-solved at 5 Hz (the sums take every sample)
 
 
 class WindEstimator:
@@ -56,6 +57,7 @@ class WindEstimator:
         self._b = np.zeros(3)
         self._weight_s = 0.0
         self._airspeed_mean: float | None = None
+        self._solved_t_s: float | None = None
         self._mean_weight_s = 0.0
         self._scale: float | None = None
         self._wind: Vec2 | None = None
@@ -100,7 +102,9 @@ class WindEstimator:
             # from the envelope's floor on real SITL: tripped late, 20 m lower, by the turn).
             self._mean_weight_s += dt
             self._airspeed_mean += (dt / self._mean_weight_s) * (a - self._airspeed_mean)
-        self._solve(self._airspeed_mean)
+        if self._solved_t_s is None or not 0.0 <= t - self._solved_t_s < SOLVE_PERIOD_S:
+            self._solve(self._airspeed_mean)
+            self._solved_t_s = t
 
     def _solve(self, airspeed_mean_m_s: float) -> None:
         k0 = self._v / airspeed_mean_m_s
