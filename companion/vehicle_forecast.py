@@ -68,18 +68,23 @@ def dead_reckon(
     return VehicleSample(t_s, pos, vel, math.atan2(math.sin(th), math.cos(th)), va, rot)
 
 
+def _dead_reckon_far(
+    sample: VehicleSample, t_s: float, commands: Sequence[tuple[float, float]]
+) -> VehicleSample:
+    """:func:`dead_reckon` out to ``t_s`` in steps of at most MAX_DEAD_RECKON_S."""
+    t0 = sample.t_s
+    steps = max(1, math.ceil((t_s - t0) / (0.9 * MAX_DEAD_RECKON_S)))
+    for k in range(1, steps + 1):
+        sample = dead_reckon(sample, t0 + (t_s - t0) * k / steps, commands)
+    return sample
+
+
 def delayed_ahead(
     sample: VehicleSample, t_s: float, commands: Sequence[tuple[float, float]], delay_s: float
 ) -> VehicleSample:
     """The vehicle at ``t_s`` if each command takes effect ``delay_s`` after it was sent (a
-    pure delay: :func:`dead_reckon` over the commands shifted by it, in steps of at most
-    MAX_DEAD_RECKON_S)."""
-    shifted = [(tc + delay_s, w) for tc, w in commands]
-    t0 = sample.t_s
-    steps = max(1, math.ceil((t_s - t0) / (0.9 * MAX_DEAD_RECKON_S)))
-    for k in range(1, steps + 1):
-        sample = dead_reckon(sample, t0 + (t_s - t0) * k / steps, shifted)
-    return sample
+    pure delay: :func:`dead_reckon` over the commands shifted by it)."""
+    return _dead_reckon_far(sample, t_s, [(tc + delay_s, w) for tc, w in commands])
 
 
 def turn_rate_from_bank(sample: VehicleSample, turn_efficiency: float) -> float | None:
@@ -98,27 +103,7 @@ def turning_ahead(sample: VehicleSample, t_s: float, turn_rate_rad_s: float) -> 
     (ArduPlane ``AP_RollController``) takes it whatever is commanded now. Made from the
     measured rate, not from the commands, so a decision cannot feed back into its own forecast
     (from the commands, the bang-bang plan flipped +-u_max every control period)."""
-    dt = t_s - sample.t_s
-    if dt <= 0.0:
-        return sample
-    va, th0, w = sample.airspeed_m_s, sample.heading_rad, turn_rate_rad_s
-    air0 = va * np.array([math.cos(th0), math.sin(th0), 0.0])
-    wind = np.asarray(sample.vel_enu_m_s, dtype=np.float64) - air0
-    wind[2] = float(sample.vel_enu_m_s[2])
-    pos = np.asarray(sample.pos_enu_m, dtype=np.float64) + wind * dt
-    th1 = th0 + w * dt
-    if abs(w * dt) < 1e-9:
-        pos[:2] += va * dt * np.array([math.cos(th0), math.sin(th0)])
-    else:
-        pos[:2] += va / w * np.array([math.sin(th1) - math.sin(th0), math.cos(th0) - math.cos(th1)])
-    vel = va * np.array([math.cos(th1), math.sin(th1), 0.0])
-    vel[:2] += wind[:2]
-    vel[2] = wind[2]
-    rot = sample.body_to_enu
-    if rot is not None:
-        c, sn = math.cos(th1 - th0), math.sin(th1 - th0)
-        rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]]) @ rot
-    return VehicleSample(t_s, pos, vel, math.atan2(math.sin(th1), math.cos(th1)), va, rot)
+    return _dead_reckon_far(sample, t_s, [(sample.t_s, turn_rate_rad_s)])
 
 
 def course_from_velocity(sample: VehicleSample, wind: Vec3) -> VehicleSample:
