@@ -4,6 +4,9 @@
 - duplicate_prob: a frame is sent twice; reorder_prob: a frame is held back and sent after the
   next one (both only on the vehicle -> client direction, where a radio or router does it);
 - mode changes and reboots at scripted times, each fired once;
+- bad-field windows (:class:`BadFields`): every state message is followed by a poisoned copy
+  (lat = lon = 0, latitude out of range, NaN and inf floats), as a broken GPS or a hostile
+  sender gives them;
 - vehicle faults in time windows (:class:`VehicleFaults`): a reversed or stuck roll, a thrust
   loss, another turn efficiency (the airframe, :class:`sitl_stub.vehicles.HaleVehicle`), an
   autopilot that ignores the companion's setpoints, or sends nothing but HEARTBEAT.
@@ -133,3 +136,37 @@ def _is_setpoint(msg: Any) -> bool:
     if kind in SETPOINT_MESSAGES:
         return True
     return kind in ("COMMAND_INT", "COMMAND_LONG") and int(msg.command) in SETPOINT_COMMANDS
+
+
+# Per message type, the poisoned copies it cycles through (field -> value).
+_POISONS: dict[str, tuple[dict[str, float], ...]] = {
+    "GLOBAL_POSITION_INT": ({"lat": 0, "lon": 0}, {"lat": 1_000_000_000}),
+    "ATTITUDE": ({"roll": float("nan")}, {"yaw": float("inf")}),
+    "VFR_HUD": ({"airspeed": float("nan")}, {"airspeed": float("-inf")}),
+    "FOLLOW_TARGET": ({"lat": 0, "lon": 0}, {"alt": float("nan")}),
+}
+
+
+class BadFields:
+    """In ``faults.bad_fields`` windows each state message is followed by a poisoned copy."""
+
+    def __init__(self, faults: FaultSpec) -> None:
+        self._windows = faults.bad_fields
+        self.injected = 0
+
+    def active(self, t_s: float) -> bool:
+        return any(w.start_s <= t_s < w.end_s for w in self._windows)
+
+    def inject(self, t_s: float, msgs: list[Any]) -> list[Any]:
+        if not self._windows or not self.active(t_s):
+            return msgs
+        out: list[Any] = []
+        for msg in msgs:
+            out.append(msg)
+            poisons = _POISONS.get(msg.get_type())
+            if poisons is not None:
+                fields = {f: getattr(msg, f) for f in msg.fieldnames}
+                fields.update(poisons[self.injected % len(poisons)])
+                out.append(type(msg)(**fields))
+                self.injected += 1
+        return out

@@ -22,7 +22,7 @@ from sitl_stub.autopilot.ardupilot import ArduPlane
 from sitl_stub.autopilot.common import Autopilot, Demand
 from sitl_stub.autopilot.px4 import Px4
 from sitl_stub.autopilot.wgs84 import LocalFrame
-from sitl_stub.faults import EventSchedule, LinkFaults, VehicleFaults
+from sitl_stub.faults import BadFields, EventSchedule, LinkFaults, VehicleFaults
 from sitl_stub.mav import MAV, Link, open_endpoint, wait_readable
 from sitl_stub.nav import (
     attitude_rates_flu,
@@ -134,12 +134,17 @@ class Simulation:
         self._target_link: Link | None = None
         if scenario.target is not None:
             tspec = scenario.target
-            self.target_motion = TargetMotion(tspec.motion, component_rng(seed, "target_motion"))
+            self.target_motion = TargetMotion(
+                tspec.motion,
+                component_rng(seed, "target_motion"),
+                scenario.faults.target_teleports,
+            )
             self.feed = TargetFeed(
                 tspec, scenario.faults, component_rng(seed, "target_feed"), self.target_motion
             )
             self._target_link = Link(sysid=tspec.sysid, compid=tspec.compid)
         self._next_target_hb_s = 0.0
+        self.bad_fields = BadFields(scenario.faults)
         self._wind_next: np.ndarray | None = None  # wind at the end of the last step
         self._truth_log = TruthLog(truth_path, origin) if truth_path is not None else None
         self._truth_every = max(1, round(scenario.physics_rate_hz / truth_rate_hz))
@@ -196,7 +201,8 @@ class Simulation:
             run.truth = run.vehicle.truth()
             ap = run.autopilot
             ap.telemetry(t1, run.truth, wind1)
-            frames = [run.link.pack(m) for m in run.vehicle_faults.outgoing(t1, ap.drain())]
+            msgs = self.bad_fields.inject(t1, run.vehicle_faults.outgoing(t1, ap.drain()))
+            frames = [run.link.pack(m) for m in msgs]
             frames = run.faults.outgoing(t1, frames) if frames else frames
             out[run.spec.sysid] = frames + target_frames
         if self._truth_log is not None and self.step_index % self._truth_every == 0:
@@ -220,7 +226,8 @@ class Simulation:
             )
             frames.append(link.pack(hb))
         for report in self.feed.due(t_s):
-            frames.append(link.pack(self._target_message(report)))
+            for msg in self.bad_fields.inject(t_s, [self._target_message(report)]):
+                frames.append(link.pack(msg))
             self.targets_sent += 1
         return frames
 

@@ -52,6 +52,7 @@ from sitl_stub.scenario_specs import (
     ScenarioError,
     TargetMessage,
     TargetSpec,
+    Teleport,
     VehicleFault,
     VehicleSpec,
     Window,
@@ -82,6 +83,7 @@ __all__ = [
     "ScenarioError",
     "TargetMessage",
     "TargetSpec",
+    "Teleport",
     "VehicleFault",
     "VehicleSpec",
     "WindSpec",
@@ -267,6 +269,17 @@ def _faults(
             value = 0.0
         m.finish()
         vehicle_faults.append(VehicleFault(kind, sysid, start_s, end_s, value))
+    teleports = []
+    for i, item in enumerate(_list(r, "target_teleports")):
+        m = _Reader(item, f"faults.target_teleports[{i}]", source)
+        teleports.append(
+            Teleport(
+                m.number("t_s", lo=0.0, hi=duration_s),
+                m.number("east_m", 0.0, -1e5, 1e5),
+                m.number("north_m", 0.0, -1e5, 1e5),
+            )
+        )
+        m.finish()
     spec = FaultSpec(
         link_drops=_window_list(r, "link_drops", duration_s),
         target_dropouts=_window_list(r, "target_dropouts", duration_s),
@@ -275,6 +288,8 @@ def _faults(
         mode_changes=tuple(sorted(mode_changes)),
         reboots=tuple(sorted(reboots)),
         vehicle_faults=tuple(vehicle_faults),
+        target_teleports=tuple(sorted(teleports)),
+        bad_fields=_window_list(r, "bad_fields", duration_s),
     )
     r.finish()
     return spec

@@ -70,6 +70,15 @@ class Reboot(NamedTuple):
     sysid: int
 
 
+class Teleport(NamedTuple):
+    """The target jumps by (east_m, north_m) at ``t_s`` and stays there (a towed or swapped
+    tracker, a relabelled track): its truth and its reports move together."""
+
+    t_s: float
+    east_m: float
+    north_m: float
+
+
 # What goes wrong with one aircraft in [start_s, end_s) (SCENARIOS.md "faults.vehicle_faults").
 VEHICLE_FAULT_KINDS = (
     "roll_reversed",  # hale: the bank flown is minus the bank demanded (a crossed aileron)
@@ -208,6 +217,10 @@ class FaultSpec:
     mode_changes: tuple[ModeChange, ...] = ()
     reboots: tuple[Reboot, ...] = ()
     vehicle_faults: tuple[VehicleFault, ...] = ()
+    target_teleports: tuple[Teleport, ...] = ()
+    # Windows in which every state message (vehicle and target) is followed by a poisoned copy:
+    # lat = lon = 0, NaN / inf floats (faults.poisoned).
+    bad_fields: tuple[Window, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from sitl_stub.scenario import MotionSpec
+from sitl_stub.scenario import MotionSpec, Teleport
 from sitl_stub.wind import OUProcess
 
 FloatArray = NDArray[np.float64]
@@ -194,8 +195,14 @@ class _RandomWalk:
 class TargetMotion:
     """``truth(t_s)``: the scripted target state at simulated time ``t_s`` >= 0."""
 
-    def __init__(self, spec: MotionSpec, rng: np.random.Generator) -> None:
+    def __init__(
+        self,
+        spec: MotionSpec,
+        rng: np.random.Generator,
+        teleports: Sequence[Teleport] = (),
+    ) -> None:
         self.spec = spec
+        self._teleports = tuple(teleports)
         self._start = np.array(spec.start_enu_m, dtype=float)
         self._heading0 = math.radians(spec.heading_deg)
         self._road: Road | None = None
@@ -252,4 +259,7 @@ class TargetMotion:
         else:
             raise ValueError(f"spec.kind must be one of the motion kinds, got {kind!r}")
         h = math.atan2(math.sin(h), math.cos(h))
+        for jump in self._teleports:
+            if t_s >= jump.t_s:
+                pos = pos + np.array([jump.east_m, jump.north_m, 0.0])
         return TargetTruth(t_s=t_s, pos_enu_m=pos, vel_enu_m_s=vel, heading_rad=h)
