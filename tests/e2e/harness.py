@@ -16,6 +16,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -89,6 +90,7 @@ class RunResult:
     daemon_log: str
     truth: Truth
     tlog: list[tuple[float, bool, Any]] = field(default_factory=list)  # (t_unix_s, sent, msg)
+    rss_kb: list[tuple[float, int]] = field(default_factory=list)  # (wall s, daemon VmRSS kB)
 
     def sent(self, mtype: str | None = None) -> list[Any]:
         return [m for _, s, m in self.tlog if s and (mtype is None or m.get_type() == mtype)]
@@ -149,9 +151,13 @@ def run_case(
     sim_master: str | None = None,
     sim_outs: tuple[str, ...] = (),
     stop_daemon_early_s: float | None = None,
+    on_tick: Callable[[float], None] | None = None,
 ) -> RunResult:
     """Start the simulator, then the daemon; wait for the simulator to finish; stop the daemon
-    with SIGTERM; return what both left behind. Bounded: (duration / speed) + 30 s."""
+    with SIGTERM; return what both left behind. Bounded: (duration / speed) + 30 s.
+
+    ``on_tick(wall s since the daemon started)`` is called every 50 ms (a test's fault
+    injector); the daemon's resident memory is sampled once a second into ``rss_kb``."""
     tmp.mkdir(parents=True, exist_ok=True)
     cfg_path = tmp / "companion.yaml"
     cfg_path.write_text(yaml.safe_dump(config))
@@ -183,6 +189,7 @@ def run_case(
         start_new_session=True,
     )  # fmt: skip
     daemon: subprocess.Popen[bytes] | None = None
+    rss_kb: list[tuple[float, int]] = []
     daemon_rc: int | None = None
     sim_rc: int | None = None
     try:
@@ -190,9 +197,17 @@ def run_case(
             daemon_cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=daemon_err,
             start_new_session=True,
         )  # fmt: skip
-        deadline = time.monotonic() + budget_s
+        started = time.monotonic()
+        deadline = started + budget_s
         early = None if stop_daemon_early_s is None else time.monotonic() + stop_daemon_early_s
+        next_rss = started
         while time.monotonic() < deadline:
+            now = time.monotonic()
+            if on_tick is not None:
+                on_tick(now - started)
+            if now >= next_rss:
+                rss_kb.append((now - started, _rss_kb(daemon.pid)))
+                next_rss += 1.0
             sim_rc = sim.poll()
             if sim_rc is not None:
                 break
@@ -238,7 +253,19 @@ def run_case(
         daemon_log=daemon_log,
         truth=Truth.read(truth_path),
         tlog=read_tlog(logdir / "companion.tlog"),
+        rss_kb=[(t, kb) for t, kb in rss_kb if kb > 0],
     )
+
+
+def _rss_kb(pid: int) -> int:
+    """VmRSS of ``pid`` in kB (0 once it is gone)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
 
 
 MAV_CMD_COMPONENT_ARM_DISARM = 400
