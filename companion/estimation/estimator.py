@@ -4,7 +4,9 @@ It wraps one Dubins EKF ``Track`` and guards it against what real links deliver:
 fields, duplicated and out-of-order samples, teleports (chi-square gate on the innovation; after a
 sustained run of rejected samples that agree with each other, a reset on that new track, as
 ArduPilot's EKF resets to GPS when its innovations stay outside the gate past its retry time),
-and source reboots (time jumps backwards: reset). Every refused sample is counted by reason.
+and source reboots (time jumps backwards: a reset on a sustained run of agreeing samples on the
+new time base, never on one). The newest time is that of the newest sample used, so a refused
+sample (non-finite, gated, late) never moves it. Every refused sample is counted by reason.
 
 Forecasts run the paper's model over the whole horizon (one exact arc, covariance F P F^T +
 Q(h)), with three guards found necessary on the benchmark (``bench/bench_estimator.py``):
@@ -37,6 +39,7 @@ REJECTION_REASONS = (
     "duplicate",
     "out_of_order",
     "gate",
+    "backwards_candidate",
     "reset_backwards",
     "reset_glitch",
 )
@@ -79,8 +82,10 @@ class TargetEstimator:
         constant-velocity filter run beside it (``cv_seed``) passes it at this probability.
     glitch_reset_s, glitch_reset_samples : after rejected samples that agree with each other for
         at least this long and this many, reset on them.
-    backwards_reset_s : a sample older than the newest one by more than this resets (reboot);
-        so does a run of ``glitch_reset_samples`` consecutive out-of-order samples.
+    backwards_reset_s : a sample older than the newest used one by up to this is counted
+        ``out_of_order`` (a reordered packet), by more ``backwards_candidate`` (a source reboot,
+        or a replay). Either kind, like a gate-rejected one, only grows a candidate track: a
+        reset needs the glitch rule's run (``reset_backwards`` when the run began behind).
     """
 
     def __init__(
@@ -155,8 +160,6 @@ class TargetEstimator:
         self.rejections: Mapping[str, int] = MappingProxyType(self._counts)
         self._track: Track | None = None
         self._candidate: Track | None = None
-        self._last_seen_t_s: float | None = None
-        self._out_of_order_run = 0
 
     # -- state -----------------------------------------------------------------------------
 
@@ -192,8 +195,6 @@ class TargetEstimator:
         """Forget the target (rejection counts are kept: they are link statistics)."""
         self._track = None
         self._candidate = None
-        self._last_seen_t_s = None
-        self._out_of_order_run = 0
 
     # -- update ----------------------------------------------------------------------------
 
@@ -217,44 +218,51 @@ class TargetEstimator:
         ):
             self._counts["non_finite"] += 1
             return False
-        last = self._last_seen_t_s
-        if last is not None and t <= last:
-            if t == last:
-                self._counts["duplicate"] += 1
-                return False
-            self._out_of_order_run += 1
-            if (
-                last - t <= self._backwards_reset_s
-                and self._out_of_order_run < self._glitch_reset_samples
-            ):
-                self._counts["out_of_order"] += 1
-                return False
-            self._counts["reset_backwards"] += 1
-            self.reset()
-        self._out_of_order_run = 0
-        self._last_seen_t_s = t
         track = self._track
         if track is None:
             self._track = Track(self._tun, t, pos, vel)
             return True
-        if track.try_update(t, pos, vel):
-            self._candidate = None
-            return True
-        adopted = self._follow_candidate(t, pos, vel)
-        if not adopted:
-            self._counts["gate"] += 1
-        return adopted
+        # The newest time is the main track's: a refused sample never moves it, so one forged or
+        # late stamp cannot make the genuine stream look out of order.
+        if t == track.t_s:
+            self._counts["duplicate"] += 1
+            return False
+        if t > track.t_s:
+            if track.try_update(t, pos, vel):
+                self._candidate = None  # the current track and time base are alive
+                return True
+            reason = "gate"
+        elif track.t_s - t <= self._backwards_reset_s:
+            reason = "out_of_order"
+        else:
+            reason = "backwards_candidate"
+        return self._follow_candidate(t, pos, vel, reason)
 
-    def _follow_candidate(self, t: float, pos: Array, vel: Array | None) -> bool:
-        """Grow a second track on the rejected samples; adopt it once it is sustained."""
+    def _follow_candidate(self, t: float, pos: Array, vel: Array | None, reason: str) -> bool:
+        """Grow a second track on a refused sample (counted as ``reason`` unless it is adopted).
+
+        One rule for a teleport (samples ahead of the track, gate-rejected) and a source reboot
+        (samples behind it): ``glitch_reset_samples`` samples over ``glitch_reset_s`` that agree
+        with each other, with no sample the current track accepts in between (ArduPilot's EKF
+        resets to GPS only after its innovations stay outside the gate past its retry time).
+        """
         cand = self._candidate
-        if cand is None or not cand.try_update(t, pos, vel):
+        if cand is not None and t <= cand.t_s and cand.t_s - t <= self._backwards_reset_s:
+            if t == cand.t_s:
+                reason = "duplicate"
+            # Reordered within the candidate's own stream: it neither grows nor replaces it.
+            self._counts[reason] += 1
+            return False
+        if cand is None or t < cand.t_s or not cand.try_update(t, pos, vel):
             self._candidate = Track(self._tun, t, pos, vel)
+            self._counts[reason] += 1
             return False
         if cand.n_used >= self._glitch_reset_samples and t - cand.t_first_s >= self._glitch_reset_s:
+            backwards = self._track is not None and cand.t_first_s < self._track.t_s
             self._track, self._candidate = cand, None
-            self._counts["reset_glitch"] += 1
+            self._counts["reset_backwards" if backwards else "reset_glitch"] += 1
             return True
+        self._counts[reason] += 1
         return False
 
     # -- predict ---------------------------------------------------------------------------

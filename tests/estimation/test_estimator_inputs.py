@@ -161,25 +161,116 @@ def test_out_of_order_samples_are_refused_then_the_stream_continues() -> None:
     assert est.last_update_t_s == t_last + 0.2
 
 
-def test_a_source_reboot_resets_on_the_new_clock() -> None:
-    est, _ = driven(30.0)
-    t_new = 1.5  # the source's clock restarted
-    assert est.update(t_new, [500.0, -20.0, 0.0])
+@pytest.mark.parametrize(
+    ("t_late", "reason"), [(5.0, "out_of_order"), (2.0, "backwards_candidate")]
+)
+def test_refused_samples_and_one_late_one_leave_the_track_alone(t_late: float, reason: str) -> None:
+    """Issue 11: a steady track to 10 s; NaN, inf and a 1.5 km outlier stamped 10.2 s (all
+    refused); then one delayed sample. Before the fix the outlier became the newest time, the
+    5.0 s sample was 5.2 s behind it, and the track was thrown away for that one sample."""
+    est, t_last = driven(10.0)
+    assert t_last == 10.0
+    snap = snapshot(est)
+    t = 10.2
+    assert not est.update(t, [math.nan, 0.0, 0.0])
+    assert not est.update(t, [0.0, math.inf, 0.0])
+    assert not est.update(t, road(t) + np.array([1500.0, 0.0, 0.0]))
+    assert not est.update(t_late, road(t_late))
+    assert_unchanged(est, snap)
+    want = dict.fromkeys(REJECTION_REASONS, 0) | {"non_finite": 2, "gate": 1, reason: 1}
+    assert dict(est.rejections) == want
+    p = est.predict(12.0)
+    assert np.linalg.norm(p.pos_enu_m - road(12.0)) < 10.0
+    assert p.speed_m_s == pytest.approx(12.0, abs=1.5)
+    # The refused 10.2 s outlier did not take the stamp: the genuine 10.2 s sample is no duplicate.
+    assert est.update(t, road(t))
+    assert est.last_update_t_s == t
+
+
+def test_one_sample_far_in_the_past_never_resets() -> None:
+    est, t_last = driven(30.0)
+    snap = snapshot(est)
+    assert not est.update(1.5, [500.0, -20.0, 0.0])  # a restarted clock, or a replay
+    assert est.rejections["backwards_candidate"] == 1
+    assert est.rejections["reset_backwards"] == 0
+    assert_unchanged(est, snap)
+    assert est.update(t_last + 0.2, road(t_last + 0.2))
+
+
+def test_a_source_reboot_resets_after_a_run_on_the_new_clock() -> None:
+    """The source's stamps restart at 0 and advance: a reset once glitch_reset_samples of them
+    agree over glitch_reset_s, then the track runs on the new clock."""
+    est, _ = driven(30.0, glitch_reset_s=3.0, glitch_reset_samples=5)
+    new_pos = np.array([500.0, -20.0, 0.0])
+    rng = np.random.default_rng(7)
+    used = []
+    for k in range(26):  # 5 s of the new clock
+        t = k / RATE_HZ
+        used.append(est.update(t, new_pos + rng.normal(0.0, 3.0, 3)))
+    # Refused while the run is shorter than 3 s; adopted by the sample at 3.0 s, then used.
+    assert used == [False] * 15 + [True] * 11
+    assert est.rejections["backwards_candidate"] == 15
     assert est.rejections["reset_backwards"] == 1
-    assert est.last_update_t_s == t_new
-    assert np.allclose(est.predict(t_new).pos_enu_m, [500.0, -20.0, 0.0])
+    assert est.rejections["reset_glitch"] == 0
+    assert est.last_update_t_s == 5.0
+    p = est.predict(5.0)
+    assert np.linalg.norm(p.pos_enu_m - new_pos) < 5.0
     # A fresh track: the old 12 m/s velocity is gone.
-    assert est.predict(t_new).speed_m_s == pytest.approx(0.0, abs=1e-9)
+    assert p.speed_m_s < 3.0
 
 
 def test_a_run_of_slightly_older_samples_is_a_reboot_too() -> None:
-    est, t_last = driven(20.0, backwards_reset_s=5.0, glitch_reset_samples=5)
-    for k in range(4):
-        assert not est.update(t_last - 2.0 + 0.2 * k, road(t_last))
-    assert est.rejections["out_of_order"] == 4
-    assert est.update(t_last - 2.0 + 0.8, road(t_last))
+    est, t_last = driven(20.0, backwards_reset_s=5.0, glitch_reset_s=3.0, glitch_reset_samples=5)
+    t0 = t_last - 4.8  # a restart a little behind: within backwards_reset_s all the way
+    for k in range(15):
+        assert not est.update(t0 + 0.2 * k, road(t_last))
+    assert est.rejections["out_of_order"] == 15
+    assert est.update(t0 + 3.0, road(t_last))
     assert est.rejections["reset_backwards"] == 1
-    assert est.last_update_t_s == t_last - 2.0 + 0.8
+    assert est.last_update_t_s == pytest.approx(t0 + 3.0)
+
+
+@pytest.mark.parametrize("old_per_new", [1, 3])
+def test_old_stamps_interleaved_with_the_live_stream_never_reset(old_per_new: int) -> None:
+    """A replay of the track 20 s late (it agrees with itself) interleaved with the live stream:
+    every live sample shows the current clock alive, so the replay never gets its run."""
+    rng = np.random.default_rng(8)
+    est, t_last = driven(20.0)
+    ref, _ = driven(20.0)
+    n = round(30.0 * RATE_HZ)
+    for k in range(1, n + 1):
+        t = t_last + k / RATE_HZ
+        z = road(t) + rng.normal(0.0, 3.0, 3)
+        for j in range(old_per_new):
+            t_old = t - 20.0 + 0.05 * j
+            assert not est.update(t_old, road(t_old))
+        assert est.update(t, z)
+        assert ref.update(t, z)
+    assert est.rejections["reset_backwards"] == 0
+    assert est.rejections["backwards_candidate"] == n * old_per_new
+    assert sum(est.rejections.values()) == n * old_per_new
+    # The live track is exactly the one fed the live samples alone.
+    assert np.array_equal(est.state, ref.state)
+    assert np.array_equal(est.covariance, ref.covariance)
+
+
+def test_a_duplicated_teleport_still_resets_on_time() -> None:
+    """Every sample twice (a duplicating link): the glitch candidate counts each once."""
+    rng = np.random.default_rng(4)
+    est = TargetEstimator(pos_std_m=3.0, glitch_reset_s=3.0, glitch_reset_samples=5)
+    offset = np.array([0.0, 500.0, 0.0])
+    t_reset = None
+    for k in range(300):
+        t = k / RATE_HZ
+        z = road(t) + (offset if t >= 30.0 else 0.0) + rng.normal(0.0, 3.0, 3)
+        first = est.update(t, z)
+        assert not est.update(t, z)
+        if t >= 30.0 and first and t_reset is None:
+            t_reset = t
+    assert est.rejections["reset_glitch"] == 1
+    assert t_reset == pytest.approx(33.0)
+    assert est.rejections["duplicate"] == 300
+    assert est.rejections["gate"] == 15
 
 
 def test_a_single_500_m_spike_is_gated_without_touching_the_state() -> None:
