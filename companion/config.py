@@ -85,6 +85,39 @@ class LinkConfig:
             hi=60.0,
         ),
     )
+    signing_key_file: str | None = field(
+        default=None,
+        metadata=_meta(
+            "MAVLink 2 signing key file (32 raw bytes or 64 hex characters); "
+            "credential:NAME = $CREDENTIALS_DIRECTORY/NAME (systemd LoadCredential=); null = no "
+            "signing. Signed: every frame sent; only verified frames (and RADIO_STATUS) are "
+            "read, from the autopilot link and the target link"
+        ),
+    )
+    signing_link_id: int | None = field(
+        default=None,
+        metadata=_meta(
+            "signing link id of the autopilot link (the target link uses the next one); "
+            "null = 1 (0 is refused: pymavlink replaces a 0 by the first peer's)",
+            lo=1,
+            hi=254,
+        ),
+    )
+    signing_state_file: str | None = field(
+        default=None,
+        metadata=_meta(
+            "file keeping the signing timestamp across restarts (saved every 30 s and at exit, "
+            "atomically); null = $STATE_DIRECTORY/mavlink-signing-timestamp (systemd "
+            "StateDirectory=companion: /var/lib/companion)"
+        ),
+    )
+    signing_unsigned_target_link: bool = field(
+        default=False,
+        metadata=_meta(
+            "leave the separate target link (target.link) unsigned, for a target source that "
+            "cannot sign: its frames are then believed unverified"
+        ),
+    )
 
 
 @dataclass(frozen=True)
@@ -723,6 +756,23 @@ def _cross_checks(cfg: Config) -> None:
             f"envelope.airspeed_min_m_s / airspeed_max_m_s = ({env_lo:g}, {env_hi:g}) m/s must "
             f"bracket vehicle.airspeed_m_s = {v.airspeed_m_s!r}: allowed floor < V < ceiling"
         )
+    lk = cfg.link
+    if lk.signing_key_file is None:
+        for key, value, unset in (
+            ("signing_link_id", lk.signing_link_id, None),
+            ("signing_state_file", lk.signing_state_file, None),
+            ("signing_unsigned_target_link", lk.signing_unsigned_target_link, False),
+        ):
+            if value != unset:
+                raise ConfigError(
+                    f"link.{key} = {value!r} needs link.signing_key_file (null: no signing): "
+                    f"give the key file, or remove link.{key}"
+                )
+    if lk.signing_unsigned_target_link and cfg.target.link is None:
+        raise ConfigError(
+            "link.signing_unsigned_target_link = True needs a separate target.link: on the "
+            "autopilot link the target's frames must be signed"
+        )
     if cfg.link.source_compid == cfg.link.autopilot_compid:
         raise ConfigError(
             f"link.source_compid = {cfg.link.source_compid!r} equals link.autopilot_compid: "
@@ -764,6 +814,12 @@ def config_warnings(cfg: Config) -> list[str]:
             f"link.heartbeat_timeout_s = {cfg.link.heartbeat_timeout_s!r}: vehicle state that "
             f"stops while heartbeats continue disengages (NO_VEHICLE) before the envelope "
             f"latches"
+        )
+    if cfg.link.signing_key_file is not None and v.profile == "px4":
+        out.append(
+            "link.signing_key_file is set with vehicle.profile = 'px4': PX4 up to v1.16 has "
+            "no MAVLink 2 signing (it neither handles SETUP_SIGNING nor signs its frames), so "
+            "the daemon will drop every PX4 frame as unsigned"
         )
     # DO_REPOSITION carrots carry a 2 m loiter radius (encode.py): homed on, never circled.
     # MISSION_ITEM_INT has no radius, so WP_LOITER_RAD applies to it.
@@ -853,6 +909,8 @@ def reference_markdown() -> str:
         "a numeric `guidance.radius` >= `vehicle.r_min_m`;",
         "`lyapunov3d` needs `vehicle.model: male` and `guidance.direction: ccw`;",
         "`link.source_compid` != `link.autopilot_compid`;",
+        "the other `link.signing_*` keys need `link.signing_key_file` (docs/operations.md",
+        '"MAVLink 2 signing"), and `link.signing_unsigned_target_link` a `target.link`;',
         "for ArduPlane waypoints (`vehicle.profile: ardupilot`, `output.style: waypoints`) the",
         "carrot (`output.lookahead_m`, else `output.lookahead_s` x V) must exceed WP_LOITER_RAD:",
         "ArduPlane circles a guided point at WP_LOITER_RAD (default 60 m) instead of flying",

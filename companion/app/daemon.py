@@ -40,6 +40,17 @@ from companion.link.decode import LinkDecoder, LinkEvent
 from companion.link.encode import SetpointEncoder, named_value_message, statustext_messages
 from companion.link.identity import AutopilotPin, TargetFilter
 from companion.link.requests import heartbeat_message, stream_requests
+from companion.link.signing import (
+    RESTORE_MARGIN,
+    SAVE_PERIOD_S,
+    SignatureGuard,
+    SigningError,
+    TimestampStore,
+    clock_timestamp,
+    load_key,
+    start_timestamp,
+    state_path,
+)
 
 _log = logging.getLogger("companion.daemon")
 
@@ -50,6 +61,7 @@ _MAX_WAIT_S = 0.05
 # Spacing of vehicle samples: the median of this many recent stamp differences, so one gap or
 # one burst (a late stream catching up) does not switch the scheduling mode.
 _INTERVAL_WINDOW = 15
+SIGNING_STATS_PERIOD_S = 60.0  # the signing counters are logged this often when they changed
 
 
 class Core(Protocol):
@@ -89,10 +101,12 @@ class Daemon:
         notifier: Notifier | None = None,
         core_factory: Callable[[Config], Core] = _default_core,
         monotonic: Callable[[], float] = time.monotonic,
+        wall_clock: Callable[[], float] = time.time,
     ) -> None:
         self.config = config
         self.notifier = notifier
         self._mono = monotonic
+        self._wall = wall_clock  # only for the MAVLink 2 signing timestamp (its epoch is UTC)
         self.core = core_factory(config)
         log_dir = log_dir if log_dir is not None else config.log.dir
         self.log_dir = Path(log_dir) if log_dir is not None else None
@@ -143,6 +157,13 @@ class Daemon:
         # PX4 only: the proof-of-life stream before OFFBOARD is allowed until the pilot first
         # leaves OFFBOARD; after that nothing is sent until the vehicle is disarmed (new flight).
         self._px4_prestream_ok = True
+        # MAVLink 2 signing (link.signing_key_file): one guard per signed link, the store.
+        self.signing: list[SignatureGuard] = []
+        self.signing_store: TimestampStore | None = None
+        self._signing_saved_mono = -math.inf
+        self._signing_saved_ts = 0
+        self._signing_logged_mono = -math.inf
+        self._signing_logged: dict[str, int] = {}
 
     # -- lifecycle --------------------------------------------------------------------------
     def stop(self) -> None:
@@ -160,12 +181,14 @@ class Daemon:
         sysid = self.config.link.autopilot_sysid or 1
         # Without a tlog, no packet's bytes are copied out for it.
         hook = self._on_packet if self._tlog is not None else None
+        ap_guard, target_guard = self._setup_signing()
         self.autopilot = MavConnection(
             self.config.link.autopilot,
             source_system=sysid,
             source_component=self.config.link.source_compid,
             on_packet=hook,
             name="autopilot",
+            signing=ap_guard,
         )
         if self.config.target.link:
             self.target_link = MavConnection(
@@ -174,6 +197,7 @@ class Daemon:
                 source_component=self.config.link.source_compid,
                 on_packet=hook,
                 name="target",
+                signing=target_guard,
             )
         _log.info(
             "connected %s (profile %s, style %s, law %s, %.0f Hz)%s",
@@ -185,10 +209,81 @@ class Daemon:
             f"; target link {self.config.target.link}" if self.target_link else "",
         )
 
+    def _setup_signing(self) -> tuple[SignatureGuard | None, SignatureGuard | None]:
+        """The guards of link.signing_key_file (None, None without it); the timestamp starts
+        at max(stored + 1 min, clock) and is saved at once, so a crash before the first
+        periodic save still restarts past every timestamp this run used."""
+        lk = self.config.link
+        if lk.signing_key_file is None:
+            return None, None
+        key = load_key(lk.signing_key_file)
+        store = TimestampStore(state_path(lk.signing_state_file))
+        ts0 = start_timestamp(store.load(), clock_timestamp(self._wall()))
+        link_id = lk.signing_link_id or 1
+        ap = SignatureGuard(key, link_id, ts0, wall_clock=self._wall)
+        tgt = None
+        if self.config.target.link and not lk.signing_unsigned_target_link:
+            tgt = SignatureGuard(key, link_id + 1, ts0, wall_clock=self._wall)
+        del key
+        self.signing = [g for g in (ap, tgt) if g is not None]
+        self.signing_store = store
+        self._save_signing(self._mono())
+        _log.info(
+            "MAVLink 2 signing on (link id %d%s); timestamp file %s",
+            link_id,
+            (
+                f", target link {link_id + 1}"
+                if tgt is not None
+                else (", target link unsigned" if self.config.target.link else "")
+            ),
+            store.path,
+        )
+        return ap, tgt
+
+    def _signing_timestamp(self) -> int:
+        return max(g.timestamp for g in self.signing)
+
+    def _save_signing(self, mono: float) -> None:
+        if self.signing_store is None or not self.signing:
+            return
+        for g in self.signing:
+            g.advance_to_clock()
+        ts = self._signing_timestamp()
+        self.signing_store.save(ts)
+        self._signing_saved_ts = ts
+        self._signing_saved_mono = mono
+
+    def _signing_housekeeping(self, mono: float) -> None:
+        """Save the timestamp every SAVE_PERIOD_S, or sooner once it ran half the restore
+        margin past the last save (a verified peer's timestamp it followed); log the counters
+        every SIGNING_STATS_PERIOD_S when they changed."""
+        if not self.signing:
+            return
+        if (
+            mono - self._signing_saved_mono >= SAVE_PERIOD_S
+            or self._signing_timestamp() - self._signing_saved_ts >= RESTORE_MARGIN // 2
+        ):
+            self._save_signing(mono)
+        if mono - self._signing_logged_mono >= SIGNING_STATS_PERIOD_S:
+            counts = self.signing_counts()
+            if counts != self._signing_logged:
+                _log.info("signing: %s", _counts_text(counts))
+                self._signing_logged = counts
+            self._signing_logged_mono = mono
+
+    def signing_counts(self) -> dict[str, int]:
+        """The guards' counters summed over the signed links (signing.SignatureGuard)."""
+        total: dict[str, int] = {}
+        for g in self.signing:
+            for k, v in g.counts.items():
+                total[k] = total.get(k, 0) + v
+        return dict(sorted(total.items()))
+
     def close(self) -> None:
         for conn in (self.autopilot, self.target_link):
             if conn is not None:
                 conn.close()
+        self._save_signing(self._mono())
         if self._tlog is not None:
             self._tlog.close()
             self._tlog = None
@@ -226,6 +321,7 @@ class Daemon:
         self._check_link(mono)
         self._maybe_step(mono)
         self._housekeeping(mono)
+        self._signing_housekeeping(mono)
 
     def _fds(self) -> list[int]:
         fds = []
@@ -512,6 +608,12 @@ class Daemon:
             c99,
             rej or "nothing",
         )
+        if self.signing:
+            _log.info("signing: %s", _counts_text(self.signing_counts()))
+
+
+def _counts_text(counts: dict[str, int]) -> str:
+    return ", ".join(f"{k} {v}" for k, v in counts.items()) or "no frames"
 
 
 def _percentiles_ms(values: deque[float]) -> tuple[float, float]:
@@ -550,6 +652,9 @@ def run(
             previous[sig] = signal.signal(sig, _on_signal)
     try:
         return daemon.run(stop_event)
+    except SigningError as exc:  # names the key and the path, never the key's bytes
+        _log.error("%s", exc)
+        return 1
     except Exception:
         _log.exception("daemon failed")
         return 1

@@ -5,6 +5,10 @@ when the dialect is loaded, and its default source ids (255, 0) impersonate a gr
 both are set here explicitly. Every packet sent or received is handed to ``on_packet`` (raw
 bytes, sent flag) so the daemon can write the tlog. A connection that fails (a serial device
 unplugged, a TCP peer gone) is reopened by :meth:`reopen`; UDP just keeps listening.
+
+With a :class:`~companion.link.signing.SignatureGuard` every frame sent is signed and only
+verified frames (and RADIO_STATUS / RADIO) come out of :meth:`recv_all`; the guard is installed
+again on every reopened pymavlink object, so its timestamp and stream table carry over.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from typing import Any
 from pymavlink import mavutil
 
 from companion.link.guard import check_outgoing
+from companion.link.signing import SignatureGuard
 
 _log = logging.getLogger(__name__)
 
@@ -41,6 +46,7 @@ class MavConnection:
         source_component: int = 191,
         on_packet: PacketHook | None = None,
         name: str = "autopilot",
+        signing: SignatureGuard | None = None,
     ) -> None:
         if not connstr:
             raise ValueError(f"connstr must be a pymavlink connection string, got {connstr!r}")
@@ -49,6 +55,7 @@ class MavConnection:
         self.source_system = source_system
         self.source_component = source_component
         self.on_packet = on_packet
+        self.signing = signing
         self.conn: Any = None
         self._broken = False
         self._last_open_mono = -float("inf")
@@ -77,6 +84,8 @@ class MavConnection:
         if float(conn.WIRE_PROTOCOL_VERSION) < 2.0:
             raise RuntimeError(f"{self.connstr}: pymavlink did not load the MAVLink 2 dialect")
         conn.mav.robust_parsing = True
+        if self.signing is not None:
+            self.signing.install(conn)
         self.conn = conn
         if self._broken:
             _log.warning("%s link %s reopened", self.name, self.connstr)
@@ -126,7 +135,12 @@ class MavConnection:
                 break
             if msg is None:
                 break
-            if msg.get_type() == "BAD_DATA":
+            kind = msg.get_type()
+            if kind == "BAD_DATA":  # a refused signature arrives as BAD_DATA too
+                continue
+            if self.signing is not None and kind.startswith("UNKNOWN_"):
+                # pymavlink returns an id outside the dialect before checking its signature.
+                self.signing.counts["unknown_unverified"] += 1
                 continue
             self.received += 1
             if self.on_packet is not None:
@@ -165,6 +179,8 @@ class MavConnection:
         self.close()
 
     def close(self) -> None:
+        if self.signing is not None:
+            self.signing.detach()
         if self.conn is not None:
             with contextlib.suppress(Exception):  # pymavlink's close can raise on a dead port
                 self.conn.close()
