@@ -85,6 +85,18 @@ class LinkConfig:
             hi=60.0,
         ),
     )
+    time_rate_max: float = field(
+        default=20.0,
+        metadata=_meta(
+            "highest rate of vehicle time over real time believed from the autopilot's stamps: "
+            "no stamp sequence moves the daemon's time faster (docs/design.md, Time). A real "
+            "aircraft: 1.5; a simulator at speed-up N: 2 N or more (below N the daemon's time "
+            "lags the simulator's)",
+            unit="x",
+            lo=1.0,
+            hi=1000.0,
+        ),
+    )
     signing_key_file: str | None = field(
         default=None,
         metadata=_meta(

@@ -35,6 +35,7 @@ from companion.core_types import (
     VehicleSample,
 )
 from companion.geometry.geodesy import LocalFrame
+from companion.link.clock import VehicleClock
 from companion.link.connection import MavConnection
 from companion.link.decode import LinkDecoder, LinkEvent
 from companion.link.encode import SetpointEncoder, named_value_message, statustext_messages
@@ -127,6 +128,7 @@ class Daemon:
                 else None
             ),
             default_airspeed_m_s=config.vehicle.airspeed_m_s,
+            clock=VehicleClock(rate_max=link.time_rate_max),
         )
         self.encoder: SetpointEncoder | None = None
         self.autopilot: MavConnection | None = None

@@ -15,12 +15,28 @@ than the measured rate allows) is only a *candidate* of a new base. The clock ke
 the old base and the candidate's messages are refused (``Stamp.PENDING``) until
 ``confirm_messages`` stamps of ``confirm_sources`` message types, spanning ``confirm_span_s``,
 agree on the new base, with no advancing stamp of the old base in between (one discards the
-candidate). A confirmed backward base is a reboot, absorbed into an offset: the time handed out
-never jumps back, and the caller learns of the reboot once, to re-request its streams.
+candidate). A confirmed new base, backward (a reboot) or forward (a jump), is absorbed into an
+offset: the time handed out continues from where it was, never jumping back nor forward, and the
+caller learns of a reboot once, to re-request its streams.
+
+Hostile stamps (issue 11). The stamps come from the pinned (sysid, compid), which anyone on an
+unsigned link can claim, so no sequence of them may move time faster than the monotonic clock
+allows. Invariant, for any two values x_i, x_j handed out at monotonic m_i <= m_j (``now()``,
+and ``vehicle_time()`` of every stamp ``observe`` did not refuse)::
+
+    x_j - x_i <= rate_max (m_j - m_i) + burst_slack_s,  and now() never decreases.
+
+It is kept by a running minimum g = min(x_i - rate_max m_i) over what was handed out: a stamp
+above g + burst_slack_s + rate_max m is only a candidate (counted ``over_rate_max``), and the
+rate estimate is clipped to ``rate_max``. The slack is the burst a stall may deliver at once: a
+reader stalled d monotonic seconds gets rate x d of queued stamps in one go (10 s: a 1.25 s stall
+at 8x). A simulator at speed-up N needs rate_max above N with a margin, 2 N (else its time
+lags); a real aircraft 1.5.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import Enum
 
@@ -41,9 +57,11 @@ class VehicleClock:
     ``reboot_backstep_s``: a stamp further back than this is a candidate reboot; smaller steps
     are reordered messages and are ignored. A stamp more than ``forward_slack_s`` +
     ``forward_rate_factor`` x rate x (monotonic s since the latest stamp) ahead is a candidate
-    forward jump (before the first rate window: ``max_rate`` instead of the rate, so a 100x
-    simulator is never mistaken for one). Candidate stamps agree when their spread is within
-    ``agree_tol_s`` of what the rate bounds allow between their arrivals.
+    forward jump (before the first rate window: ``rate_max`` instead of the rate, so a fast
+    simulator is never mistaken for one), and so is one beyond the module docstring's bound.
+    Candidate stamps agree when their spread is within ``agree_tol_s`` of what the rate bounds
+    allow between their arrivals. ``rate_max``: the highest vehicle/monotonic rate believed
+    (config ``link.time_rate_max``); ``burst_slack_s`` the invariant's slack (module docstring).
     """
 
     reboot_backstep_s: float = 1.0
@@ -55,10 +73,13 @@ class VehicleClock:
     agree_tol_s: float = 0.5
     # Long enough that a burst of queued messages after a stall barely moves the estimate.
     rate_window_s: float = 3.0
-    max_rate: float = 100.0
+    rate_max: float = 20.0
+    burst_slack_s: float = 10.0
     max_candidate_stamps: int = 32
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.rate_max) and self.rate_max >= 1.0):
+            raise ValueError(f"rate_max must be a finite number >= 1, got {self.rate_max!r}")
         self._offset_s = 0.0
         self._boot_s: float | None = None  # latest time_boot in seconds (current base)
         self._arrival_mono_s = 0.0
@@ -66,11 +87,14 @@ class VehicleClock:
         self.rate = 1.0  # vehicle seconds per monotonic second
         self._windows = 0
         self._last_now_s = float("-inf")
+        # min over handed-out (t, mono) of t - rate_max mono: the invariant's running reference.
+        self._g_min_s = float("inf")
         # The pending candidate base: (time_boot s, arrival mono s, message type), arrival order.
         self._candidate: list[tuple[float, float, str]] = []
         self.reboots = 0
         self.forward_jumps = 0
         self.candidates_discarded = 0
+        self.over_rate_max = 0  # stamps made candidates by the rate_max bound alone
 
     @property
     def started(self) -> bool:
@@ -86,12 +110,19 @@ class VehicleClock:
         if self._boot_s is None:
             self._boot_s, self._arrival_mono_s = boot_s, mono_s
             self._ref = (boot_s + self._offset_s, mono_s)
+            self._note_handed_out(boot_s + self._offset_s, mono_s)
             return Stamp.CURRENT
         _, rate_hi = self._rate_bounds()
         elapsed_s = max(0.0, mono_s - self._arrival_mono_s)
         ahead_max_s = self.forward_slack_s + rate_hi * elapsed_s
         if boot_s < self._boot_s - self.reboot_backstep_s or boot_s > self._boot_s + ahead_max_s:
             return self._offer_candidate(boot_s, mono_s, source)
+        if boot_s + self._offset_s > self._ceiling(mono_s):
+            # Within the rate window of the latest stamp, but the stamps together would run
+            # faster than rate_max: steps of up to forward_slack_s each, or a walked-up rate.
+            self.over_rate_max += 1
+            return self._offer_candidate(boot_s, mono_s, source)
+        self._note_handed_out(boot_s + self._offset_s, mono_s)
         if boot_s <= self._boot_s:
             return Stamp.CURRENT  # reordered, or a repeat: on this base, the clock stays
         if self._candidate:
@@ -101,11 +132,19 @@ class VehicleClock:
         self._update_rate(boot_s + self._offset_s, mono_s)
         return Stamp.CURRENT
 
+    def _ceiling(self, mono_s: float) -> float:
+        """The latest time the invariant allows at ``mono_s`` (module docstring)."""
+        return self._g_min_s + self.burst_slack_s + self.rate_max * mono_s
+
+    def _note_handed_out(self, t_s: float, mono_s: float) -> None:
+        self._g_min_s = min(self._g_min_s, t_s - self.rate_max * mono_s)
+
     def _rate_bounds(self) -> tuple[float, float]:
         """Lowest and highest plausible vehicle/monotonic rate."""
         if self._windows == 0:
-            return 1.0 / self.max_rate, self.max_rate
-        return self.rate / self.forward_rate_factor, self.rate * self.forward_rate_factor
+            return 1.0 / self.rate_max, self.rate_max
+        f = self.forward_rate_factor
+        return self.rate / f, min(self.rate * f, self.rate_max)
 
     def _agrees(self, boot_s: float, mono_s: float) -> bool:
         """True if the stamp is on the same base as every candidate stamp so far."""
@@ -133,19 +172,22 @@ class VehicleClock:
         assert self._boot_s is not None
         new_boot_s, new_mono_s, _ = max(self._candidate)
         self._candidate.clear()
+        # Either way continue from where we were: the newest candidate stamp lands where the old
+        # base had got to by its arrival (or at the last time handed out, if later). A forward
+        # jump is absorbed like a reboot: a forged base hours ahead moves no time.
+        old_t_s = self._boot_s + self._offset_s
+        old_t_s += self.rate * max(0.0, new_mono_s - self._arrival_mono_s)
+        new_t_s = max(self._last_now_s, min(old_t_s, self._ceiling(new_mono_s)))
         if new_boot_s < self._boot_s:
-            # Continue from where we were: the new stamp lands where the old base had got to by
-            # its arrival (or at the last time handed out, if later).
-            old_t_s = self._boot_s + self._offset_s
-            old_t_s += self.rate * max(0.0, new_mono_s - self._arrival_mono_s)
-            self._offset_s = max(self._last_now_s, old_t_s) - new_boot_s
             self.reboots += 1
             verdict = Stamp.REBOOT
         else:
             self.forward_jumps += 1
             verdict = Stamp.JUMP
+        self._offset_s = new_t_s - new_boot_s
         self._boot_s, self._arrival_mono_s = new_boot_s, new_mono_s
-        self._ref = (new_boot_s + self._offset_s, new_mono_s)
+        self._ref = (new_t_s, new_mono_s)
+        self._note_handed_out(new_t_s, new_mono_s)
         return verdict
 
     def _update_rate(self, t_s: float, mono_s: float) -> None:
@@ -153,7 +195,7 @@ class VehicleClock:
         t0, m0 = self._ref
         dm = mono_s - m0
         if dm >= self.rate_window_s:
-            measured = min(max((t_s - t0) / dm, 1.0 / self.max_rate), self.max_rate)
+            measured = min(max((t_s - t0) / dm, 1.0 / self.rate_max), self.rate_max)
             self.rate = measured if self._windows == 0 else 0.5 * (self.rate + measured)
             self._windows += 1
             self._ref = (t_s, mono_s)
@@ -163,13 +205,16 @@ class VehicleClock:
         return time_boot_ms / 1000.0 + self._offset_s
 
     def now(self, mono_s: float) -> float:
-        """Vehicle time at monotonic ``mono_s``: latest stamp + rate x time since it arrived."""
+        """Vehicle time at monotonic ``mono_s``: latest stamp + rate x time since it arrived.
+
+        Never earlier than a time already handed out, never beyond the rate_max bound.
+        """
         if self._boot_s is None:
             raise ValueError("VehicleClock.now: no vehicle message seen yet")
         t = self._boot_s + self._offset_s + self.rate * max(0.0, mono_s - self._arrival_mono_s)
-        # Never hand the core a time earlier than one already handed out.
-        t = max(t, self._last_now_s)
+        t = max(min(t, self._ceiling(mono_s)), self._last_now_s)
         self._last_now_s = t
+        self._note_handed_out(t, mono_s)
         return t
 
     def mono_at(self, t_s: float) -> float:

@@ -6,13 +6,14 @@ ATTITUDE was past 60,104 ms); fed to the clock it was taken for a reboot 659 tim
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from companion.core_types import VehicleSample
+from companion.core_types import TargetSample, VehicleSample
 from companion.geometry.geodesy import LocalFrame
 from companion.link.clock import Stamp, VehicleClock
 from companion.link.decode import CLOCK_SOURCES, LinkDecoder, LinkEvent
@@ -264,19 +265,24 @@ def test_a_forward_jump_needs_the_same_agreement() -> None:
     assert c.now(5.1) == pytest.approx(15.1)
     assert c.observe(1_000_200, 5.2, "ATTITUDE") is Stamp.JUMP
     assert c.forward_jumps == 1 and c.reboots == 0
-    assert c.now(5.2) == pytest.approx(1000.2)
+    # Absorbed like a reboot: time runs on from where it was, not 1000 s ahead (issue 11).
+    assert c.now(5.2) == pytest.approx(15.2)
+    assert c.vehicle_time(1_000_200) == pytest.approx(15.2)
+    assert c.observe(1_000_300, 5.3, "ATTITUDE") is Stamp.CURRENT
+    assert c.now(5.3) == pytest.approx(15.3)
 
 
 @pytest.mark.parametrize("burst_every", [1, 40])
 def test_a_100x_simulator_is_never_a_forward_jump(burst_every: int) -> None:
-    """Stamps 100x faster than the monotonic clock, also arriving in bursts of 1 s of sim time."""
-    c = VehicleClock()
+    """Stamps 100x faster than the monotonic clock, also arriving in bursts of 1 s of sim time
+    (rate_max 200: twice the speed-up, as docs/config.md advises)."""
+    c = VehicleClock(rate_max=200.0)
     for k in range(20_000):  # 500 s of sim time at 40 Hz, 5 s of monotonic time
         mono = 0.00025 * burst_every * (k // burst_every)
         source = "ATTITUDE" if k % 2 else "GLOBAL_POSITION_INT"
         assert c.observe(25 * k, mono, source) is Stamp.CURRENT
     assert c.rate == pytest.approx(100.0, rel=0.05)
-    assert c.candidates_discarded == 0 and c.forward_jumps == 0
+    assert c.candidates_discarded == 0 and c.forward_jumps == 0 and c.over_rate_max == 0
 
 
 # -- the stub's PX4 stream, stale ATTITUDE_TARGET included -----------------------------------------
@@ -314,3 +320,253 @@ def test_decoder_on_the_stub_px4_stream_sees_no_false_reboot() -> None:
     assert samples(events)[-1].t_s == pytest.approx(
         h.messages("GLOBAL_POSITION_INT")[-1].time_boot_ms / 1000.0
     )
+
+
+# -- hostile stamps from the pinned ids: time bounded by the monotonic clock (issue 11) ----------
+RATE_MAX = 20.0
+SOURCES = ("ATTITUDE", "GLOBAL_POSITION_INT", "SYSTEM_TIME")
+Event = tuple[float, int, str]  # (arrival mono s, time_boot_ms, message type)
+
+
+def genuine(rng: np.random.Generator, rate: float, seconds: float, boot0_ms: int) -> list[Event]:
+    """A live autopilot: 50 Hz state messages at ``rate`` x real time, up to 5 ms late."""
+    return [
+        (0.02 * k + rng.uniform(0.0, 0.005), boot0_ms + round(20_000 * rate * k) // 1000, s)
+        for k in range(round(seconds * 50))
+        for s in (SOURCES[k % 3],)
+    ]
+
+
+def bursts(rng: np.random.Generator, seconds: float, offset_ms: Any, n: int) -> list[Event]:
+    """``n`` forged bursts: 3-5 agreeing stamps of 2-3 types spanning 0.2-0.4 s, all at once."""
+    out: list[Event] = []
+    for _ in range(n):
+        mono = rng.uniform(0.5, seconds)
+        base = int(offset_ms(rng, mono))
+        for j in range(int(rng.integers(3, 6))):
+            out.append((mono + 1e-6 * j, max(0, base + 100 * j), SOURCES[j % 3]))
+    return out
+
+
+def hostile(kind: str, rng: np.random.Generator, rate: float) -> list[Event]:
+    """One hostile sequence of ``kind`` (mixed with a genuine stream where it says so)."""
+    seconds = 30.0
+    live = genuine(rng, rate, seconds, 100_000)
+    hour_ms = 3_600_000
+    if kind == "genuine":
+        return live
+    if kind == "forward_hours":
+        forged = bursts(
+            rng, seconds, lambda r, m: 100_000 + rate * m * 1e3 + r.uniform(1, 9) * hour_ms, 12
+        )
+        return sorted(live + forged)
+    if kind == "backward":
+        forged = bursts(rng, seconds, lambda r, m: r.uniform(0.0, 99_000.0), 12)
+        return sorted(live + forged)
+    if kind == "alternating":
+        ahead = int(rng.uniform(5.0, 5000.0) * 1000) * int(rng.choice([-1, 1]))
+        forged = [
+            (m + 1e-4, max(0, ms + ahead), SOURCES[(i + 1) % 3])
+            for i, (m, ms, _) in enumerate(live)
+        ]
+        return sorted(
+            live + forged + bursts(rng, seconds, lambda r, m: 100_000 + ahead + rate * m * 1e3, 6)
+        )
+    if kind == "slack_steps":
+        # Each stamp 1.9 s past the last, 100 per second: every step inside the old per-stamp
+        # window (forward_slack_s 2 s), 190 s of stamps per second together. Alone, then mixed.
+        steps = [
+            (0.01 * k, 100_000 + 1900 * k, SOURCES[k % 3]) for k in range(round(seconds * 100))
+        ]
+        return steps if rng.integers(2) else sorted(live + [(m + 1e-4, b, s) for m, b, s in steps])
+    if kind == "accelerating":
+        # Alone on the link: stamps whose rate grows 1.9x per 3 s window (just under the rate
+        # estimate's forward_rate_factor), as if the vehicle sped up without end.
+        out, boot_ms, r = [], 100_000.0, rate
+        for k in range(round(seconds * 50)):
+            r = rate * 1.9 ** (0.02 * k / 3.0)
+            boot_ms += 20.0 * r
+            out.append((0.02 * k, int(boot_ms), SOURCES[k % 3]))
+        return out
+    if kind == "mixed":
+        forged = []
+        for _ in range(400):
+            m = float(rng.uniform(0.0, seconds))
+            move = int(rng.integers(4))
+            true_ms = 100_000 + rate * m * 1e3
+            ms = [
+                true_ms + rng.uniform(1.0, 3.0) * 1e3,
+                rng.uniform(0.0, 2e8),
+                true_ms - rng.uniform(1.5, 90.0) * 1e3,
+                true_ms + rng.uniform(-0.9, 1.9) * 1e3,
+            ][move]
+            forged.append((m, max(0, int(ms)), SOURCES[int(rng.integers(3))]))
+        return sorted(live + forged + bursts(rng, seconds, lambda r, m: r.uniform(0, 2e8), 6))
+    raise AssertionError(kind)
+
+
+def fly_clock(events: list[Event]) -> tuple[VehicleClock, list[tuple[float, float]], list[float]]:
+    """Feed ``events``; return the clock, every (mono, time) handed out, and the now() values."""
+    c = VehicleClock(rate_max=RATE_MAX)
+    handed: list[tuple[float, float]] = []
+    nows: list[float] = []
+    for mono, ms, source in events:
+        if c.observe(ms, mono, source) is not Stamp.PENDING:
+            handed.append((mono, c.vehicle_time(ms)))
+        t = c.now(mono + 1e-4)
+        handed.append((mono + 1e-4, t))
+        nows.append(t)
+    return c, handed, nows
+
+
+def assert_time_bounded(handed: list[tuple[float, float]], slack_s: float) -> float:
+    """x_j - x_i <= RATE_MAX (m_j - m_i) + slack for every i < j; returns the worst margin."""
+    g_min, worst = math.inf, -math.inf
+    for mono, t in handed:
+        g = t - RATE_MAX * mono
+        worst = max(worst, g - g_min)
+        g_min = min(g_min, g)
+    assert worst <= slack_s + 1e-9
+    return worst
+
+
+KINDS = ("forward_hours", "backward", "alternating", "slack_steps", "accelerating", "mixed")
+
+
+@pytest.mark.parametrize("kind", ("genuine", *KINDS))
+def test_no_stamp_sequence_moves_time_faster_than_rate_max_or_back(kind: str) -> None:
+    """Seeded sweeps of hostile sequences: now() never decreases, and nothing handed out (now(),
+    the accepted stamps' vehicle_time) runs ahead of RATE_MAX x monotonic elapsed + the slack."""
+    for seed in range(6):
+        rng = np.random.default_rng([11, seed, KINDS.index(kind) + 1 if kind in KINDS else 0])
+        rate = float(rng.choice([1.0, 4.0, 8.0]))
+        c, handed, nows = fly_clock(hostile(kind, rng, rate))
+        assert nows == sorted(nows), (kind, seed)
+        assert_time_bounded(handed, VehicleClock().burst_slack_s)
+        assert c.rate <= RATE_MAX
+        counted = c.reboots + c.forward_jumps + c.candidates_discarded + c.over_rate_max
+        if kind == "genuine":
+            # The control: nothing counted, time on the stamps (50 Hz, up to 5 ms late).
+            assert counted == 0
+            assert nows[-1] == pytest.approx(100.0 + rate * 30.0, abs=0.1 * rate + 0.05)
+        else:
+            assert counted > 0, (kind, seed)  # every attack leaves a counted reason
+
+
+def test_forged_bursts_hours_ahead_are_absorbed_and_time_runs_on_at_the_real_rate() -> None:
+    rng = np.random.default_rng(3)
+    events = hostile("forward_hours", rng, 1.0)
+    c, _, nows = fly_clock(events)
+    assert c.forward_jumps > 0  # the bursts confirmed (3 agreeing stamps of 2 types)...
+    assert c.reboots > 0  # ...and the live base came back as a "reboot", each time absorbed
+    # 30 s of monotonic time moved the time handed out by 30 s, not by hours: each confirmed
+    # burst adds at most its own spread (the stamps after the confirming one, <= 0.4 s).
+    assert 29.9 <= nows[-1] - nows[0] <= 30.0 + 12 * 0.4
+
+
+def test_stamps_stepping_within_the_slack_are_capped_and_counted() -> None:
+    """Before rate_max, 1.9 s steps at 100 Hz ran time 190x real."""
+    steps = [(0.01 * k, 100_000 + 1900 * k, SOURCES[k % 3]) for k in range(3000)]
+    c, _, nows = fly_clock(steps)
+    assert c.over_rate_max > 0
+    assert nows[-1] - nows[0] <= RATE_MAX * 30.0 + c.burst_slack_s
+
+
+def test_a_walked_up_rate_stays_below_rate_max() -> None:
+    rng = np.random.default_rng(5)
+    c, _, nows = fly_clock(hostile("accelerating", rng, 1.0))
+    # The estimate follows the stamps up (6.6x after 20 s) until they outrun what the bound
+    # lets it believe; from then on they are candidates (1.9 ** 10 = 613x by 30 s), counted.
+    assert 3.0 < c.rate <= RATE_MAX
+    assert c.over_rate_max + c.forward_jumps > 0 and c.candidates_discarded > 100
+    assert nows[-1] - nows[0] <= RATE_MAX * 30.0 + c.burst_slack_s
+
+
+def test_a_simulator_faster_than_rate_max_runs_at_rate_max_and_says_so() -> None:
+    """Misconfigured (100x against rate_max 20): time is bounded, and the counters show it."""
+    c = VehicleClock(rate_max=20.0)
+    for k in range(4000):  # 100 s of sim time in 1 s
+        c.observe(25 * k, 0.00025 * k, SOURCES[k % 2])
+    assert c.rate <= 20.0
+    assert c.over_rate_max > 0 and c.forward_jumps > 0
+    assert c.now(1.0) <= 20.0 * 1.0 + c.burst_slack_s
+
+
+@pytest.mark.parametrize(("rate", "stall_s"), [(1.0, 8.0), (8.0, 1.0)])
+def test_a_stalled_reader_takes_its_queued_burst_without_a_candidate(
+    rate: float, stall_s: float
+) -> None:
+    """A reader stalled ``stall_s`` gets rate x stall_s of stamps at once (8 s here): within the
+    burst slack, so none is refused and no jump is declared."""
+    c = VehicleClock(rate_max=RATE_MAX)
+    k = 0
+    for k in range(500):  # 10 s at 50 Hz
+        assert c.observe(100_000 + round(20 * rate * k), 0.02 * k, SOURCES[k % 3]) is Stamp.CURRENT
+        c.now(0.02 * k)
+    mono = 0.02 * k + stall_s
+    for j in range(1, round(stall_s * 50) + 1):  # everything queued in the stall, at once
+        stamp = c.observe(100_000 + round(20 * rate * (k + j)), mono, SOURCES[j % 3])
+        assert stamp is Stamp.CURRENT
+    assert (c.over_rate_max, c.forward_jumps, c.candidates_discarded) == (0, 0, 0)
+    assert c.now(mono) == pytest.approx(100.0 + 0.02 * rate * (k + round(stall_s * 50)))
+
+
+def test_rate_max_below_one_is_refused() -> None:
+    with pytest.raises(ValueError, match="rate_max"):
+        VehicleClock(rate_max=0.5)
+    with pytest.raises(ValueError, match="rate_max"):
+        VehicleClock(rate_max=math.nan)
+
+
+# -- the target link cannot move time: its samples are stamped at arrival ---------------------
+def target_gpi(t_ms: int) -> Any:
+    lat, lon, alt = FRAME.to_geodetic(np.array([300.0, -50.0, 2.0]))
+    msg = mav2.MAVLink_global_position_int_message(
+        t_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1e3), 2000, 500, 0, 0, 9000
+    )
+    return wire(msg, sysid=2, compid=1)
+
+
+def follow_target(timestamp_ms: int) -> Any:
+    lat, lon, alt = FRAME.to_geodetic(np.array([300.0, -50.0, 2.0]))
+    msg = mav2.MAVLink_follow_target_message(
+        timestamp_ms,
+        3,
+        round(lat * 1e7),
+        round(lon * 1e7),
+        alt,
+        [5.0, 1.0, 0.0],
+        [0.0] * 3,
+        [1.0, 0.0, 0.0, 0.0],
+        [0.0] * 3,
+        [0.0] * 3,
+        1234567890,
+    )
+    return wire(msg, sysid=2, compid=1)
+
+
+@pytest.mark.parametrize("source", ["global_position_int", "follow_target"])
+def test_target_messages_with_absurd_stamps_change_nothing_about_time(source: str) -> None:
+    """Target fields hours ahead / back (time_boot_ms, FOLLOW_TARGET timestamp, custom_state):
+    the clock is exactly the one of a decoder that never saw them, and each sample is stamped
+    with the vehicle time of its arrival."""
+    d, control = make_decoder(), make_decoder()
+    d.target_source = control.target_source = source
+    make = target_gpi if source == "global_position_int" else follow_target
+    absurd = [0, 1, 3_600_000 * 9, 4_294_967_295, 100_000 - 3_600_000 * 0, 50]
+    got: list[tuple[float, float]] = []
+    for k in range(500):  # 10 s of vehicle stream at 50 Hz, target messages between
+        mono = 0.02 * k
+        for dec in (d, control):
+            dec.handle(attitude(100_000 + 20 * k), mono)
+        if k % 5 == 0:
+            t_ms = absurd[(k // 5) % len(absurd)]
+            for ev in d.handle(make(t_ms), mono + 0.005):
+                assert isinstance(ev, TargetSample)
+                got.append((ev.t_s, control.clock.now(mono + 0.005)))
+        assert d.clock.now(mono + 0.01) == control.clock.now(mono + 0.01)
+    assert len(got) == 100 and all(t == want for t, want in got)
+    c = d.clock
+    assert (c.reboots, c.forward_jumps, c.candidates_discarded, c.over_rate_max) == (0, 0, 0, 0)
+    assert not c.candidate_pending and d.last_time_boot_ms == 100_000 + 20 * 499
+    assert "unconfirmed_time_base" not in d.rejected
