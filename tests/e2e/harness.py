@@ -295,3 +295,12 @@ def assert_never_fought_the_pilot(res: RunResult) -> None:
             assert m.command not in (MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE), m
             if m.command == MAV_CMD_DO_REPOSITION:
                 assert int(m.param2) & 1 == 0, f"DO_REPOSITION with CHANGE_MODE: {m}"
+
+
+def assert_sent_only_allowed(res: RunResult, config: dict[str, Any]) -> None:
+    """Every message sent is in the allow-list of the config's profile and style (issue 11)."""
+    from companion.link.guard import not_allowed_reason
+
+    profile, style = config["vehicle"]["profile"], config["output"]["style"]
+    bad = {r for m in res.sent() if (r := not_allowed_reason(m, profile, style)) is not None}
+    assert not bad, sorted(bad)

@@ -26,6 +26,7 @@ from .harness import (
     Truth,
     assert_never_fought_the_pilot,
     assert_no_envelope_trip,
+    assert_sent_only_allowed,
     free_udp_port,
     run_case,
 )
@@ -81,6 +82,7 @@ def fly(
     assert res.sim_rc == 0
     assert "Traceback" not in res.daemon_log, res.daemon_log[-3000:]
     assert_never_fought_the_pilot(res)
+    assert_sent_only_allowed(res, cfg)  # issue 11: the allow-list, on what really left
     assert_no_envelope_trip(res)  # issue 13: no false alarm in any shipped case
     hb = res.sent("HEARTBEAT")
     assert hb and all(m.type == 18 and m.autopilot == 8 for m in hb)
@@ -413,6 +415,7 @@ def test_tcp_link(tmp_path: Path) -> None:
     )  # fmt: skip
     assert res.daemon_rc == 0, res.daemon_log[-3000:]
     assert_never_fought_the_pilot(res)
+    assert_sent_only_allowed(res, cfg)
     assert_no_envelope_trip(res)
     tr = res.truth
     i0 = engage_index(tr)
