@@ -7,7 +7,10 @@ each GLOBAL_POSITION_INT), the vehicle clock, the pinned autopilot and the targe
 never reads a clock itself: every call carries the arrival time (monotonic seconds).
 Messages that would poison the core (lat = lon = 0, non-finite fields) are refused and counted.
 Only ``CLOCK_SOURCES`` feed the vehicle clock; a state message stamped on a time base the clock
-has not confirmed yet is refused (``rejected["unconfirmed_time_base"]``).
+has not confirmed yet is refused (``rejected["unconfirmed_time_base"]``). A message of
+``BELIEF_TYPES`` from ids that may not change that belief is refused and counted as
+``foreign_<type>`` (``foreign_target_link_<type>`` on the target link): docs/design.md "Hostile
+input".
 """
 
 from __future__ import annotations
@@ -55,6 +58,9 @@ CLOCK_SOURCES = frozenset(
         "SCALED_PRESSURE3",
     }
 )
+# What a message of these types says would change a belief (vehicle state, clock, mode, home,
+# target) if its ids were believed: from any other ids each one is counted as foreign_<type>.
+BELIEF_TYPES = CLOCK_SOURCES | {"HEARTBEAT", "VFR_HUD", "HOME_POSITION", "FOLLOW_TARGET"}
 
 
 @dataclass(frozen=True)
@@ -118,11 +124,15 @@ class LinkDecoder:
         if mtype in ("GLOBAL_POSITION_INT", "FOLLOW_TARGET") and self.target.accepts(sysid, compid):
             return self._target(msg, mtype, mono_s)
         if from_target_link:
+            # Only the target is read there; another id claiming the autopilot (or a target
+            # with the wrong ids) is counted. The target's own heartbeat is not a claim.
+            if mtype in BELIEF_TYPES and not self.target.accepts(sysid, compid):
+                self.rejected["foreign_target_link_" + mtype.lower()] += 1
             return []
         if mtype == "HEARTBEAT":
             return self._heartbeat(msg, sysid, compid, mono_s)
         if not self.pin.is_pinned(sysid, compid):
-            if mtype in ("GLOBAL_POSITION_INT", "ATTITUDE", "HEARTBEAT"):
+            if mtype in BELIEF_TYPES:
                 self.rejected["foreign_" + mtype.lower()] += 1
             return []
         events: list[Decoded] = []
@@ -154,6 +164,12 @@ class LinkDecoder:
     def _heartbeat(self, msg: Any, sysid: int, compid: int, mono_s: float) -> list[Decoded]:
         was_pinned = self.pin.pinned is not None
         if not self.pin.offer_heartbeat(sysid, compid, msg.autopilot, msg.type, mono_s):
+            # Its mode and armed state say nothing about our vehicle. Before latching a
+            # heartbeat is a candidate; refused as one while two are heard, it is counted too.
+            if was_pinned:
+                self.rejected["foreign_heartbeat"] += 1
+            elif self.pin.ambiguous:
+                self.rejected["latch_ambiguous_heartbeat"] += 1
             return []
         events: list[Decoded] = []
         if not was_pinned:

@@ -18,9 +18,12 @@ _NON_VEHICLE_TYPES = frozenset({6, 18, 26, 27, 30, 31, 32, 33, 34, 35, 36, 37, 3
 class AutopilotPin:
     """Pinned (sysid, compid), or the latching rule when ``sysid`` is None.
 
-    Latching needs ``min_heartbeats`` heartbeats from one candidate and no other candidate heard
-    within ``window_s`` (monotonic seconds handed in): two autopilots on the link are refused,
-    never guessed between.
+    Latching needs ``min_heartbeats`` heartbeats from one candidate spanning ``min_span_s``, and
+    no other candidate heard within ``window_s`` (monotonic seconds handed in): two autopilots on
+    the link are refused (``ambiguous``), never guessed between. The span is what makes that hold
+    against a heartbeat storm: without it a sender at 100 Hz latched on its first two heartbeats,
+    10 ms, before the real autopilot's 1 Hz heartbeat could be heard; in 1.1 s a second
+    autopilot's heartbeat (MAVLink's nominal 1 Hz, with 10 % for jitter) is heard.
     """
 
     sysid: int | None
@@ -28,7 +31,9 @@ class AutopilotPin:
     exclude_sysids: frozenset[int] = frozenset()
     window_s: float = 3.0
     min_heartbeats: int = 2
-    _candidates: dict[tuple[int, int], tuple[float, int]] = field(default_factory=dict)
+    min_span_s: float = 1.1
+    # (sysid, compid) -> (first, latest heartbeat mono s, count) while heard within window_s
+    _candidates: dict[tuple[int, int], tuple[float, float, int]] = field(default_factory=dict)
     _pinned: tuple[int, int] | None = None
     ambiguous: bool = False
 
@@ -53,12 +58,16 @@ class AutopilotPin:
             return False
         if sysid in self.exclude_sysids:
             return False
-        _, count = self._candidates.get((sysid, compid), (mono_s, 0))
-        self._candidates[(sysid, compid)] = (mono_s, count + 1)
-        recent = {k: v for k, v in self._candidates.items() if mono_s - v[0] <= self.window_s}
+        recent = {k: v for k, v in self._candidates.items() if mono_s - v[1] <= self.window_s}
+        first_s, _, count = recent.get((sysid, compid), (mono_s, mono_s, 0))
+        recent[(sysid, compid)] = (first_s, mono_s, count + 1)
         self._candidates = recent
         self.ambiguous = len(recent) > 1
-        if len(recent) == 1 and recent[(sysid, compid)][1] >= self.min_heartbeats:
+        if (
+            len(recent) == 1
+            and count + 1 >= self.min_heartbeats
+            and mono_s - first_s >= self.min_span_s
+        ):
             self._pinned = (sysid, compid)
             return True
         return False

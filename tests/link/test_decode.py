@@ -210,3 +210,19 @@ def test_clock_follows_a_faster_than_real_time_vehicle() -> None:
     t0 = c.now(399 * 0.02)
     assert c.now(399 * 0.02 + 0.01) - t0 == pytest.approx(0.05, rel=0.05)
     assert c.mono_at(t0 + 0.05) == pytest.approx(399 * 0.02 + 0.01, abs=1e-3)
+
+
+def test_latching_needs_heartbeats_spanning_the_min_span() -> None:
+    """A lone sender latches only once its heartbeats span min_span_s (a 1 Hz autopilot: on its
+    second or third), so a storm cannot latch before another autopilot's 1 Hz one is heard."""
+    pin = AutopilotPin(None, 1)
+    assert pin.min_span_s == pytest.approx(1.1)
+    for k in range(110):  # 100 Hz for 1.09 s: not yet
+        assert not pin.offer_heartbeat(9, 1, 3, 1, 0.01 * k * 0.99)
+    assert pin.pinned is None
+    assert pin.offer_heartbeat(9, 1, 3, 1, 1.1)
+    assert pin.pinned == (9, 1)
+    slow = AutopilotPin(None, 1)
+    assert not slow.offer_heartbeat(1, 1, 3, 1, 0.0)
+    assert not slow.offer_heartbeat(1, 1, 3, 1, 1.0)
+    assert slow.offer_heartbeat(1, 1, 3, 1, 2.0)
