@@ -56,6 +56,7 @@ UNSIGNED_ALLOWED_IDS = frozenset({109, 166})
 KEY_LEN = 32
 CREDENTIAL_PREFIX = "credential:"
 STATE_FILE_NAME = "mavlink-signing-timestamp"
+_READ_MAX = 256  # bytes read from the key or state file at most
 
 
 class SigningError(ValueError):
@@ -106,8 +107,9 @@ def load_key(
     env = os.environ if env is None else env
     path = key_path(value, env, key)
     try:
-        data = path.read_bytes()
-        mode = path.stat().st_mode
+        with path.open("rb") as f:  # bounded: a device path (/dev/zero) must not hang the start
+            data = f.read(_READ_MAX)
+            mode = os.fstat(f.fileno()).st_mode
     except OSError as exc:
         raise SigningError(f"{key}: cannot read the key file {path}: {exc.strerror}") from None
     if len(data) == KEY_LEN:
@@ -166,7 +168,8 @@ class TimestampStore:
     def load(self) -> int | None:
         """The stored timestamp, or None (with a warning) when missing or unreadable."""
         try:
-            text = self.path.read_text(encoding="ascii")
+            with self.path.open("rb") as f:
+                text = f.read(_READ_MAX).decode("ascii")
         except FileNotFoundError:
             _log.warning("signing timestamp file %s is missing: starting from the clock", self.path)
             return None

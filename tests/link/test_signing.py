@@ -454,6 +454,10 @@ def test_bad_key_files_are_refused_without_their_content(
 def test_missing_and_loose_key_files(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     with pytest.raises(SigningError, match=r"link.signing_key_file: cannot read the key file"):
         load_key(str(tmp_path / "absent"))
+    with pytest.raises(SigningError, match=r"cannot read the key file .*: Is a directory"):
+        load_key(str(tmp_path))
+    with pytest.raises(SigningError, match=r"/dev/zero \(256 bytes\) must hold exactly 32"):
+        load_key("/dev/zero")  # read bounded: no hang, no memory blow-up
     loose = tmp_path / "loose"
     loose.write_bytes(KEY)
     loose.chmod(0o644)
