@@ -407,6 +407,37 @@ def test_daemon_signs_drops_spoofed_frames_persists_and_never_logs_the_key(
     assert KEY.hex() not in repr(ap_guard)
 
 
+def test_daemon_saves_the_timestamp_every_30_s_and_after_a_followed_jump(tmp_path: Path) -> None:
+    mono, wall = [100.0], [WALL_S]
+    daemon = Daemon(
+        _signed_config(tmp_path, 9),
+        core_factory=ScriptedCore,
+        monotonic=lambda: mono[0],
+        wall_clock=lambda: wall[0],
+    )
+    daemon.open()
+    try:
+        store = daemon.signing_store
+        assert store is not None and store.saves == 1  # at start
+        for dt_s, saves in ((10.0, 1), (19.0, 1), (1.5, 2), (29.0, 2), (1.5, 3)):
+            mono[0] += dt_s
+            wall[0] += dt_s
+            daemon._signing_housekeeping(mono[0])
+            assert store.saves == saves, (dt_s, saves)
+        # saved at the clock (pymavlink alone would have added 1 per frame sent)
+        assert store.load() == clock_timestamp(wall[0])
+        # a verified peer's stamp followed far ahead: saved at once, not 30 s later
+        guard = daemon.signing[0]
+        jumped = guard.timestamp + RESTORE_MARGIN
+        guard._set_timestamp(jumped)
+        mono[0] += 0.1
+        daemon._signing_housekeeping(mono[0])
+        assert store.saves == 4 and store.load() == jumped
+    finally:
+        daemon.close()
+    assert store.saves == 5
+
+
 # -- the key file and the config keys -------------------------------------------------------
 
 
