@@ -48,11 +48,11 @@ from companion.geometry.frames import (
     heading_to_yaw_ned,
     quat_ned_frd_to_body_to_enu,
 )
-from companion.guidance import time_optimal
+from companion.guidance import plan_commit, time_optimal
 from companion.guidance.lyapunov2d import turn_rate as lyap2d_turn_rate
 from companion.guidance.lyapunov3d import body_rates
 from companion.guidance.lyapunov_tstar import time_to_band_2d, time_to_band_3d
-from companion.guidance.time_optimal import fly_segments, plan_to_circle
+from companion.guidance.time_optimal import Segment, fly_segments, plan_to_circle
 from companion.validation import direction_sign, finite, positive
 from companion.vehicle_forecast import (
     MAX_DEAD_RECKON_S,
@@ -172,6 +172,9 @@ class Tracker:
         self._solved_t_s: float | None = None
         self._solved_at_s = 0.0  # t + t* of the last re-solve: C's time, fixed while t* counts down
         self._solved_kind = ""
+        self._last_plan: tuple[Segment, ...] = ()  # the last time-optimal plan computed
+        self._commit: plan_commit.Commitment | None = None  # the plan kept across a jump of T
+        self._committed = False  # the last re-solve kept it: fly its pieces, not the feedback
         self._commands: list[tuple[float, float]] = []  # (time issued, turn rate), recent
         # lyapunov3d on a path: the law's own roll about the real nose (see _law_attitude)
         self._law_roll_rad: float | None = None
@@ -210,6 +213,9 @@ class Tracker:
         self._accel_t_s = None
         self._solved_t_s = None
         self._solved_kind = ""
+        self._last_plan = ()
+        self._commit = None
+        self._committed = False
         self._commands = []
         self._law_roll_rad = None
         self._law_roll_rate = 0.0
@@ -229,6 +235,7 @@ class Tracker:
             plan = plan_to_circle(
                 float(rel[0]), float(rel[1]), heading, self._r_min, self._speed, self._dir, radius_m
             )
+            self._last_plan = plan.segments
             return plan.time_s, plan.kind
         if law == "lyapunov2d":
             t = time_to_band_2d(
@@ -381,6 +388,12 @@ class Tracker:
                 t_star, centre, converged, iterations, kind = self._solve_t_star(
                     tp, pos, heading, attitude, r, predict, wind, altitude_m
                 )
+                if g.law == "time-optimal" and flies_law:
+                    kept = self._keep_commitment(
+                        tp, t_star, kind, pos, heading, r, predict, wind, altitude_m
+                    )
+                    if kept is not None:
+                        t_star, centre, kind = kept
                 self._solved_t_s, self._solved_kind = t, kind
                 self._solved_at_s = tp + t_star
             if (
@@ -411,7 +424,13 @@ class Tracker:
 
         rel = pos - centre
         if hold_turn is not None:
+            self._commit, self._committed = None, False
             turn, body = hold_turn, None
+        elif self._committed and self._commit is not None:
+            turn, body = (
+                plan_commit.turn_rate(self._commit, t + lead, 1.0 / self._cfg.output.rate_hz),
+                None,
+            )
         else:
             turn, body = self._command(rel, heading, attitude, r, v_c)
         self._prev_turn_rate = turn
@@ -471,6 +490,39 @@ class Tracker:
         if not math.isfinite(self._prev_t_star_s):
             return 0.0
         return max(self._prev_t_star_s - (t - self._prev_t_s), 0.0)
+
+    def _keep_commitment(
+        self,
+        tp: float,
+        t_star: float,
+        kind: str,
+        pos: Vec3,
+        heading: float,
+        r: float,
+        predict: Predictor,
+        wind: Vec3,
+        altitude_m: float | None,
+    ) -> tuple[float, Vec3, str] | None:
+        """After a re-solve at plan time ``tp``: keep the last plan if T jumped past what it had
+        left and it still ends on C from here (``plan_commit``); else adopt the new plan.
+        Returns the kept plan's (t*, centre, kind), or None."""
+        commit = self._commit
+        if commit is not None and math.isfinite(t_star):
+            left_s = commit.remaining_time_s(tp)
+            if t_star > left_s + plan_commit.JUMP_S:
+                centre = self._centre(tp, left_s, predict, wind, altitude_m)
+                rel = pos - centre
+                x, y = float(rel[0]), float(rel[1])
+                if plan_commit.keeps(commit, tp, x, y, heading, self._speed, r, self._sign):
+                    self._committed = True
+                    return left_s, centre, commit.kind
+        self._committed = False
+        self._commit = (
+            plan_commit.Commitment(tp, self._last_plan, kind)
+            if math.isfinite(t_star) and self._last_plan
+            else None
+        )
+        return None
 
     def _solve_t_star(
         self,
