@@ -62,6 +62,9 @@ _MAX_WAIT_S = 0.05
 # Spacing of vehicle samples: the median of this many recent stamp differences, so one gap or
 # one burst (a late stream catching up) does not switch the scheduling mode.
 _INTERVAL_WINDOW = 15
+# Messages parsed between two step checks (~3 ms of pymavlink), and chunks per poll.
+POLL_CHUNK = 100
+POLL_CHUNKS = 20
 SIGNING_STATS_PERIOD_S = 60.0  # the signing counters are logged this often when they changed
 
 
@@ -354,9 +357,18 @@ class Daemon:
             time.sleep(min(timeout_s, 0.01))  # a connection being reopened
 
     def _poll(self, mono: float) -> None:
+        """Read what is waiting, ``POLL_CHUNK`` messages at a time with a step check between
+        chunks: a flood of other systems' traffic (issue 11: 10,000 msg/s) is parsed around
+        the control steps instead of ahead of them (at most ``POLL_CHUNKS`` chunks per call)."""
         assert self.autopilot is not None
-        for msg in self.autopilot.recv_all():
-            self._dispatch(self.decoder.handle(msg, mono), mono)
+        for _ in range(POLL_CHUNKS):
+            msgs = self.autopilot.recv_all(POLL_CHUNK)
+            for msg in msgs:
+                self._dispatch(self.decoder.handle(msg, mono), mono)
+            if not msgs:
+                break
+            mono = self._mono()
+            self._maybe_step(mono)
         if self.target_link is not None:
             for msg in self.target_link.recv_all():
                 self._dispatch(self.decoder.handle(msg, mono, from_target_link=True), mono)
@@ -398,6 +410,7 @@ class Daemon:
             self._last_hb_rx_mono = mono
             if first:
                 self.autopilot.set_source_system(ev.sysid)
+                self.autopilot.pin_peer(ev.sysid, ev.compid)
                 if self.target_link is not None:
                     self.target_link.set_source_system(ev.sysid)
                 _log.info("first heartbeat from autopilot %d/%d", ev.sysid, ev.compid)
@@ -482,6 +495,8 @@ class Daemon:
             return
         t = clock.now(mono)
         last = self._last_step_t
+        if last is not None and t <= last:
+            return  # the clock is held (stamps behind a time already handed out): no step twice
         fresh = self._fresh_arrival is not None
         sample_t = self._last_sample_t
         if last is None:
@@ -609,6 +624,18 @@ class Daemon:
             c50,
             c99,
             rej or "nothing",
+        )
+        clk = self.decoder.clock
+        estimator = getattr(self.core, "estimator", None)  # a test's stand-in core has none
+        est = {k: v for k, v in getattr(estimator, "rejections", {}).items() if v}
+        _log.info(
+            "vehicle clock: %d reboot(s), %d forward jump(s), %d candidate base(s) discarded, "
+            "%d stamp(s) over time_rate_max; target samples refused: %s",
+            clk.reboots,
+            clk.forward_jumps,
+            clk.candidates_discarded,
+            clk.over_rate_max,
+            est or "none",
         )
         if self.signing:
             _log.info("signing: %s", _counts_text(self.signing_counts()))

@@ -6,6 +6,10 @@ both are set here explicitly. Every packet sent or received is handed to ``on_pa
 bytes, sent flag) so the daemon can write the tlog. A connection that fails (a serial device
 unplugged, a TCP peer gone) is reopened by :meth:`reopen`; UDP just keeps listening.
 
+Listening on UDP (``udpin:``), pymavlink sends every frame to every address that ever sent it
+one (``mavudp.write``): a flood or a spoofer on the port would get our setpoints too. Once the
+autopilot is pinned (:meth:`pin_peer`) frames go only to the addresses its own frames came from.
+
 With a :class:`~companion.link.signing.SignatureGuard` every frame sent is signed and only
 verified frames (and RADIO_STATUS / RADIO) come out of :meth:`recv_all`; the guard is installed
 again on every reopened pymavlink object, so its timestamp and stream table carry over.
@@ -18,6 +22,7 @@ import os
 os.environ["MAVLINK20"] = "1"
 
 import contextlib
+import errno
 import logging
 import time
 from collections.abc import Callable
@@ -33,6 +38,7 @@ _log = logging.getLogger(__name__)
 PacketHook = Callable[[bytes, bool], None]
 MAVLINK2_MAGIC = 0xFD
 RETRY_S = 1.0  # between reopen attempts of a failed transport
+MAX_REMEMBERED_SOURCES = 64  # udpin: the (sysid, compid) -> address map before pinning
 
 
 class MavConnection:
@@ -62,6 +68,9 @@ class MavConnection:
         self.failures = 0
         self.sent = 0
         self.received = 0
+        self.peer: tuple[int, int] | None = None  # (sysid, compid) whose addresses we send to
+        self._rx_addr: Any = None  # udpin: the source of the datagram read last
+        self._last_addr: dict[tuple[int, int], Any] = {}  # udpin: (sysid, compid) -> address
         try:
             self.open()
         except Exception as exc:  # the peer or device is not there yet: keep trying
@@ -84,6 +93,8 @@ class MavConnection:
         if float(conn.WIRE_PROTOCOL_VERSION) < 2.0:
             raise RuntimeError(f"{self.connstr}: pymavlink did not load the MAVLink 2 dialect")
         conn.mav.robust_parsing = True
+        if getattr(conn, "udp_server", False):
+            conn.recv = self._udp_server_recv(conn)
         if self.signing is not None:
             self.signing.install(conn)
         self.conn = conn
@@ -95,6 +106,46 @@ class MavConnection:
         """Close and open again after a failure (serial unplugged, TCP reset)."""
         self.close()
         self.open()
+
+    def _udp_server_recv(self, conn: Any) -> Any:
+        """pymavlink's ``mavudp.recv`` for udpin, keeping the source address for
+        :meth:`recv_all` instead of making every sender a destination."""
+
+        def recv(n: int | None = None) -> bytes | str:
+            try:
+                data, addr = conn.port.recvfrom(65535)
+            except OSError as exc:
+                if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+                    return ""
+                raise
+            self._rx_addr = addr
+            return bytes(data)
+
+        return recv
+
+    def _learn_address(self, msg: Any) -> None:
+        """udpin: a frame from the peer (from anyone before it is pinned) makes its datagram's
+        source a destination."""
+        addr, conn = self._rx_addr, self.conn
+        if addr is None or conn is None:
+            return
+        src = (int(msg.get_srcSystem()), int(msg.get_srcComponent()))
+        if self.peer is not None and src != self.peer:
+            return
+        self._last_addr.pop(src, None)
+        self._last_addr[src] = addr
+        while len(self._last_addr) > MAX_REMEMBERED_SOURCES:  # a flood of forged ids
+            del self._last_addr[next(iter(self._last_addr))]
+        conn.clients.add(addr)
+        conn.clients_last_alive[addr] = time.time()
+
+    def pin_peer(self, sysid: int, compid: int) -> None:
+        """From now on send only to the addresses frames of (sysid, compid) come from (udpin)."""
+        self.peer = (sysid, compid)
+        conn = self.conn
+        if conn is not None and getattr(conn, "udp_server", False):
+            addr = self._last_addr.get(self.peer)
+            conn.clients = {addr} if addr is not None else set()
 
     def set_source_system(self, sysid: int) -> None:
         """Take the vehicle's system id once the autopilot is latched."""
@@ -143,6 +194,7 @@ class MavConnection:
                 self.signing.counts["unknown_unverified"] += 1
                 continue
             self.received += 1
+            self._learn_address(msg)
             if self.on_packet is not None:
                 buf = msg.get_msgbuf()
                 if buf:

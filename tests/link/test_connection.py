@@ -86,3 +86,56 @@ def test_tcp_peer_absent_then_present_is_retried_without_raising(monkeypatch: ob
             server.close()
     finally:
         conn.close()
+
+
+def _udp_peer() -> socket.socket:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    return s
+
+
+def _silent(sock: socket.socket, timeout_s: float = 0.3) -> bool:
+    r, _, _ = select.select([sock], [], [], timeout_s)
+    return not r
+
+
+def test_udpin_sends_only_to_the_pinned_autopilots_address() -> None:
+    """pymavlink's udpin answers every address it heard; pinned, only the autopilot's."""
+    probe = _udp_peer()
+    port = probe.getsockname()[1]
+    probe.close()
+    conn = MavConnection(f"udpin:127.0.0.1:{port}", source_system=1)
+    autopilot, spoofer = _udp_peer(), _udp_peer()
+    try:
+        ap_enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+        sp_enc = mav2.MAVLink(None, srcSystem=42, srcComponent=1)
+        hb = mav2.MAVLink_heartbeat_message(1, 3, 0, 0, 4, 3)
+        autopilot.sendto(hb.pack(ap_enc), ("127.0.0.1", port))
+        spoofer.sendto(hb.pack(sp_enc), ("127.0.0.1", port))
+        got: list[object] = []
+        for _ in range(50):
+            got += conn.recv_all()
+            if len(got) >= 2:
+                break
+            select.select([], [], [], 0.02)
+        assert len(got) == 2
+        conn.send(heartbeat_message())  # before pinning: both hear us (pymavlink's rule)
+        assert _recv(autopilot) and _recv(spoofer)
+        conn.pin_peer(1, 1)
+        conn.send(heartbeat_message())
+        assert _recv(autopilot)[0] == MAVLINK2_MAGIC
+        assert _silent(spoofer)
+        # the spoofer keeps talking, even with the autopilot's ids from its own address: the
+        # autopilot's address stays ours; a frame with its ids moves it (nothing tells them
+        # apart without signing), a frame of another system never does.
+        spoofer.sendto(hb.pack(sp_enc), ("127.0.0.1", port))
+        for _ in range(20):
+            if conn.recv_all():
+                break
+            select.select([], [], [], 0.02)
+        conn.send(heartbeat_message())
+        assert _recv(autopilot) and _silent(spoofer)
+    finally:
+        conn.close()
+        autopilot.close()
+        spoofer.close()
