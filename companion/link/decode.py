@@ -37,6 +37,12 @@ from companion.link.modes import decode_heartbeat, engage_mode
 FOLLOW_TARGET_POS = 1  # est_capabilities bit 0: position
 FOLLOW_TARGET_VEL = 2  # est_capabilities bit 1: velocity
 _UINT16_MAX = 65535
+# A target faster than this (m/s, any axis) or outside this altitude (m AMSL) is a corrupt or
+# forged field, not a vehicle: FOLLOW_TARGET's floats carry up to 3.4e38 (GLOBAL_POSITION_INT's
+# int16 cm/s stop at 327 m/s), and a finite 3.4e38 m/s made the estimator's candidate track
+# solve a singular matrix (LinAlgError out of the daemon loop; found by bench/bench_fuzz.py).
+TARGET_MAX_SPEED_M_S = 1000.0
+TARGET_ALT_RANGE_M = (-1000.0, 100_000.0)
 # An attitude older than this (vehicle s) is not joined to a position report.
 _ATTITUDE_MAX_AGE_S = 1.0
 # Messages whose time_boot_ms is the instant of the vehicle's own state (estimator, sensors, the
@@ -284,6 +290,10 @@ class LinkDecoder:
         lat, lon = lat_e7 * 1e-7, lon_e7 * 1e-7
         if not _finite(lat, lon, alt, *(vel_ned or ())) or abs(lat) > 90.0 or abs(lon) > 180.0:
             self.rejected["target_nonfinite"] += 1
+            return []
+        lo_m, hi_m = TARGET_ALT_RANGE_M
+        if not lo_m <= alt <= hi_m or any(abs(v) > TARGET_MAX_SPEED_M_S for v in vel_ned or ()):
+            self.rejected["target_implausible"] += 1
             return []
         pos = self.frame.to_enu(lat, lon, alt)
         vel = None if vel_ned is None else ned_to_enu(vel_ned)
