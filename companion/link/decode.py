@@ -43,6 +43,9 @@ _UINT16_MAX = 65535
 # solve a singular matrix (LinAlgError out of the daemon loop; found by bench/bench_fuzz.py).
 TARGET_MAX_SPEED_M_S = 1000.0
 TARGET_ALT_RANGE_M = (-1000.0, 100_000.0)
+# A target report stamped (its own time_boot_ms / timestamp) up to this much behind the last one
+# taken is a reordered packet; further behind, the source restarted its clock.
+TARGET_REORDER_WINDOW_S = 2.0
 # An attitude older than this (vehicle s) is not joined to a position report.
 _ATTITUDE_MAX_AGE_S = 1.0
 # Messages whose time_boot_ms is the instant of the vehicle's own state (estimator, sensors, the
@@ -122,6 +125,7 @@ class LinkDecoder:
         self.last_vehicle: VehicleSample | None = None
         self.last_time_boot_ms = 0
         self.first_fix: tuple[float, float, float] | None = None  # a fallback origin
+        self._target_last: tuple[int, int, int, float] | None = None  # stamp ms, lat, lon, alt
 
     def handle(self, msg: Any, mono_s: float, *, from_target_link: bool = False) -> list[Decoded]:
         """Decode one message that arrived at ``mono_s``; unknown or foreign ones give []."""
@@ -295,7 +299,26 @@ class LinkDecoder:
         if not lo_m <= alt <= hi_m or any(abs(v) > TARGET_MAX_SPEED_M_S for v in vel_ned or ()):
             self.rejected["target_implausible"] += 1
             return []
+        stamp_ms = int(msg.time_boot_ms if mtype == "GLOBAL_POSITION_INT" else msg.timestamp)
+        if self._target_repeat(stamp_ms, lat_e7, lon_e7, alt):
+            return []
         pos = self.frame.to_enu(lat, lon, alt)
         vel = None if vel_ned is None else ned_to_enu(vel_ned)
-        # The target's own stamps come from another clock: its arrival, in vehicle time, is used.
+        # The target's own stamps come from another clock: its arrival, in vehicle time, is used;
+        # they only tell a duplicated or reordered packet (``_target_repeat``).
         return [TargetSample(t_s=self.clock.now(mono_s), pos_enu_m=pos, vel_enu_m_s=vel)]
+
+    def _target_repeat(self, stamp_ms: int, lat_e7: int, lon_e7: int, alt_m: float) -> bool:
+        """True (counted) for a duplicated packet (the last one taken, bit for bit) or one
+        stamped up to ``TARGET_REORDER_WINDOW_S`` behind it (a 0 stamp, a source without a
+        clock, is never judged). Arrival stamps would make both fresh samples for the filter."""
+        last = self._target_last
+        if last is not None and stamp_ms != 0:
+            if (stamp_ms, lat_e7, lon_e7, alt_m) == last:
+                self.rejected["target_duplicate"] += 1
+                return True
+            if last[0] - TARGET_REORDER_WINDOW_S * 1000.0 < stamp_ms < last[0]:
+                self.rejected["target_reordered"] += 1
+                return True
+        self._target_last = (stamp_ms, lat_e7, lon_e7, alt_m)
+        return False

@@ -226,3 +226,27 @@ def test_latching_needs_heartbeats_spanning_the_min_span() -> None:
     assert not slow.offer_heartbeat(1, 1, 3, 1, 0.0)
     assert not slow.offer_heartbeat(1, 1, 3, 1, 1.0)
     assert slow.offer_heartbeat(1, 1, 3, 1, 2.0)
+
+
+def test_duplicated_and_reordered_target_packets_are_refused_by_their_own_stamps() -> None:
+    """Stamped on arrival, a duplicate or a late packet would be a fresh sample: the target's
+    own stamp tells them (counted); a restarted target clock or a 0 stamp is never refused."""
+    d = make_decoder()
+    d.handle(wire(gpi((0, 0, 100), (0, 0, 0), 50_000)), 10.0)
+
+    def target(e_m: float, stamp_ms: int, mono_s: float) -> list[object]:
+        return d.handle(wire(gpi((e_m, 0, 0), (0, 0, 0), stamp_ms), sysid=2), mono_s)
+
+    assert len(target(10.0, 5_000, 10.1)) == 1
+    assert target(10.0, 5_000, 10.15) == []  # the same packet again
+    assert len(target(11.0, 5_200, 10.3)) == 1
+    assert target(10.5, 5_100, 10.35) == []  # overtaken by the 5.2 s one
+    assert d.rejected["target_duplicate"] == 1 and d.rejected["target_reordered"] == 1
+    assert len(target(12.0, 5_200, 10.4)) == 1  # a frozen stamp with a new position: taken
+    assert len(target(0.0, 300, 10.5)) == 1  # 4.9 s behind: the target restarted its clock
+    assert len(target(1.0, 400, 10.6)) == 1
+    assert len(target(1.0, 0, 10.7)) == 1 and len(target(1.0, 0, 10.8)) == 1  # no clock: 0
+    # a forged stamp hours ahead does not lock the genuine stream out
+    assert len(target(2.0, 3_600_000, 10.9)) == 1
+    assert len(target(3.0, 800, 11.0)) == 1
+    assert d.rejected["target_duplicate"] == 1 and d.rejected["target_reordered"] == 1
