@@ -3,7 +3,7 @@
 Scored from the simulator's ground truth. Each case also checks what the daemon sent (its tlog):
 it never armed, never changed modes, never wrote a parameter, and it stopped with exit 0 on
 SIGTERM. Figures are printed (run with ``-s``) for the closing note; bounds are asserted.
-The simulator runs at ``SPEED`` x real time; the shipped configs are used as they are except for
+The simulator runs at ``SPEED`` (8) x real time; the shipped configs are used as they are except for
 the link (a free loopback port) and, where noted, the control rate (the CPU budget at SPEED).
 """
 
@@ -33,7 +33,7 @@ from .harness import (
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(150)]
 
-SPEED = 4.0
+SPEED = 8.0
 R_MIN_M = 80.0
 V_M_S = 20.0
 LAP_S = 2 * math.pi * R_MIN_M / V_M_S
@@ -283,11 +283,7 @@ def test_turning_road(tmp_path: Path) -> None:
 
 
 # --------------------------------------------------------------------------------------------
-# Faults: dropouts, link loss, pilot mode change.
-
-
-def _statustexts(res: RunResult) -> list[str]:
-    return [m.text for m in res.sent("STATUSTEXT")]
+# Faults on PX4: link loss, pilot mode change (ArduPlane: the whole fault list in test_faults_e2e).
 
 
 def _setpoints_after_mode_change(
@@ -311,55 +307,9 @@ def _setpoints_after_mode_change(
     return count
 
 
-def test_ardupilot_dropouts_link_loss_and_pilot_mode_change(tmp_path: Path) -> None:
-    res = fly(tmp_path, "ap_faults.yaml", "ardupilot_hale_time_optimal_rates.yaml", 140.0)
-    log = res.daemon_log
-    texts = _statustexts(res)
-    print("\n  statustexts:", texts)
-    assert "link lost" in log and "link regained" in log
-    # GUIDED is custom_mode 15: no setpoint of any kind once the pilot has left it.
-    n = _setpoints_after_mode_change(
-        res, 15, ("SET_ATTITUDE_TARGET", "COMMAND_INT", "MISSION_ITEM_INT")
-    )
-    assert n == 0
-    # the state went through PREDICTING/HOLDING during the dropout and TRACKING again after
-    steps = (res.dir / "logs" / "steps.csv").read_text()
-    for state in ("TRACKING", "PREDICTING", "LINK_LOST", "DISENGAGED"):
-        assert state in steps, state
-    # re-engaged after the pilot's fresh entry into GUIDED (t = 100 s): setpoints again, and
-    # back on the circle within the time-optimal minimum from there (if the run lasts so long)
-    assert _setpoints_after_reentry(res, 12, 15) > 0
-    tr = res.truth
-    err = tr.radial_error_m(R_MIN_M)
-    i_re = next(
-        i for i in range(len(tr.t_s))
-        if tr.t_s[i] > 100.0 and tr.commands[i].startswith("SET_ATTITUDE_TARGET")
-    )  # fmt: skip
-    x = tr["e_m"][i_re] - tr["tgt_e_m"][i_re]
-    y = tr["n_m"][i_re] - tr["tgt_n_m"][i_re]
-    t_opt = plan_to_circle(x, y, tr["heading_rad"][i_re], R_MIN_M, speed_m_s=V_M_S).time_s
-    by = tr.t_s[i_re] + 1.1 * t_opt + 3.0
-    report("ardupilot faults", error_at_reentry_m=float(err[i_re]), t_opt_from_reentry_s=t_opt)
-    assert tr.modes[-1] == "GUIDED"
-    if by < tr.t_s[-1]:
-        assert np.min(np.abs(err[tr.t_s <= by][i_re:])) < 0.1 * R_MIN_M
-
-
-def _setpoints_after_reentry(res: RunResult, away_mode: int, engage_mode: int) -> int:
-    """Setpoints sent after a HEARTBEAT showed ``engage_mode`` again following ``away_mode``."""
-    seen_away = back = False
-    count = 0
-    for _, sent, m in res.tlog:
-        if not sent and m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1:
-            seen_away = seen_away or m.custom_mode == away_mode
-            back = seen_away and m.custom_mode == engage_mode
-        elif sent and back and m.get_type() == "SET_ATTITUDE_TARGET":
-            count += 1
-    return count
-
-
 def test_px4_link_loss_and_pilot_mode_change(tmp_path: Path) -> None:
-    res = fly(tmp_path, "px4_faults.yaml", "px4_hale_path.yaml", 100.0)
+    # 4x: the 4 s link loss must outlast heartbeat_timeout_s (1 s) of wall time
+    res = fly(tmp_path, "px4_faults.yaml", "px4_hale_path.yaml", 100.0, speed=4.0)
     assert "link lost" in res.daemon_log and "link regained" in res.daemon_log
     offboard = 6 << 16
     n = _setpoints_after_mode_change(
