@@ -155,6 +155,7 @@ class Daemon:
         self._last_stream_req_mono = -math.inf
         self._last_vehicle_mono = -math.inf
         self._first_fix_mono: float | None = None
+        self._track_resets: dict[str, int] = {}
         self._link_lost = False
         self._ready = False
         self._mode: str | None = None
@@ -594,6 +595,20 @@ class Daemon:
         ):
             _log.warning("no HOME_POSITION after %.0f s: origin at the first fix", HOME_WAIT_S)
             self._set_origin(*self.decoder.first_fix, source="the first position fix")
+        self._log_track_resets()
+
+    def _log_track_resets(self) -> None:
+        """One warning per target-track reset (a teleport, a restarted target clock), so the
+        log accounts for each, not only the exit summary's counts."""
+        rejections = getattr(getattr(self.core, "estimator", None), "rejections", None)
+        if rejections is None:
+            return
+        for reason in ("reset_glitch", "reset_backwards"):
+            n = int(rejections.get(reason, 0))
+            seen = self._track_resets.get(reason, 0)
+            if n > seen:
+                _log.warning("target track reset (%s): %d so far", reason, n)
+                self._track_resets[reason] = n
 
     def _request_streams(self, mono: float) -> None:
         pinned = self.decoder.pin.pinned

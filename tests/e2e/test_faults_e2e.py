@@ -284,7 +284,10 @@ def test_every_fault_of_the_list_is_survived(
     t_back = _back_by(res, 360.0, 410.0)
     check(
         "teleport",
-        centre_off < 15.0 and "DISENGAGED" not in s7 and t_back < 400.0,
+        centre_off < 15.0
+        and "DISENGAGED" not in s7
+        and t_back < 400.0
+        and "target track reset (reset_glitch)" in log,
         f"centre within {centre_off:.1f} m of the new target from 368 s; states {sorted(s7)};"
         f" on the new C from {t_back:.1f} s",
     )
