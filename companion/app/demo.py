@@ -95,13 +95,15 @@ def prepare(
     duration_s: float,
     port: int,
     engage_at_s: float = ENGAGE_AT_S,
+    speed: float = 1.0,
 ) -> Prepared:
     """Write the run's scenario and daemon config into ``out_dir`` (a record of what was flown).
 
     Scenario: first vehicle pushes MAVLink to the daemon on ``port`` (``udpout``), lasts
     ``duration_s``, and its pilot selects the engage mode at ``engage_at_s``. Config: the daemon
     listens on ``port``, uses the scenario's origin (so steps.csv and truth.csv share one
-    frame) and writes its logs to ``out_dir``.
+    frame), believes vehicle time up to 2 x ``speed`` x real time (``link.time_rate_max``) and
+    writes its logs to ``out_dir``.
     """
     scenario = _load_yaml(scenario_src)
     vehicles = scenario.get("vehicles")
@@ -123,6 +125,8 @@ def prepare(
     config = _load_yaml(config_src)
     config.setdefault("link", {})["autopilot"] = f"udpin:127.0.0.1:{port}"
     config["link"]["autopilot_sysid"] = sysid
+    rate_max = float(config["link"].get("time_rate_max", 20.0))
+    config["link"]["time_rate_max"] = max(rate_max, 2.0 * speed)
     origin = {
         k_out: scenario[k_in]
         for k_in, k_out in (
@@ -379,7 +383,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             out_dir = _fresh_dir(Path.cwd() / f"companion-demo-{stamp}")
         port = free_udp_port()
-        prep = prepare(out_dir, Path(scenario_src), Path(config_src), args.duration, port)
+        prep = prepare(
+            out_dir, Path(scenario_src), Path(config_src), args.duration, port, speed=args.speed
+        )
     except (DemoError, OSError, yaml.YAMLError) as exc:
         print(f"companion demo: {exc}", file=sys.stderr)
         return 2

@@ -100,3 +100,18 @@ def test_default_output_dirs_never_collide(tmp_path: Path) -> None:
     first, second = demo._fresh_dir(base), demo._fresh_dir(base)
     assert first == base.resolve() and second.name == base.name + "-2"
     assert first.is_dir() and second.is_dir()
+
+
+def test_prepare_lets_the_daemon_believe_the_simulators_speed(tmp_path: Path) -> None:
+    """The clock's rate bound (link.time_rate_max) must allow the demo's --speed, 2x over."""
+    scenario_src = demo.find_file(demo.DEFAULT_SCENARIO)
+    config_src = demo.find_file(demo.DEFAULT_CONFIG)
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    slow = demo.prepare(tmp_path / "a", scenario_src, config_src, 60.0, 40123, speed=4.0)
+    fast = demo.prepare(tmp_path / "b", scenario_src, config_src, 60.0, 40124, speed=50.0)
+    assert yaml.safe_load(slow.config.read_text())["link"]["time_rate_max"] == 20.0
+    assert yaml.safe_load(fast.config.read_text())["link"]["time_rate_max"] == 100.0
+    from companion.config import load_config
+
+    assert load_config(fast.config).link.time_rate_max == 100.0
