@@ -25,7 +25,13 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from tests.link.fuzz_rig import CONFIGS, ReceiveRig, base_corpus, inputs  # noqa: E402
+from tests.link.fuzz_rig import (  # noqa: E402
+    CONFIGS,
+    ReceiveRig,
+    base_corpus,
+    inputs,
+    sweep_frames,
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -38,6 +44,9 @@ def main(argv: list[str] | None = None) -> int:
         "--restamp", type=float, default=0.7,
         help="fraction of clock-source frames given the current stamp (fuzz_rig.restamp)",
     )  # fmt: skip
+    ap.add_argument(
+        "--no-sweep", action="store_true", help="skip the systematic field-poisoning sweep"
+    )
     ap.add_argument("--crashers", type=Path, default=Path("/tmp/companion_fuzz_crashers"))
     args = ap.parse_args(argv)
     # The daemon logs every status text and reboot it is made to believe: not the figures.
@@ -84,6 +93,29 @@ def main(argv: list[str] | None = None) -> int:
             el = time.perf_counter() - t0
             print(f"  {done} inputs, {el:.0f} s, {done / el:.0f} inputs/s", flush=True)
     wall = time.perf_counter() - t0
+    sweep: Counter[str] = Counter()
+    sweep_wall = 0.0
+    if not args.no_sweep:
+        # Each generated frame with one field poisoned, restamped, twice, 50 ms of clean stream
+        # between:
+        # into one daemon per config (state carries over, as in a long attack).
+        frames_ = sweep_frames()
+        ts = time.perf_counter()
+        for name in CONFIGS:
+            rig = ReceiveRig(name)
+            for fr in frames_:
+                before = sum(rig.bad().values())
+                rig.fuzz([fr, fr], restamp_p=1.0)  # twice: a candidate, then its update
+                rig.run_clean(0.05)
+                if sum(rig.bad().values()) != before:
+                    args.crashers.mkdir(parents=True, exist_ok=True)
+                    (args.crashers / f"sweep_{name}_{rig.counts['inputs']}.bin").write_bytes(fr)
+                    crashers += 1
+            sweep.update(rig.bad())
+            sweep["inputs"] += rig.counts["inputs"]
+            sweep["inputs_engaged"] += rig.counts["inputs_engaged"]
+            findings.extend(f"[sweep {name}] {f}" for f in rig.findings[:3])
+        sweep_wall = time.perf_counter() - ts
     bad_keys = (
         "escapes",
         "parser_failures",
@@ -107,6 +139,12 @@ def main(argv: list[str] | None = None) -> int:
         f"({100.0 * totals['inputs_engaged'] / max(1, done):.0f} %), {totals['steps']} control "
         f"steps, {totals['sent']} messages sent"
     )
+    if sweep:
+        print(
+            f"  sweep: {sweep['inputs']} single-field poisonings over {len(CONFIGS)} configs in "
+            f"{sweep_wall:.0f} s ({100.0 * sweep['inputs_engaged'] / sweep['inputs']:.0f} % "
+            "engaged): " + ", ".join(f"{k} {sweep[k]}" for k in bad_keys)
+        )
     rej = sorted(
         ((k[9:], v) for k, v in totals.items() if k.startswith("rejected:")), key=lambda x: -x[1]
     )
@@ -114,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  crashers written: {crashers} -> {args.crashers}" if crashers else "  crashers: none")
     for f in findings[:20]:
         print("   ", f)
-    return 1 if any(totals[k] for k in bad_keys) or hangs else 0
+    return 1 if any(totals[k] + sweep[k] for k in bad_keys) or hangs else 0
 
 
 if __name__ == "__main__":

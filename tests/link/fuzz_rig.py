@@ -348,7 +348,8 @@ class ReceiveRig:
         for d in datagrams:
             self.mono_s += dt_s
             if restamp_p > 0.0 and self._rng.random() < restamp_p:
-                d = restamp(d, self._boot_ms() - self._rng.randrange(50))
+                late_ms = self._rng.randrange(50) if d[5:7] == bytes(AUTOPILOT) else 0
+                d = restamp(d, self._boot_ms() - late_ms)
             self.feed([*self.clean_datagrams(), d])
             self.counts["inputs"] += 1
             if self.daemon.state in ENGAGED:
@@ -476,22 +477,29 @@ _STAMP_OFFSET = {2: 8, 26: 0, 29: 0, 30: 0, 31: 0, 32: 0, 33: 0, 116: 0, 129: 0,
 
 def restamp(frame: bytes, time_boot_ms: int) -> bytes:
     """``frame`` stamped ``time_boot_ms`` (CRC re-computed) if it is a CRC-valid clock-source
-    frame of the autopilot; otherwise unchanged. A stale stamp is refused at the clock
-    (``unconfirmed_time_base``) before any field is looked at: restamped, a mutation reaches
-    the decoder's field checks and the core."""
+    frame of the autopilot or a target report; otherwise unchanged. A stale stamp is refused at
+    the clock (``unconfirmed_time_base``), a repeated target stamp as a duplicate, before any
+    field is looked at: restamped, a mutation reaches the decoder's field checks and the core."""
     parts = split_v2(frame)
     if parts is None:
         return frame
     msgid, payload, sysid, compid, incompat = parts
-    off = _STAMP_OFFSET.get(msgid)
+    if (sysid, compid) == AUTOPILOT and msgid in _STAMP_OFFSET:
+        off, fmt = _STAMP_OFFSET[msgid], "<I"
+    elif (sysid, compid) == TARGET and msgid in (33, 144):
+        # the target's own stamp: only duplicates and reordering are judged by it
+        off, fmt = 0, "<I" if msgid == 33 else "<Q"
+    else:
+        return frame
     n = len(payload)
-    if off is None or (sysid, compid) != AUTOPILOT or n < off + 4 or len(frame) < 12 + n:
+    size = struct.calcsize(fmt)
+    if n < off + size or len(frame) < 12 + n:
         return frame
     head = dict(sysid=sysid, compid=compid, seq=frame[4], incompat=incompat, compat=frame[3])
     if reframe(msgid, payload, **head) != frame[: 12 + n]:
         return frame  # a CRC failure stays one
     p = bytearray(payload)
-    p[off : off + 4] = struct.pack("<I", time_boot_ms & 0xFFFFFFFF)
+    p[off : off + size] = struct.pack(fmt, time_boot_ms & 0xFFFFFFFF)
     return reframe(msgid, bytes(p), **head) + frame[12 + n :]
 
 
@@ -578,6 +586,28 @@ def mutate(frame: bytes, rng: random.Random, corpus: list[bytes]) -> list[bytes]
         return [bytes([rng.choice((0xFD, 0xFE))]) + junk if rng.random() < 0.5 else junk]
     # a header that promises more than comes
     return [bytes(b[:10]) + rng.randbytes(rng.randrange(8))]
+
+
+def sweep_frames() -> list[bytes]:
+    """Every generated MAVLink 2 frame with one field poisoned at a time: each aligned 32-bit
+    word set to each of the poison words, each 16-bit word to each 16-bit one (zero-padded to
+    the full payload). Systematic where :func:`mutate` is random; the FOLLOW_TARGET crasher
+    (a finite 3.4e38 m/s velocity) was found this way."""
+    out = []
+    for f in generated_frames():
+        parts = split_v2(f)
+        if parts is None:
+            continue
+        msgid, payload, sysid, compid, _ = parts
+        full = bytes(payload) + bytes(max(0, mav2.mavlink_map[msgid].unpacker.size - len(payload)))
+        for off in range(0, len(full) - 1, 2):
+            words = [struct.pack("<H", w) for w in _WORDS16]
+            if off % 4 == 0 and off + 4 <= len(full):
+                words = [struct.pack("<I", w) for w in _WORDS32] + words
+            for w in words:
+                p = full[:off] + w + full[off + len(w) :]
+                out.append(reframe(msgid, p, sysid=sysid, compid=compid))
+    return out
 
 
 def base_corpus() -> list[bytes]:
