@@ -109,12 +109,14 @@ def _vehicle(data: Any, path: str, source: str, origin: Origin, index: int) -> V
     roll_limit = r.number("roll_limit_deg", 30.0, 5.0, 80.0)
     if model == "hale":
         bank_lag = r.number("bank_lag_s", 0.0, 0.0, 10.0)
+        bank_delay = r.number("bank_delay_s", 0.0, 0.0, 2.0)
         eff = r.number("turn_efficiency", 1.0, 0.1, 1.0)
         r.refuse("body_rate_limits_rad_s", "model male only")
     else:
         r.refuse("bank_lag_s", "model hale only")
+        r.refuse("bank_delay_s", "model hale only")
         r.refuse("turn_efficiency", "model hale only")
-        bank_lag, eff = 0.0, 1.0
+        bank_lag, bank_delay, eff = 0.0, 0.0, 1.0
     # The tightest turn the bank limit allows: r = V^2 / (eff g tan(phi_max)).
     r_bank = airspeed**2 / (eff * G_M_S2 * math.tan(math.radians(roll_limit)))
     r_min = r.number("r_min_m", r_bank, 1.0, 100000.0)
@@ -170,6 +172,7 @@ def _vehicle(data: Any, path: str, source: str, origin: Origin, index: int) -> V
         roll_limit_deg=roll_limit,
         r_min_m=r_min,
         bank_lag_s=bank_lag,
+        bank_delay_s=bank_delay,
         turn_efficiency=eff,
         body_rate_limits_rad_s=limits,
         mode=mode,

@@ -117,6 +117,7 @@ class VehicleSpec:
     roll_limit_deg: float = 30.0
     r_min_m: float = _DEFAULT_R_MIN_M
     bank_lag_s: float = 0.0
+    bank_delay_s: float = 0.0  # a dead time before the lag (the roll loop, the EKF, the stream)
     turn_efficiency: float = 1.0
     body_rate_limits_rad_s: tuple[float, float, float] = (_DEFAULT_U_MAX,) * 3
     mode: str = "LOITER"
@@ -134,6 +135,7 @@ class VehicleSpec:
             "r_min_m": self.r_min_m > 0.0,
             "roll_limit_deg": 0.0 < self.roll_limit_deg < 90.0,
             "bank_lag_s": self.bank_lag_s >= 0.0,
+            "bank_delay_s": self.bank_delay_s >= 0.0,
             "turn_efficiency": self.turn_efficiency > 0.0,
             "body_rate_limits_rad_s": len(self.body_rate_limits_rad_s) == 3
             and all(x > 0.0 for x in self.body_rate_limits_rad_s),
@@ -143,7 +145,8 @@ class VehicleSpec:
         for name, ok in checks.items():
             if not ok:
                 raise ValueError(f"VehicleSpec.{name} is invalid: {getattr(self, name)!r}")
-        for name in ("airspeed_m_s", "r_min_m", "bank_lag_s", "turn_efficiency", "heading_deg"):
+        for name in ("airspeed_m_s", "r_min_m", "bank_lag_s", "bank_delay_s", "turn_efficiency",
+                     "heading_deg"):  # fmt: skip
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"VehicleSpec.{name} must be finite, got {getattr(self, name)!r}")
 

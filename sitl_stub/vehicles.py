@@ -16,6 +16,7 @@ ArduPlane does with forced attitudes (:class:`HaleInputs`, :class:`HaleVehicle`)
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -171,10 +172,11 @@ class HaleVehicle:
     """Dubins vehicle, eq. 2.1, with a longitudinal state (height h, airspeed V) and a rudder.
 
     Horizontal (eq. 2.1): bank command (rad, > 0 right wing down, clipped to roll_limit_deg) ->
-    first-order lag (time constant bank_lag_s, exact) -> turn rate -(eff g tan(bank) + a_r
-    delta (V / V_t)^2) / V clipped to +-V / r_min -> exact circular arc of the horizontal air
-    path (speed V cos(gamma)), plus wind * dt. While the bank is still settling the step's arc
-    uses the Simpson mean of the turn rate over the step (exact once settled, and without lag).
+    a dead time of bank_delay_s (whole physics steps) -> first-order lag (time constant
+    bank_lag_s, exact) -> turn rate -(eff g tan(bank) + a_r delta (V / V_t)^2) / V clipped
+    to +-V / r_min -> exact circular arc of the horizontal air path (speed V cos(gamma)), plus
+    wind * dt. While the bank is still settling the step's arc uses the Simpson mean of the
+    turn rate over the step (exact once settled, and without lag).
     With nothing longitudinal moving (h at TECS's demand, V = V_t the trim airspeed, rudder 0,
     pitch not forced) this is the constant-speed level model, arcs exact.
 
@@ -231,6 +233,7 @@ class HaleVehicle:
         self._pos = np.array(spec.start_enu_m, dtype=float)
         self._heading = wrap_pi(math.radians(spec.heading_deg))
         self._bank = 0.0
+        self._bank_cmds: deque[float] = deque()  # the dead time's commands, oldest first
         self._bank_rate = 0.0
         self._turn_rate = 0.0
         self._wind = np.zeros(3)
@@ -330,6 +333,12 @@ class HaleVehicle:
         if self._stuck_bank is not None:
             bank_cmd_rad = self._stuck_bank
         cmd = max(-self._roll_limit, min(self._roll_limit, bank_cmd_rad))
+        if self.spec.bank_delay_s > 0.0:
+            self._bank_cmds.append(cmd)
+            steps = round(self.spec.bank_delay_s / dt_s)
+            cmd = self._bank_cmds[0] if len(self._bank_cmds) > steps else self._bank
+            while len(self._bank_cmds) > steps:
+                self._bank_cmds.popleft()
         b0 = self._bank
         tau = self.spec.bank_lag_s
         if tau > 0.0:

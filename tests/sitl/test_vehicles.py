@@ -108,6 +108,22 @@ def test_turn_rate_limit_and_roll_limit() -> None:
     assert t.turn_rate_rad_s == pytest.approx(-20.0 / 80.0)  # clipped to V / r_min
 
 
+def test_bank_delay_is_a_dead_time_before_the_lag() -> None:
+    """bank_delay_s: the step response of the lag, shifted by the dead time (whole steps)."""
+    tau, delay, cmd, dt = 0.25, 0.4, 0.3, 0.02
+    veh = HaleVehicle(hale_spec(bank_lag_s=tau, bank_delay_s=delay, r_min_m=30.0))
+    n_dead = round(delay / dt)
+    for k in range(1, 101):
+        veh.step(dt, ZERO, bank_cmd_rad=cmd)
+        shifted = max(0, k - n_dead)
+        assert veh.truth().roll_rad == pytest.approx(cmd * (1 - math.exp(-shifted * dt / tau)))
+    # a command reversed late is flown late: the bank keeps rising for the dead time
+    peak = veh.truth().roll_rad
+    for _ in range(n_dead):
+        veh.step(dt, ZERO, bank_cmd_rad=-cmd)
+    assert veh.truth().roll_rad >= peak
+
+
 def test_bank_lag_step_response_matches_first_order_closed_form() -> None:
     tau, cmd, v = 0.5, -0.4, 20.0
     spec = hale_spec(bank_lag_s=tau, r_min_m=30.0)
