@@ -195,6 +195,8 @@ class Daemon:
             on_packet=hook,
             name="autopilot",
             signing=ap_guard,
+            profile=self.config.vehicle.profile,
+            style=self.config.output.style,
         )
         if self.config.target.link:
             self.target_link = MavConnection(
@@ -204,6 +206,8 @@ class Daemon:
                 on_packet=hook,
                 name="target",
                 signing=target_guard,
+                profile=self.config.vehicle.profile,
+                style=self.config.output.style,
             )
         _log.info(
             "connected %s (profile %s, style %s, law %s, %.0f Hz)%s",

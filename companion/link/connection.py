@@ -53,11 +53,15 @@ class MavConnection:
         on_packet: PacketHook | None = None,
         name: str = "autopilot",
         signing: SignatureGuard | None = None,
+        profile: str | None = None,
+        style: str | None = None,
     ) -> None:
         if not connstr:
             raise ValueError(f"connstr must be a pymavlink connection string, got {connstr!r}")
         self.connstr = connstr
         self.name = name
+        # What the allow-list admits (``guard.allowed_types``); None: the union over profiles.
+        self.profile, self.style = profile, style
         self.source_system = source_system
         self.source_component = source_component
         self.on_packet = on_packet
@@ -208,7 +212,7 @@ class MavConnection:
         Refuses (:class:`~companion.link.guard.ForbiddenMessage`) arming, mode and parameter
         messages.
         """
-        check_outgoing(msg)
+        check_outgoing(msg, self.profile, self.style)
         if self.conn is None:
             return b""
         try:
