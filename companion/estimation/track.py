@@ -195,10 +195,10 @@ class Track:
         x, p = self.ekf.x, self.ekf.P
         if not with_vel:  # H = [I 0]
             y = z - x[:3]
-            return float(y @ np.linalg.solve(p[:3, :3] + self._r3, y))
+            return _mahalanobis2(y, p[:3, :3] + self._r3)
         h = measurement_jacobian(x, True)
         y = z - measurement(x, True)
-        return float(y @ np.linalg.solve(h @ p @ h.T + self._r6, y))
+        return _mahalanobis2(y, h @ p @ h.T + self._r6)
 
     def _d2_cv(self, t_s: float, pos_m: Array, vel_m_s: Array | None) -> float:
         """The same distance judged by the constant-velocity filter (vertical: the EKF's).
@@ -213,7 +213,7 @@ class Track:
         idx = [dm.IZ3, dm.IU2]
         yv = np.array([pos_m[2] - x[dm.IZ3], vel_m_s[2] - x[dm.IU2]])
         sv = p[np.ix_(idx, idx)] + np.diag([t.alt_var_m2, t.climb_var_m2_s2])
-        return d2 + float(yv @ np.linalg.solve(sv, yv))
+        return d2 + _mahalanobis2(yv, sv)
 
     def _note_innovation(self, dt_s: float, d2: float, dof: int) -> None:
         """Adaptive process noise: Q scaled by (recent mean NIS / dof)^2, clipped to [1, max].
@@ -284,3 +284,13 @@ class Track:
         p[dm.IU1, dm.IU1] = vel_var_m2_s2
         p[dm.IU3, dm.IU3] = t.init_turn_std_rad_s**2
         self.heading_known = True
+
+
+def _mahalanobis2(y: Array, s: Array) -> float:
+    """y^T S^-1 y; inf (the sample is gated out) when S is singular or the result not finite:
+    a finite but absurd sample (3.4e38 m/s, found by fuzzing) must be refused, not raise."""
+    try:
+        d2 = float(y @ np.linalg.solve(s, y))
+    except np.linalg.LinAlgError:
+        return math.inf
+    return d2 if math.isfinite(d2) else math.inf

@@ -43,6 +43,7 @@ _UINT16_MAX = 65535
 # solve a singular matrix (LinAlgError out of the daemon loop; found by bench/bench_fuzz.py).
 TARGET_MAX_SPEED_M_S = 1000.0
 TARGET_ALT_RANGE_M = (-1000.0, 100_000.0)
+AIRSPEED_MAX_M_S = 300.0  # a VFR_HUD airspeed above this is a broken sensor or a forgery
 # A target report stamped (its own time_boot_ms / timestamp) up to this much behind the last one
 # taken is a reordered packet; further behind, the source restarted its clock.
 TARGET_REORDER_WINDOW_S = 2.0
@@ -162,10 +163,12 @@ class LinkDecoder:
         elif mtype == "ATTITUDE_QUATERNION":
             self._attitude_quaternion(msg)
         elif mtype == "VFR_HUD":
-            if _finite(msg.airspeed) and msg.airspeed >= 0.0:
-                self._airspeed_m_s = float(msg.airspeed)
-            else:
+            if not _finite(msg.airspeed) or msg.airspeed < 0.0:
                 self.rejected["nonfinite_vfr_hud"] += 1
+            elif msg.airspeed > AIRSPEED_MAX_M_S:
+                self.rejected["implausible_vfr_hud"] += 1
+            else:
+                self._airspeed_m_s = float(msg.airspeed)
         elif mtype == "HOME_POSITION":
             events.extend(self._home(msg, sysid, compid))
         return events

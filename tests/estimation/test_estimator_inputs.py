@@ -334,3 +334,16 @@ def test_rejections_are_read_only_and_reset_keeps_them() -> None:
     assert est.last_update_t_s is None
     assert est.rejections["duplicate"] == 1
     assert est.update(0.0, [0.0, 0.0, 0.0])  # an old time is fine after reset
+
+
+def test_absurd_finite_samples_are_refused_not_raised() -> None:
+    """Found by fuzzing the daemon: a 3.4e38 m/s velocity, twice, made the candidate track
+    solve a singular matrix (LinAlgError). Such samples are gated out; the track lives on."""
+    est = TargetEstimator(pos_std_m=2.0)
+    for k in range(20):
+        assert est.update(0.2 * k, [1.0 * k, 0.0, 0.0], [5.0, 0.0, 0.0])
+    huge = [3.4e38, -3.4e38, 3.4e38]
+    for k in range(20, 26):
+        assert not est.update(0.2 * k, [1.0 * k, 1e30, 0.0], huge)
+    pred = est.predict(5.2)
+    assert np.all(np.isfinite(pred.pos_enu_m)) and abs(pred.pos_enu_m[0] - 26.0) < 5.0

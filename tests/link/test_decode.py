@@ -102,7 +102,11 @@ def test_lat_lon_zero_and_nonfinite_rejected_and_counted() -> None:
     assert d.rejected["vehicle_lat_lon_zero"] == 1
     assert d.handle(wire(mav2.MAVLink_vfr_hud_message(math.nan, 0, 0, 0, 0, 0)), 0.0) == []
     assert d.rejected["nonfinite_vfr_hud"] == 1
+    assert d.handle(wire(mav2.MAVLink_vfr_hud_message(3.4e38, 0, 0, 0, 0, 0)), 0.0) == []
+    assert d.rejected["implausible_vfr_hud"] == 1
     d.handle(wire(gpi((0, 0, 100), (0, 0, 0), 1000)), 0.0)
+    (s,) = d.handle(wire(gpi((0, 0, 100), (0, 0, 0), 1100)), 0.0)
+    assert isinstance(s, VehicleSample) and s.airspeed_m_s == 20.0  # the default, not 3.4e38
     ft = mav2.MAVLink_follow_target_message(
         0, 3, 465000000, 66000000, math.nan, [0, 0, 0], [0, 0, 0], [1, 0, 0, 0], [0] * 3, [0] * 3, 0
     )
