@@ -347,7 +347,11 @@ class Tracker:
             slid = delayed_ahead(sample, t + lead, self._commands, lead)
         pos_ahead = np.asarray(ahead.pos_enu_m, dtype=np.float64)
         centre_now = self._centre(t, 0.0, predict, wind, altitude_m)
-        slide_state = (np.asarray(slid.pos_enu_m, dtype=np.float64) - centre_now, slid.heading_rad)
+        # The state a turn lag ahead is held against the centre then (it moves meanwhile).
+        centre_lead = (
+            self._centre(t + lead, 0.0, predict, wind, altitude_m) if lead > 0.0 else centre_now
+        )
+        slide_state = (np.asarray(slid.pos_enu_m, dtype=np.float64) - centre_lead, slid.heading_rad)
         # The autopilot flies its own orbit in the loiter style: the law is not flown, only
         # STEP 1-2's predicted centre C_{t+t*} is used, so there is no hold to latch.
         flies_law = self._cfg.output.style != "autopilot-loiter"
@@ -609,6 +613,8 @@ class Tracker:
             band = HOLD_EXIT_FRACTION if self._holding else HOLD_ENTER_FRACTION
             self._holding = dist <= band * r
             return self._slide_turn_rate(off, heading_s) if self._holding else None
+        if lagged is not None and self._plan_lead_s() > 0.0:
+            rel, heading = lagged
         d = math.hypot(rel[0], rel[1])
         phi = math.atan2(rel[1], rel[0])
         course, phi_rate = self._hold_course(phi, d, r, v_c)
