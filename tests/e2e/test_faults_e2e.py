@@ -427,10 +427,10 @@ def test_serial_device_unplugged_and_back(tmp_path: Path) -> None:
     events: list[tuple[str, float]] = []
 
     def unplug_and_back(wall_s: float) -> None:
-        if wall_s >= 8.0 and not events:
+        if wall_s >= 5.0 and not events:
             relay.unplug()
             events.append(("unplugged", wall_s))
-        elif wall_s >= 11.0 and len(events) == 1:
+        elif wall_s >= 6.5 and len(events) == 1:
             relay.plug()
             events.append(("plugged", wall_s))
 
@@ -441,8 +441,8 @@ def test_serial_device_unplugged_and_back(tmp_path: Path) -> None:
             "ap_stationary.yaml",
             cfg,
             sim_port=port,
-            speed=4.0,
-            duration_s=100.0,
+            speed=SPEED,
+            duration_s=110.0,
             on_tick=unplug_and_back,
         )
     finally:
@@ -453,8 +453,10 @@ def test_serial_device_unplugged_and_back(tmp_path: Path) -> None:
     assert [e for e, _ in events] == ["unplugged", "plugged"]
     assert "failed" in log and "reopened" in log, log[-3000:]
     assert "link lost" in log and "link regained" in log
-    # Vehicle time at the unplug is about 4 x 8 s after the start; resumed after the replug.
-    assert "LINK_LOST" in steps.states(30.0, 50.0)
-    t_tr = steps.first("TRACKING", 46.0)
-    assert t_tr < 60.0, f"TRACKING again at {t_tr}"
-    assert _on_circle(res, 85.0, 100.0)
+    # Unplugged for 1.5 s of wall time (12 s of vehicle time): LINK_LOST meanwhile (1 s without
+    # a heartbeat), TRACKING again within 3 s after the replug, and on C at the end.
+    lost = [t for t, st in zip(steps.t_s, steps.state, strict=True) if st == "LINK_LOST"]
+    assert lost, sorted(set(steps.state))
+    t_tr = steps.first("TRACKING", lost[-1])
+    assert t_tr < lost[-1] + 3.0, f"TRACKING again at {t_tr}, link lost until {lost[-1]}"
+    assert _on_circle(res, 95.0, 110.0)
