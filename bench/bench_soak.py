@@ -19,8 +19,8 @@ asserts nothing, but its exit code is 1 when a soak criterion fails. One run:
   configs/ardupilot_hale_time_optimal_rates.yaml, link as tests/e2e/harness adjusts it: udpin on
   127.0.0.1, ``heartbeat_timeout_s`` 1 s, 10 Hz, ``time_rate_max`` 2 x speed) run as the e2e
   harness runs them (own process groups, bounded: duration / speed + 60 s). The harness's
-  ``run_case`` is not used: it holds the whole tlog and a 20 Hz truth in memory (about 1.6 M messages
-  for 6 h); here the tlog and steps.csv are streamed.
+  ``run_case`` is not used: it holds the whole tlog and a 20 Hz truth in memory (about 1.6 M
+  messages for 6 h); here the tlog and steps.csv are streamed.
 
 Figures: exit codes and Tracebacks; VmRSS (sampled once a wall second) at 60 s of wall time
 after the daemon's start and the maximum afterwards; setpoints sent while away from GUIDED
