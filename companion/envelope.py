@@ -16,7 +16,9 @@ Checks, first trip wins (keys: ``envelope.*``, docs/config.md; tuning: docs/oper
   heartbeats arrived since the last one (samples stopped, the link did not);
 - height: outside [min(h_engaged, h_cmd) - band, max(h_engaged, h_cmd) + band], h_cmd the
   circle's (or the hold's) height; h_engaged is forgotten once within the band of h_cmd;
-- airspeed: outside [floor, ceiling] for ``airspeed_time_s``;
+- airspeed: outside [floor, ceiling] for ``airspeed_time_s``; until the airspeed has once been
+  inside (at most :data:`ENGAGED_AIRSPEED_SETTLE_S`), the floor is at most
+  :data:`ENGAGED_AIRSPEED_FRACTION` of the engaged airspeed;
 - response (rates and path styles only: the others hand the autopilot a point to navigate to):
   the measured turn rate (nose heading differentiated over ~0.5 s) against the expected one, the
   commanded turn rate through a first-order lag ``response_lag_s``; while the expected rate is
@@ -44,6 +46,8 @@ from companion.core_types import VehicleSample
 # Heartbeats counted since the last vehicle sample before stale telemetry is believed: one can
 # be in flight with the last sample when a link drops; two span a heartbeat period (1 Hz).
 STALE_HEARTBEATS = 2
+ENGAGED_AIRSPEED_FRACTION = 0.9  # of the engaged airspeed: the floor while it has not settled
+ENGAGED_AIRSPEED_SETTLE_S = 60.0  # ... for at most this long (the SIH airplane: ~60 s)
 # The response is judged only while the expected turn is at least this fraction of V / r_min.
 JUDGED_TURN_FRACTION = 0.3
 # Measured turn rate: the heading change over the samples of the last RATE_WINDOW_S (at least
@@ -87,6 +91,8 @@ class EnvelopeMonitor:
         self._engaged_height_m: float | None = None
         self._cmd_height_m: float | None = None
         self._airspeed_bad_since_s: float | None = None
+        self._engaged_airspeed_m_s: float | None = None  # forgotten once inside the band
+        self._engaged_airspeed_t_s = 0.0
         self._headings: deque[tuple[float, float]] = deque()
         self._last_sample_t_s: float | None = None
         self._cmd_turn_rad_s: float | None = None  # in force since the last step
@@ -210,15 +216,28 @@ class EnvelopeMonitor:
         return self._trip("height", f"height {h:.0f} m outside {lo:.0f}..{hi:.0f} m", t_s)
 
     def _airspeed(self, t_s: float, v: VehicleSample) -> Trip | None:
+        """Outside [floor, ceiling] for ``airspeed_time_s``. An engagement that starts slow (PX4
+        SIH still accelerating after its climb: 9.6 m/s for a 14 m/s cruise) is judged from
+        ENGAGED_AIRSPEED_FRACTION of its engaged airspeed until it has once been inside the
+        band (at most ENGAGED_AIRSPEED_SETTLE_S), as the height check forgets its engaged
+        height: a thrust loss still shows."""
         a = v.airspeed_m_s
-        if self.floor_m_s <= a <= self.ceiling_m_s:
+        if self._engaged_airspeed_m_s is None:
+            self._engaged_airspeed_m_s, self._engaged_airspeed_t_s = a, t_s
+        floor = self.floor_m_s
+        settling = t_s - self._engaged_airspeed_t_s < ENGAGED_AIRSPEED_SETTLE_S
+        if self.floor_m_s <= a <= self.ceiling_m_s or not settling:
+            self._engaged_airspeed_m_s = math.inf  # settled: the configured floor from now on
+        elif math.isfinite(self._engaged_airspeed_m_s):
+            floor = min(floor, ENGAGED_AIRSPEED_FRACTION * self._engaged_airspeed_m_s)
+        if floor <= a <= self.ceiling_m_s:
             self._airspeed_bad_since_s = None
             return None
         if self._airspeed_bad_since_s is None:
             self._airspeed_bad_since_s = t_s
         if t_s - self._airspeed_bad_since_s < self.cfg.airspeed_time_s:
             return None
-        lo, hi = self.floor_m_s, self.ceiling_m_s
+        lo, hi = floor, self.ceiling_m_s
         return self._trip("airspeed", f"airspeed {a:.1f} m/s outside {lo:.0f}..{hi:.0f}", t_s)
 
     def measured_turn_rate_rad_s(self) -> float | None:
@@ -278,4 +297,10 @@ class EnvelopeMonitor:
         return self._trip("progress", what, t_s)
 
 
-__all__ = ["JUDGED_TURN_FRACTION", "STALE_HEARTBEATS", "EnvelopeMonitor", "Trip"]
+__all__ = [
+    "ENGAGED_AIRSPEED_FRACTION",
+    "JUDGED_TURN_FRACTION",
+    "STALE_HEARTBEATS",
+    "EnvelopeMonitor",
+    "Trip",
+]

@@ -107,18 +107,38 @@ def test_height_band_spans_the_transit_to_the_commanded_height_then_narrows() ->
 def test_airspeed_floor_default_is_0_8_v_and_needs_the_persistence_time() -> None:
     m = monitor(airspeed_time_s=2.0)
     assert m.floor_m_s == pytest.approx(0.8 * V) and m.ceiling_m_s == pytest.approx(1.5 * V)
-    assert fly(m, 1.9, airspeed=15.0) is None  # below 16 m/s, but not for 2 s yet
+    assert fly(m, 1.0) is None  # engaged at cruise
+    assert fly(m, 1.9, t0=1.1, airspeed=15.0) is None  # below 16 m/s, but not for 2 s yet
     m = monitor(airspeed_time_s=2.0)
-    trip = fly(m, 5.0, airspeed=15.0)
+    assert fly(m, 1.0) is None
+    trip = fly(m, 5.0, t0=1.1, airspeed=15.0)
     assert trip is not None and trip.check == "airspeed"
-    assert trip.t_s == pytest.approx(2.0, abs=0.11)
+    assert trip.t_s == pytest.approx(3.1, abs=0.11)
     assert trip.text == "envelope: airspeed 15.0 m/s outside 16..30"
+
+
+def test_an_engagement_that_starts_slow_is_judged_from_its_engaged_airspeed() -> None:
+    """Real PX4 SIH engaged at 9.6 m/s for a 14 m/s cruise, still accelerating after its climb:
+    until the airspeed is once inside (at most 60 s) the floor is 0.9 x the engaged airspeed."""
+    accelerating = monitor(airspeed_time_s=2.0)
+    for k in range(40):  # 14 -> 18 m/s over 40 s, below the 16 m/s floor for 20 s
+        assert fly(accelerating, 0.9, t0=float(k), airspeed=14.0 + 0.1 * k) is None
+    assert fly(accelerating, 3.0, t0=40.0, airspeed=15.0) is not None  # settled: 16 again
+    decaying = monitor(airspeed_time_s=2.0)
+    assert fly(decaying, 5.0, airspeed=14.0) is None
+    trip = fly(decaying, 5.0, t0=5.1, airspeed=12.4)  # a thrust loss: under 0.9 x 14
+    assert trip is not None and trip.text == "envelope: airspeed 12.4 m/s outside 13..30"
+    stuck_slow = monitor(airspeed_time_s=2.0)
+    assert fly(stuck_slow, 59.0, airspeed=14.0) is None
+    trip = fly(stuck_slow, 10.0, t0=59.1, airspeed=14.0)  # 60 s of settling time, then 16
+    assert trip is not None and trip.t_s == pytest.approx(62.0, abs=0.2)
 
 
 def test_airspeed_inside_and_the_configured_limits() -> None:
     assert fly(monitor(), 10.0, airspeed=16.5) is None
     m = monitor(airspeed_min_m_s=17.0, airspeed_max_m_s=22.0, airspeed_time_s=0.0)
-    assert fly(m, 1.0, airspeed=16.5) is not None
+    assert fly(m, 0.5) is None
+    assert fly(m, 1.0, t0=0.6, airspeed=16.5) is not None
     m = monitor(airspeed_min_m_s=17.0, airspeed_max_m_s=22.0, airspeed_time_s=0.0)
     trip = fly(m, 1.0, airspeed=23.0)
     assert trip is not None and trip.text.startswith("envelope: airspeed 23.0")
@@ -126,9 +146,11 @@ def test_airspeed_inside_and_the_configured_limits() -> None:
 
 def test_airspeed_timer_restarts_when_back_inside() -> None:
     m = monitor(airspeed_time_s=2.0)
+    assert fly(m, 1.0) is None  # engaged at cruise: the 16 m/s floor from the start
     for k in range(10):  # 1.5 s low, 0.5 s back inside, repeated: never 2 s in a row
-        assert fly(m, 1.4, t0=2.0 * k, airspeed=15.0) is None
-        assert fly(m, 0.5, t0=2.0 * k + 1.5, airspeed=V) is None
+        assert fly(m, 1.4, t0=1.1 + 2.0 * k, airspeed=15.0) is None
+        assert fly(m, 0.5, t0=2.6 + 2.0 * k, airspeed=V) is None
+    assert fly(m, 3.0, t0=30.0, airspeed=15.0) is not None  # and 2 s in a row trips
 
 
 # -- response -----------------------------------------------------------------------------------
