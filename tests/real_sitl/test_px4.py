@@ -99,6 +99,9 @@ def test_path_beats_the_do_orbit_baseline_around_a_3_m_s_target(tmp_path: Path) 
         f"{b_rms:.2f} m, ratio {b_rms / max(p_rms, 1e-9):.1f}",
     )
     assert np.isfinite(s.capture_s)
+    # the baseline is a baseline: PX4 flew the orbit it was given (an envelope trip that
+    # stopped the DO_ORBIT stream once made it 627 m, and the ratio "passed")
+    assert b_rms <= 0.25 * R_M
     assert s.steady_rms_m <= 0.02 * R_M and 2.0 * p_rms <= b_rms
     assert h0 - 5.0 <= s.height_min_m and s.height_max_m <= h0 + 5.0
     # +-15 % of the airspeed PX4 flies in its own orbit on the same run (the SIH airplane: 12-14
