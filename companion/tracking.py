@@ -646,7 +646,9 @@ class Tracker:
             dt = 0.1
             later, _ = self._hold_course(phi, d, r, v_c + a_c * dt, bias)
             feedforward += _wrap(later - course) / dt
-        u = feedforward + HOLD_HEADING_GAIN_1_S * err
+        lead = self._plan_lead_s()
+        gain = HOLD_HEADING_GAIN_1_S if lead <= 0.0 else min(HOLD_HEADING_GAIN_1_S, 0.5 / lead)
+        u = feedforward + gain * err
         return min(max(u, -u_max), u_max)
 
     def _path_hold(

@@ -143,17 +143,26 @@ REAL: dict[str, dict[str, Any]] = {
     "ap_rates_u_turn": {
         "firmware": FIRMWARE["arduplane"],
         "source": "test_arduplane.py::test_rates[u-turn road 6 m/s, R 200 m], 300 s, config "
-        "airspeed 23.5 (true) / turn_efficiency 0.70 / r_min 85 / turn_lag_s 0.5",
-        "capture_s": 20.9,
-        "steady_rms_m": 0.58,
-        "steady_max_m": 4.66,
-        "flown_radius_m": 199.7,
-        "height_range_m": 0.8,  # 99.0 .. 99.8 m
+        "airspeed 23.5 (true) / turn_efficiency 0.70 / r_min 85 / turn_lag_s 0.5, 2026-12-18 "
+        "(the hold's course gain 1 /s with the lead; at 2 /s the roll jitter was 14 deg)",
+        "capture_s": 20.7,
+        "steady_rms_m": 0.59,
+        "steady_max_m": 4.24,
+        "flown_radius_m": 199.9,
+        "height_range_m": 0.6,  # 98.7 .. 99.3 m
+        "hold_roll_jitter_deg": 1.4,
         "engaged": {"enu_m": (71.1, 301.9, 99.2), "heading_deg": -89.7, "ground_speed_m_s": 23.6},
     },
 }
 
-ASSERTED = ("capture_s", "steady_rms_m", "flown_radius_m", "height_range_m", "rms_last_120s_m")
+ASSERTED = (
+    "capture_s",
+    "steady_rms_m",
+    "flown_radius_m",
+    "height_range_m",
+    "rms_last_120s_m",
+    "hold_roll_jitter_deg",
+)
 SHOWN = ("steady_max_m",)  # in the table, not asserted
 
 # Figures the stub does not reproduce: the stub's figure at SPEED, and why (docs/fidelity.md).
@@ -297,7 +306,14 @@ def fly(name: str, workdir: Path) -> dict[str, float]:
     t, pos, tgt = rec.arrays()
     last = t >= t[-1] - 120.0
     d_last = np.hypot(pos[last, 0] - tgt[last, 0], pos[last, 1] - tgt[last, 1])
+    jitter = flight.hold_roll_jitter_deg(
+        workdir / "logs",
+        engaged + s.capture_s + 30.0,
+        float(case.vehicle["airspeed_m_s"]),
+        float(case.vehicle.get("turn_efficiency", 1.0)),
+    )
     return {
+        "hold_roll_jitter_deg": jitter,
         "capture_s": s.capture_s,
         "steady_rms_m": s.steady_rms_m,
         "steady_max_m": s.steady_max_m,
@@ -340,8 +356,9 @@ def flown(name: str, root: Path) -> dict[str, float]:
 
 
 def tolerance(metric: str, real: float) -> float:
-    """max(30 % of the real figure, 2 m); 1 s for times. The flown radius is compared as its
-    offset from the commanded radius (30 % of 60 m would pass a stub flying a 42 m circle)."""
+    """max(30 % of the real figure, 2 m or 2 deg); 1 s for times. The flown radius is compared
+    as its offset from the commanded radius (30 % of 60 m would pass a stub flying a 42 m
+    circle)."""
     return max(0.3 * abs(real), 1.0 if metric.endswith("_s") else 2.0)
 
 

@@ -337,6 +337,36 @@ def score(
     )
 
 
+def hold_roll_jitter_deg(
+    log_dir: Path,
+    after_t_s: float,
+    airspeed_m_s: float,
+    turn_efficiency: float,
+    window_s: float = 5.0,
+) -> float:
+    """The fast part of the roll the daemon commanded in its circle hold after ``after_t_s``
+    (steps.csv, bank atan(V w / (eta g))): the std of the roll minus its ``window_s`` running
+    mean (a lap's slow change, a moving centre's, is the mean's). A hold that limit-cycles
+    against the roll loop's delay shows here (15 deg at 0.8 Hz on ArduPlane SITL without the
+    hold's lead); nan without hold steps."""
+    import csv
+
+    with (log_dir / "steps.csv").open(newline="") as f:
+        rows = [
+            r for r in csv.DictReader(f)
+            if r["cmd_kind"] == "rates:circle-hold" and float(r["t_s"]) >= after_t_s
+        ]  # fmt: skip
+    if len(rows) < 10:
+        return math.nan
+    t = np.array([float(r["t_s"]) for r in rows])
+    w = np.array([float(r["cmd_turn_rate_rad_s"]) for r in rows])
+    roll = np.degrees(np.arctan(airspeed_m_s * w / (turn_efficiency * 9.80665)))
+    n = max(1, round(window_s / float(np.median(np.diff(t)))))
+    mean = np.convolve(roll, np.ones(n) / n, mode="same")
+    inner = slice(n // 2, len(roll) - n // 2)  # where the running mean has a full window
+    return float(np.std(roll[inner] - mean[inner]))
+
+
 def report(name: str, text: str) -> None:
     """Print, and append to ``REAL_SITL_REPORT`` when set (for docs/real_sitl.md)."""
     print(f"\nREAL_SITL {name}: {text}")

@@ -140,8 +140,18 @@ def test_rates(tmp_path: Path, name: str, target: flight.Polyline, radius: float
         steady_after_s=30.0,
     )
     h0 = _engaged_height(rec)
-    flight.report(f"arduplane rates, {name}", f"R {r:.1f} m, planned {t_plan:.1f} s, {s.line()}")
+    assert rec.engaged_t_s is not None
+    jitter = flight.hold_roll_jitter_deg(
+        log, rec.engaged_t_s + s.capture_s + 30.0, AIRSPEED_M_S, TURN_EFFICIENCY
+    )
+    flight.report(
+        f"arduplane rates, {name}",
+        f"R {r:.1f} m, planned {t_plan:.1f} s, {s.line()}, hold roll jitter {jitter:.1f} deg",
+    )
     assert s.capture_s <= 1.1 * t_plan + 10.0
+    # the hold does not limit-cycle against the roll loop (14-18 deg at 0.8 Hz with the course
+    # gain of 2 /s; 1.4-4.6 deg with 1 /s and the lead)
+    assert not jitter > 6.0
     assert s.steady_rms_m <= 0.01 * r and s.steady_max_m <= 0.03 * r
     assert h0 - 5.0 <= s.height_min_m and s.height_max_m <= h0 + 5.0
     own = rec.own_airspeed_m_s  # VFR_HUD's airspeed in TAKEOFF's loiter: the trim

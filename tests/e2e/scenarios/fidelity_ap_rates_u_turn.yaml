@@ -25,6 +25,7 @@ vehicles:
     roll_limit_deg: 65        # ROLL_LIMIT_DEG in plane.parm
     turn_efficiency: 0.70     # measured on --model plane (docs/real_sitl.md)
     bank_lag_s: 0.25          # plane.parm RLL2SRV_TCONST: the roll loop's time constant
+    bank_delay_s: 0.4         # and the dead time before it (roll loop, EKF, stream): the hold limit-cycled without its lead
     mode: FBWA
 target:
   sysid: 2
