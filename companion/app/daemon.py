@@ -19,6 +19,7 @@ import signal
 import statistics
 import threading
 import time
+from array import array
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
@@ -64,6 +65,7 @@ _MAX_WAIT_S = 0.05
 _INTERVAL_WINDOW = 15
 # Messages parsed between two step checks (~3 ms of pymavlink), and chunks per poll.
 POLL_CHUNK = 100
+LATENCY_SAMPLES = 200_000  # the exit summary's percentiles: the last this many steps
 POLL_CHUNKS = 20
 SIGNING_STATS_PERIOD_S = 60.0  # the signing counters are logged this often when they changed
 
@@ -139,8 +141,8 @@ class Daemon:
         self.period_s = 1.0 / config.output.rate_hz
         self.state: SupervisionState | None = None
         self.steps = 0
-        self.latency_s: deque[float] = deque(maxlen=200_000)  # wall: arrival -> sent
-        self.latency_cpu_s: deque[float] = deque(maxlen=200_000)  # this thread's CPU in between
+        self.latency_s = LatencyRing(LATENCY_SAMPLES)  # wall: arrival -> sent
+        self.latency_cpu_s = LatencyRing(LATENCY_SAMPLES)  # this thread's CPU in between
         self._stop = threading.Event()
         self._last_step_t: float | None = None
         self._last_sample_t: float | None = None
@@ -664,8 +666,28 @@ def _counts_text(counts: dict[str, int]) -> str:
     return ", ".join(f"{k} {v}" for k, v in counts.items()) or "no frames"
 
 
-def _percentiles_ms(values: deque[float]) -> tuple[float, float]:
-    v = sorted(values)
+class LatencyRing:
+    """The last ``n`` step latencies in a buffer allocated (and touched) at start: a deque of
+    floats grew the resident set by ~13 MB over a 6 h soak before it filled (issue 11)."""
+
+    def __init__(self, n: int) -> None:
+        self._a = array("d", bytes(8 * n))
+        self._n, self._i, self._full = n, 0, False
+
+    def append(self, value: float) -> None:
+        self._a[self._i] = value
+        self._i = (self._i + 1) % self._n
+        self._full = self._full or self._i == 0
+
+    def __len__(self) -> int:
+        return self._n if self._full else self._i
+
+    def values(self) -> list[float]:
+        return self._a.tolist() if self._full else self._a[: self._i].tolist()
+
+
+def _percentiles_ms(ring: LatencyRing) -> tuple[float, float]:
+    v = sorted(ring.values())
     if not v:
         return math.nan, math.nan
     return v[len(v) // 2] * 1e3, v[min(len(v) - 1, int(0.99 * len(v)))] * 1e3

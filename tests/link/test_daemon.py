@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import socket
 import threading
 import time
@@ -251,3 +252,19 @@ def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+def test_latency_ring_keeps_the_last_n_in_a_buffer_allocated_at_start() -> None:
+    from companion.app.daemon import LatencyRing, _percentiles_ms
+
+    ring = LatencyRing(5)
+    assert len(ring) == 0 and ring.values() == []
+    assert all(math.isnan(x) for x in _percentiles_ms(ring))
+    for k in range(1, 4):
+        ring.append(k * 1e-3)
+    assert ring.values() == [1e-3, 2e-3, 3e-3]
+    for k in range(4, 9):
+        ring.append(k * 1e-3)
+    assert len(ring) == 5 and sorted(ring.values()) == pytest.approx([4e-3, 5e-3, 6e-3, 7e-3, 8e-3])
+    p50, p99 = _percentiles_ms(ring)
+    assert p50 == pytest.approx(6.0) and p99 == pytest.approx(8.0)
