@@ -133,6 +133,10 @@ class EnvelopeMonitor:
             self._best_arrival_s = None
             self._inf_since_s = None
             self._plan_fresh = False
+            # a new approach (a teleported or reacquired target): judged by progress until on C
+            # again (the 6 h soak tripped "off circle" during a 553 m teleport's recapture)
+            self._captured = False
+            self._orbit_bad_since_s = None
         if radial_error_m <= self.cfg.orbit_error_fraction * radius_m:
             self._captured = True
         if self._captured:

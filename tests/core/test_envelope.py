@@ -255,6 +255,25 @@ def test_orbit_after_capture_trips_only_when_the_error_stays_beyond_the_bound() 
     assert trip.text == "envelope: off circle 45 m for 30 s, R 80"
 
 
+def test_a_replan_after_capture_is_judged_by_progress_not_by_the_orbit() -> None:
+    """A teleported (or reacquired) target: the plan restarts far from the new C; the orbit check
+    waits for the new capture (the 6 h soak tripped "off circle 66 m" during a 553 m teleport's
+    recapture), and the progress check judges the approach."""
+    m = monitor(orbit_error_fraction=0.1, orbit_error_time_s=30.0, progress_margin_s=20.0)
+    assert fly(m, 5.0, radial=1.0, t_star=0.0) is None  # captured
+    t = 5.1
+    m.check(t, sample(t), 0)
+    m.note_track(
+        t, vehicle_height_m=100.0, height_m=100.0, turn_rate_rad_s=0.0, t_star_s=40.0,
+        radial_error_m=470.0, radius_m=R_MIN, replanned=True,
+    )  # fmt: skip
+    # 40 s of approach, t* counting down as it should: no trip, although far off C for > 30 s
+    assert fly(m, 39.0, t0=5.2, radial=400.0, t_star=lambda e: 39.9 - e) is None
+    # an approach that stops progressing still trips
+    trip = fly(m, 60.0, t0=44.3, radial=300.0, t_star=30.0)
+    assert trip is not None and trip.check == "progress"
+
+
 # -- stale telemetry --------------------------------------------------------------------------
 
 
