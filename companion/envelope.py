@@ -17,8 +17,8 @@ Checks, first trip wins (keys: ``envelope.*``, docs/config.md; tuning: docs/oper
 - height: outside [min(h_engaged, h_cmd) - band, max(h_engaged, h_cmd) + band], h_cmd the
   circle's (or the hold's) height; h_engaged is forgotten once within the band of h_cmd;
 - airspeed: outside [floor, ceiling] for ``airspeed_time_s``; until the airspeed has once been
-  inside (at most :data:`ENGAGED_AIRSPEED_SETTLE_S`), the floor is at most
-  :data:`ENGAGED_AIRSPEED_FRACTION` of the engaged airspeed;
+  inside (at most :data:`ENGAGED_AIRSPEED_SETTLE_S`, and not while sinking), the floor is at
+  most :data:`ENGAGED_AIRSPEED_FRACTION` of the engaged airspeed;
 - response (rates and path styles only: the others hand the autopilot a point to navigate to):
   the measured turn rate (nose heading differentiated over ~0.5 s) against the expected one, the
   commanded turn rate through a first-order lag ``response_lag_s``; while the expected rate is
@@ -48,6 +48,7 @@ from companion.core_types import VehicleSample
 STALE_HEARTBEATS = 2
 ENGAGED_AIRSPEED_FRACTION = 0.9  # of the engaged airspeed: the floor while it has not settled
 ENGAGED_AIRSPEED_SETTLE_S = 60.0  # ... for at most this long (the SIH airplane: ~60 s)
+SETTLING_SINK_MAX_M_S = 1.5  # ... and never while sinking faster than this
 # The response is judged only while the expected turn is at least this fraction of V / r_min.
 JUDGED_TURN_FRACTION = 0.3
 # Measured turn rate: the heading change over the samples of the last RATE_WINDOW_S (at least
@@ -223,14 +224,17 @@ class EnvelopeMonitor:
         """Outside [floor, ceiling] for ``airspeed_time_s``. An engagement that starts slow (PX4
         SIH still accelerating after its climb: 9.6 m/s for a 14 m/s cruise) is judged from
         ENGAGED_AIRSPEED_FRACTION of its engaged airspeed until it has once been inside the
-        band (at most ENGAGED_AIRSPEED_SETTLE_S), as the height check forgets its engaged
-        height: a thrust loss still shows."""
+        band (at most ENGAGED_AIRSPEED_SETTLE_S, never while sinking faster than
+        SETTLING_SINK_MAX_M_S), as the height check forgets its engaged height: a thrust loss
+        still shows."""
         a = v.airspeed_m_s
         if self._engaged_airspeed_m_s is None:
             self._engaged_airspeed_m_s, self._engaged_airspeed_t_s = a, t_s
         floor = self.floor_m_s
         settling = t_s - self._engaged_airspeed_t_s < ENGAGED_AIRSPEED_SETTLE_S
-        if self.floor_m_s <= a <= self.ceiling_m_s or not settling:
+        # slow and sinking is no settling: PX4 with fixed thrust trades height for airspeed
+        sinking = float(v.vel_enu_m_s[2]) < -SETTLING_SINK_MAX_M_S
+        if self.floor_m_s <= a <= self.ceiling_m_s or not settling or sinking:
             self._engaged_airspeed_m_s = math.inf  # settled: the configured floor from now on
         elif math.isfinite(self._engaged_airspeed_m_s):
             floor = min(floor, ENGAGED_AIRSPEED_FRACTION * self._engaged_airspeed_m_s)

@@ -128,6 +128,16 @@ def test_an_engagement_that_starts_slow_is_judged_from_its_engaged_airspeed() ->
     assert fly(decaying, 5.0, airspeed=14.0) is None
     trip = fly(decaying, 5.0, t0=5.1, airspeed=12.4)  # a thrust loss: under 0.9 x 14
     assert trip is not None and trip.text == "envelope: airspeed 12.4 m/s outside 13..30"
+    # slow and sinking (real PX4 with fixed thrust: 3 m/s down) is no settling: 16 m/s at once
+    sinking = monitor(airspeed_time_s=2.0)
+    trip = None
+    for k in range(40):
+        t = 0.1 * k
+        s = VehicleSample(
+            t, np.array([0.0, 0.0, 100.0 - 3.0 * t]), np.array([V, 0.0, -3.0]), 0.0, 14.0
+        )
+        trip = trip or sinking.check(t, s, 0)
+    assert trip is not None and trip.check == "airspeed" and trip.t_s == pytest.approx(2.0)
     stuck_slow = monitor(airspeed_time_s=2.0)
     assert fly(stuck_slow, 59.0, airspeed=14.0) is None
     trip = fly(stuck_slow, 10.0, t0=59.1, airspeed=14.0)  # 60 s of settling time, then 16

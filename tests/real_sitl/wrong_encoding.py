@@ -8,7 +8,8 @@ encoder, then runs the normal CLI entry point. The switch lives here, never in c
   rudder deflection (calc_nav_yaw_coordinated), so the plane banks and flies straight away
   (docs/design.md "How the autopilots take commands").
 - ``px4-rates``: body rates (type_mask 0x80) with the encoder's fixed thrust instead of the path
-  setpoint: PX4's rate controller flies them and TECS is bypassed, so it slows and sinks.
+  setpoint: PX4's rate controller flies them and TECS is bypassed, so it slows and sinks (the
+  connection's allow-list is widened to the rates style's for it).
 """
 
 from __future__ import annotations
@@ -59,8 +60,21 @@ PATCHES = {
 }
 
 
+def _allow_px4_rates() -> None:
+    """The connection's allow-list is the configured style's (path): the wrong encoding's
+    SET_ATTITUDE_TARGET is the rates style's, let through here only."""
+    from companion.link import connection, guard
+
+    def check(msg: Any, profile: str | None = None, style: str | None = None) -> None:
+        guard.check_outgoing(msg, profile, "rates" if style == "path" else style)
+
+    connection.check_outgoing = check
+
+
 if __name__ == "__main__":
     kind = sys.argv.pop(1)
     name, fn = PATCHES[kind]
     setattr(encode.SetpointEncoder, name, fn)
+    if kind == "px4-rates":
+        _allow_px4_rates()
     sys.exit(main())
