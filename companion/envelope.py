@@ -31,7 +31,8 @@ Checks, first trip wins (keys: ``envelope.*``, docs/config.md; tuning: docs/oper
   law converges): arrival t + t* slips more than ``progress_margin_s`` behind the earliest
   arrival planned since the plan (re)started, or t* is infinite that long;
 - orbit, after capture (radial error within ``orbit_error_fraction`` R once): the radial error
-  beyond that bound for ``orbit_error_time_s`` without a break.
+  beyond that bound for ``orbit_error_time_s`` without a break; while beyond it, the way back
+  is judged by progress as above (the earliest arrival counted from leaving the bound).
 """
 
 from __future__ import annotations
@@ -141,15 +142,18 @@ class EnvelopeMonitor:
         if radial_error_m <= self.cfg.orbit_error_fraction * radius_m:
             self._captured = True
         if self._captured:
-            self._best_arrival_s = None
-            self._inf_since_s = None
             beyond = radial_error_m > self.cfg.orbit_error_fraction * radius_m
+            self._orbit_error_m, self._radius_m = radial_error_m, radius_m
             if not beyond:
                 self._orbit_bad_since_s = None
-            elif self._orbit_bad_since_s is None:
+                self._best_arrival_s = None
+                self._inf_since_s = None
+                return
+            if self._orbit_bad_since_s is None:
                 self._orbit_bad_since_s = t_s
-            self._orbit_error_m, self._radius_m = radial_error_m, radius_m
-            return
+            # beyond the bound, the way back is a plan like any approach: judged by progress
+            # too (a reversed roll after capture makes the plan's command chatter, which the
+            # response check hardly judges; the 6 h soak flew 460 m out in 25 s untripped)
         if not self.judges_progress:
             return
         if math.isfinite(t_star_s):
@@ -289,10 +293,12 @@ class EnvelopeMonitor:
         c = self.cfg
         if self._captured:
             since = self._orbit_bad_since_s
-            if since is None or t_s - since < c.orbit_error_time_s:
+            if since is None:
                 return None
-            e, r, dt = self._orbit_error_m, self._radius_m, t_s - since
-            return self._trip("orbit", f"off circle {e:.0f} m for {dt:.0f} s, R {r:.0f}", t_s)
+            if t_s - since >= c.orbit_error_time_s:
+                e, r, dt = self._orbit_error_m, self._radius_m, t_s - since
+                what = f"off circle {e:.0f} m for {dt:.0f} s, R {r:.0f}"
+                return self._trip("orbit", what, t_s)
         if self._inf_since_s is not None and t_s - self._inf_since_s > c.progress_margin_s:
             dt = t_s - self._inf_since_s
             return self._trip("progress", f"no progress, t* inf for {dt:.0f} s", t_s)

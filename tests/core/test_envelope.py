@@ -257,12 +257,33 @@ def test_progress_infinite_t_star_trips_after_the_margin() -> None:
 def test_orbit_after_capture_trips_only_when_the_error_stays_beyond_the_bound() -> None:
     m = monitor(orbit_error_fraction=0.5, orbit_error_time_s=30.0)
     assert fly(m, 5.0, radial=5.0, t_star=0.0) is None  # captured
-    assert fly(m, 29.0, t0=5.1, radial=45.0, t_star=math.inf) is None  # 45 m > 40 m, < 30 s
+    # 45 m > 40 m for < 30 s, on its way back (t* counting down)
+    assert fly(m, 29.0, t0=5.1, radial=45.0, t_star=lambda e: 40.0 - e) is None
     assert fly(m, 1.0, t0=34.2, radial=30.0) is None  # back inside: the timer restarts
-    trip = fly(m, 40.0, t0=35.3, radial=45.0, t_star=12.0)
+    # the plan keeps its promise for 29 s, then slips: the orbit check comes first
+    trip = fly(m, 40.0, t0=35.3, radial=45.0, t_star=lambda e: max(1.0, 30.0 - e))
     assert trip is not None and trip.check == "orbit"
     assert trip.t_s == pytest.approx(65.3, abs=0.11)
     assert trip.text == "envelope: off circle 45 m for 30 s, R 80"
+
+
+def test_leaving_the_orbit_is_judged_by_progress_from_the_bound() -> None:
+    """A reversed roll after capture: the plan's command chatters and the aircraft flies out
+    (the 6 h soak: 460 m in 25 s, tripped by nothing). Beyond the bound the way back is an
+    approach like any other: the arrival may slip progress_margin_s, counted from leaving."""
+    m = monitor(orbit_error_fraction=0.5, orbit_error_time_s=30.0, progress_margin_s=10.0)
+    assert fly(m, 5.0, radial=5.0, t_star=0.0) is None  # captured
+    # on C t* stays ~0 while t runs: no arrival is kept inside the bound, nothing slips
+    assert fly(m, 60.0, t0=5.1, radial=20.0, t_star=3.0) is None
+    # beyond it, t* grows 1 s per s: the arrival slips 2 s per s from 65.2 s
+    trip = fly(m, 30.0, t0=65.2, radial=60.0, t_star=lambda e: 13.0 + e)
+    assert trip is not None and trip.check == "progress"
+    assert trip.t_s == pytest.approx(70.3, abs=0.11)
+    # t* infinite beyond the bound: the margin too
+    m = monitor(orbit_error_fraction=0.5, orbit_error_time_s=30.0, progress_margin_s=10.0)
+    assert fly(m, 5.0, radial=5.0, t_star=0.0) is None
+    trip = fly(m, 30.0, t0=5.1, radial=60.0, t_star=math.inf)
+    assert trip is not None and trip.text == "envelope: no progress, t* inf for 10 s"
 
 
 def test_a_replan_after_capture_is_judged_by_progress_not_by_the_orbit() -> None:

@@ -1,11 +1,15 @@
-# e2e (issue 13): the two checks the other fault runs do not reach first. ArduPlane-like HALE
-# orbiting a stationary target (as ap_envelope_faults.yaml), GUIDED at 42 s, C captured (R 80 m):
-#   70-112  the airframe turns at 0.55 g tan(bank) / V (above half the command, so the response
-#           check holds): the tightest circle it can fly is 145 m, 65 m off C -> orbit
-#   118-    the engine loses all thrust; the daemon's airspeed floor is set low (8 m/s) and its
+# e2e (issue 13): the checks the other fault runs do not reach first. ArduPlane-like HALE
+# orbiting a stationary target (as ap_envelope_faults.yaml), GUIDED at 42 s, C captured (R 80 m)
+# and flown from ~100 s:
+#   105-125 roll reversed in the settled orbit (the 6 h soak's case: out 460 m in 25 s before
+#           the way back was judged by progress) -> response or progress
+#   190-232 the airframe turns at 0.55 g tan(bank) / V (above half the command, so the response
+#           check holds): the tightest circle it can fly is 145 m, 65 m off C -> the way back
+#           slips (progress) or the orbit check
+#   238-    the engine loses all thrust; the daemon's airspeed floor is set low (8 m/s) and its
 #           height band to +-10 m, so the glide leaves the band first -> height
 name: e2e_ap_envelope_orbit_height
-duration_s: 145
+duration_s: 265
 seed: 22
 vehicles:
   - profile: ardupilot
@@ -31,9 +35,12 @@ target:
     start_lon_deg: 149.165237
 faults:
   vehicle_faults:
-    - {kind: turn_efficiency, sysid: 1, start_s: 70, end_s: 112, value: 0.55}
-    - {kind: thrust_loss, sysid: 1, start_s: 118, value: 0}
+    - {kind: roll_reversed, sysid: 1, start_s: 105, end_s: 125}
+    - {kind: turn_efficiency, sysid: 1, start_s: 190, end_s: 232, value: 0.55}
+    - {kind: thrust_loss, sysid: 1, start_s: 238, value: 0}
   mode_changes:
     - {t_s: 42, sysid: 1, mode: GUIDED}
-    - {t_s: 112, sysid: 1, mode: LOITER}
-    - {t_s: 114, sysid: 1, mode: GUIDED}
+    - {t_s: 125, sysid: 1, mode: LOITER}
+    - {t_s: 127, sysid: 1, mode: GUIDED}
+    - {t_s: 232, sysid: 1, mode: LOITER}
+    - {t_s: 234, sysid: 1, mode: GUIDED}
