@@ -443,8 +443,9 @@ class EnvelopeConfig:
     progress_margin_s: float = field(
         default=20.0,
         metadata=_meta(
-            "before capture: trip when the planned arrival t + t* slips this far behind the "
-            "earliest arrival planned since engagement (or t* is infinite this long)",
+            "before capture, and after it while beyond the orbit bound: trip when the planned "
+            "arrival t + t* slips this far behind the earliest arrival planned since the plan "
+            "(re)started or the bound was left (or t* is infinite this long)",
             unit="s",
             lo=2.0,
             hi=3600.0,
