@@ -23,10 +23,10 @@ from dataclasses import dataclass
 from types import MappingProxyType
 
 import numpy as np
-import scipy.stats
 from numpy.typing import ArrayLike, NDArray
 
 from companion import validation
+from companion.estimation import chi2
 from companion.estimation import dubins_model as dm
 from companion.estimation.track import Track, Tuning
 
@@ -145,8 +145,8 @@ class TargetEstimator:
             turn_std_max_rad_s=validation.positive("turn_std_max_rad_s", turn_std_max_rad_s),
             speed_stop_m_s=validation.positive("speed_stop_m_s", speed_stop_m_s),
             zero_turn_std_rad_s=validation.positive("zero_turn_std_rad_s", zero_turn_std_rad_s),
-            gate_chi2_pos=float(scipy.stats.chi2.ppf(prob, 3)),
-            gate_chi2_pos_vel=float(scipy.stats.chi2.ppf(prob, 6)),
+            gate_chi2_pos=chi2.ppf(prob, 3),
+            gate_chi2_pos_vel=chi2.ppf(prob, 6),
             turn_hold_s=turn_hold_s,
             turn_shrink_sigma=_non_negative("turn_shrink_sigma", turn_shrink_sigma),
             climb_shrink_sigma=_non_negative("climb_shrink_sigma", climb_shrink_sigma),
