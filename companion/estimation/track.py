@@ -1,19 +1,22 @@
-"""One EKF track on the extended Dubins model (paper §4.2, eq. 4.1), built on filterpy.
+"""One EKF track on the extended Dubins model (paper §4.2, eq. 4.1).
 
-filterpy's ``ExtendedKalmanFilter.predict`` is linear; ``DubinsEkf`` overrides the state
-propagation with the exact arc of eq. 4.1 and rebuilds F and Q(dt) every step, then uses
-filterpy's Joseph-form ``update``. ``Track`` adds what a real target needs around it: the
-heading seed from a constant-velocity filter while the target is (nearly) stationary, bounds on
-the unobservable turn rate and heading, and the innovation gate.
+``DubinsEkf`` is a minimal extended Kalman filter: ``predict_dt`` propagates the state with the
+exact arc of eq. 4.1 and the covariance with F P F^T + Q(dt) (F and Q rebuilt at the state before
+the step), and ``update`` is the Joseph-form update as filterpy's
+``ExtendedKalmanFilter.update`` computes it (filterpy was the base class until importing it,
+and scipy with it, cost seconds of start-up; ``tests/estimation/test_track_ekf.py`` keeps
+filterpy as the oracle). ``Track`` adds what a real target needs around it: the heading seed
+from a constant-velocity filter while the target is (nearly) stationary, bounds on the
+unobservable turn rate and heading, and the innovation gate.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 from numpy.typing import NDArray
 
 from companion.estimation import dubins_model as dm
@@ -49,24 +52,55 @@ class Tuning:
     q_adapt_tau_s: float
 
 
-class DubinsEkf(ExtendedKalmanFilter):
-    """filterpy EKF predicting with the exact flow of eq. 4.1 and Q(dt) from its noise model."""
+class DubinsEkf:
+    """EKF predicting with the exact flow of eq. 4.1 and Q(dt) from its noise model.
+
+    ``x`` (7,) and ``P`` (7, 7) are the state and covariance; ``F`` and ``Q`` those of the last
+    predict; ``y``, ``S`` and ``K`` the residual, innovation covariance and gain of the last
+    update (as filterpy names them).
+    """
 
     def __init__(self, q: tuple[float, float, float]) -> None:
-        super().__init__(dim_x=dm.STATE_DIM, dim_z=3)
+        n = dm.STATE_DIM
         self.q = q
-        self.x = np.zeros(dm.STATE_DIM)
-        self._dt_s = 0.0
-
-    def predict_x(self, u: object = 0) -> None:
-        self.x = dm.propagate(self.x, self._dt_s)
+        self.x: Array = np.zeros(n)
+        self.P: Array = np.eye(n)
+        self.F: Array = np.eye(n)
+        self.Q: Array = np.eye(n)
+        self.y: Array = np.zeros(3)
+        self.S: Array = np.zeros((3, 3))
+        self.K: Array = np.zeros((n, 3))
+        self._I = np.eye(n)
 
     def predict_dt(self, dt_s: float, q_scale: float = 1.0) -> None:
-        """Propagate over ``dt_s``: F, Q rebuilt at the current state, then filterpy's predict."""
-        self._dt_s = dt_s
+        """Propagate over ``dt_s``: F, Q built at the current state, x = f(x), P = F P F^T + Q."""
         self.F = dm.jacobian(self.x, dt_s)
         self.Q = dm.process_noise(self.x, dt_s, self.q) * q_scale
-        super().predict()
+        self.x = dm.propagate(self.x, dt_s)
+        self.P = self.F @ self.P @ self.F.T + self.Q
+
+    def update(
+        self,
+        z: Array,
+        h_jacobian: Callable[[Array], Array],
+        h_x: Callable[[Array], Array],
+        R: Array,
+    ) -> None:
+        """Fuse ``z`` with measurement function ``h_x``, its Jacobian and noise ``R``.
+
+        filterpy's ``ExtendedKalmanFilter.update`` step for step: S = H P H^T + R,
+        K = P H^T S^-1, x += K (z - h(x)), and the Joseph form
+        P = (I - K H) P (I - K H)^T + K R K^T, which stays symmetric positive semi-definite
+        for any gain.
+        """
+        h = h_jacobian(self.x)
+        pht = self.P @ h.T
+        self.S = h @ pht + R
+        self.K = pht @ np.linalg.inv(self.S)
+        self.y = z - h_x(self.x)
+        self.x = self.x + self.K @ self.y
+        i_kh = self._I - self.K @ h
+        self.P = i_kh @ self.P @ i_kh.T + self.K @ R @ self.K.T
 
 
 def measurement(x: Array, with_vel: bool) -> Array:
@@ -165,7 +199,7 @@ class Track:
     def try_update(self, t_s: float, pos_m: Array, vel_m_s: Array | None) -> bool:
         """Propagate to ``t_s``, gate the sample, and fuse it if it passes; False leaves no trace.
 
-        filterpy's predict is run once (F and Q rebuilt at the current state); a refused
+        The EKF's predict is run once (F and Q rebuilt at the current state); a refused
         sample restores the state and covariance from before it.
         """
         with_vel = vel_m_s is not None
