@@ -308,9 +308,9 @@ class Daemon:
         if stop_event is not None:
             self._stop = stop_event
         self.open()
-        # Start-up (numpy, scipy via filterpy, pymavlink's dialect) leaves ~10^5 long-lived
-        # objects; a full collection traversing them pauses the loop for tens of ms. Frozen,
-        # the collector only scans what the run itself allocates.
+        # Start-up (numpy, pymavlink's dialect) leaves ~5 x 10^4 long-lived objects (~10^5
+        # while scipy came with filterpy); a full collection traversing them pauses the loop.
+        # Frozen, the collector only scans what the run itself allocates.
         gc.collect()
         gc.freeze()
         try:
