@@ -455,7 +455,8 @@ class EnvelopeConfig:
         default=0.5,
         metadata=_meta(
             "captured once the radial error is within this fraction of R; after capture, "
-            "trip when it stays beyond for orbit_error_time_s",
+            "beyond it: the time-optimal law judged by progress_margin_s, the other laws trip "
+            "when it stays beyond for orbit_error_time_s",
             lo=0.05,
             hi=10.0,
         ),
@@ -463,7 +464,8 @@ class EnvelopeConfig:
     orbit_error_time_s: float = field(
         default=30.0,
         metadata=_meta(
-            "after capture: how long the radial error may stay beyond its bound",
+            "after capture, laws other than time-optimal: how long the radial error may stay "
+            "beyond its bound",
             unit="s",
             lo=1.0,
             hi=3600.0,

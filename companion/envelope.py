@@ -30,9 +30,10 @@ Checks, first trip wins (keys: ``envelope.*``, docs/config.md; tuning: docs/oper
   closed loop flown forward to a centre that moves, and grows ~2 s per s on a convoy while the
   law converges): arrival t + t* slips more than ``progress_margin_s`` behind the earliest
   arrival planned since the plan (re)started, or t* is infinite that long;
-- orbit, after capture (radial error within ``orbit_error_fraction`` R once): the radial error
-  beyond that bound for ``orbit_error_time_s`` without a break; while beyond it, the way back
-  is judged by progress as above (the earliest arrival counted from leaving the bound).
+- orbit, after capture (radial error within ``orbit_error_fraction`` R once): beyond that
+  bound, the time-optimal law's way back is judged by progress as above (the earliest arrival
+  counted from leaving the bound); the other laws' radial error may stay beyond it for
+  ``orbit_error_time_s`` without a break.
 """
 
 from __future__ import annotations
@@ -295,7 +296,11 @@ class EnvelopeMonitor:
             since = self._orbit_bad_since_s
             if since is None:
                 return None
-            if t_s - since >= c.orbit_error_time_s:
+            # the time-optimal plan's way back is judged by progress alone: a loop that leaves
+            # the bound for longer than orbit_error_time_s keeps its promise (the 6 h soak:
+            # re-engaged 43 m off C, inside 40 m on the plan's loop, "off circle 165 m for
+            # 30 s" with t* counting down); the other laws promise nothing
+            if not self.judges_progress and t_s - since >= c.orbit_error_time_s:
                 e, r, dt = self._orbit_error_m, self._radius_m, t_s - since
                 what = f"off circle {e:.0f} m for {dt:.0f} s, R {r:.0f}"
                 return self._trip("orbit", what, t_s)

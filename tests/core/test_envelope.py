@@ -255,16 +255,29 @@ def test_progress_infinite_t_star_trips_after_the_margin() -> None:
 
 
 def test_orbit_after_capture_trips_only_when_the_error_stays_beyond_the_bound() -> None:
-    m = monitor(orbit_error_fraction=0.5, orbit_error_time_s=30.0)
+    """The laws without a plan (lyapunov2d here): the radial error beyond the bound."""
+    m = monitor(law="lyapunov2d", orbit_error_fraction=0.5, orbit_error_time_s=30.0)
     assert fly(m, 5.0, radial=5.0, t_star=0.0) is None  # captured
-    # 45 m > 40 m for < 30 s, on its way back (t* counting down)
-    assert fly(m, 29.0, t0=5.1, radial=45.0, t_star=lambda e: 40.0 - e) is None
+    assert fly(m, 29.0, t0=5.1, radial=45.0, t_star=math.inf) is None  # 45 m > 40 m, < 30 s
     assert fly(m, 1.0, t0=34.2, radial=30.0) is None  # back inside: the timer restarts
-    # the plan keeps its promise for 29 s, then slips: the orbit check comes first
-    trip = fly(m, 40.0, t0=35.3, radial=45.0, t_star=lambda e: max(1.0, 30.0 - e))
+    trip = fly(m, 40.0, t0=35.3, radial=45.0, t_star=12.0)
     assert trip is not None and trip.check == "orbit"
     assert trip.t_s == pytest.approx(65.3, abs=0.11)
     assert trip.text == "envelope: off circle 45 m for 30 s, R 80"
+
+
+def test_a_loop_out_of_the_bound_that_keeps_its_promise_is_no_trip() -> None:
+    """The 6 h soak: re-engaged 43 m off C, the time-optimal plan's loop passed inside 40 m
+    (captured), flew out to 160 m with t* counting down, and the orbit check tripped "off
+    circle 165 m for 30 s". The plan's way back is judged by progress alone."""
+    m = monitor(orbit_error_fraction=0.5, orbit_error_time_s=30.0, progress_margin_s=20.0)
+    assert fly(m, 2.0, radial=36.0, t_star=lambda e: 37.0 - e) is None  # inside: captured
+    assert fly(m, 34.0, t0=2.1, radial=150.0, t_star=lambda e: 34.9 - e) is None  # the loop
+    assert fly(m, 2.0, t0=36.2, radial=10.0, t_star=0.0) is None  # on C
+    # a way back that stops progressing still trips, by progress
+    trip = fly(m, 60.0, t0=38.3, radial=60.0, t_star=lambda e: max(1.0, 30.0 - e))
+    assert trip is not None and trip.check == "progress"
+    assert trip.t_s == pytest.approx(38.3 + 29.0 + 20.1, abs=0.11)
 
 
 def test_leaving_the_orbit_is_judged_by_progress_from_the_bound() -> None:
