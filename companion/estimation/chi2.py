@@ -106,24 +106,24 @@ def _lower_upper(k: int, t: float) -> tuple[float, float]:
     return 1.0 - q, q
 
 
-def cdf(x: float, dof: int) -> float:
-    """P(X <= x) for X chi-square with ``dof`` degrees of freedom (0 for x <= 0)."""
+def _tails(x: float, dof: int) -> tuple[float, float]:
+    """(P(X <= x), P(X > x)) after the argument checks, the infinite and non-positive x too."""
     k, v = _check_dof(dof), _check_x(x)
     if v <= 0.0:
-        return 0.0
+        return 0.0, 1.0
     if math.isinf(v):
-        return 1.0
-    return _lower_upper(k, 0.5 * v)[0]
+        return 1.0, 0.0
+    return _lower_upper(k, 0.5 * v)
+
+
+def cdf(x: float, dof: int) -> float:
+    """P(X <= x) for X chi-square with ``dof`` degrees of freedom (0 for x <= 0)."""
+    return _tails(x, dof)[0]
 
 
 def sf(x: float, dof: int) -> float:
     """P(X > x), the survival function, with its relative accuracy in the upper tail."""
-    k, v = _check_dof(dof), _check_x(x)
-    if v <= 0.0:
-        return 1.0
-    if math.isinf(v):
-        return 0.0
-    return _lower_upper(k, 0.5 * v)[1]
+    return _tails(x, dof)[1]
 
 
 def ppf(prob: float, dof: int) -> float:
