@@ -247,21 +247,25 @@ def record_from_truth(tr: Truth, engaged_t_s: float) -> flight.Record:
     return rec
 
 
-def check_the_scenario_is_the_real_flight(name: str, tr: Truth, tracking_s: float) -> None:
-    """The stub aircraft is where the real one was when the daemon engaged, and the stub's
-    target drives the real flight's path (tests.real_sitl.flight), else the scenario is stale."""
+def check_the_scenario_is_the_real_flight(name: str, tr: Truth) -> None:
+    """At the scenario's engagement the stub aircraft is where the real one was, and from then
+    on the stub's target drives the real flight's path (tests.real_sitl.flight), else the
+    scenario is stale."""
     case, real = CASES[name], REAL[name]["engaged"]
-    i = int(np.searchsorted(tr.t_s, tracking_s))
+    # Both are checked at the scenario's own engagement (the stub's HEARTBEAT after the switch,
+    # ENGAGE_S), not the daemon's: at 23.5 m/s a daemon 0.1 s late would read as 2.4 m.
+    # The daemon's lateness has its own check in fly().
+    i = int(np.searchsorted(tr.t_s, ENGAGE_S))
     e, n, u = real["enu_m"]
     off = math.hypot(tr["e_m"][i] - e, tr["n_m"][i] - n)
     turn = abs((math.degrees(tr["heading_rad"][i]) - real["heading_deg"] + 180.0) % 360.0 - 180.0)
     if off > 3.0 or turn > 3.0 or abs(tr["u_m"][i] - u) > 1.0:
         raise FlightError(
             f"{name}: at the engagement (t {tr.t_s[i]:.2f} s) the stub aircraft is {off:.1f} m, "
-            f"{turn:.1f} deg, {tr['u_m'][i] - u:+.1f} m up from the real one: the daemon engaged "
-            "late (a loaded machine?) or the scenario does not match REAL"
+            f"{turn:.1f} deg, {tr['u_m'][i] - u:+.1f} m up from the real one: the scenario does "
+            "not match REAL"
         )
-    start = tracking_s if case.target_start_s is None else case.target_start_s
+    start = ENGAGE_S if case.target_start_s is None else case.target_start_s
     worst = 0.0
     for j in range(int(np.searchsorted(tr.t_s, start)), len(tr.t_s), 20):
         p, _ = case.target.at(float(tr.t_s[j]) - start)
@@ -297,7 +301,7 @@ def fly(name: str, workdir: Path) -> dict[str, float]:
             f"{name}: the pilot switched at {switch:g} s, the daemon engaged at {tracking:.2f} s "
             "(expected within 0.5 s: was it still starting? SPEED too high for this machine?)"
         )
-    check_the_scenario_is_the_real_flight(name, tr, tracking)
+    check_the_scenario_is_the_real_flight(name, tr)
     engaged = tracking if case.target_start_s is None else case.target_start_s
     rec = record_from_truth(tr, engaged)
     s = flight.score(
