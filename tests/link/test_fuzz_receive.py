@@ -71,10 +71,16 @@ def test_regression_frame_keeps_the_invariants(
         assert rig.daemon.state.value == "TRACKING", (rig.config_name, rig.daemon.state)
 
 
-def test_the_corpus_reaches_the_decoder(rigs: dict[str, ReceiveRig]) -> None:
+def test_the_corpus_reaches_the_decoder() -> None:
     """The CRC-correct hostile frames are decoded and refused for a counted reason (not just
-    dropped at the CRC): the fuzz exercises validation, not only framing."""
-    rejected = rigs[CONFIGS[0]].daemon.decoder.rejected
+    dropped at the CRC): the fuzz exercises validation, not only framing. Its own rig: the
+    module's is shared with whichever tests an xdist worker ran before (none, run alone)."""
+    rig = ReceiveRig(CONFIGS[0])
+    rig.run_clean(1.0, dt_s=0.02)  # engaged, as the regression tests leave it
+    for _, frame in REGRESSION:
+        rig.fuzz([frame])
+        rig.run_clean(1.0, dt_s=0.02)
+    rejected = rig.daemon.decoder.rejected
     for reason in ("nonfinite_vfr_hud", "target_nonfinite", "bad_home_position"):
         assert rejected[reason] > 0, dict(rejected)
 
