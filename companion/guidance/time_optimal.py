@@ -382,7 +382,7 @@ def _feedback_scalar(x: float, y: float, th: float, rho: float, dt: float, prev:
     """:func:`feedback_turn_rates` for one state, normalised units, on the scalar fast path."""
     if _near(x, y, th, rho, CAPTURE_TOL):
         return 1.0 / rho
-    _, pieces = time_optimal_scalar.shortest(x, y, th, rho)
+    t_x, pieces = time_optimal_scalar.shortest(x, y, th, rho)
     padded = list(pieces) + [(0.0, 0.0)] * (3 - len(pieces))
     if padded[0][1] < 0.01 * dt:
         padded[0] = (padded[1][0], padded[0][1])
@@ -392,6 +392,56 @@ def _feedback_scalar(x: float, y: float, th: float, rho: float, dt: float, prev:
         start += piece
     mean = (total + max(dt - start, 0.0) / rho) / dt
     trial = [min(max(mean + o, -1.0), 1.0) for o in _OFFSETS] + [1.0, 0.0, -1.0]
+    fast = _lookahead_fast(x, y, th, rho, dt, prev, trial, t_x)
+    return fast if fast is not None else _lookahead(x, y, th, rho, dt, prev, trial)
+
+
+def _lookahead_fast(
+    x: float,
+    y: float,
+    th: float,
+    rho: float,
+    dt: float,
+    prev: float,
+    trial: list[float],
+    t_x: float,
+) -> float | None:
+    """:func:`_lookahead`'s pick from one or two solves, or None where that is not certain.
+
+    No trial costs less than T(x), the minimum time (holding any rate for dt, then flying
+    optimally, is one way to C), so a trial 0 (the plan's mean rate) that costs T(x) within the
+    tie is within the tie of the best, whatever the others cost. It does when the plan's first
+    piece lasts the period (it then lands on the optimal path; Bellman) or is a sliver. It is
+    then the pick unless a trial equal to the previous command is within the tie too (those
+    rank first). Only far enough from C that no trial lands within CAPTURE_TOL of it (there a
+    cost is clipped to dt and can be below T(x)). Saves 5 of the 7 solves of a step on the
+    approach; tests/guidance check it picks what :func:`_lookahead` picks.
+    """
+    if abs(math.hypot(x, y) - rho) <= dt + 2.0 * CAPTURE_TOL:
+        return None
+    tie = LOOKAHEAD_TIE * dt
+    slack = 1e-9 * max(1.0, t_x)  # rounding in the solves, far below the tie
+    floor = t_x - slack  # no cost is below this
+    cost0 = dt + time_optimal_scalar.shortest(*_flow(x, y, th, trial[0], dt), rho)[0]
+    if cost0 > floor + tie:
+        return None
+    if abs(trial[0] - prev) <= 1e-12:
+        return trial[0]
+    for u in trial[1:]:
+        if abs(u - prev) <= 1e-12:
+            cost = dt + time_optimal_scalar.shortest(*_flow(x, y, th, u, dt), rho)[0]
+            if cost <= floor + tie:
+                return u  # within the tie of any best: ranks 1, before trial 0
+            if cost <= cost0 + tie:
+                return None  # within the tie of some best, maybe not of the true one
+    return trial[0]
+
+
+def _lookahead(
+    x: float, y: float, th: float, rho: float, dt: float, prev: float, trial: list[float]
+) -> float:
+    """The one-period look-ahead: each trial held for dt, then the minimum time from there;
+    ties go to the previous command, then to the plan's mean rate (trial 0)."""
     costs = []
     for u in trial:
         x1, y1, t1 = _flow(x, y, th, u, dt)

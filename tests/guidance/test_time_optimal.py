@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from companion.guidance import time_optimal
 from companion.guidance.time_optimal import (
     candidate_plans,
     feedback_turn_rate,
@@ -407,6 +408,41 @@ def test_scalar_feedback_agrees_with_the_batch_feedback(rho, direction):
             assert cost(i, u) == pytest.approx(cost(i, batch[i]), abs=1e-6)
             differ += 1
     assert differ <= 0.02 * x.shape[0]
+
+
+@pytest.mark.parametrize(("rho", "dt"), [(1.0, 0.005), (1.0, 0.05), (1.6, 0.0125)])
+def test_the_lookahead_shortcut_picks_what_the_full_lookahead_picks(rho, dt, monkeypatch):
+    """The shortcut (two solves, issue 12 §4) is exact: along closed-loop approaches from
+    random starts, and from random states with each kind of previous command, it returns the
+    very float the seven-solve look-ahead returns; and it decides most approach steps."""
+    rng = np.random.default_rng(int(100 * rho + 1000 * dt))
+    fast = time_optimal._lookahead_fast
+    decided = []
+
+    def counting(*args):
+        u = fast(*args)
+        decided.append(u is not None)
+        return u
+
+    def both(x, y, th, prev):
+        monkeypatch.setattr(time_optimal, "_lookahead_fast", counting)
+        u = time_optimal._feedback_scalar(x, y, th, rho, dt, prev)
+        monkeypatch.setattr(time_optimal, "_lookahead_fast", lambda *a: None)
+        full = time_optimal._feedback_scalar(x, y, th, rho, dt, prev)
+        assert u == full, (x, y, th, prev)
+        return u
+
+    for _ in range(12):  # closed loop: prev is the last command, as in the tracker
+        x, y, th = rng.uniform(-8.0, 8.0), rng.uniform(-8.0, 8.0), rng.uniform(-math.pi, math.pi)
+        prev = math.nan
+        for _ in range(int(3.0 / dt)):
+            prev = both(x, y, th, prev)
+            x, y, th = time_optimal._flow(x, y, th, prev, dt)
+    for _ in range(1500):  # anywhere, with any kind of previous command
+        r, a = rng.uniform(0.0, 12.0), rng.uniform(-math.pi, math.pi)
+        prev = float(rng.choice([math.nan, 1.0, -1.0, 0.0, 0.3]))
+        both(r * math.cos(a), r * math.sin(a), rng.uniform(-math.pi, math.pi), prev)
+    assert np.mean(decided) >= 0.8
 
 
 @pytest.mark.parametrize("t", [0.3, 1.0, 2.0, 2.8])
