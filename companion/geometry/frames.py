@@ -123,6 +123,26 @@ def body_to_enu_to_quat_ned_frd(body_to_enu: ArrayLike) -> NDArray[np.float64]:
     return matrix_to_quat(_NED_ENU @ r @ _FRD_FLU)
 
 
+def euler_ned_to_body_to_enu(
+    roll_rad: float, pitch_rad: float, yaw_rad: float
+) -> NDArray[np.float64]:
+    """Aerospace ZYX Euler angles (FRD body in NED) -> FLU body -> ENU world matrix.
+
+    ``quat_ned_frd_to_body_to_enu(euler_ned_to_quat(...))`` in closed form: the ZYX direction
+    cosine matrix with NED -> ENU (swap the first two rows, negate the third) and FRD -> FLU
+    (negate the last two columns) applied to its entries; five times cheaper, for ATTITUDE at
+    50 Hz.
+    """
+    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
+    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
+    cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
+    # rows N, E, D of R_ned_frd = Rz(yaw) Ry(pitch) Rx(roll)
+    n0, n1, n2 = cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy
+    e0, e1, e2 = cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy
+    d0, d1, d2 = -sp, sr * cp, cr * cp
+    return np.array([[e0, -e1, -e2], [n0, -n1, -n2], [-d0, d1, d2]])
+
+
 def euler_ned_to_quat(roll_rad: float, pitch_rad: float, yaw_rad: float) -> NDArray[np.float64]:
     """Aerospace ZYX Euler angles (FRD body in NED) -> quaternion (w, x, y, z)."""
     cr, sr = math.cos(roll_rad / 2), math.sin(roll_rad / 2)

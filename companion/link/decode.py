@@ -24,7 +24,7 @@ import numpy as np
 
 from companion.core_types import AutopilotStatus, TargetSample, VehicleSample
 from companion.geometry.frames import (
-    euler_ned_to_quat,
+    euler_ned_to_body_to_enu,
     ned_to_enu,
     quat_ned_frd_to_body_to_enu,
     yaw_ned_to_heading,
@@ -212,8 +212,7 @@ class LinkDecoder:
         if not _finite(msg.roll, msg.pitch, msg.yaw):
             self.rejected["nonfinite_attitude"] += 1
             return
-        q = euler_ned_to_quat(msg.roll, msg.pitch, msg.yaw)
-        self._body_to_enu = quat_ned_frd_to_body_to_enu(q)
+        self._body_to_enu = euler_ned_to_body_to_enu(msg.roll, msg.pitch, msg.yaw)
         self._yaw_ned_rad = float(msg.yaw)
         self._attitude_t_s = self.clock.vehicle_time(msg.time_boot_ms)
 

@@ -82,6 +82,13 @@ def test_attitude_to_enu_axes_meaning() -> None:
     assert r[2, 0] == pytest.approx(math.sin(0.3))
 
 
+def test_euler_closed_form_is_the_quaternion_route() -> None:
+    # decode's ATTITUDE path (issue 12 §4): the same matrix as Euler -> quaternion -> matrix.
+    for roll, pitch, yaw in RNG.uniform([-3.2, -1.6, -3.2], [3.2, 1.6, 3.2], size=(2000, 3)):
+        want = F.quat_ned_frd_to_body_to_enu(F.euler_ned_to_quat(roll, pitch, yaw))
+        assert np.abs(F.euler_ned_to_body_to_enu(roll, pitch, yaw) - want).max() < 1e-14
+
+
 def test_quaternion_zero_refused() -> None:
     with pytest.raises(ValueError, match="q_wxyz"):
         F.quat_to_matrix([0.0, 0.0, 0.0, 0.0])
@@ -99,6 +106,10 @@ def test_geodesy_against_pymap3d_and_not_flat_earth() -> None:
     lat, lon, alt = -33.89, 151.21, 120.0
     e, n, u = pymap3d.geodetic2enu(lat, lon, alt, -33.9, 151.2, 20.0)
     assert np.allclose(lf.to_enu(lat, lon, alt), [e, n, u])
+    # The origin's ECEF is kept (issue 12 §4): still pymap3d's very floats, anywhere.
+    for la, lo, al in RNG.uniform([-89.0, -180.0, -400.0], [89.0, 180.0, 2e4], size=(500, 3)):
+        want = pymap3d.geodetic2enu(la, lo, al, -33.9, 151.2, 20.0)
+        assert lf.to_enu(la, lo, al).tolist() == [float(c) for c in want]
     # The earth curves: 1.1 km north on the ellipsoid surface is below the tangent plane.
     assert lf.to_enu(-33.89, 151.2, 20.0)[2] < -0.05
 
