@@ -35,12 +35,17 @@ def dead_reckon(
     dt = t_s - sample.t_s
     if not 0.0 < dt <= MAX_DEAD_RECKON_S:
         return sample
+    # Scalar floats, in numpy's order of operations (the same results, a third of the cost:
+    # it runs every step).
+    cos, sin = math.cos, math.sin
     th0 = th = sample.heading_rad
     va = sample.airspeed_m_s
-    air = va * np.array([math.cos(th), math.sin(th), 0.0])
-    wind = np.asarray(sample.vel_enu_m_s, dtype=np.float64) - air
-    wind[2] = float(sample.vel_enu_m_s[2])  # the climb rate is carried along as it is
-    pos = np.asarray(sample.pos_enu_m, dtype=np.float64) + wind * dt
+    v0 = sample.vel_enu_m_s
+    p0 = sample.pos_enu_m
+    wind_e = float(v0[0]) - va * cos(th)
+    wind_n = float(v0[1]) - va * sin(th)
+    climb = float(v0[2])  # the climb rate is carried along as it is
+    pe, pn, pu = float(p0[0]) + wind_e * dt, float(p0[1]) + wind_n * dt, float(p0[2]) + climb * dt
     t = sample.t_s
     w = 0.0
     for t_cmd, w_cmd in commands:
@@ -51,19 +56,20 @@ def dead_reckon(
         h = t_next - t
         th1 = th + w * h
         if abs(w * h) < 1e-9:
-            pos[:2] += va * h * np.array([math.cos(th), math.sin(th)])
+            k = va * h
+            pe += k * cos(th)
+            pn += k * sin(th)
         else:
-            pos[:2] += (
-                va / w * np.array([math.sin(th1) - math.sin(th), math.cos(th) - math.cos(th1)])
-            )
+            k = va / w
+            pe += k * (sin(th1) - sin(th))
+            pn += k * (cos(th) - cos(th1))
         th, t = th1, t_next
         w = next((wc for tc, wc in reversed(commands) if tc <= t), w)
-    vel = va * np.array([math.cos(th), math.sin(th), 0.0])
-    vel[:2] += wind[:2]
-    vel[2] = wind[2]
+    pos = np.array([pe, pn, pu])
+    vel = np.array([va * cos(th) + wind_e, va * sin(th) + wind_n, climb])
     rot = sample.body_to_enu
     if rot is not None:
-        c, sn = math.cos(th - th0), math.sin(th - th0)
+        c, sn = cos(th - th0), sin(th - th0)
         rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]]) @ rot
     return VehicleSample(t_s, pos, vel, math.atan2(math.sin(th), math.cos(th)), va, rot)
 
