@@ -55,9 +55,12 @@ MODE_NUMBERS: dict[str, int] = {
     "GUIDED": 15,
 }
 _MODE_NAMES = {v: k for k, v in MODE_NUMBERS.items()}
-# NAVL1_PERIOD: ArduPlane's default is 17 s; 18 s reproduces the three loiter radii measured in
-# ArduPlane SITL (40 -> 60.5, 60 -> 78, 100 -> 116 m) within 4 % with turn_efficiency 0.75.
-NAVL1_PERIOD_S = 18.0
+# NAVL1_PERIOD: Tools/autotest/models/plane.parm sets 15 s (ArduPlane's default is 17 s). With
+# the turn efficiency measured on --model plane (0.70) it reproduces the three loiter radii
+# measured in ArduPlane SITL (40 -> 60.5, 60 -> 78, 100 -> 116 m) within 5 %, and the waypoints
+# style's real flight within 4 % (docs/fidelity.md case 6). An earlier fit, 18 s with an
+# efficiency of 0.75, matched the loiters but flew the waypoints carrot 41 % too well.
+NAVL1_PERIOD_S = 15.0
 NAVL1_DAMPING = 0.75
 # PTCH_LIM_MAX_DEG / PTCH_LIM_MIN_DEG defaults: ModeGuided::update constrains a forced pitch.
 PITCH_LIMIT_MAX_DEG = 20.0

@@ -102,8 +102,9 @@ def _loiter_radius(commanded_m: float, efficiency: float) -> float:
 def test_do_reposition_loiter_is_enlarged_as_real_arduplane_sitl_flew_it(
     commanded_m: float, measured_m: float
 ) -> None:
-    # Real ArduPlane SITL (docs/design.md): 40 -> 60.5 m, 60 -> 78 m, 100 -> 116 m.
-    assert _loiter_radius(commanded_m, 0.75) == pytest.approx(measured_m, rel=0.06)
+    # Real ArduPlane SITL (docs/design.md): 40 -> 60.5 m, 60 -> 78 m, 100 -> 116 m; the stub
+    # with plane.parm's NAVL1_PERIOD (15 s) and the turn efficiency measured on --model plane.
+    assert _loiter_radius(commanded_m, 0.70) == pytest.approx(measured_m, rel=0.06)
 
 
 def test_l1_loiter_is_exact_when_the_airframe_turns_as_told() -> None:
