@@ -99,6 +99,14 @@ CASES: dict[str, Case] = {
         "arduplane", "fidelity_ap_rates_u_turn.yaml", "ardupilot_hale_time_optimal_rates.yaml",
         AP_VEHICLE, 200.0, flight.u_turn_road(6.0), 0.03, steady_after_s=30.0,
     ),
+    "ap_loiter_u_turn": Case(
+        "arduplane", "fidelity_ap_loiter_u_turn.yaml", "ardupilot_hale_autopilot_loiter.yaml",
+        AP_VEHICLE, 200.0, flight.u_turn_road(6.0), 0.05,
+    ),
+    "ap_waypoints_u_turn": Case(
+        "arduplane", "fidelity_ap_waypoints_u_turn.yaml", "ardupilot_hale_waypoints.yaml",
+        AP_VEHICLE, 200.0, flight.u_turn_road(6.0), 0.10,
+    ),
     # next: the ArduPlane autopilot-loiter baseline and waypoints (figures to come)
 }  # fmt: skip
 
@@ -153,6 +161,28 @@ REAL: dict[str, dict[str, Any]] = {
         "hold_roll_jitter_deg": 1.4,
         "engaged": {"enu_m": (71.1, 301.9, 99.2), "heading_deg": -89.7, "ground_speed_m_s": 23.6},
     },
+    "ap_loiter_u_turn": {
+        "firmware": FIRMWARE["arduplane"],
+        "source": "test_arduplane.py::test_rates_beat_the_autopilot_loiter_baseline, loiter, "
+        "240 s, 2026-12-24 (record.json re-scored with flight.score: band 5 %)",
+        "capture_s": math.inf,  # never inside 5 % of R for 20 s
+        "rms_last_120s_m": 14.80,
+        "steady_max_m": 19.43,
+        "flown_radius_m": 214.3,
+        "height_range_m": 0.3,  # 98.9 .. 99.2 m
+        "engaged": {"enu_m": (70.8, 300.2, 99.1), "heading_deg": -89.6, "ground_speed_m_s": 23.6},
+    },
+    "ap_waypoints_u_turn": {
+        "firmware": FIRMWARE["arduplane"],
+        "source": "test_arduplane.py::test_waypoints, 300 s, 2026-12-24 (record.json re-scored "
+        "with flight.score as the test scores it: band 10 %, steady from capture)",
+        "capture_s": 26.3,
+        "steady_rms_m": 8.78,
+        "steady_max_m": 25.84,
+        "flown_radius_m": 192.6,
+        "height_range_m": 0.7,  # 98.1 .. 98.8 m
+        "engaged": {"enu_m": (70.8, 300.2, 99.1), "heading_deg": -89.5, "ground_speed_m_s": 23.6},
+    },
 }
 
 ASSERTED = (
@@ -193,6 +223,19 @@ KNOWN: dict[tuple[str, str], str] = {
     ),
     ("px4_orbit_u_turn", "flown_radius_m"): (
         "stub 56.3 m vs 60.4 m: the lagging L1 loiter flies 3.7 m inside the commanded 60 m"
+    ),
+    ("ap_loiter_u_turn", "capture_s"): (
+        "stub 22.5 s vs never: the stub's L1 loiter round the moving centre flies 204 m for 200 m "
+        "(inside the 5 % band); real ArduPlane flies 214 m, outside it (see flown_radius_m)"
+    ),
+    ("ap_loiter_u_turn", "flown_radius_m"): (
+        "stub 204.0 m vs 214.3 m: AP_L1_Control::loiter_radius scales the commanded radius by "
+        "EAS2TAS^2 (NAVL1_LIM_BANK is 0), which the stub does not model; a factor of 1.07 "
+        "would be the 214 m flown (best reading, not yet checked)"
+    ),
+    ("ap_loiter_u_turn", "rms_last_120s_m"): (
+        "stub 6.1 m vs 14.8 m: the stub's loiter keeps nearer the commanded circle "
+        "(see flown_radius_m)"
     ),
     ("px4_orbit_u_turn", "height_range_m"): (
         "stub 0.0 m vs 4.2 m: the stub holds the height exactly in HOLD"
