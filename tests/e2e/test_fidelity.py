@@ -165,7 +165,8 @@ REAL: dict[str, dict[str, Any]] = {
         "firmware": FIRMWARE["arduplane"],
         "source": "test_arduplane.py::test_rates_beat_the_autopilot_loiter_baseline, loiter, "
         "240 s, 2026-12-24 (record.json re-scored with flight.score: band 5 %)",
-        "capture_s": math.inf,  # never inside 5 % of R for 20 s
+        # capture: never inside 5 % of R for 20 s; not compared: the stub's 22.5 s is a
+        # steady max of 10.8 m against the band's 10 m, and "never" on a stub run would pass
         "rms_last_120s_m": 14.80,
         "steady_max_m": 19.43,
         "flown_radius_m": 214.3,
@@ -223,10 +224,6 @@ KNOWN: dict[tuple[str, str], str] = {
     ),
     ("px4_orbit_u_turn", "flown_radius_m"): (
         "stub 56.3 m vs 60.4 m: the lagging L1 loiter flies 3.7 m inside the commanded 60 m"
-    ),
-    ("ap_loiter_u_turn", "capture_s"): (
-        "stub 22.5 s vs never: the stub's L1 loiter round the moving centre flies 204 m for 200 m "
-        "(inside the 5 % band); real ArduPlane flies 214 m, outside it (see flown_radius_m)"
     ),
     ("ap_loiter_u_turn", "flown_radius_m"): (
         "stub 204.0 m vs 214.3 m: AP_L1_Control::loiter_radius scales the commanded radius by "
