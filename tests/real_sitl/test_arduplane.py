@@ -117,9 +117,11 @@ CONVOY_25 = flight.convoy_corners(5.5)  # 25 % of the 22 m/s cruise
             "auto",
             marks=pytest.mark.xfail(
                 strict=False,
-                reason="max 4.25 m at the sharpest corner = 3.2 % of R (goal 3 %) since the hold's "
+                reason="max 4.25-4.41 m at the sharpest corner = 3.2-3.3 % of R (goal 3 %) in the "
+                "flights to 2026-12-23, 3.58 m (2.7 %) in the one of 2026-12-24, since the hold's "
                 "course gain came down to 1 /s (2 /s: 2.2 %, but the roll limit-cycled +-12 deg "
-                "at 0.8 Hz; 1.4 /s: 5.2 m and 8.6 deg); RMS 0.88 m meets its 1 % (real_sitl.md)",
+                "at 0.8 Hz; 1.4 /s: 5.2 m and 8.6 deg); RMS 0.67-0.88 m meets its 1 % "
+                "(real_sitl.md)",
             ),
         ),
         ("still target, R 100 m", flight.still(), 100.0),
