@@ -7,9 +7,10 @@ the firmware, not copied:
 - :class:`L1Loiter`: ArduPlane's L1 loiter (Park, Deyst & How's L1 law as AP_L1_Control uses
   it): a capture phase steering at the centre, then a circle phase with centripetal feed-forward
   v_t^2 / rho plus a PD term on the radial error. It has no integral term, so a plane that turns
-  less than asked (turn efficiency < 1) settles *outside* the commanded circle: with plane.parm's
-  NAVL1_PERIOD (15 s) and the 0.70 efficiency of ArduPlane SITL's plane model, 60 m becomes
-  ~76 m (78 m measured in real SITL, docs/design.md).
+  less than asked (turn efficiency < 1) settles *outside* its circle: with plane.parm's
+  NAVL1_PERIOD (15 s) and the 0.70 efficiency of ArduPlane SITL's plane model, the 64 m that
+  ArduPlane makes of 60 m (EAS2TAS^2, autopilot/ardupilot.py) becomes ~79 m (78 m measured in
+  real SITL, docs/design.md).
 - with ``integral_gain`` > 0 the same law removes the steady radial error, as PX4's NPFG orbit
   does (PX4 SITL: 0.7 m RMS around a fixed point).
 - :func:`goto_bank`: PX4's go-to-point for fixed wing in OFFBOARD: steer the course at the

@@ -37,6 +37,7 @@ from sitl_stub.autopilot.common import (
     Demand,
     finite,
 )
+from sitl_stub.autopilot.telemetry import isa_density_ratio
 from sitl_stub.mav import MAV
 from sitl_stub.nav import L1Loiter
 from sitl_stub.vehicles import HaleInputs, VehicleTruth
@@ -56,10 +57,11 @@ MODE_NUMBERS: dict[str, int] = {
 }
 _MODE_NAMES = {v: k for k, v in MODE_NUMBERS.items()}
 # NAVL1_PERIOD: Tools/autotest/models/plane.parm sets 15 s (ArduPlane's default is 17 s). With
-# the turn efficiency measured on --model plane (0.70) it reproduces the three loiter radii
-# measured in ArduPlane SITL (40 -> 60.5, 60 -> 78, 100 -> 116 m) within 5 %, and the waypoints
-# style's real flight within 4 % (docs/fidelity.md case 6). An earlier fit, 18 s with an
-# efficiency of 0.75, matched the loiters but flew the waypoints carrot 41 % too well.
+# the turn efficiency measured on --model plane (0.70) and loiter_radius's EAS2TAS^2 it
+# reproduces the three loiter radii measured in ArduPlane SITL (40 -> 60.5, 60 -> 78, 100 ->
+# 116 m) within 2.5 %, and the waypoints style's real flight within 4 % (docs/fidelity.md case
+# 6). An earlier fit, 18 s with an efficiency of 0.75 and no scaling, matched the loiters but
+# flew the waypoints carrot 41 % too well and the 200 m loiter 10 m too tight.
 NAVL1_PERIOD_S = 15.0
 NAVL1_DAMPING = 0.75
 # PTCH_LIM_MAX_DEG / PTCH_LIM_MIN_DEG defaults: ModeGuided::update constrains a forced pitch.
@@ -131,6 +133,13 @@ class ArduPlane(Autopilot):
 
     def make_loiter(self, centre_en_m: tuple[float, float], radius_m: float, ccw: bool) -> L1Loiter:
         return L1Loiter(centre_en_m, radius_m, ccw, NAVL1_PERIOD_S, NAVL1_DAMPING)
+
+    def loiter_at(self, centre_en_m: tuple[float, float], radius_m: float, ccw: bool) -> None:
+        """AP_L1_Control::update_loiter flies ``loiter_radius(radius)``: with NAVL1_LIM_BANK 0
+        (the default, and plane.parm's) that is the radius times EAS2TAS^2 (ISA here, at the
+        height the loiter holds): 200 m is flown as 214 m at 684 m AMSL."""
+        alt_amsl_m = self.frame.alt_m + self.hold_altitude_m
+        super().loiter_at(centre_en_m, radius_m / isa_density_ratio(alt_amsl_m), ccw)
 
     def heartbeat_mode(self) -> tuple[int, int]:
         f = MAV

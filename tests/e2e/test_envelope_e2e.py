@@ -47,15 +47,17 @@ class Block:
 # bad time, plus the lag (1 s) and the 0.6 s rate window. A reversed roll makes the closed loop
 # flip its own command (the net bad time then grows slower, 12.4 s measured in an early
 # version of this scenario), or, late in a capture, makes the plan miss C and jump a lap
-# (progress: 1.7 s). ignore: GUIDED_TIMEOUT (3 s) first, or the plan's t* stops falling.
+# (progress: 1.7 s). ignore: GUIDED_TIMEOUT (3 s) first, then the loiter's opposite turn
+# (response, ~9.7 s), or, where the plan turns the loiter's way, the arrival slipping past
+# progress_margin_s (20 s; the block was 24.5 s and missed it in 2 of 3 runs).
 # telemetry: stale_telemetry_s (1 s) and two heartbeats (1 Hz). airspeed: the energy decays
 # ~0.5 m/s^2 from 20 to the 16 m/s floor, then airspeed_time_s (2 s).
 AP_BLOCKS = (
     Block("turn efficiency 0.4", 72.0, 80.5, "turn", 8.0),
     Block("roll reversed", 100.0, 114.5, ("turn", "no progress"), 14.0),
-    Block("ignores setpoints", 134.0, 158.5, ("turn", "no progress"), 24.0),
-    Block("telemetry stops", 175.0, 179.5, "no vehicle state", 3.5),
-    Block("thrust loss", 184.0, 200.0, "airspeed", 15.0),
+    Block("ignores setpoints", 134.0, 172.5, ("turn", "no progress"), 38.0),
+    Block("telemetry stops", 185.0, 189.5, "no vehicle state", 3.5),
+    Block("thrust loss", 194.0, 210.0, "airspeed", 15.0),
 )
 PX4_BLOCKS = (Block("roll stuck level", 70.0, 88.0, "turn", 7.5),)
 # After capture: a reversed roll turns the aircraft out (response, 6.7 s measured; when the

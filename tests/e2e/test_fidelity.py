@@ -165,8 +165,8 @@ REAL: dict[str, dict[str, Any]] = {
         "firmware": FIRMWARE["arduplane"],
         "source": "test_arduplane.py::test_rates_beat_the_autopilot_loiter_baseline, loiter, "
         "240 s, 2026-12-24 (record.json re-scored with flight.score: band 5 %)",
-        # capture: never inside 5 % of R for 20 s; not compared: the stub's 22.5 s is a
-        # steady max of 10.8 m against the band's 10 m, and "never" on a stub run would pass
+        # capture: never inside 5 % of R for 20 s; not compared ("never" against "never"
+        # says little, and a stub run that grazes the band for 20 s would be a false alarm)
         "rms_last_120s_m": 14.80,
         "steady_max_m": 19.43,
         "flown_radius_m": 214.3,
@@ -224,15 +224,6 @@ KNOWN: dict[tuple[str, str], str] = {
     ),
     ("px4_orbit_u_turn", "flown_radius_m"): (
         "stub 56.3 m vs 60.4 m: the lagging L1 loiter flies 3.7 m inside the commanded 60 m"
-    ),
-    ("ap_loiter_u_turn", "flown_radius_m"): (
-        "stub 204.0 m vs 214.3 m: AP_L1_Control::loiter_radius scales the commanded radius by "
-        "EAS2TAS^2 (NAVL1_LIM_BANK is 0), which the stub does not model; a factor of 1.07 "
-        "would be the 214 m flown (best reading, not yet checked)"
-    ),
-    ("ap_loiter_u_turn", "rms_last_120s_m"): (
-        "stub 6.1 m vs 14.8 m: the stub's loiter keeps nearer the commanded circle "
-        "(see flown_radius_m)"
     ),
     ("px4_orbit_u_turn", "height_range_m"): (
         "stub 0.0 m vs 4.2 m: the stub holds the height exactly in HOLD"

@@ -10,6 +10,7 @@ import pytest
 from pymavlink import mavutil
 
 from sitl_stub.autopilot.ardupilot import MODE_NUMBERS
+from sitl_stub.autopilot.telemetry import isa_density_ratio
 from sitl_stub.scenario import G_M_S2
 from tests.sitl.conftest import (
     MAV,
@@ -85,6 +86,12 @@ def test_disarm_in_flight_needs_the_force_magic() -> None:
     assert not h.heartbeat().base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED
 
 
+def _eas2tas_sq(h: Harness) -> float:
+    """AP_L1_Control::loiter_radius's scale at the harness aircraft's height (ISA)."""
+    ap = h.sim.vehicles[0].autopilot
+    return 1.0 / isa_density_ratio(ap.frame.alt_m + ap.hold_altitude_m)
+
+
 def _loiter_radius(commanded_m: float, efficiency: float) -> float:
     h = guided(turn_efficiency=efficiency)
     lat, lon, _ = h.geodetic(400.0, 300.0)
@@ -108,8 +115,11 @@ def test_do_reposition_loiter_is_enlarged_as_real_arduplane_sitl_flew_it(
 
 
 def test_l1_loiter_is_exact_when_the_airframe_turns_as_told() -> None:
-    # Theory: with no turn deficit the steady state of the L1 circle law has zero radial error.
-    assert _loiter_radius(60.0, 1.0) == pytest.approx(60.0, abs=1.0)
+    # Theory: with no turn deficit the steady state of the L1 circle law has zero radial error
+    # about the radius it flies, loiter_radius(60 m) = 60 m x EAS2TAS^2 (NAVL1_LIM_BANK 0).
+    eas2tas_sq = _eas2tas_sq(guided())
+    assert 1.05 < eas2tas_sq < 1.10  # the scenario's 684 m AMSL
+    assert _loiter_radius(60.0, 1.0) == pytest.approx(60.0 * eas2tas_sq, abs=1.0)
 
 
 def test_reposition_direction_param4() -> None:
@@ -497,7 +507,7 @@ def test_loiter_entered_the_wrong_way_round_turns_into_the_commanded_direction()
     track(h, 150.0)
     pts = track(h, 50.0)
     assert angular_momentum_sign(pts, (0.0, 150.0)) == -1.0
-    r = radii_about(pts, (0.0, 150.0))
+    r = radii_about(pts, (0.0, 150.0)) / _eas2tas_sq(h)  # flown as 150 m x EAS2TAS^2
     assert float(np.sqrt(np.mean((r - 150.0) ** 2))) < 5.0
 
 

@@ -5,12 +5,14 @@
 # it again (the mode changes below, each just after the block's bound):
 #   72-80    the airframe turns at 0.4 g tan(bank) / V      -> response (under half)
 #   100-114  roll reversed (a crossed aileron)              -> response
-#   134-158  the autopilot ignores every setpoint           -> response or progress
-#            (GUIDED_TIMEOUT, then the loiter at the guided point: clockwise)
-#   175-179  telemetry stops, heartbeats continue           -> telemetry
-#   184-     the engine loses all thrust                    -> airspeed
+#   134-172  the autopilot ignores every setpoint           -> response or progress
+#            (GUIDED_TIMEOUT, then the loiter at the guided point: clockwise; where the
+#            plan turns the same way as that loiter only progress can see it, after its
+#            20 s margin: the block is long enough for either)
+#   185-189  telemetry stops, heartbeats continue           -> telemetry
+#   194-     the engine loses all thrust                    -> airspeed
 name: e2e_ap_envelope_faults
-duration_s: 200
+duration_s: 210
 seed: 21
 vehicles:
   - profile: ardupilot
@@ -38,16 +40,16 @@ faults:
   vehicle_faults:
     - {kind: turn_efficiency, sysid: 1, start_s: 72, end_s: 80.5, value: 0.4}
     - {kind: roll_reversed, sysid: 1, start_s: 100, end_s: 114.5}
-    - {kind: ignore_setpoints, sysid: 1, start_s: 134, end_s: 158.5}
-    - {kind: telemetry_stop, sysid: 1, start_s: 175, end_s: 179}
-    - {kind: thrust_loss, sysid: 1, start_s: 184, value: 0}
+    - {kind: ignore_setpoints, sysid: 1, start_s: 134, end_s: 172.5}
+    - {kind: telemetry_stop, sysid: 1, start_s: 185, end_s: 189}
+    - {kind: thrust_loss, sysid: 1, start_s: 194, value: 0}
   mode_changes:
     - {t_s: 42, sysid: 1, mode: GUIDED}
     - {t_s: 80.5, sysid: 1, mode: LOITER}
     - {t_s: 82.5, sysid: 1, mode: GUIDED}
     - {t_s: 114.5, sysid: 1, mode: LOITER}
     - {t_s: 116.5, sysid: 1, mode: GUIDED}
-    - {t_s: 158.5, sysid: 1, mode: LOITER}
-    - {t_s: 160.5, sysid: 1, mode: GUIDED}
-    - {t_s: 179.5, sysid: 1, mode: LOITER}
-    - {t_s: 181.5, sysid: 1, mode: GUIDED}
+    - {t_s: 172.5, sysid: 1, mode: LOITER}
+    - {t_s: 174.5, sysid: 1, mode: GUIDED}
+    - {t_s: 189.5, sysid: 1, mode: LOITER}
+    - {t_s: 191.5, sysid: 1, mode: GUIDED}
