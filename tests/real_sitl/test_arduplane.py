@@ -111,19 +111,9 @@ CONVOY_25 = flight.convoy_corners(5.5)  # 25 % of the 22 m/s cruise
     ("name", "target", "radius"),
     [
         ("u-turn road 6 m/s, R 200 m", ROAD_6, 200.0),
-        pytest.param(
-            "convoy 25 % with corners, R auto",
-            CONVOY_25,
-            "auto",
-            marks=pytest.mark.xfail(
-                strict=False,
-                reason="max 4.25-4.41 m at the sharpest corner = 3.2-3.3 % of R (goal 3 %) in the "
-                "flights to 2026-12-23, 3.58 m (2.7 %) in the one of 2026-12-24, since the hold's "
-                "course gain came down to 1 /s (2 /s: 2.2 %, but the roll limit-cycled +-12 deg "
-                "at 0.8 Hz; 1.4 /s: 5.2 m and 8.6 deg); RMS 0.67-0.88 m meets its 1 % "
-                "(real_sitl.md)",
-            ),
-        ),
+        # The convoy corner's max: 3.2-3.3 % of R in the flights to 2026-12-23 (an xfail
+        # then), 2.3-2.7 % in all four of 2026-12-24 (real_sitl.md): a plain case since.
+        ("convoy 25 % with corners, R auto", CONVOY_25, "auto"),
         ("still target, R 100 m", flight.still(), 100.0),
         pytest.param(
             "still target, R min",
