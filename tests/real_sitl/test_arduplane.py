@@ -111,8 +111,8 @@ CONVOY_25 = flight.convoy_corners(5.5)  # 25 % of the 22 m/s cruise
     ("name", "target", "radius"),
     [
         ("u-turn road 6 m/s, R 200 m", ROAD_6, 200.0),
-        # The convoy corner's max: 3.2-3.3 % of R in the flights to 2026-12-23 (an xfail
-        # then), 2.3-2.7 % in all four of 2026-12-24 (real_sitl.md): a plain case since.
+        # The convoy corner's max: 3.2-3.3 % of R in the two flights before 2026-12-24 (an
+        # xfail then), 2.3-2.7 % in all four of 2026-12-24 (real_sitl.md): a plain case since.
         ("convoy 25 % with corners, R auto", CONVOY_25, "auto"),
         ("still target, R 100 m", flight.still(), 100.0),
         pytest.param(
