@@ -165,8 +165,8 @@ REAL: dict[str, dict[str, Any]] = {
         "firmware": FIRMWARE["arduplane"],
         "source": "test_arduplane.py::test_rates_beat_the_autopilot_loiter_baseline, loiter, "
         "240 s, 2026-12-24 (record.json re-scored with flight.score: band 5 %)",
-        # capture: never inside 5 % of R for 20 s; not compared ("never" against "never"
-        # says little, and a stub run that grazes the band for 20 s would be a false alarm)
+        "capture_s": math.inf,  # never inside 5 % of R for 20 s (the stub: never either)
+        "steady_rms_m": 15.35,  # no capture: over the whole flight from the engagement
         "rms_last_120s_m": 14.80,
         "steady_max_m": 19.43,
         "flown_radius_m": 214.3,
