@@ -134,12 +134,15 @@ class ArduPlane(Autopilot):
     def make_loiter(self, centre_en_m: tuple[float, float], radius_m: float, ccw: bool) -> L1Loiter:
         return L1Loiter(centre_en_m, radius_m, ccw, NAVL1_PERIOD_S, NAVL1_DAMPING)
 
+    def loiter_radius_m(self, radius_m: float) -> float:
+        """AP_L1_Control::loiter_radius: with NAVL1_LIM_BANK 0 (the default, and plane.parm's)
+        the radius times EAS2TAS^2 (ISA here, at the height the loiter holds): 200 m becomes
+        214 m at 684 m AMSL."""
+        return radius_m / isa_density_ratio(self.frame.alt_m + self.hold_altitude_m)
+
     def loiter_at(self, centre_en_m: tuple[float, float], radius_m: float, ccw: bool) -> None:
-        """AP_L1_Control::update_loiter flies ``loiter_radius(radius)``: with NAVL1_LIM_BANK 0
-        (the default, and plane.parm's) that is the radius times EAS2TAS^2 (ISA here, at the
-        height the loiter holds): 200 m is flown as 214 m at 684 m AMSL."""
-        alt_amsl_m = self.frame.alt_m + self.hold_altitude_m
-        super().loiter_at(centre_en_m, radius_m / isa_density_ratio(alt_amsl_m), ccw)
+        """AP_L1_Control::update_loiter flies ``loiter_radius(radius)``."""
+        super().loiter_at(centre_en_m, self.loiter_radius_m(radius_m), ccw)
 
     def heartbeat_mode(self) -> tuple[int, int]:
         f = MAV

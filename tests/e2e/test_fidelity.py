@@ -107,7 +107,6 @@ CASES: dict[str, Case] = {
         "arduplane", "fidelity_ap_waypoints_u_turn.yaml", "ardupilot_hale_waypoints.yaml",
         AP_VEHICLE, 200.0, flight.u_turn_road(6.0), 0.10,
     ),
-    # next: the ArduPlane autopilot-loiter baseline and waypoints (figures to come)
 }  # fmt: skip
 
 # The real figures (flight.score on the firmware's own GLOBAL_POSITION_INT), per case, and the

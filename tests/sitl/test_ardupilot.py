@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 
-from sitl_stub.autopilot.ardupilot import MODE_NUMBERS
-from sitl_stub.autopilot.telemetry import isa_density_ratio
+from sitl_stub.autopilot.ardupilot import MODE_NUMBERS, ArduPlane
 from sitl_stub.scenario import G_M_S2
 from tests.sitl.conftest import (
     MAV,
@@ -89,7 +88,8 @@ def test_disarm_in_flight_needs_the_force_magic() -> None:
 def _eas2tas_sq(h: Harness) -> float:
     """AP_L1_Control::loiter_radius's scale at the harness aircraft's height (ISA)."""
     ap = h.sim.vehicles[0].autopilot
-    return 1.0 / isa_density_ratio(ap.frame.alt_m + ap.hold_altitude_m)
+    assert isinstance(ap, ArduPlane)
+    return ap.loiter_radius_m(1.0)
 
 
 def _loiter_radius(commanded_m: float, efficiency: float) -> float:
