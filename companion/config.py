@@ -22,7 +22,7 @@ import yaml
 Profile = Literal["ardupilot", "px4"]
 Model = Literal["hale", "male"]
 TargetSource = Literal["global_position_int", "follow_target"]
-Law = Literal["time-optimal", "lyapunov2d", "lyapunov3d"]
+Law = Literal["time-optimal", "smooth", "lyapunov2d", "lyapunov3d"]
 Direction = Literal["ccw", "cw"]
 Style = Literal["rates", "waypoints", "path", "autopilot-loiter"]
 WaypointMessage = Literal["do_reposition", "mission_item_int"]
@@ -256,7 +256,10 @@ class GuidanceConfig:
 
     law: Law = field(
         default="time-optimal",
-        metadata=_meta("time-optimal (§3), lyapunov2d (eq. 2.4), lyapunov3d (§2.2)"),
+        metadata=_meta(
+            "time-optimal (§3), smooth (§3 with a boundary layer), lyapunov2d (eq. 2.4), "
+            "lyapunov3d (§2.2)"
+        ),
     )
     radius: RadiusChoice | float = field(
         default="min",
@@ -306,6 +309,15 @@ class GuidanceConfig:
             unit="m",
             lo=0.01,
             hi=1000.0,
+        ),
+    )
+    boundary_layer: float = field(
+        default=0.5,
+        metadata=_meta(
+            "smooth: width delta of the layer on dT/dtheta (units of r_min/V per rad); "
+            "capture within T / (1 - delta/4)",
+            lo=0.05,
+            hi=2.0,
         ),
     )
     sigma: float = field(
@@ -750,7 +762,7 @@ def _cross_checks(cfg: Config) -> None:
     if g.law == "lyapunov3d" and v.model != "male":
         raise ConfigError(
             f"guidance.law = 'lyapunov3d' needs vehicle.model = 'male' (got {v.model!r}); "
-            f"allowed laws for 'hale': 'time-optimal', 'lyapunov2d'"
+            f"allowed laws for 'hale': 'time-optimal', 'smooth', 'lyapunov2d'"
         )
     if g.law == "lyapunov3d" and g.direction != "ccw":
         raise ConfigError(

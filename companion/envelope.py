@@ -25,8 +25,9 @@ Checks, first trip wins (keys: ``envelope.*``, docs/config.md; tuning: docs/oper
   at least :data:`JUDGED_TURN_FRACTION` of V / r_min, a step is bad when the measured rate along
   it is below ``response_fraction`` of it (wrong sign included). Bad time adds, good time
   subtracts (never below 0); ``response_time_s`` of net bad time trips;
-- progress, before capture, time-optimal law only (its t* is the exact minimum time of a plan
-  that the aircraft flies, so t + t* stays put while it does; the Lyapunov laws' t* is the
+- progress, before capture, time-optimal and smooth laws only (t* is the exact minimum time of a
+  plan that the aircraft flies, so t + t* stays put while it does; smooth slips at most delta/4
+  of the time flown; the Lyapunov laws' t* is the
   closed loop flown forward to a centre that moves, and grows ~2 s per s on a convoy while the
   law converges): arrival t + t* slips more than ``progress_margin_s`` behind the earliest
   arrival planned since the plan (re)started, or t* is infinite that long;
@@ -82,7 +83,8 @@ class EnvelopeMonitor:
         self, cfg: EnvelopeConfig, vehicle: VehicleConfig, style: str, law: str = "time-optimal"
     ) -> None:
         self.cfg = cfg
-        self.judges_progress = law == "time-optimal"
+        # smooth: its T falls at >= 1 - delta/4 of real time (smoothed_synthesis)
+        self.judges_progress = law in ("time-optimal", "smooth")
         self.floor_m_s, self.ceiling_m_s = cfg.airspeed_limits_m_s(vehicle.airspeed_m_s)
         self.judged_turn_rad_s = JUDGED_TURN_FRACTION * vehicle.turn_rate_max_rad_s
         self.judges_response = style in RESPONSE_STYLES

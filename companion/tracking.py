@@ -3,8 +3,9 @@
 Each call is one control step at time ``t_s`` (STEP 4 is the caller repeating it):
 
 - STEP 1: the vehicle relative to a candidate centre c; t* = the time-optimal plan's exact time
-  (§3, ``plan_to_circle``) or, for the Lyapunov laws, the first time the closed loop enters the
-  eps-band of the circle (``time_to_band_2d`` / ``_3d``).
+  (§3, ``plan_to_circle``; also for ``smooth``, which reaches C within T / (1 - delta/4)) or,
+  for the Lyapunov laws, the first time the closed loop enters the eps-band of the circle
+  (``time_to_band_2d`` / ``_3d``).
 - STEP 2: c = z(t + t*) from the estimator. t* and c depend on each other, so they are solved
   together by fixed-point iteration t*_{k+1} = T(z(t + t*_k)), warm-started from the previous
   step's t* (a contraction while the target is slower than the vehicle); at most
@@ -14,7 +15,8 @@ Each call is one control step at time ``t_s`` (STEP 4 is the caller repeating it
   vehicle's air-mass frame is drifted by W t*, so the centre to plan for is z(t + t*) - W t*
   (which is z(t + t*) in still air).
 - STEP 3: time-optimal -> ``feedback_turn_rate`` toward C_{t+t*} (with the previous command, for
-  its hysteresis); lyapunov2d -> ``turn_rate``; lyapunov3d -> ``body_rates`` with the circle at
+  its hysteresis); smooth -> ``smoothed_synthesis.turn_rate`` (then the same circle hold);
+  lyapunov2d -> ``turn_rate``; lyapunov3d -> ``body_rates`` with the circle at
   ``height_above_target_m`` above the target. Once on the circle t* is ~0 and the centre is the
   moving target itself: the paper's quasi-static approach, re-planned every step.
 
@@ -48,7 +50,7 @@ from companion.geometry.frames import (
     heading_to_yaw_ned,
     quat_ned_frd_to_body_to_enu,
 )
-from companion.guidance import plan_commit, time_optimal
+from companion.guidance import plan_commit, smoothed_synthesis, time_optimal
 from companion.guidance.lyapunov2d import turn_rate as lyap2d_turn_rate
 from companion.guidance.lyapunov3d import body_rates
 from companion.guidance.lyapunov_tstar import time_to_band_2d, time_to_band_3d
@@ -110,6 +112,9 @@ PATH_HOLD_EXIT_HEADING_RAD = math.radians(90.0)
 # Waypoints: the chord correction of a carrot on C stops at this half angle (a carrot more than
 # a third of a lap ahead is no pursuit of C any more).
 CARROT_MAX_HALF_ANGLE_RAD = math.pi / 3.0
+# Laws whose t* is the §3 plan's minimum time, held on C by the circle hold (smooth: the same
+# synthesis with a boundary layer, which reaches C within T / (1 - delta/4)).
+SYNTHESIS_LAWS = ("time-optimal", "smooth")
 RELATIVE_3D_MIN_SPEED = 0.1  # lyapunov3d: k3 from the relative-motion law above this fraction of V
 TSTAR_PERIOD_S = 0.2  # STEP 1-2 re-solved at 5 Hz; in between t* counts down (STEP 3 every step)
 ARRIVAL_S = 1.0  # t* below this counts as arriving ...
@@ -231,7 +236,7 @@ class Tracker:
     ) -> tuple[float, str]:
         g = self._cfg.guidance
         law = g.law
-        if law == "time-optimal":
+        if law in SYNTHESIS_LAWS:
             plan = plan_to_circle(
                 float(rel[0]), float(rel[1]), heading, self._r_min, self._speed, self._dir, radius_m
             )
@@ -359,7 +364,7 @@ class Tracker:
             held = self._path_hold(pos, heading, centre_now, r, v_c, wind)
             if held is not None:
                 circle_path, hold_turn = held
-        elif g.law == "time-optimal" and flies_law:
+        elif g.law in SYNTHESIS_LAWS and flies_law:
             a_c = self._centre_acceleration(t, v_c, predict, wind)
             hold_turn = self._circle_hold(t, pos - centre_now, heading, r, v_c, a_c, slide_state)
         elif flies_law and self._in_band(pos - centre_now, r):
@@ -401,7 +406,7 @@ class Tracker:
                 self._solved_t_s, self._solved_kind = t, kind
                 self._solved_at_s = tp + t_star
             if (
-                g.law == "time-optimal"
+                g.law in SYNTHESIS_LAWS
                 and flies_law
                 and prev_t_star < ARRIVAL_S
                 and t_star > prev_t_star + ARRIVAL_JUMP_S
@@ -483,7 +488,7 @@ class Tracker:
     def _plan_lead_s(self) -> float:
         """vehicle.turn_lag_s for the time-optimal plan flown as rates, else 0."""
         cfg = self._cfg
-        if cfg.guidance.law == "time-optimal" and cfg.output.style == "rates":
+        if cfg.guidance.law in SYNTHESIS_LAWS and cfg.output.style == "rates":
             return cfg.vehicle.turn_lag_s
         return 0.0
 
@@ -738,6 +743,10 @@ class Tracker:
         v_c: NDArray[np.float64] | None = None,
     ) -> float:
         g = self._cfg.guidance
+        if g.law == "smooth":
+            return smoothed_synthesis.turn_rate(
+                x, y, heading, self._r_min, self._speed, self._dir, radius_m, g.boundary_layer
+            )
         if g.law == "time-optimal":
             feedback = getattr(time_optimal, "feedback_turn_rate", None)
             if feedback is None:
@@ -898,7 +907,7 @@ class Tracker:
             arc_m = abs(phi_rate) * radius_m * tau
             x, y = self._ahead_on_circle(float(rel[0]), float(rel[1]), radius_m, arc_m)
             ahead = arc_m
-        elif self._cfg.guidance.law == "time-optimal":
+        elif self._cfg.guidance.law in SYNTHESIS_LAWS:
             x, y = self._ahead_on_plan(float(rel[0]), float(rel[1]), heading, radius_m, ahead)
         else:
             x, y = self._ahead_on_law(float(rel[0]), float(rel[1]), heading, radius_m, ahead)

@@ -137,35 +137,46 @@ def report(name: str, **figures: float) -> None:
 
 
 @pytest.mark.parametrize(
-    ("profile", "scenario", "config"),
+    ("profile", "scenario", "config", "law"),
     [
-        ("ardupilot", "ap_stationary.yaml", "ardupilot_hale_time_optimal_rates.yaml"),
-        ("px4", "px4_stationary.yaml", "px4_hale_path.yaml"),
+        ("ardupilot", "ap_stationary.yaml", "ardupilot_hale_time_optimal_rates.yaml", "time-optimal"),
+        ("px4", "px4_stationary.yaml", "px4_hale_path.yaml", "time-optimal"),
+        # smooth around C of 1.5 r_min, where the field hold has room to correct (docs/design.md)
+        ("ardupilot", "ap_stationary.yaml", "ardupilot_hale_time_optimal_rates.yaml", "smooth"),
+        ("px4", "px4_stationary.yaml", "px4_hale_path.yaml", "smooth"),
     ],
-)
+)  # fmt: skip
 def test_stationary_time_optimal_rates_capture_and_hold(
-    tmp_path: Path, profile: str, scenario: str, config: str
+    tmp_path: Path, profile: str, scenario: str, config: str, law: str
 ) -> None:
-    res = fly(tmp_path, scenario, config, 110.0)
+    radius = 1.5 * R_MIN_M if law == "smooth" else R_MIN_M
+    guidance: dict[str, Any] = {"law": law, "radius": radius if law == "smooth" else "min"}
+    res = fly(tmp_path, scenario, config, 110.0, guidance=guidance)
     tr = res.truth
-    err = tr.radial_error_m(R_MIN_M)
+    err = tr.radial_error_m(radius)
     i0 = engage_index(tr)
     x = tr["e_m"][i0] - tr["tgt_e_m"][i0]
     y = tr["n_m"][i0] - tr["tgt_n_m"][i0]
-    t_opt = plan_to_circle(x, y, tr["heading_rad"][i0], R_MIN_M, speed_m_s=V_M_S).time_s
+    t_opt = plan_to_circle(
+        x, y, tr["heading_rad"][i0], R_MIN_M, speed_m_s=V_M_S, circle_radius_m=radius
+    ).time_s
     j = capture_index(err, i0, 0.02 * R_MIN_M)
     t_cap = tr.t_s[j] - tr.t_s[i0]
     _mean, rms, worst = steady(tr, err, tr.t_s[j] + LAP_S)
     _, last_rms, last_worst = steady(tr, err, tr.t_s[-1] - LAP_S)
     settled = [t for t, e in zip(tr.t_s[j:], err[j:], strict=True) if abs(e) > 0.02 * R_MIN_M]
     report(
-        f"{profile} stationary time-optimal rates",
+        f"{profile} stationary {law}",
         capture_s=t_cap, t_opt_s=t_opt, capture_ratio=t_cap / t_opt,
         after_1_lap_rms_m=rms, after_1_lap_max_m=worst, last_lap_rms_m=last_rms,
         last_lap_max_m=last_worst,
         within_2pct_after_s=(settled[-1] - tr.t_s[j]) if settled else 0.0,
     )  # fmt: skip
-    assert abs(t_cap - t_opt) <= 0.05 * t_opt
+    if law == "smooth":
+        # smoothed_synthesis: the minimum time T falls at >= 1 - delta/4 (0.875) of real time
+        assert 0.95 * t_opt <= t_cap <= t_opt / 0.875
+    else:
+        assert abs(t_cap - t_opt) <= 0.05 * t_opt
     setpoint = "SET_ATTITUDE_TARGET" if profile == "ardupilot" else "SET_POSITION_TARGET_GLOBAL_INT"
     assert res.sent(setpoint)
     assert res.sent("NAMED_VALUE_FLOAT") and res.sent("STATUSTEXT")
@@ -244,22 +255,27 @@ def _moving_figures(
         ("px4", "px4_convoy.yaml", "px4_hale_path.yaml"),
         ("ardupilot", "ap_convoy.yaml", "ardupilot_hale_autopilot_loiter.yaml"),
         ("px4", "px4_hold_convoy.yaml", "px4_hale_autopilot_loiter.yaml"),
+        ("ardupilot", "ap_convoy.yaml", "ardupilot_hale_time_optimal_rates.yaml:smooth"),
+        ("px4", "px4_convoy.yaml", "px4_hale_path.yaml:smooth"),
     ],
 )
 def test_straight_convoy_at_20_percent_of_airspeed(
     tmp_path: Path, profile: str, scenario: str, config: str
 ) -> None:
+    config, _, law = config.partition(":")
     loiter = "loiter" in config
+    guidance = {"radius": "auto"} | ({"law": law} if law else {})
     # ardupilot rates: the daemon latches the only autopilot it hears (sysid null, udpin)
     res = fly(
         tmp_path, scenario, config, 105.0, latch=profile == "ardupilot" and not loiter,
-        guidance={"radius": "auto"},
+        guidance=guidance,
     )  # fmt: skip
     modes = ("HOLD",) if scenario.startswith("px4_hold") else ENGAGE_MODES
     radius, mean, rms, worst = _moving_figures(res, settle_s=45.0, modes=modes)
     style = (
         "autopilot-loiter (baseline)" if loiter else ("rates" if profile == "ardupilot" else "path")
     )
+    style += f" {law}" if law else ""
     report(f"{profile} convoy 4 m/s {style}", radius_m=radius, steady_mean_m=mean,
            steady_rms_m=rms, steady_max_m=worst)  # fmt: skip
     # auto: r_min (1 + v/V)^2 + margin = 115 m + margin for v/V = 0.2
