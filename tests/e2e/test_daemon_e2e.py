@@ -139,7 +139,8 @@ def report(name: str, **figures: float) -> None:
 @pytest.mark.parametrize(
     ("profile", "scenario", "config", "law"),
     [
-        ("ardupilot", "ap_stationary.yaml", "ardupilot_hale_time_optimal_rates.yaml", "time-optimal"),
+        ("ardupilot", "ap_stationary.yaml", "ardupilot_hale_time_optimal_rates.yaml",
+         "time-optimal"),
         ("px4", "px4_stationary.yaml", "px4_hale_path.yaml", "time-optimal"),
         # smooth around C of 1.5 r_min, where the field hold has room to correct (docs/design.md)
         ("ardupilot", "ap_stationary.yaml", "ardupilot_hale_time_optimal_rates.yaml", "smooth"),

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from companion.guidance.smoothed_synthesis import DELTA_DEFAULT, descent_rate_bound
 from tests.e2e.harness import free_udp_port
 from tests.real_sitl import flight
 from tests.real_sitl.firmware import ARDUPLANE_MODES, Pilot, arduplane, takeoff_arduplane
@@ -52,6 +53,7 @@ def _fly(
     duration_s: float,
     *,
     radius: float | str,
+    law: str = "time-optimal",
     events: Callable[[Pilot], dict[float, Callable[[], None]]] | None = None,
     **over: dict[str, Any],
 ) -> tuple[flight.Record, Path, Pilot]:
@@ -61,7 +63,7 @@ def _fly(
         f"udpin:127.0.0.1:{port}",
         tport,
         vehicle=VEHICLE,
-        guidance={"radius": radius},
+        guidance={"radius": radius, "law": law},
         **over,
     )
     with arduplane(tmp_path / "sitl", port, SPEEDUP) as (_proc, pilot):
@@ -111,6 +113,8 @@ CONVOY_25 = flight.convoy_corners(5.5)  # 25 % of the 22 m/s cruise
     ("name", "target", "radius"),
     [
         ("u-turn road 6 m/s, R 200 m", ROAD_6, 200.0),
+        # issue 12 §2: the smoothed synthesis, on the same road
+        ("smooth: u-turn road 6 m/s, R 200 m", ROAD_6, 200.0),
         # The convoy corner's max: 3.2-3.3 % of R in the two flights before 2026-12-24 (an
         # xfail then), 2.3-2.7 % in all four of 2026-12-24 (real_sitl.md): a plain case since.
         ("convoy 25 % with corners, R auto", CONVOY_25, "auto"),
@@ -129,8 +133,9 @@ CONVOY_25 = flight.convoy_corners(5.5)  # 25 % of the 22 m/s cruise
     ],
 )
 def test_rates(tmp_path: Path, name: str, target: flight.Polyline, radius: float | str) -> None:
+    law = "smooth" if name.startswith("smooth") else "time-optimal"
     rec, log, _ = _fly(
-        tmp_path, "ardupilot_hale_time_optimal_rates.yaml", target, 300.0, radius=radius
+        tmp_path, "ardupilot_hale_time_optimal_rates.yaml", target, 300.0, radius=radius, law=law
     )
     r = _radius(log)
     t_plan = _planned_time_s(log)
@@ -150,7 +155,9 @@ def test_rates(tmp_path: Path, name: str, target: flight.Polyline, radius: float
         f"arduplane rates, {name}",
         f"R {r:.1f} m, planned {t_plan:.1f} s, {s.line()}, hold roll jitter {jitter:.1f} deg",
     )
-    assert s.capture_s <= 1.1 * t_plan + 10.0
+    # smooth: its minimum time falls at >= 1 - delta/4 of real time (smoothed_synthesis)
+    slack = 1.0 / descent_rate_bound(DELTA_DEFAULT) if law == "smooth" else 1.0
+    assert s.capture_s <= 1.1 * slack * t_plan + 10.0
     # the hold does not limit-cycle against the roll loop (14-18 deg at 0.8 Hz with the course
     # gain of 2 /s; 1.4-4.6 deg with 1 /s and the lead)
     assert not jitter > 6.0

@@ -110,6 +110,22 @@ def test_path_beats_the_do_orbit_baseline_around_a_3_m_s_target(tmp_path: Path) 
     assert s.airspeed_min_m_s >= 0.85 * own and s.airspeed_max_m_s <= 1.15 * own
 
 
+def test_smooth_path_around_a_3_m_s_target(tmp_path: Path) -> None:
+    """Issue 12 §2: the smoothed synthesis flown as path setpoints, the road of the case above."""
+    rec, _log = _fly(
+        tmp_path, "px4_hale_path.yaml", TARGET_3, 300.0, guidance={"radius": R_M, "law": "smooth"}
+    )
+    s = flight.score(rec, R_M, band_fraction=0.05)
+    h0 = _engaged_height(rec)
+    flight.report(
+        "px4 path smooth, target 3 m/s, R 60 m",
+        f"{s.line()}; last 120 s RMS {_last_rms(rec, R_M):.2f} m",
+    )
+    assert np.isfinite(s.capture_s)
+    assert s.steady_rms_m <= 0.02 * R_M
+    assert h0 - 5.0 <= s.height_min_m and s.height_max_m <= h0 + 5.0
+
+
 def test_path_still_target(tmp_path: Path) -> None:
     rec, _ = _fly(tmp_path, "px4_hale_path.yaml", flight.still(north_m=300.0), 240.0)
     s = flight.score(rec, R_M, band_fraction=0.05)
