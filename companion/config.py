@@ -320,6 +320,15 @@ class GuidanceConfig:
             hi=2.0,
         ),
     )
+    turn_slew_s: float = field(
+        default=1.0,
+        metadata=_meta(
+            "smooth: the command moves at most V/r_min per this long (0: no slew limit)",
+            unit="s",
+            lo=0.0,
+            hi=10.0,
+        ),
+    )
     sigma: float = field(
         default=1.0, metadata=_meta("lyapunov3d: weight sigma of eq. 2.8", lo=1e-3, hi=100.0)
     )

@@ -745,7 +745,17 @@ class Tracker:
         g = self._cfg.guidance
         if g.law == "smooth":
             return smoothed_synthesis.turn_rate(
-                x, y, heading, self._r_min, self._speed, self._dir, radius_m, g.boundary_layer
+                x,
+                y,
+                heading,
+                self._r_min,
+                self._speed,
+                self._dir,
+                radius_m,
+                g.boundary_layer,
+                previous_turn_rate_rad_s=prev,
+                control_period_s=1.0 / self._cfg.output.rate_hz,
+                slew_s=g.turn_slew_s,
             )
         if g.law == "time-optimal":
             feedback = getattr(time_optimal, "feedback_turn_rate", None)

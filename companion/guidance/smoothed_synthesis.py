@@ -57,11 +57,18 @@ def turn_rate(
     direction: str = "ccw",
     circle_radius_m: float | None = None,
     delta: float = DELTA_DEFAULT,
+    *,
+    previous_turn_rate_rad_s: float | None = None,
+    control_period_s: float = 0.0,
+    slew_s: float = 0.0,
 ) -> float:
     """Turn rate (rad/s, > 0 left) of u = -sat(T_theta / delta) at (x, y, theta) from C's centre.
 
     ``radius_m`` is r_min, ``circle_radius_m`` C's radius (default r_min); ``direction`` "cw"
-    is the mirror image, as in :func:`companion.guidance.time_optimal.plan_to_circle`."""
+    is the mirror image, as in :func:`companion.guidance.time_optimal.plan_to_circle`. With a
+    previous command and ``slew_s`` > 0 the command moves at most u_max per ``slew_s`` from it:
+    T_theta jumps where the straight piece meets the last turn (its curvature in theta grows
+    as the straight shortens), and the slew turns that step into a ramp."""
     x = validation.finite("x_m", x_m)
     y = validation.finite("y_m", y_m)
     th = validation.finite("theta_rad", theta_rad)
@@ -71,7 +78,12 @@ def turn_rate(
     rho = validation.circle_radius(r, circle_radius_m) / r
     sign = validation.direction_sign(direction)
     s = time_gradient_nd(x / r, sign * y / r, sign * th, rho)
-    return sign * (v / r) * -max(-1.0, min(1.0, s / d))
+    u = sign * (v / r) * -max(-1.0, min(1.0, s / d))
+    if previous_turn_rate_rad_s is None or slew_s <= 0.0:
+        return u
+    prev = validation.finite("previous_turn_rate_rad_s", previous_turn_rate_rad_s)
+    step = (v / r) * validation.positive("control_period_s", control_period_s) / slew_s
+    return max(prev - step, min(prev + step, u))
 
 
 def descent_rate_bound(delta: float) -> float:

@@ -61,6 +61,32 @@ def test_time_optimal_capture_within_5pct_of_minimum_then_circle_within_2pct(
     assert np.max(np.abs(core - err[i:])) < 0.5
 
 
+@pytest.mark.parametrize(
+    ("start", "direction"), [((600.0, 300.0, 0.0), "ccw"), ((-500.0, -200.0, 1.0), "cw")]
+)
+def test_smooth_captures_within_its_bound_and_holds_c(
+    start: tuple[float, float, float], direction: str
+) -> None:
+    """Issue 12 §2 through the core: within T / (1 - delta/4) (+ the slew) of the minimum time,
+    then held by the circle hold; the command never steps by more than the slew allows."""
+    cfg = _cfg("smooth", 120.0, direction=direction)
+    t_min = plan_to_circle(*start, R_MIN, V, direction, 120.0).time_s
+    log = fly(cfg, duration_s=t_min + 60.0, start=start)
+    t = np.array(log.t_s)
+    err = log.radial_error_m(120.0)
+    i = int(np.flatnonzero(err < 0.05 * 120.0)[0])
+    u = np.array([o.setpoint.turn_rate_rad_s for o in log.outputs])
+    g = cfg.guidance
+    print(
+        f"\nsmooth {direction} start={start}: in the 5 % band at {t[i]:.2f} s vs minimum "
+        f"{t_min:.2f} s; max radial error over the last 30 s {err[t > t[-1] - 30].max():.2f} m"
+    )
+    assert t[i] <= t_min / (1.0 - g.boundary_layer / 4.0) + 2.0 * g.turn_slew_s
+    assert err[t > t[-1] - 30.0].max() <= 0.02 * 120.0
+    u_max = V / R_MIN
+    assert np.abs(np.diff(u[: i + 1])).max() <= u_max / 20.0 / g.turn_slew_s + 1e-9
+
+
 def test_cw_capture_time_mirrors_ccw() -> None:
     """Mirror symmetry (y -> -y, theta -> -theta): both minimum times are the same number."""
     assert plan_to_circle(600.0, 300.0, 0.0, R_MIN, V, "ccw").time_s == pytest.approx(
@@ -68,7 +94,7 @@ def test_cw_capture_time_mirrors_ccw() -> None:
     )
 
 
-@pytest.mark.parametrize("law", ["time-optimal", "lyapunov2d"])
+@pytest.mark.parametrize("law", ["time-optimal", "smooth", "lyapunov2d"])
 def test_convoy_at_20pct_of_airspeed_steady_radial_error_bounded(law: str) -> None:
     cfg = _cfg(law, "auto")
     log = fly(cfg, duration_s=260.0, start=(600.0, 300.0, 0.0), target=_convoy)
