@@ -105,7 +105,8 @@ def capture_table(n: int, seed: int, rhos: tuple[float, ...]) -> None:
             print(
                 f"  R/r {rho}: {name:12s} capture / T: median {np.median(r):.3f}, p99 "
                 f"{np.quantile(r, 0.99):.3f}, max {r.max():.3f}; total variation per minute "
-                f"median {np.median(tvs):.2f}, max {max(tvs):.2f} rad/s; largest step per "
+                f"median {np.median(tvs):.2f}, p95 {np.quantile(tvs, 0.95):.2f} rad/s; largest "
+                f"step per "
                 f"period median {np.median(steps) / u_max:.2f}, max {max(steps) / u_max:.2f} "
                 f"u_max ({time.process_time() - t0:.0f} s CPU)",
                 flush=True,
