@@ -24,6 +24,7 @@ Model = Literal["hale", "male"]
 TargetSource = Literal["global_position_int", "follow_target"]
 Law = Literal["time-optimal", "smooth", "lyapunov2d", "lyapunov3d"]
 Direction = Literal["ccw", "cw"]
+Vertical = Literal["damped", "paper"]
 Style = Literal["rates", "waypoints", "path", "autopilot-loiter"]
 WaypointMessage = Literal["do_reposition", "mission_item_int"]
 LogLevel = Literal["DEBUG", "INFO", "WARNING", "ERROR"]
@@ -327,6 +328,13 @@ class GuidanceConfig:
             unit="s",
             lo=0.0,
             hi=10.0,
+        ),
+    )
+    vertical: Vertical = field(
+        default="damped",
+        metadata=_meta(
+            "lyapunov3d: damped (roll kept near C and under 30 deg, the nose levelled, the turn "
+            "from the smooth synthesis; V of eq. 2.8 still non-increasing) or paper (eq. 2.9-2.11)"
         ),
     )
     sigma: float = field(

@@ -52,7 +52,7 @@ from companion.geometry.frames import (
 )
 from companion.guidance import plan_commit, smoothed_synthesis, time_optimal
 from companion.guidance.lyapunov2d import turn_rate as lyap2d_turn_rate
-from companion.guidance.lyapunov3d import body_rates
+from companion.guidance.lyapunov3d import DAMPED_BANK_LIMIT_RAD, body_rates
 from companion.guidance.lyapunov_tstar import time_to_band_2d, time_to_band_3d
 from companion.guidance.time_optimal import Segment, fly_segments, plan_to_circle
 from companion.validation import direction_sign, finite, positive
@@ -236,7 +236,9 @@ class Tracker:
     ) -> tuple[float, str]:
         g = self._cfg.guidance
         law = g.law
-        if law in SYNTHESIS_LAWS:
+        if law in SYNTHESIS_LAWS or (law == "lyapunov3d" and g.vertical == "damped"):
+            # damped lyapunov3d: its turn is the smooth synthesis's, so it reaches C within
+            # about the plan's time (bench/fig_lyapunov.py); the height converges near C.
             plan = plan_to_circle(
                 float(rel[0]), float(rel[1]), heading, self._r_min, self._speed, self._dir, radius_m
             )
@@ -831,6 +833,21 @@ class Tracker:
         if g.law != "lyapunov3d":
             x, y = float(rel[0]), float(rel[1])
             return self._turn_rate_2d(x, y, heading, radius_m, self._prev_turn_rate, v_c), None
+        damped = g.vertical == "damped"
+        turn_2d = (
+            smoothed_synthesis.turn_rate(
+                float(rel[0]),
+                float(rel[1]),
+                heading,
+                self._r_min,
+                self._speed,
+                self._dir,
+                radius_m,
+                g.boundary_layer,
+            )
+            if damped
+            else None
+        )
         u = body_rates(
             rel,
             attitude,
@@ -841,8 +858,13 @@ class Tracker:
             eps_m=g.eps_m,
             a_rad_s=self._a_rad_s(radius_m),
             circle_radius_m=radius_m,
+            vertical=g.vertical,
+            turn_rate_2d_rad_s=turn_2d,
+            bank_limit_rad=min(
+                DAMPED_BANK_LIMIT_RAD, math.radians(self._cfg.vehicle.roll_limit_deg)
+            ),
         )
-        if float(v_c @ v_c) > (RELATIVE_3D_MIN_SPEED * self._speed) ** 2:
+        if not damped and float(v_c @ v_c) > (RELATIVE_3D_MIN_SPEED * self._speed) ** 2:
             # Moving centre: k3 of eq. 2.11 is the 2D k-bar; take it from the law applied to
             # the motion relative to the centre (as lyapunov2d does), near-level flight.
             u3 = self._lyapunov_relative(float(rel[0]), float(rel[1]), heading, radius_m, v_c)

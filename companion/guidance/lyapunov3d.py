@@ -14,7 +14,20 @@ k1 = -u1max tanh(xi1), k2 = -u2max tanh(xi2) (smooth, saturated, sign opposite t
 k3 = the 2D k-bar of eq. 2.4 in x_bar1 (lyapunov2d.kbar_nd): a far inside, V/R_c on the circle.
 
 C1 (level, circle altitude) is the stable limit cycle; C2 (inverted, R33 = -1) is invariant but
-unstable (Theorem 2.6). ``sigma`` weighs |X_bar| measured in units of r_min (the paper's example
+unstable (Theorem 2.6).
+
+Vertical damping (issue 12 §3, ``vertical="damped"``). V is blind to the difference between
+horizontal and vertical distance, so far from C the law rolls up to 110 degrees and its yaw
+turns the nose through the vertical: from the e2e MALE start (390 m out, 40-50 m low) it
+climbed 116 m past the circle's height. Every term of V' = sigma x_bar1 (1 - R_c u3) + u1 xi1
++ u2 xi2 is <= 0 on its own, so each control may be changed inside its sign: V, and V' <= 0,
+are the paper's. The damped law (i) scales k1 by a factor in [0, 1] that removes roll
+authority far from C (beyond ``DAMPED_ROLL_REACH_ND`` of radial error, gone at twice that) and
+past a bank limit (only the part that banks further), (ii) levels the nose with tanh(g xi2),
+g = ``DAMPED_PITCH_GAIN``, and (iii) takes k3 from a 2D turn rate (the smooth synthesis, near
+the minimum time) projected onto eq. 2.8's admissible set: at most V/R_c while x_bar1 < 0, at
+least V/R_c while x_bar1 > 0, blended over eps so it stays continuous in x_bar1.
+ ``sigma`` weighs |X_bar| measured in units of r_min (the paper's example
 has r_min = 2 length units, so its sigma = 1 is sigma = 4 here). The yaw bound is V / radius_m,
 which must not exceed the yaw rate limit. ``a_rad_s`` and ``eps_m`` are as in lyapunov2d.
 """
@@ -34,6 +47,12 @@ from companion.validation import circle_radius, finite, finite_array, positive
 # Orthonormality demanded of R: MAVLink attitude quaternions are float32, whose rotation
 # matrices are orthonormal to about 1e-7 only.
 ROTATION_TOL = 1e-5
+# The damped law's constants (module docstring), tuned on the e2e MALE starts (issue 12 §3).
+DAMPED_BANK_LIMIT_RAD = math.radians(30.0)
+DAMPED_BANK_SOFT_RAD = 0.1  # roll authority fades over the last 0.1 rad before the limit
+DAMPED_PITCH_GAIN = 0.5
+DAMPED_ROLL_REACH_ND = 0.5  # full roll within 0.5 r_min of C (radially), none beyond 1 r_min
+VERTICAL_MODES = ("paper", "damped")
 
 
 @dataclass(frozen=True)
@@ -104,6 +123,35 @@ def rates_nd(
     return k1, k2, k3
 
 
+def damped_rates_nd(
+    law: Law3D,
+    xb1: float,
+    xb3: float,
+    r31: float,
+    r32: float,
+    r33: float,
+    radial_error_nd: float,
+    turn_2d_nd: float,
+    bank_limit_rad: float = DAMPED_BANK_LIMIT_RAD,
+) -> tuple[float, float, float]:
+    """The damped law (module docstring): (k1, k2, k3), each of the sign eq. 2.9-2.11 allow."""
+    xi1 = law.sigma * law.circle_nd * xb3 + 2.0 * r32
+    xi2 = -2.0 * r31
+    k1 = -law.u1_nd * math.tanh(xi1)
+    reach = 1.0 - (abs(radial_error_nd) - DAMPED_ROLL_REACH_ND) / DAMPED_ROLL_REACH_ND
+    k1 *= min(1.0, max(0.0, reach))
+    roll = math.atan2(r32, r33)
+    if k1 * roll > 0.0:  # banking further: fade out before the limit
+        k1 *= min(1.0, max(0.0, (bank_limit_rad - abs(roll)) / DAMPED_BANK_SOFT_RAD))
+    k2 = -law.u2_nd * math.tanh(DAMPED_PITCH_GAIN * xi2)
+    u_c = 1.0 / law.circle_nd
+    w = law.eps_nd
+    below = min(1.0, max(0.0, -xb1 / w))
+    above = min(1.0, max(0.0, xb1 / w))
+    k3 = u_c + min(0.0, turn_2d_nd - u_c) * below + max(0.0, turn_2d_nd - u_c) * above
+    return k1, k2, k3
+
+
 def _checked_state(
     pos_m: ArrayLike, r: ArrayLike
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -129,10 +177,14 @@ def body_rates(
     eps_m: float,
     a_rad_s: float,
     circle_radius_m: float | None = None,
+    vertical: str = "paper",
+    turn_rate_2d_rad_s: float | None = None,
+    bank_limit_rad: float = DAMPED_BANK_LIMIT_RAD,
 ) -> NDArray[np.float64]:
     """FLU body rates (3,) in rad/s of eq. 2.9-2.11 at ``pos_m`` (ENU from centre), attitude ``R``.
 
     Each |u_i| stays below its rate limit (yaw: below V / radius_m); on C1 u = (0, 0, V/R_c).
+    ``vertical="damped"``: the damped law, k3 from ``turn_rate_2d_rad_s`` (module docstring).
     """
     law = law_3d(
         radius_m=radius_m,
@@ -145,7 +197,26 @@ def body_rates(
     )
     p, m = _checked_state(pos_m, R)
     xt = m.T @ p / law.radius_m
-    k = rates_nd(law, float(xt[0]), float(xt[2]), float(m[2, 0]), float(m[2, 1]))
+    if vertical == "paper":
+        k = rates_nd(law, float(xt[0]), float(xt[2]), float(m[2, 0]), float(m[2, 1]))
+        return np.array(k, dtype=np.float64) / law.time_scale_s
+    if vertical != "damped":
+        raise ValueError(f"vertical must be one of {VERTICAL_MODES}, got {vertical!r}")
+    if turn_rate_2d_rad_s is None:
+        raise ValueError("turn_rate_2d_rad_s is required with vertical='damped'")
+    t2d = finite("turn_rate_2d_rad_s", turn_rate_2d_rad_s) * law.time_scale_s
+    radial = math.hypot(float(p[0]), float(p[1])) / law.radius_m - law.circle_nd
+    k = damped_rates_nd(
+        law,
+        float(xt[0]),
+        float(xt[2]),
+        float(m[2, 0]),
+        float(m[2, 1]),
+        float(m[2, 2]),
+        radial,
+        max(-1.0, min(1.0, t2d)),
+        positive("bank_limit_rad", bank_limit_rad),
+    )
     return np.array(k, dtype=np.float64) / law.time_scale_s
 
 

@@ -53,6 +53,7 @@ class Log:
     pos: list[Vec] = field(default_factory=list)
     target: list[Vec] = field(default_factory=list)
     outputs: list[CoreOutput] = field(default_factory=list)
+    attitude: list[Vec] = field(default_factory=list)  # body (FLU) to ENU, as flown
 
     def radial_error_m(self, radius_m: float) -> Vec:
         """| |vehicle - true target| - R |, horizontal, from the ground truth (not the core)."""
@@ -113,6 +114,7 @@ def fly(
         log.pos.append(pos.copy())
         log.target.append(target(t)[0])
         log.outputs.append(out)
+        log.attitude.append(rot.copy())
         sp = out.setpoint
         if three_d and isinstance(sp, RateSetpoint) and sp.body_rates_flu_rad_s is not None:
             u = np.clip(sp.body_rates_flu_rad_s, -lim, lim)

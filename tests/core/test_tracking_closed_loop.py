@@ -133,8 +133,9 @@ def test_lyapunov3d_reaches_the_altitude_band_and_the_circle() -> None:
     # The law itself: its body rates flown as commanded (the shipped path style turns them
     # into a path for PX4's own controllers, which is flown against the simulator).
     out = dataclasses.replace(cfg.output, rate_hz=20.0, style="rates")
-    # Its first climb overshoots the circle's height by 31 m (no vertical damping): outside the
-    # envelope's default +-30 m band, which would (rightly) stop it; the law is tested here.
+    # The paper's law (guidance.vertical: paper) climbs 116 m past the circle's height from
+    # here, outside the envelope's +-30 m band, which would (rightly) stop it; the law is
+    # tested here, so the envelope is off. The shipped (damped) law: issue 12 §3.
     env = dataclasses.replace(cfg.envelope, enabled=False)
     cfg = dataclasses.replace(cfg, output=out, envelope=env)
     log = fly(cfg, duration_s=200.0, start=(400.0, 200.0, 0.0), start_alt_m=50.0)
@@ -152,7 +153,12 @@ def test_lyapunov3d_reaches_the_altitude_band_and_the_circle() -> None:
         f"altitude overshoot {dz[in_alt[0] :].max():.1f} m, late altitude error max "
         f"{dz[t > 150].max():.2f} m"
     )
-    # eq. 2.9-2.10 have no vertical damping: the first approach may overshoot; then it holds
+    over = float((p[:, 2] - cfg.guidance.height_above_target_m).max())  # climbing from 50 m
+    band = (err < eps) & (dz < eps)
+    t_min = plan_to_circle(400.0, 200.0, 0.0, R_MIN, V, "ccw", radius).time_s
+    print(f"overshoot {over:.2f} m, in the 3D band at {t[np.argmax(band)]:.1f} s, T {t_min:.1f} s")
+    assert cfg.guidance.vertical == "damped"
+    assert over <= 5.0 and t[np.argmax(band)] <= 2.0 * t_min
     assert dz[t > 150.0].max() < eps
     assert err[t > 150.0].max() < eps
 
