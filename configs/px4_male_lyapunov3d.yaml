@@ -1,7 +1,7 @@
-# PX4 fixed-wing, MALE (3D model on SO(3), §2.2), Lyapunov body-rate law eq. 2.9-2.11, the
-# circle 100 m above the target, flown as offboard path setpoints in OFFBOARD (the law's turn
-# as the path's curvature, on the law's own roll about the real nose; TECS holds the circle's
-# height and the airspeed).
+# PX4 fixed-wing, MALE (3D model on SO(3), §2.2), Lyapunov body-rate law eq. 2.9-2.11 (damped:
+# guidance.vertical), the circle 100 m above the target, flown as offboard path setpoints in
+# OFFBOARD (the law's turn as the path's curvature, on the law's own roll about the real nose;
+# TECS holds the circle's height and the airspeed).
 link:
   autopilot: "udpin:127.0.0.1:14540"
   autopilot_sysid: 1
@@ -23,6 +23,8 @@ guidance:
   a_rad_s: 0.15
   eps_m: 10.0
   sigma: 4.0
+  # eq. 2.8's V with vertical damping (docs/design.md, issue 12 §3); "paper": eq. 2.9-2.11
+  vertical: damped
   height_above_target_m: 100.0
 output:
   style: path
