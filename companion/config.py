@@ -25,6 +25,8 @@ TargetSource = Literal["global_position_int", "follow_target"]
 Law = Literal["time-optimal", "smooth", "lyapunov2d", "lyapunov3d"]
 Direction = Literal["ccw", "cw"]
 Vertical = Literal["damped", "paper"]
+# The smooth law flies R >= this many r_min (its minimum time jumps near r_min: smoothed_synthesis).
+SMOOTH_MIN_RADIUS_FRACTION = 1.1
 Style = Literal["rates", "waypoints", "path", "autopilot-loiter"]
 WaypointMessage = Literal["do_reposition", "mission_item_int"]
 LogLevel = Literal["DEBUG", "INFO", "WARNING", "ERROR"]
@@ -315,8 +317,8 @@ class GuidanceConfig:
     boundary_layer: float = field(
         default=0.5,
         metadata=_meta(
-            "smooth: width delta of the layer on dT/dtheta (units of r_min/V per rad); "
-            "capture within T / (1 - delta/4)",
+            "smooth (and damped lyapunov3d's turn): width delta of the layer on dT/dtheta "
+            "(units of r_min/V per rad); capture within T / (1 - delta/4)",
             lo=0.05,
             hi=2.0,
         ),
@@ -775,6 +777,16 @@ def _cross_checks(cfg: Config) -> None:
         raise ConfigError(
             f"guidance.radius = {g.radius!r} is out of range: allowed 'min', 'auto' or a number "
             f"in [{v.r_min_m:g}, 100000] m"
+        )
+    if g.law == "smooth" and (
+        g.radius == "min"
+        or (not isinstance(g.radius, str) and g.radius < SMOOTH_MIN_RADIUS_FRACTION * v.r_min_m)
+    ):
+        raise ConfigError(
+            f"guidance.radius = {g.radius!r} is not available with guidance.law = 'smooth': "
+            f"near r_min its minimum time jumps just before arrival (docs/design.md); allowed "
+            f"'auto' (at least {SMOOTH_MIN_RADIUS_FRACTION:g} r_min with it) or a number >= "
+            f"{SMOOTH_MIN_RADIUS_FRACTION * v.r_min_m:g} m"
         )
     if g.law == "lyapunov3d" and v.model != "male":
         raise ConfigError(

@@ -4,14 +4,14 @@ Issue 6 "Radius"; docs/design.md "Physical limits".
 
 - ``min``: the paper's exact minimum turning radius r_min.
 - a number: that radius (config loading refuses one below r_min).
-- ``auto``: the smallest flyable radius plus a margin. A circle carried by a target moving at
-  ground velocity v_t through wind W moves through the air at v_t - W; it is flyable at airspeed
-  V only if R >= r_min (1 + |v_t - W| / V)^2. W is the vehicle's ground velocity minus its air
-  velocity, fitted over laps (``estimation/wind.py``: the reported airspeed scaled to the true
-  one); |v_t - W| is low-pass filtered (time constant ``radius_smoothing_s``), and the radius only
-  moves when the wanted value differs from the current one by more than
-  ``radius_hysteresis_m``, so the orbit does not jitter with the estimates; it then slews to the
-  new value at ``RADIUS_SLEW_M_S`` instead of jumping.
+- ``auto``: the smallest flyable radius plus a margin (``smooth``: at least 1.1 r_min). A circle
+  carried by a target moving at ground velocity v_t through wind W moves through the air at
+  v_t - W; it is flyable at airspeed V only if R >= r_min (1 + |v_t - W| / V)^2. W is the vehicle's
+  ground velocity minus its air velocity, fitted over laps (``estimation/wind.py``: the reported
+  airspeed scaled to the true one); |v_t - W| is low-pass filtered (time constant
+  ``radius_smoothing_s``), and the radius only moves when the wanted value differs from the
+  current one by more than ``radius_hysteresis_m``, so the orbit does not jitter with the
+  estimates; it then slews to the new value at ``RADIUS_SLEW_M_S`` instead of jumping.
 
 The wind is estimated whatever the radius choice: the tracker flies every orbit in the
 air-mass frame.
@@ -24,7 +24,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from companion.config import GuidanceConfig, VehicleConfig
+from companion.config import SMOOTH_MIN_RADIUS_FRACTION, GuidanceConfig, VehicleConfig
 from companion.estimation.wind import WindEstimator
 from companion.validation import finite, finite_array
 
@@ -119,6 +119,8 @@ class RadiusPolicy:
             flyable_radius_m(self._v.r_min_m, self._v.airspeed_m_s, self._speed_m_s)
             + self._g.radius_margin_m
         )
+        if self._g.law == "smooth":  # the smallest circle it flies (smoothed_synthesis)
+            wanted = max(wanted, SMOOTH_MIN_RADIUS_FRACTION * self._v.r_min_m)
         if self._radius_m is None:
             self._radius_m = wanted
         elif self._moving or abs(wanted - self._radius_m) > self._g.radius_hysteresis_m:

@@ -237,8 +237,9 @@ class Tracker:
         g = self._cfg.guidance
         law = g.law
         if law in SYNTHESIS_LAWS or (law == "lyapunov3d" and g.vertical == "damped"):
-            # damped lyapunov3d: its turn is the smooth synthesis's, so it reaches C within
-            # about the plan's time (bench/fig_lyapunov.py); the height converges near C.
+            # damped lyapunov3d: its turn is the smooth synthesis's, so it reaches C
+            # horizontally in about the plan's time; the height converges near C, so the 3D
+            # band comes later (1.4-2.1 T, bench/bench_lyapunov3d.py): t* is C's arrival.
             plan = plan_to_circle(
                 float(rel[0]), float(rel[1]), heading, self._r_min, self._speed, self._dir, radius_m
             )
@@ -785,13 +786,35 @@ class Tracker:
     def _lyapunov_relative(
         self, x: float, y: float, heading: float, radius_m: float, v_c: NDArray[np.float64] | None
     ) -> float:
-        """Eq. 2.4 applied to the motion relative to a centre moving at ``v_c``.
-
-        The law steers the relative velocity V e(theta) - v_c (course theta_rel, speed w); its
-        rate is mapped back to the heading rate by theta_rel' = V theta' (V - v_c . e(theta)) / w^2
-        (constant v_c). With v_c = 0 this is the paper's law unchanged.
-        """
+        """Eq. 2.4 applied to the motion relative to a centre moving at ``v_c``."""
         g = self._cfg.guidance
+
+        def law(theta_rel: float, w: float) -> float:
+            return lyap2d_turn_rate(
+                x,
+                y,
+                theta_rel,
+                radius_m=self._r_min,
+                speed_m_s=w,
+                a_rad_s=min(g.a_rad_s, A_CAP_FRACTION * w / radius_m),
+                eps_m=g.eps_m,
+                direction=self._dir,
+                circle_radius_m=radius_m,
+            )
+
+        return self._relative(heading, v_c, law)
+
+    def _relative(
+        self,
+        heading: float,
+        v_c: NDArray[np.float64] | None,
+        law: Callable[[float, float], float],
+    ) -> float:
+        """A 2D law ``law(theta_rel, w)`` steering the velocity relative to a centre moving at
+        ``v_c``: the relative velocity V e(theta) - v_c has course theta_rel and speed w; the
+        law's rate is mapped back to the heading rate by theta_rel' = V theta' (V - v_c .
+        e(theta)) / w^2 (constant v_c). With v_c = 0 this is the law unchanged.
+        """
         v = self._speed
         theta_rel, w = heading, v
         if v_c is not None and float(v_c @ v_c) > 1e-6:
@@ -803,17 +826,7 @@ class Tracker:
                 theta_rel = math.atan2(rel_v[1], rel_v[0])
             else:  # centre about as fast as the vehicle: fall back to the quasi-static law
                 v_c, w = None, v
-        u_rel = lyap2d_turn_rate(
-            x,
-            y,
-            theta_rel,
-            radius_m=self._r_min,
-            speed_m_s=w,
-            a_rad_s=min(g.a_rad_s, A_CAP_FRACTION * w / radius_m),
-            eps_m=g.eps_m,
-            direction=self._dir,
-            circle_radius_m=radius_m,
-        )
+        u_rel = law(theta_rel, w)
         if v_c is None:
             return u_rel
         e = np.array([math.cos(heading), math.sin(heading)])
@@ -834,40 +847,46 @@ class Tracker:
             x, y = float(rel[0]), float(rel[1])
             return self._turn_rate_2d(x, y, heading, radius_m, self._prev_turn_rate, v_c), None
         damped = g.vertical == "damped"
-        turn_2d = (
-            smoothed_synthesis.turn_rate(
-                float(rel[0]),
-                float(rel[1]),
-                heading,
-                self._r_min,
-                self._speed,
-                self._dir,
-                radius_m,
-                g.boundary_layer,
+        x, y = float(rel[0]), float(rel[1])
+
+        def rates(turn_2d: float | None) -> NDArray[np.float64]:
+            return body_rates(
+                rel,
+                attitude,
+                radius_m=self._r_min,
+                speed_m_s=self._speed,
+                rate_limits_rad_s=self._cfg.vehicle.rate_limits_rad_s,
+                sigma=g.sigma,
+                eps_m=g.eps_m,
+                a_rad_s=self._a_rad_s(radius_m),
+                circle_radius_m=radius_m,
+                vertical=g.vertical,
+                turn_rate_2d_rad_s=turn_2d,
+                bank_limit_rad=min(
+                    DAMPED_BANK_LIMIT_RAD, math.radians(self._cfg.vehicle.roll_limit_deg)
+                ),
             )
-            if damped
-            else None
-        )
-        u = body_rates(
-            rel,
-            attitude,
-            radius_m=self._r_min,
-            speed_m_s=self._speed,
-            rate_limits_rad_s=self._cfg.vehicle.rate_limits_rad_s,
-            sigma=g.sigma,
-            eps_m=g.eps_m,
-            a_rad_s=self._a_rad_s(radius_m),
-            circle_radius_m=radius_m,
-            vertical=g.vertical,
-            turn_rate_2d_rad_s=turn_2d,
-            bank_limit_rad=min(
-                DAMPED_BANK_LIMIT_RAD, math.radians(self._cfg.vehicle.roll_limit_deg)
-            ),
-        )
-        if not damped and float(v_c @ v_c) > (RELATIVE_3D_MIN_SPEED * self._speed) ** 2:
-            # Moving centre: k3 of eq. 2.11 is the 2D k-bar; take it from the law applied to
-            # the motion relative to the centre (as lyapunov2d does), near-level flight.
-            u3 = self._lyapunov_relative(float(rel[0]), float(rel[1]), heading, radius_m, v_c)
+
+        def smooth(theta: float, speed_m_s: float) -> float:
+            return smoothed_synthesis.turn_rate(
+                x, y, theta, self._r_min, speed_m_s, self._dir, radius_m, g.boundary_layer
+            )
+
+        u = rates(smooth(heading, self._speed) if damped else None)
+        if float(v_c @ v_c) > (RELATIVE_3D_MIN_SPEED * self._speed) ** 2:
+            # Moving centre: k3 from the law applied to the motion relative to the centre (as
+            # lyapunov2d does), near-level flight: the paper's k-bar, or the damped k3 (the
+            # smooth synthesis put on eq. 2.8's side of V/R_c), mapped back to the heading rate.
+            u3 = self._lyapunov_relative(x, y, heading, radius_m, v_c)
+            if damped:
+                # near C the paper's k-bar (it holds a moving circle; the smooth synthesis's is
+                # written for a still one), blended into the damped k3 over eps .. 2 eps out
+                far = min(1.0, max(0.0, abs(math.hypot(x, y) - radius_m) / g.eps_m - 1.0))
+                if far > 0.0:
+                    u3_smooth = self._relative(
+                        heading, v_c, lambda th, w: float(rates(smooth(th, w))[2])
+                    )
+                    u3 = (1.0 - far) * u3 + far * u3_smooth
             u = np.array([u[0], u[1], u3])
         if self._cfg.output.style == "path":
             self._law_roll_rate = float(u[0])

@@ -18,18 +18,23 @@ unstable (Theorem 2.6).
 
 Vertical damping (issue 12 §3, ``vertical="damped"``). V is blind to the difference between
 horizontal and vertical distance, so far from C the law rolls up to 110 degrees and its yaw
-turns the nose through the vertical: from the e2e MALE start (390 m out, 40-50 m low) it
-climbed 116 m past the circle's height. Every term of V' = sigma x_bar1 (1 - R_c u3) + u1 xi1
-+ u2 xi2 is <= 0 on its own, so each control may be changed inside its sign: V, and V' <= 0,
-are the paper's. The damped law (i) scales k1 by a factor in [0, 1] that removes roll
-authority far from C (beyond ``DAMPED_ROLL_REACH_ND`` of radial error, gone at twice that) and
-past a bank limit (only the part that banks further), (ii) levels the nose with tanh(g xi2),
-g = ``DAMPED_PITCH_GAIN``, and (iii) takes k3 from a 2D turn rate (the smooth synthesis, near
-the minimum time) projected onto eq. 2.8's admissible set: at most V/R_c while x_bar1 < 0, at
-least V/R_c while x_bar1 > 0, blended over eps so it stays continuous in x_bar1.
- ``sigma`` weighs |X_bar| measured in units of r_min (the paper's example
-has r_min = 2 length units, so its sigma = 1 is sigma = 4 here). The yaw bound is V / radius_m,
-which must not exceed the yaw rate limit. ``a_rad_s`` and ``eps_m`` are as in lyapunov2d.
+turns the nose through the vertical: flown through the core it climbed 80 m past the circle's
+height from the e2e MALE start (390 m out, 40 m low), 116 m from the closed-loop test's. Every
+term of V' = sigma x_bar1 (1 - R_c u3) + u1 xi1 + u2 xi2 is <= 0 on its own, so each control may
+be changed inside its sign: V, and V' <= 0, are the paper's. The damped law (i) scales k1 by a
+factor in [0, 1] where it banks further (levelling keeps its full authority): none far from C
+(full within ``DAMPED_ROLL_REACH_ND`` of radial error, none beyond twice that) and none at the
+bank limit (fading over the 0.1 rad before it), (ii) levels the nose with tanh(g xi2), g =
+``DAMPED_PITCH_GAIN``, and (iii) takes k3 from a 2D turn rate (the smooth synthesis, near the
+minimum time) put on the side of V/R_c that keeps sigma x_bar1 (1 - R_c u3) <= 0: at most V/R_c
+while x_bar1 < 0, at least V/R_c (up to V/r_min) while x_bar1 > 0, blended over eps so it stays
+continuous in x_bar1. V' <= 0 is the paper's; the set where V' = 0 is larger (k1 = 0 far out or
+at the bank limit whatever xi1; k3 = V/R_c on a side where eq. 2.11 turns strictly less), so
+convergence to C1 is checked numerically here, not by Theorem 2.6.
+
+``sigma`` weighs |X_bar| measured in units of r_min (the paper's example has r_min = 2 length
+units, so its sigma = 1 is sigma = 4 here). The yaw bound is V / radius_m, which must not exceed
+the yaw rate limit. ``a_rad_s`` and ``eps_m`` are as in lyapunov2d.
 """
 
 from __future__ import annotations
@@ -51,7 +56,10 @@ ROTATION_TOL = 1e-5
 DAMPED_BANK_LIMIT_RAD = math.radians(30.0)
 DAMPED_BANK_SOFT_RAD = 0.1  # roll authority fades over the last 0.1 rad before the limit
 DAMPED_PITCH_GAIN = 0.5
-DAMPED_ROLL_REACH_ND = 0.5  # full roll within 0.5 r_min of C (radially), none beyond 1 r_min
+DAMPED_ROLL_REACH_ND = (
+    0.5  # eq. 2.9's roll within 0.5 r_min of C (radially); beyond 1 r_min, levelling
+)
+DAMPED_LEVEL_GAIN = 2.0  # the wings-levelling roll rate far out: u1max tanh(2 roll)
 VERTICAL_MODES = ("paper", "damped")
 
 
@@ -138,11 +146,13 @@ def damped_rates_nd(
     xi1 = law.sigma * law.circle_nd * xb3 + 2.0 * r32
     xi2 = -2.0 * r31
     k1 = -law.u1_nd * math.tanh(xi1)
-    reach = 1.0 - (abs(radial_error_nd) - DAMPED_ROLL_REACH_ND) / DAMPED_ROLL_REACH_ND
-    k1 *= min(1.0, max(0.0, reach))
     roll = math.atan2(r32, r33)
-    if k1 * roll > 0.0:  # banking further: fade out before the limit
+    if k1 * roll >= 0.0:  # banking further: not at the bank limit
         k1 *= min(1.0, max(0.0, (bank_limit_rad - abs(roll)) / DAMPED_BANK_SOFT_RAD))
+    # Far from C the wings are levelled instead (outside the Lyapunov argument, see above).
+    reach = min(1.0, max(0.0, 2.0 - abs(radial_error_nd) / DAMPED_ROLL_REACH_ND))
+    if reach < 1.0:
+        k1 = reach * k1 - (1.0 - reach) * law.u1_nd * math.tanh(DAMPED_LEVEL_GAIN * roll)
     k2 = -law.u2_nd * math.tanh(DAMPED_PITCH_GAIN * xi2)
     u_c = 1.0 / law.circle_nd
     w = law.eps_nd
@@ -184,7 +194,8 @@ def body_rates(
     """FLU body rates (3,) in rad/s of eq. 2.9-2.11 at ``pos_m`` (ENU from centre), attitude ``R``.
 
     Each |u_i| stays below its rate limit (yaw: below V / radius_m); on C1 u = (0, 0, V/R_c).
-    ``vertical="damped"``: the damped law, k3 from ``turn_rate_2d_rad_s`` (module docstring).
+    ``vertical="damped"``: the damped law, k3 from ``turn_rate_2d_rad_s`` (module docstring),
+    which is saturated at +-V / radius_m; with ``"paper"`` it must be None.
     """
     law = law_3d(
         radius_m=radius_m,
@@ -198,6 +209,11 @@ def body_rates(
     p, m = _checked_state(pos_m, R)
     xt = m.T @ p / law.radius_m
     if vertical == "paper":
+        if turn_rate_2d_rad_s is not None:
+            raise ValueError(
+                f"turn_rate_2d_rad_s is only used with vertical='damped', got "
+                f"{turn_rate_2d_rad_s!r} with vertical='paper'"
+            )
         k = rates_nd(law, float(xt[0]), float(xt[2]), float(m[2, 0]), float(m[2, 1]))
         return np.array(k, dtype=np.float64) / law.time_scale_s
     if vertical != "damped":

@@ -16,10 +16,16 @@ Along it dT/dt = -1 + |T_theta| (1 - min(1, |T_theta| / delta)) <= -(1 - delta /
 Lyapunov function that falls at least at 1 - delta/4 of real time, so C is reached within
 T(x0) / (1 - delta/4) (1.14 T for the default delta = 0.5), the command is continuous wherever
 T_theta is (it crosses zero through the layer instead of jumping at the switching curves), and
-|u| <= 1 by construction. T_theta jumps only on the dispersal sets (two optimal plans, turning
-either way), which the flow leaves on both sides: no sliding, no chattering. On C itself the
-minimum time is 0 and discontinuous (Remark 3.12): C is held by the circle hold the daemon uses
-for the time-optimal law (``tracking``), a smooth vector-field law.
+|u| <= 1 by construction. The bound holds where T is differentiable: T_theta jumps on the
+dispersal sets (two optimal plans, turning either way), which the flow leaves on both sides (no
+sliding, no chattering), and T itself jumps on a few curves (Remark 3.12), which a sampled
+approach may cross, costing the jump. Near C at R close to r_min nearly every approach crosses
+one just before arrival (T up by 1-3.4 r_min / V at R <= 1.02 r_min; 0.4 at 1.3 r_min), so the
+daemon flies it on R >= 1.1 r_min (``config.SMOOTH_MIN_RADIUS_FRACTION``). On C itself the
+minimum time is 0 and discontinuous: C is held by the circle hold the daemon uses for the time-
+optimal law (``tracking``), a smooth vector-field law. The slew limit is outside the bound
+(while it slews the command may be on the wrong side of the layer); its cost is measured, not
+proven.
 """
 
 from __future__ import annotations
@@ -79,10 +85,13 @@ def turn_rate(
     sign = validation.direction_sign(direction)
     s = time_gradient_nd(x / r, sign * y / r, sign * th, rho)
     u = sign * (v / r) * -max(-1.0, min(1.0, s / d))
-    if previous_turn_rate_rad_s is None or slew_s <= 0.0:
+    slew = validation.finite("slew_s", slew_s)
+    if slew < 0.0:
+        raise ValueError(f"slew_s must be >= 0 (0: no slew limit), got {slew_s!r}")
+    if previous_turn_rate_rad_s is None or slew == 0.0:
         return u
     prev = validation.finite("previous_turn_rate_rad_s", previous_turn_rate_rad_s)
-    step = (v / r) * validation.positive("control_period_s", control_period_s) / slew_s
+    step = (v / r) * validation.positive("control_period_s", control_period_s) / slew
     return max(prev - step, min(prev + step, u))
 
 

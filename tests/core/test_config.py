@@ -185,6 +185,18 @@ def test_docs_config_md_lists_every_key_and_is_current() -> None:
     assert text == cfgmod.reference_markdown()
 
 
+@pytest.mark.parametrize("radius", ["min", 80.0, 87.9])
+def test_smooth_below_1_1_r_min_is_refused_naming_the_key(radius: object) -> None:
+    with pytest.raises(ConfigError) as exc:
+        parse_config(
+            {"vehicle": {"r_min_m": 80.0}, "guidance": {"law": "smooth", "radius": radius}},
+            source="x.yaml",
+        )
+    msg = str(exc.value)
+    assert "guidance.radius" in msg and repr(radius) in msg and "88 m" in msg
+    parse_config({"vehicle": {"r_min_m": 80.0}, "guidance": {"law": "smooth", "radius": 88.0}})
+
+
 @pytest.mark.parametrize("bad", [0.29, 1.01, 0.0])
 def test_turn_efficiency_out_of_range_is_refused_naming_the_key(bad: float) -> None:
     with pytest.raises(ConfigError) as exc:

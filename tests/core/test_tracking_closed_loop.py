@@ -87,6 +87,24 @@ def test_smooth_captures_within_its_bound_and_holds_c(
     assert np.abs(np.diff(u[: i + 1])).max() <= u_max / 20.0 / g.turn_slew_s + 1e-9
 
 
+def test_damped_lyapunov3d_holds_a_moving_circle_and_its_height() -> None:
+    """The MALE config as body rates around a target at 20 % of V: near C the damped law
+    takes the paper's k-bar on the relative motion (the smooth synthesis is for a still C)."""
+    base = load_config(ROOT_CONFIGS / "px4_male_lyapunov3d.yaml")
+    out = dataclasses.replace(base.output, rate_hz=20.0, style="rates")
+    cfg = dataclasses.replace(base, output=out)
+    log = fly(cfg, duration_s=260.0, start=(600.0, 300.0, 0.0), target=_convoy)
+    t = np.array(log.t_s)
+    radius = float(log.outputs[-1].log_row["circle_radius_m"])
+    err = log.radial_error_m(radius)[t > 180.0]
+    dz = np.abs(np.array(log.pos)[:, 2] - cfg.guidance.height_above_target_m)
+    rms = float(np.sqrt(np.mean(err**2)))
+    print(f"\ndamped lyapunov3d, convoy 20 % V, R {radius:.1f} m: last 80 s RMS {rms:.2f} m, "
+          f"max {err.max():.2f} m; height error max {dz.max():.2f} m")  # fmt: skip
+    assert rms <= 0.05 * radius and err.max() <= 0.08 * radius
+    assert dz.max() <= 5.0
+
+
 def test_cw_capture_time_mirrors_ccw() -> None:
     """Mirror symmetry (y -> -y, theta -> -theta): both minimum times are the same number."""
     assert plan_to_circle(600.0, 300.0, 0.0, R_MIN, V, "ccw").time_s == pytest.approx(
@@ -154,11 +172,13 @@ def test_lyapunov3d_reaches_the_altitude_band_and_the_circle() -> None:
         f"{dz[t > 150].max():.2f} m"
     )
     over = float((p[:, 2] - cfg.guidance.height_above_target_m).max())  # climbing from 50 m
-    band = (err < eps) & (dz < eps)
+    kept = ((err < eps) & (dz < eps))[::-1].cumprod()[::-1].astype(bool)  # in, to the end
+    assert kept.any(), "never kept inside the 3D band"
+    t_in = float(t[np.flatnonzero(kept)[0]])
     t_min = plan_to_circle(400.0, 200.0, 0.0, R_MIN, V, "ccw", radius).time_s
-    print(f"overshoot {over:.2f} m, in the 3D band at {t[np.argmax(band)]:.1f} s, T {t_min:.1f} s")
+    print(f"overshoot {over:.2f} m, kept in the 3D band from {t_in:.1f} s, T {t_min:.1f} s")
     assert cfg.guidance.vertical == "damped"
-    assert over <= 5.0 and t[np.argmax(band)] <= 2.0 * t_min
+    assert over <= 5.0 and t_in <= 2.0 * t_min
     assert dz[t > 150.0].max() < eps
     assert err[t > 150.0].max() < eps
 

@@ -29,22 +29,53 @@ MALE = dict(
 
 
 @pytest.mark.parametrize("ratio", [1.0, 2.5])
-def test_every_term_of_v_dot_keeps_the_papers_sign(ratio: float) -> None:
-    """V' <= 0 at random states for any 2D turn rate handed in (finite differences of eq. 2.8
-    along the exact flow of eq. 2.5)."""
+def test_every_term_of_v_dot_keeps_the_papers_sign_near_c(ratio: float) -> None:
+    """Within 0.5 r_min of C (radially), for any 2D turn rate handed in: sigma x_bar1 (1 - R_c
+    u3) <= 0, u1 xi1 <= 0 and u2 xi2 <= 0 each (eq. 2.8's V' term by term), and V' <= 0 by
+    finite differences of eq. 2.8 along the exact flow of eq. 2.5."""
     law = _law(ratio)
-    r, v, big_r = law["radius_m"], law["speed_m_s"], law["circle_radius_m"]
-    kw = dict(radius_m=r, sigma=law["sigma"], circle_radius_m=big_r)
+    r, v, big_r, sigma = law["radius_m"], law["speed_m_s"], law["circle_radius_m"], law["sigma"]
+    kw = dict(radius_m=r, sigma=sigma, circle_radius_m=big_r)
     h = 1e-6
+    rc = big_r / r
     for _ in range(400):
-        x = RNG.normal(scale=3.0 * big_r, size=3)
+        d = big_r + float(RNG.uniform(-0.5, 0.5)) * r
+        b = float(RNG.uniform(-math.pi, math.pi))
+        x = np.array([d * math.cos(b), d * math.sin(b), float(RNG.normal(scale=r))])
         rot = _random_rotation()
         turn = float(RNG.uniform(-1.0, 1.0)) * v / r
         w = body_rates(x, rot, **law, vertical="damped", turn_rate_2d_rad_s=turn)
-        v_dot = (lyapunov_3d(*_step(x, rot, w, v, h), **kw)) - lyapunov_3d(
+        u = w * r / v
+        xb = rot.T @ x / r + np.array([0.0, rc, 0.0])
+        xi1 = sigma * rc * xb[2] + 2.0 * rot[2, 1]
+        xi2 = -2.0 * rot[2, 0]
+        assert sigma * xb[0] * (1.0 - rc * u[2]) <= 1e-12
+        assert u[0] * xi1 <= 1e-12 and u[1] * xi2 <= 1e-12
+        v_dot = lyapunov_3d(*_step(x, rot, w, v, h), **kw) - lyapunov_3d(
             *_step(x, rot, w, v, -h), **kw
         )
         assert v_dot / (2 * h) <= 1e-6
+
+
+def test_far_from_c_the_wings_are_levelled() -> None:
+    """Beyond 1 r_min of C the roll rate levels the wings whatever xi1 asks (outside the
+    Lyapunov argument, docs/design.md), and the yaw keeps eq. 2.8's side of V/R_c."""
+    for _ in range(200):
+        d = R_C + float(RNG.uniform(1.05, 15.0)) * R_MIN
+        b = float(RNG.uniform(-math.pi, math.pi))
+        x = np.array([d * math.cos(b), d * math.sin(b), float(RNG.normal(scale=50.0))])
+        roll = float(RNG.uniform(-1.2, 1.2))
+        rot = (
+            np.array(
+                [[math.cos(b), -math.sin(b), 0.0], [math.sin(b), math.cos(b), 0.0], [0, 0, 1.0]]
+            )
+            @ np.array(
+                [[1.0, 0.0, 0.0], [0.0, math.cos(roll), -math.sin(roll)],
+                 [0.0, math.sin(roll), math.cos(roll)]]
+            )
+        )  # fmt: skip
+        w = body_rates(x, rot, **MALE, vertical="damped", turn_rate_2d_rad_s=0.1)
+        assert w[0] * roll < 0.0 or abs(roll) < 1e-9
 
 
 def _fly(x0: np.ndarray, th0: float, t_end_s: float, dt_s: float = 0.05) -> tuple:
@@ -122,8 +153,9 @@ def test_on_c1_the_damped_law_flies_the_circle() -> None:
         rot = np.array(
             [[math.cos(th), -math.sin(th), 0.0], [math.sin(th), math.cos(th), 0.0], [0, 0, 1.0]]
         )
-        w = body_rates(x, rot, **MALE, vertical="damped", turn_rate_2d_rad_s=V / R_C)
-        np.testing.assert_allclose(w, [0.0, 0.0, V / R_C], atol=1e-12)
+        for turn in (V / R_C, V / R_MIN, -V / R_MIN, 0.0):  # on C the projection is V / R_c
+            w = body_rates(x, rot, **MALE, vertical="damped", turn_rate_2d_rad_s=turn)
+            np.testing.assert_allclose(w, [0.0, 0.0, V / R_C], atol=1e-12)
 
 
 @pytest.mark.parametrize(
@@ -133,6 +165,7 @@ def test_on_c1_the_damped_law_flies_the_circle() -> None:
         ({"vertical": "damped"}, "turn_rate_2d_rad_s"),
         ({"vertical": "damped", "turn_rate_2d_rad_s": math.nan}, "turn_rate_2d_rad_s"),
         ({"vertical": "damped", "turn_rate_2d_rad_s": 0.1, "bank_limit_rad": 0.0}, "bank_limit"),
+        ({"vertical": "paper", "turn_rate_2d_rad_s": 0.1}, "turn_rate_2d_rad_s"),
     ],
 )
 def test_bad_arguments_name_themselves(kwargs: dict, match: str) -> None:

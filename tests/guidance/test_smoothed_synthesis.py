@@ -131,6 +131,19 @@ def test_cw_is_the_mirror_image() -> None:
         assert cw == pytest.approx(-ccw, abs=1e-9)
 
 
+def test_cw_turns_the_way_the_cw_plan_does() -> None:
+    """Against the §3 planner's own cw plans: outside the layer the command is the plan's bang."""
+    agreed = 0
+    for x, y, th in _random_states(60, 9, 1.5):
+        plan = plan_to_circle(x * R_MIN, y * R_MIN, th, R_MIN, V, "cw", 1.5 * R_MIN)
+        u = ss.turn_rate(x * R_MIN, y * R_MIN, th, R_MIN, V, "cw", 1.5 * R_MIN)
+        first = plan.segments[0][0]
+        if abs(u) == pytest.approx(V / R_MIN) and first != 0.0 and plan.segments[0][1] > 1.0:
+            assert u == pytest.approx(first)
+            agreed += 1
+    assert agreed >= 30
+
+
 def test_far_away_it_turns_like_the_plan_and_flies_its_straight_piece() -> None:
     """Outside the layer the command is the plan's bang; on the plan's straight piece it is ~0."""
     x, y, th = 1500.0, 400.0, 0.0
@@ -146,11 +159,17 @@ def test_far_away_it_turns_like_the_plan_and_flies_its_straight_piece() -> None:
     assert abs(ss.turn_rate(x1, y1, th1, R_MIN, V, "ccw", 120.0)) < 0.01 * V / R_MIN
 
 
-@pytest.mark.parametrize(("key", "value"), [("delta", 0.0), ("delta", -1.0), ("x_m", math.nan)])
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("delta", 0.0), ("delta", -1.0), ("x_m", math.nan), ("slew_s", -1.0), ("slew_s", math.inf)],
+)
 def test_bad_input_names_the_argument(key: str, value: float) -> None:
-    args = {"x_m": 500.0, "delta": 0.5} | {key: value}
+    args = {"x_m": 500.0, "delta": 0.5, "slew_s": 1.0} | {key: value}
     with pytest.raises(ValueError, match=key):
-        ss.turn_rate(args["x_m"], 0.0, 0.0, R_MIN, V, delta=args["delta"])
+        ss.turn_rate(
+            args["x_m"], 0.0, 0.0, R_MIN, V, delta=args["delta"], previous_turn_rate_rad_s=0.0,
+            control_period_s=0.05, slew_s=args["slew_s"],
+        )  # fmt: skip
 
 
 def test_the_slew_limit_bounds_the_command_rate_and_costs_little_time() -> None:
