@@ -14,11 +14,11 @@ Each call is one control step at time ``t_s`` (STEP 4 is the caller repeating it
 - Wind: the laws are written for a vehicle moving at V through still air. In a known wind W the
   vehicle's air-mass frame is drifted by W t*, so the centre to plan for is z(t + t*) - W t*
   (which is z(t + t*) in still air).
-- STEP 3: time-optimal -> ``feedback_turn_rate`` toward C_{t+t*} (with the previous command, for
-  its hysteresis); smooth -> ``smoothed_synthesis.turn_rate`` (then the same circle hold);
-  lyapunov2d -> ``turn_rate``; lyapunov3d -> ``body_rates`` with the circle at
-  ``height_above_target_m`` above the target. Once on the circle t* is ~0 and the centre is the
-  moving target itself: the paper's quasi-static approach, re-planned every step.
+- STEP 3 (``law_commands.LawCommands``): time-optimal -> ``feedback_turn_rate`` toward C_{t+t*}
+  (with the previous command, for its hysteresis); smooth -> ``smoothed_synthesis.turn_rate``
+  (then the same circle hold); lyapunov2d -> ``turn_rate``; lyapunov3d -> ``body_rates`` with
+  the circle at ``height_above_target_m`` above the target. Once on the circle t* is ~0 and the
+  centre is the moving target itself: the paper's quasi-static approach, re-planned every step.
 
 Output styles: rates -> RateSetpoint; path -> PathSetpoint (the commanded turn as a path through
 the vehicle's position, its tangent and curvature); waypoints -> a carrot ``lookahead`` ahead on
@@ -50,11 +50,10 @@ from companion.geometry.frames import (
     heading_to_yaw_ned,
     quat_ned_frd_to_body_to_enu,
 )
-from companion.guidance import plan_commit, smoothed_synthesis, time_optimal
-from companion.guidance.lyapunov2d import turn_rate as lyap2d_turn_rate
-from companion.guidance.lyapunov3d import DAMPED_BANK_LIMIT_RAD, body_rates
+from companion.guidance import plan_commit
 from companion.guidance.lyapunov_tstar import time_to_band_2d, time_to_band_3d
 from companion.guidance.time_optimal import Segment, fly_segments, plan_to_circle
+from companion.law_commands import LawCommands
 from companion.validation import direction_sign, finite, positive
 from companion.vehicle_forecast import (
     MAX_DEAD_RECKON_S,
@@ -68,10 +67,6 @@ from companion.vehicle_forecast import (
 Vec3 = NDArray[np.float64]
 # t_s -> the target's predicted (pos_enu_m, vel_enu_m_s) at that time (estimator.predict).
 Predictor = Callable[[float], tuple[Vec3, Vec3]]
-
-# The Lyapunov laws need a < V/R (lyapunov2d docstring): a wide circle would make a fixed
-# a_rad_s invalid, so it is capped at this fraction of V/R.
-A_CAP_FRACTION = 0.8
 
 # Circle hold (time-optimal law, once on C): enter within this fraction of R and heading
 # error, leave beyond the wider pair (hysteresis, so the discontinuous minimum-time function of
@@ -115,7 +110,6 @@ CARROT_MAX_HALF_ANGLE_RAD = math.pi / 3.0
 # Laws whose t* is the §3 plan's minimum time, held on C by the circle hold (smooth: the same
 # synthesis with a boundary layer, which reaches C within T / (1 - delta/4)).
 SYNTHESIS_LAWS = ("time-optimal", "smooth")
-RELATIVE_3D_MIN_SPEED = 0.1  # lyapunov3d: k3 from the relative-motion law above this fraction of V
 TSTAR_PERIOD_S = 0.2  # STEP 1-2 re-solved at 5 Hz; in between t* counts down (STEP 3 every step)
 ARRIVAL_S = 1.0  # t* below this counts as arriving ...
 ARRIVAL_JUMP_S = 3.0  # ... and a jump of t* by more than this then means "on C, hold it"
@@ -185,6 +179,7 @@ class Tracker:
         self._law_roll_rad: float | None = None
         self._law_roll_rate = 0.0
         self._law_t_s: float | None = None
+        self._laws = LawCommands(config)
 
     def _law_attitude(self, t: float, attitude: NDArray[np.float64]) -> NDArray[np.float64]:
         """The attitude the 3D law steers on a path: the real nose direction, rolled by the
@@ -229,7 +224,7 @@ class Tracker:
     # -- STEP 1 ------------------------------------------------------------------------------
 
     def _a_rad_s(self, radius_m: float) -> float:
-        return min(self._cfg.guidance.a_rad_s, A_CAP_FRACTION * self._speed / radius_m)
+        return self._laws.a_rad_s(radius_m)
 
     def _time_to_circle(
         self, rel: Vec3, heading: float, attitude: NDArray[np.float64], radius_m: float
@@ -444,7 +439,11 @@ class Tracker:
                 None,
             )
         else:
-            turn, body = self._command(rel, heading, attitude, r, v_c)
+            turn, body, law_roll_rate = self._laws.command(
+                rel, heading, attitude, r, v_c, self._prev_turn_rate
+            )
+            if law_roll_rate is not None:
+                self._law_roll_rate = law_roll_rate
         self._prev_turn_rate = turn
         # Rate and path setpoints are flown as commanded; otherwise dead-reckon straight.
         if self._cfg.output.style in ("rates", "path"):
@@ -734,166 +733,6 @@ class Tracker:
         t_straight = min(dist / self._speed, dt - t_turn)
         return sg * u_max * (dt - t_straight) / dt
 
-    # -- STEP 3 ------------------------------------------------------------------------------
-
-    def _turn_rate_2d(
-        self,
-        x: float,
-        y: float,
-        heading: float,
-        radius_m: float,
-        prev: float | None,
-        v_c: NDArray[np.float64] | None = None,
-    ) -> float:
-        g = self._cfg.guidance
-        if g.law == "smooth":
-            return smoothed_synthesis.turn_rate(
-                x,
-                y,
-                heading,
-                self._r_min,
-                self._speed,
-                self._dir,
-                radius_m,
-                g.boundary_layer,
-                previous_turn_rate_rad_s=prev,
-                control_period_s=1.0 / self._cfg.output.rate_hz,
-                slew_s=g.turn_slew_s,
-            )
-        if g.law == "time-optimal":
-            feedback = getattr(time_optimal, "feedback_turn_rate", None)
-            if feedback is None:
-                # Until guidance.time_optimal.feedback_turn_rate lands: the plan's first segment.
-                plan = plan_to_circle(x, y, heading, self._r_min, self._speed, self._dir, radius_m)
-                if not plan.segments:
-                    return self._sign * self._speed / radius_m
-                return plan.segments[0][0]
-            return float(
-                feedback(
-                    x,
-                    y,
-                    heading,
-                    self._r_min,
-                    self._speed,
-                    self._dir,
-                    radius_m,
-                    previous_turn_rate_rad_s=prev,
-                    control_period_s=1.0 / self._cfg.output.rate_hz,
-                )
-            )
-        return self._lyapunov_relative(x, y, heading, radius_m, v_c)
-
-    def _lyapunov_relative(
-        self, x: float, y: float, heading: float, radius_m: float, v_c: NDArray[np.float64] | None
-    ) -> float:
-        """Eq. 2.4 applied to the motion relative to a centre moving at ``v_c``."""
-        g = self._cfg.guidance
-
-        def law(theta_rel: float, w: float) -> float:
-            return lyap2d_turn_rate(
-                x,
-                y,
-                theta_rel,
-                radius_m=self._r_min,
-                speed_m_s=w,
-                a_rad_s=min(g.a_rad_s, A_CAP_FRACTION * w / radius_m),
-                eps_m=g.eps_m,
-                direction=self._dir,
-                circle_radius_m=radius_m,
-            )
-
-        return self._relative(heading, v_c, law)
-
-    def _relative(
-        self,
-        heading: float,
-        v_c: NDArray[np.float64] | None,
-        law: Callable[[float, float], float],
-    ) -> float:
-        """A 2D law ``law(theta_rel, w)`` steering the velocity relative to a centre moving at
-        ``v_c``: the relative velocity V e(theta) - v_c has course theta_rel and speed w; the
-        law's rate is mapped back to the heading rate by theta_rel' = V theta' (V - v_c .
-        e(theta)) / w^2 (constant v_c). With v_c = 0 this is the law unchanged.
-        """
-        v = self._speed
-        theta_rel, w = heading, v
-        if v_c is not None and float(v_c @ v_c) > 1e-6:
-            e = np.array([math.cos(heading), math.sin(heading)])
-            rel_v = v * e - v_c
-            w = math.hypot(rel_v[0], rel_v[1])
-            along = v - float(v_c @ e)
-            if w > 0.2 * v and along > 0.2 * v:
-                theta_rel = math.atan2(rel_v[1], rel_v[0])
-            else:  # centre about as fast as the vehicle: fall back to the quasi-static law
-                v_c, w = None, v
-        u_rel = law(theta_rel, w)
-        if v_c is None:
-            return u_rel
-        e = np.array([math.cos(heading), math.sin(heading)])
-        u = u_rel * w * w / (v * (v - float(v_c @ e)))
-        u_max = v / self._r_min
-        return min(max(u, -u_max), u_max)
-
-    def _command(
-        self,
-        rel: Vec3,
-        heading: float,
-        attitude: NDArray[np.float64],
-        radius_m: float,
-        v_c: NDArray[np.float64],
-    ) -> tuple[float, Vec3 | None]:
-        g = self._cfg.guidance
-        if g.law != "lyapunov3d":
-            x, y = float(rel[0]), float(rel[1])
-            return self._turn_rate_2d(x, y, heading, radius_m, self._prev_turn_rate, v_c), None
-        damped = g.vertical == "damped"
-        x, y = float(rel[0]), float(rel[1])
-
-        def rates(turn_2d: float | None) -> NDArray[np.float64]:
-            return body_rates(
-                rel,
-                attitude,
-                radius_m=self._r_min,
-                speed_m_s=self._speed,
-                rate_limits_rad_s=self._cfg.vehicle.rate_limits_rad_s,
-                sigma=g.sigma,
-                eps_m=g.eps_m,
-                a_rad_s=self._a_rad_s(radius_m),
-                circle_radius_m=radius_m,
-                vertical=g.vertical,
-                turn_rate_2d_rad_s=turn_2d,
-                bank_limit_rad=min(
-                    DAMPED_BANK_LIMIT_RAD, math.radians(self._cfg.vehicle.roll_limit_deg)
-                ),
-            )
-
-        def smooth(theta: float, speed_m_s: float) -> float:
-            return smoothed_synthesis.turn_rate(
-                x, y, theta, self._r_min, speed_m_s, self._dir, radius_m, g.boundary_layer
-            )
-
-        u = rates(smooth(heading, self._speed) if damped else None)
-        if float(v_c @ v_c) > (RELATIVE_3D_MIN_SPEED * self._speed) ** 2:
-            # Moving centre: k3 from the law applied to the motion relative to the centre (as
-            # lyapunov2d does), near-level flight: the paper's k-bar, or the damped k3 (the
-            # smooth synthesis put on eq. 2.8's side of V/R_c), mapped back to the heading rate.
-            u3 = self._lyapunov_relative(x, y, heading, radius_m, v_c)
-            if damped:
-                # near C the paper's k-bar (it holds a moving circle; the smooth synthesis's is
-                # written for a still one), blended into the damped k3 over eps .. 2 eps out
-                far = min(1.0, max(0.0, abs(math.hypot(x, y) - radius_m) / g.eps_m - 1.0))
-                if far > 0.0:
-                    u3_smooth = self._relative(
-                        heading, v_c, lambda th, w: float(rates(smooth(th, w))[2])
-                    )
-                    u3 = (1.0 - far) * u3 + far * u3_smooth
-            u = np.array([u[0], u[1], u3])
-        if self._cfg.output.style == "path":
-            self._law_roll_rate = float(u[0])
-            return _nose_heading_rate(attitude, u), u
-        # ENU yaw rate of the body rates: the z component of R u (for the 2D encodings).
-        return float((attitude @ u)[2]), u
-
     # -- output styles -----------------------------------------------------------------------
 
     def _path(
@@ -999,7 +838,7 @@ class Tracker:
         th = heading
         while t_left > 1e-9:
             h = min(dt, t_left)
-            w = self._turn_rate_2d(x, y, th, radius_m, None)
+            w = self._laws.turn_rate_2d(x, y, th, radius_m, None)
             if abs(w * h) < 1e-9:
                 x += self._speed * h * math.cos(th)
                 y += self._speed * h * math.sin(th)
@@ -1010,18 +849,6 @@ class Tracker:
                 th = th1
             t_left -= h
         return x, y
-
-
-def _nose_heading_rate(attitude: NDArray[np.float64], u: Vec3) -> float:
-    """Heading rate of the nose x = R e1 under body rates u (eq. 2.5: x' = R (u x e1) =
-    u3 R e2 - u2 R e3): the course's turn a path carries (not (R u)_z, which mixes in the
-    roll rate when the nose is pitched)."""
-    x = attitude[:, 0]
-    dx = float(u[2]) * attitude[:, 1] - float(u[1]) * attitude[:, 2]
-    h2 = float(x[0] * x[0] + x[1] * x[1])
-    if h2 < 1e-9:
-        return 0.0
-    return float(x[0] * dx[1] - x[1] * dx[0]) / h2
 
 
 def _wrap(angle_rad: float) -> float:
