@@ -180,6 +180,8 @@ class Tracker:
         self._law_roll_rate = 0.0
         self._law_t_s: float | None = None
         self._laws = LawCommands(config)
+        g = config.guidance
+        self._damped_3d = g.law == "lyapunov3d" and g.vertical == "damped"
 
     def _law_attitude(self, t: float, attitude: NDArray[np.float64]) -> NDArray[np.float64]:
         """The attitude the 3D law steers on a path: the real nose direction, rolled by the
@@ -231,7 +233,7 @@ class Tracker:
     ) -> tuple[float, str]:
         g = self._cfg.guidance
         law = g.law
-        if law in SYNTHESIS_LAWS or (law == "lyapunov3d" and g.vertical == "damped"):
+        if law in SYNTHESIS_LAWS or self._damped_3d:
             # damped lyapunov3d: its turn is the smooth synthesis's, so it reaches C
             # horizontally in about the plan's time; the height converges near C, so the 3D
             # band comes later (1.4-2.1 T, bench/bench_lyapunov3d.py): t* is C's arrival.
@@ -797,7 +799,8 @@ class Tracker:
             arc_m = abs(phi_rate) * radius_m * tau
             x, y = self._ahead_on_circle(float(rel[0]), float(rel[1]), radius_m, arc_m)
             ahead = arc_m
-        elif self._cfg.guidance.law in SYNTHESIS_LAWS:
+        elif self._cfg.guidance.law in SYNTHESIS_LAWS or self._damped_3d:
+            # (damped lyapunov3d turns as the smooth synthesis does: its carrot is on the plan)
             x, y = self._ahead_on_plan(float(rel[0]), float(rel[1]), heading, radius_m, ahead)
         else:
             x, y = self._ahead_on_law(float(rel[0]), float(rel[1]), heading, radius_m, ahead)
