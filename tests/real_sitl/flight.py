@@ -9,6 +9,7 @@ the pilot link, never from the daemon's view.
 from __future__ import annotations
 
 import contextlib
+import csv
 import itertools
 import math
 import os
@@ -283,10 +284,17 @@ class Score:
         )
 
 
+def planned_time_s(log_dir: Path) -> float:
+    """The planner's minimum time t* at the daemon's first TRACKING step (§3, §4.2 STEP 1-2)."""
+    with (log_dir / "steps.csv").open(newline="") as f:
+        for r in csv.DictReader(f):
+            if r["state"] == "TRACKING" and r["t_star_s"] not in ("", "inf"):
+                return float(r["t_star_s"])
+    raise AssertionError("no TRACKING step with a finite t* in steps.csv")
+
+
 def radius_series(log_dir: Path) -> Callable[[np.ndarray], np.ndarray]:
     """The daemon's own orbit radius over vehicle time (steps.csv), for ``radius: auto``."""
-    import csv
-
     with (log_dir / "steps.csv").open(newline="") as f:
         rows = [r for r in csv.DictReader(f) if r["circle_radius_m"]]
     t = np.array([float(r["t_s"]) for r in rows])

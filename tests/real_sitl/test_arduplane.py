@@ -93,14 +93,6 @@ def _radius(log: Path) -> float:
     return float(rows[-1]["circle_radius_m"])
 
 
-def _planned_time_s(log: Path) -> float:
-    """The planner's minimum time t* at the first TRACKING step (§3, §4.2 STEP 1-2)."""
-    for r in _steps(log):
-        if r["state"] == "TRACKING" and r["t_star_s"] not in ("", "inf"):
-            return float(r["t_star_s"])
-    raise AssertionError("no TRACKING step with a finite t* in steps.csv")
-
-
 def _engaged_height(rec: flight.Record) -> float:
     return rec.pos[0][2]
 
@@ -138,7 +130,7 @@ def test_rates(tmp_path: Path, name: str, target: flight.Polyline, radius: float
         tmp_path, "ardupilot_hale_time_optimal_rates.yaml", target, 300.0, radius=radius, law=law
     )
     r = _radius(log)
-    t_plan = _planned_time_s(log)
+    t_plan = flight.planned_time_s(log)
     # radius auto moves with the target's and the wind's estimates: score against it
     s = flight.score(
         rec,

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from companion.guidance.smoothed_synthesis import DELTA_DEFAULT, descent_rate_bound
 from tests.e2e.harness import free_udp_port
 from tests.real_sitl import flight
 from tests.real_sitl.firmware import (
@@ -112,16 +113,19 @@ def test_path_beats_the_do_orbit_baseline_around_a_3_m_s_target(tmp_path: Path) 
 
 def test_smooth_path_around_a_3_m_s_target(tmp_path: Path) -> None:
     """Issue 12 §2: the smoothed synthesis flown as path setpoints, the road of the case above."""
-    rec, _log = _fly(
+    rec, log = _fly(
         tmp_path, "px4_hale_path.yaml", TARGET_3, 300.0, guidance={"radius": R_M, "law": "smooth"}
     )
     s = flight.score(rec, R_M, band_fraction=0.05)
     h0 = _engaged_height(rec)
+    t_plan = flight.planned_time_s(log)
     flight.report(
         "px4 path smooth, target 3 m/s, R 60 m",
-        f"{s.line()}; last 120 s RMS {_last_rms(rec, R_M):.2f} m",
+        f"planned {t_plan:.1f} s, {s.line()}; last 120 s RMS {_last_rms(rec, R_M):.2f} m",
     )
-    assert np.isfinite(s.capture_s)
+    # T falls at >= 1 - delta/4 of real time (smoothed_synthesis); the 10 s is NPFG's own
+    # entry into C (ab3d1df: 29.7 s for T = 21.9 s)
+    assert s.capture_s <= 1.1 * t_plan / descent_rate_bound(DELTA_DEFAULT) + 10.0
     assert s.steady_rms_m <= 0.02 * R_M
     assert h0 - 5.0 <= s.height_min_m and s.height_max_m <= h0 + 5.0
 
