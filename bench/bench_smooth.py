@@ -23,6 +23,7 @@ import numpy as np
 from companion.guidance import smoothed_synthesis, time_optimal
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tests.core.closed_loop import arc_step, fly
 
 R_MIN_M = 80.0
 V_M_S = 20.0
@@ -50,13 +51,7 @@ def _approach(
             tv += abs(u - prev)
             step = max(step, abs(u - prev))
         prev = u
-        if abs(u) < 1e-12:
-            x, y = x + V_M_S * DT_S * math.cos(th), y + V_M_S * DT_S * math.sin(th)
-        else:
-            th1 = th + u * DT_S
-            x += V_M_S / u * (math.sin(th1) - math.sin(th))
-            y -= V_M_S / u * (math.cos(th1) - math.cos(th))
-            th = th1
+        x, y, th = arc_step(x, y, th, u, V_M_S, DT_S)
         t += DT_S
     return t, tv, step
 
@@ -115,7 +110,6 @@ def capture_table(n: int, seed: int, rhos: tuple[float, ...]) -> None:
 
 def convoy_table() -> None:
     from companion.config import parse_config
-    from tests.core.closed_loop import fly
 
     def convoy(t: float) -> tuple[np.ndarray, np.ndarray]:
         v = np.array([0.2 * V_M_S * math.cos(0.5), 0.2 * V_M_S * math.sin(0.5), 0.0])

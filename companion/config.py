@@ -23,6 +23,9 @@ Profile = Literal["ardupilot", "px4"]
 Model = Literal["hale", "male"]
 TargetSource = Literal["global_position_int", "follow_target"]
 Law = Literal["time-optimal", "smooth", "lyapunov2d", "lyapunov3d"]
+# Laws whose t* is the §3 plan's minimum time, held on C by the circle hold (smooth: the same
+# synthesis with a boundary layer, which reaches C within T / (1 - delta/4)).
+SYNTHESIS_LAWS = ("time-optimal", "smooth")
 Direction = Literal["ccw", "cw"]
 Vertical = Literal["damped", "paper"]
 # The smooth law flies R >= this many r_min (its minimum time jumps near r_min: smoothed_synthesis).

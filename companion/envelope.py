@@ -43,7 +43,7 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-from companion.config import EnvelopeConfig, VehicleConfig
+from companion.config import SYNTHESIS_LAWS, EnvelopeConfig, VehicleConfig
 from companion.core_types import VehicleSample
 
 # Heartbeats counted since the last vehicle sample before stale telemetry is believed: one can
@@ -84,7 +84,7 @@ class EnvelopeMonitor:
     ) -> None:
         self.cfg = cfg
         # smooth: its T falls at >= 1 - delta/4 of real time (smoothed_synthesis)
-        self.judges_progress = law in ("time-optimal", "smooth")
+        self.judges_progress = law in SYNTHESIS_LAWS
         self.floor_m_s, self.ceiling_m_s = cfg.airspeed_limits_m_s(vehicle.airspeed_m_s)
         self.judged_turn_rad_s = JUDGED_TURN_FRACTION * vehicle.turn_rate_max_rad_s
         self.judges_response = style in RESPONSE_STYLES

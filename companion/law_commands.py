@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,8 +20,6 @@ from companion.core_types import Vec3
 from companion.guidance import smoothed_synthesis, time_optimal
 from companion.guidance.lyapunov2d import turn_rate as lyap2d_turn_rate
 from companion.guidance.lyapunov3d import DAMPED_BANK_LIMIT_RAD, body_rates
-from companion.guidance.time_optimal import plan_to_circle
-from companion.validation import direction_sign
 
 # The Lyapunov laws need a < V/R (lyapunov2d docstring): a wide circle would make a fixed
 # a_rad_s invalid, so it is capped at this fraction of V/R.
@@ -36,11 +35,23 @@ class LawCommands:
         self._speed = config.vehicle.airspeed_m_s
         self._r_min = config.vehicle.r_min_m
         self._dir = config.guidance.direction
-        self._sign = direction_sign(self._dir)
 
     def a_rad_s(self, radius_m: float) -> float:
         """The Lyapunov laws' a, capped at ``A_CAP_FRACTION`` V/R."""
         return min(self._cfg.guidance.a_rad_s, A_CAP_FRACTION * self._speed / radius_m)
+
+    def law_3d_kwargs(self, radius_m: float) -> dict[str, Any]:
+        """lyapunov3d's parameters (eq. 2.8-2.11) for ``body_rates`` / ``time_to_band_3d``."""
+        g = self._cfg.guidance
+        return {
+            "radius_m": self._r_min,
+            "speed_m_s": self._speed,
+            "rate_limits_rad_s": self._cfg.vehicle.rate_limits_rad_s,
+            "sigma": g.sigma,
+            "eps_m": g.eps_m,
+            "a_rad_s": self.a_rad_s(radius_m),
+            "circle_radius_m": radius_m,
+        }
 
     def turn_rate_2d(
         self,
@@ -67,15 +78,8 @@ class LawCommands:
                 slew_s=g.turn_slew_s,
             )
         if g.law == "time-optimal":
-            feedback = getattr(time_optimal, "feedback_turn_rate", None)
-            if feedback is None:
-                # Until guidance.time_optimal.feedback_turn_rate lands: the plan's first segment.
-                plan = plan_to_circle(x, y, heading, self._r_min, self._speed, self._dir, radius_m)
-                if not plan.segments:
-                    return self._sign * self._speed / radius_m
-                return plan.segments[0][0]
             return float(
-                feedback(
+                time_optimal.feedback_turn_rate(
                     x,
                     y,
                     heading,
@@ -152,23 +156,17 @@ class LawCommands:
         """(turn rate, lyapunov3d's body rates or None, the law's roll rate on a path or None)
         toward C at ``rel`` (from C's centre), ``prev`` the previous command."""
         g = self._cfg.guidance
+        x, y = float(rel[0]), float(rel[1])
         if g.law != "lyapunov3d":
-            x, y = float(rel[0]), float(rel[1])
             return self.turn_rate_2d(x, y, heading, radius_m, prev, v_c), None, None
         damped = g.vertical == "damped"
-        x, y = float(rel[0]), float(rel[1])
+        law_3d = self.law_3d_kwargs(radius_m)
 
         def rates(turn_2d: float | None) -> NDArray[np.float64]:
             return body_rates(
                 rel,
                 attitude,
-                radius_m=self._r_min,
-                speed_m_s=self._speed,
-                rate_limits_rad_s=self._cfg.vehicle.rate_limits_rad_s,
-                sigma=g.sigma,
-                eps_m=g.eps_m,
-                a_rad_s=self.a_rad_s(radius_m),
-                circle_radius_m=radius_m,
+                **law_3d,
                 vertical=g.vertical,
                 turn_rate_2d_rad_s=turn_2d,
                 bank_limit_rad=min(

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from companion.config import GRAVITY_M_S2, Config
+from companion.config import GRAVITY_M_S2, SYNTHESIS_LAWS, Config
 from companion.core_types import (
     LoiterSetpoint,
     PathSetpoint,
@@ -107,9 +107,6 @@ PATH_HOLD_EXIT_HEADING_RAD = math.radians(90.0)
 # Waypoints: the chord correction of a carrot on C stops at this half angle (a carrot more than
 # a third of a lap ahead is no pursuit of C any more).
 CARROT_MAX_HALF_ANGLE_RAD = math.pi / 3.0
-# Laws whose t* is the §3 plan's minimum time, held on C by the circle hold (smooth: the same
-# synthesis with a boundary layer, which reaches C within T / (1 - delta/4)).
-SYNTHESIS_LAWS = ("time-optimal", "smooth")
 TSTAR_PERIOD_S = 0.2  # STEP 1-2 re-solved at 5 Hz; in between t* counts down (STEP 3 every step)
 ARRIVAL_S = 1.0  # t* below this counts as arriving ...
 ARRIVAL_JUMP_S = 3.0  # ... and a jump of t* by more than this then means "on C, hold it"
@@ -260,13 +257,7 @@ class Tracker:
         t = time_to_band_3d(
             rel,
             attitude,
-            radius_m=self._r_min,
-            speed_m_s=self._speed,
-            rate_limits_rad_s=self._cfg.vehicle.rate_limits_rad_s,
-            sigma=g.sigma,
-            eps_m=g.eps_m,
-            a_rad_s=self._a_rad_s(radius_m),
-            circle_radius_m=radius_m,
+            **self._laws.law_3d_kwargs(radius_m),
             dt_s=self._sim_dt_s,
             horizon_s=g.tstar_horizon_s,
         )

@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 
 from companion import validation
-from companion.guidance import time_optimal_scalar
+from companion.guidance import time_optimal, time_optimal_scalar
 
 DELTA_DEFAULT = 0.5  # boundary-layer width, units of r_min / V per rad
 # Central-difference step for T_theta (rad): small against the layer, large against rounding.
@@ -44,7 +44,7 @@ def _time_nd(x: float, y: float, theta: float, rho: float) -> float:
     """Minimum time to C in units of r_min / V (0 on C)."""
     pos_err = abs(math.hypot(x, y) - rho)
     head_err = abs(math.remainder(theta - math.atan2(x, -y), 2.0 * math.pi))
-    if pos_err <= 1e-9 and head_err <= 1e-9:
+    if pos_err <= time_optimal.ON_CIRCLE_TOL and head_err <= time_optimal.ON_CIRCLE_TOL:
         return 0.0
     return time_optimal_scalar.shortest(x, y, theta, rho)[0]
 

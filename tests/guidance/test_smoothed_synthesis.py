@@ -13,6 +13,7 @@ import pytest
 
 from companion.guidance import smoothed_synthesis as ss
 from companion.guidance.time_optimal import plan_to_circle
+from tests.core.closed_loop import arc_step
 
 R_MIN = 80.0
 V = 20.0
@@ -64,13 +65,7 @@ def _fly(
         times.append(_t_nd(x, y, th, rho))
         u = ss.turn_rate(x, y, th, 1.0, 1.0, "ccw", rho, delta)
         cmds.append(u)
-        if abs(u) < 1e-12:
-            x, y = x + dt * math.cos(th), y + dt * math.sin(th)
-        else:
-            th1 = th + u * dt
-            x += (math.sin(th1) - math.sin(th)) / u
-            y -= (math.cos(th1) - math.cos(th)) / u
-            th = th1
+        x, y, th = arc_step(x, y, th, u, 1.0, dt)
         t += dt
     return times, cmds, t
 
@@ -189,13 +184,7 @@ def test_the_slew_limit_bounds_the_command_rate_and_costs_little_time() -> None:
             if prev is not None:
                 steps.append(abs(u - prev))
             prev = u
-            if abs(u) < 1e-12:
-                x, y = x + V * dt * math.cos(th), y + V * dt * math.sin(th)
-            else:
-                th1 = th + u * dt
-                x += V / u * (math.sin(th1) - math.sin(th))
-                y -= V / u * (math.cos(th1) - math.cos(th))
-                th = th1
+            x, y, th = arc_step(x, y, th, u, V, dt)
             t += dt
             assert t < 3.0 * t_min + 60.0
         assert max(steps) <= u_max * dt / slew + 1e-12
