@@ -1,33 +1,38 @@
 """``TargetEstimator``: where the target will be at t + t* (paper §4.2 STEP 2, eq. 4.1).
 
-It wraps one Dubins EKF ``Track`` and guards it against what real links deliver: non-finite
-fields, duplicated and out-of-order samples, teleports (chi-square gate on the innovation; after a
-sustained run of rejected samples that agree with each other, a reset on that new track, as
-ArduPilot's EKF resets to GPS when its innovations stay outside the gate past its retry time),
-and source reboots (time jumps backwards: a reset on a sustained run of agreeing samples on the
-new time base, never on one). The newest time is that of the newest sample used, so a refused
-sample (non-finite, gated, late) never moves it. Every refused sample is counted by reason.
+It wraps one track (``target.model``: the IMM's ``ImmTrack`` by default, the Dubins EKF
+``Track``, or a one-model ``ImmTrack`` for cv) and guards it against what real links deliver:
+non-finite fields, duplicated and out-of-order samples, teleports (chi-square gate on the
+innovation; after a sustained run of rejected samples that agree with each other, a reset on
+that new track, as ArduPilot's EKF resets to GPS when its innovations stay outside the gate
+past its retry time), and source reboots (time jumps backwards: a reset on a sustained run of
+agreeing samples on the new time base, never on one). The newest time is that of the newest
+sample used, so a refused sample (non-finite, gated, late) never moves it. Every refused sample
+is counted by reason.
 
-Forecasts run the paper's model over the whole horizon (one exact arc, covariance F P F^T +
-Q(h)), with three guards found necessary on the benchmark (``bench/bench_estimator.py``):
-turn and climb rates within noise of zero are shrunk (their squared bias joins the variance),
-a target whose heading is unobservable is forecast standing still with the constant-velocity
-filter's covariance, and Q is widened while the innovations say a manoeuvre is under way.
+The EKF's forecasts run the paper's model over the whole horizon (one exact arc, covariance
+F P F^T + Q(h)), with three guards found necessary on the benchmark
+(``bench/bench_estimator.py``): turn and climb rates within noise of zero are shrunk (their
+squared bias joins the variance), a target whose heading is unobservable is forecast standing
+still with the constant-velocity filter's covariance, and Q is widened while the innovations
+say a manoeuvre is under way.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 from types import MappingProxyType
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from companion import validation
-from companion.estimation import chi2
+from companion.estimation import chi2, imm_track
 from companion.estimation import dubins_model as dm
+from companion.estimation.imm_models import DEFAULT_MODELS, ImmModel
+from companion.estimation.imm_track import ImmTrack
+from companion.estimation.prediction import TargetPrediction, shrink
 from companion.estimation.track import Track, Tuning
 
 Array = NDArray[np.float64]
@@ -44,31 +49,24 @@ REJECTION_REASONS = (
     "reset_glitch",
 )
 
-
-@dataclass(frozen=True)
-class TargetPrediction:
-    """The target at ``t_s``: ENU position/velocity, their covariances, and the Dubins state."""
-
-    t_s: float
-    pos_enu_m: Array  # (3,)
-    vel_enu_m_s: Array  # (3,)
-    pos_cov_m2: Array  # (3, 3)
-    vel_cov_m2_s2: Array  # (3, 3)
-    speed_m_s: float  # horizontal, >= 0
-    speed_std_m_s: float
-    heading_rad: float  # ENU, from East, CCW; meaningful only when heading_known
-    turn_rate_rad_s: float  # the filter's estimate (forecasts shrink it, see turn_shrink_sigma)
-    heading_known: bool  # False while the target is (nearly) stationary or not yet seen moving
+TARGET_MODELS = ("imm", "ekf", "cv")
+# The ``cv`` choice: one constant-velocity model, its acceleration PSD the one that predicts
+# best over bench_estimator's paths at 10 s (a grid search, as the EKF's defaults were tuned).
+CV_ONLY = (ImmModel("cv", "cv", q_accel_m2_s3=2.0, p_stay=1.0),)
 
 
 class TargetEstimator:
-    """EKF on the extended Dubins model, state (z1, z2, z3, theta, u1, u2, u3) of eq. 4.1.
+    """The target's track and forecasts: ``model`` imm (``imm_track``, issue 12 §1), ekf (the
+    EKF on the extended Dubins model of eq. 4.1, state (z1, z2, z3, theta, u1, u2, u3)) or cv
+    (one constant-velocity model); the guards below are the same for all three.
 
     Parameters (SI units)
     ---------------------
+    model : imm, ekf or cv (``TARGET_MODELS``).
     pos_std_m, alt_std_m : horizontal / vertical position noise of a sample (alt defaults to pos).
     vel_std_m_s, climb_std_m_s : horizontal / vertical velocity noise when velocity is sent.
-    q_speed_m2_s3, q_climb_m2_s3, q_turn_rad2_s3 : PSDs of the u1, u2, u3 random walks
+    q_speed_m2_s3, q_climb_m2_s3, q_turn_rad2_s3 : PSDs of the u1, u2, u3 random walks (the
+        EKF's; q_climb is also the imm and cv vertical filter's)
         (``dubins_model`` docstring).
     turn_hold_s : forecasts hold the estimated turn rate this long, then go straight (None: the
         paper's model, the turn is held for the whole horizon). Covariances always follow the
@@ -92,6 +90,7 @@ class TargetEstimator:
         self,
         pos_std_m: float = 3.0,
         *,
+        model: str = "imm",
         alt_std_m: float | None = None,
         vel_std_m_s: float = 0.5,
         climb_std_m_s: float | None = None,
@@ -130,6 +129,9 @@ class TargetEstimator:
             raise ValueError(
                 f"glitch_reset_samples must be an integer >= 2, got {glitch_reset_samples!r}"
             )
+        if model not in TARGET_MODELS:
+            raise ValueError(f"model must be one of {', '.join(TARGET_MODELS)}, got {model!r}")
+        self.model = model
         self._tun = Tuning(
             pos_var_m2=pos**2,
             alt_var_m2=alt**2,
@@ -158,8 +160,14 @@ class TargetEstimator:
         self._backwards_reset_s = validation.positive("backwards_reset_s", backwards_reset_s)
         self._counts = dict.fromkeys(REJECTION_REASONS, 0)
         self.rejections: Mapping[str, int] = MappingProxyType(self._counts)
-        self._track: Track | None = None
-        self._candidate: Track | None = None
+        self._track: Track | ImmTrack | None = None
+        self._candidate: Track | ImmTrack | None = None
+
+    def _new_track(self, t_s: float, pos: Array, vel: Array | None) -> Track | ImmTrack:
+        if self.model == "ekf":
+            return Track(self._tun, t_s, pos, vel)
+        models = DEFAULT_MODELS if self.model == "imm" else CV_ONLY
+        return ImmTrack(self._tun, models, t_s, pos, vel, drift=self.model == "imm")
 
     # -- state -----------------------------------------------------------------------------
 
@@ -175,16 +183,19 @@ class TargetEstimator:
     @property
     def state(self) -> Array:
         """A copy of the EKF state (z1, z2, z3, theta, u1, u2, u3) at ``last_update_t_s``."""
-        if self._track is None:
-            raise ValueError("state: the estimator has no accepted sample yet")
-        return np.array(self._track.ekf.x, dtype=np.float64)
+        return np.array(self._ekf_track("state").ekf.x, dtype=np.float64)
 
     @property
     def covariance(self) -> Array:
         """A copy of the EKF covariance (7, 7) at ``last_update_t_s``."""
-        if self._track is None:
-            raise ValueError("covariance: the estimator has no accepted sample yet")
-        return np.array(self._track.ekf.P, dtype=np.float64)
+        return np.array(self._ekf_track("covariance").ekf.P, dtype=np.float64)
+
+    def _ekf_track(self, what: str) -> Track:
+        if not isinstance(self._track, Track):
+            if self._track is None:
+                raise ValueError(f"{what}: the estimator has no accepted sample yet")
+            raise ValueError(f"{what}: only model 'ekf' has the Dubins state, not {self.model!r}")
+        return self._track
 
     @property
     def process_noise_psd(self) -> tuple[float, float, float]:
@@ -220,7 +231,7 @@ class TargetEstimator:
             return False
         track = self._track
         if track is None:
-            self._track = Track(self._tun, t, pos, vel)
+            self._track = self._new_track(t, pos, vel)
             return True
         # The newest time is the main track's: a refused sample never moves it, so one forged or
         # late stamp cannot make the genuine stream look out of order.
@@ -254,7 +265,7 @@ class TargetEstimator:
             self._counts[reason] += 1
             return False
         if cand is None or t < cand.t_s or not cand.try_update(t, pos, vel):
-            self._candidate = Track(self._tun, t, pos, vel)
+            self._candidate = self._new_track(t, pos, vel)
             self._counts[reason] += 1
             return False
         if cand.n_used >= self._glitch_reset_samples and t - cand.t_first_s >= self._glitch_reset_s:
@@ -281,6 +292,8 @@ class TargetEstimator:
         t = validation.finite("t_s", t_s)
         if t < track.t_s - PREDICT_BACK_S:
             raise ValueError(f"t_s must be >= last_update_t_s ({track.t_s!r}), got {t_s!r}")
+        if isinstance(track, ImmTrack):
+            return imm_track.forecast(track, t)
         return forecast(track, t)
 
 
@@ -359,13 +372,6 @@ def forecast(track: Track, t_s: float) -> TargetPrediction:
         turn_rate_rad_s=w_est,
         heading_known=track.heading_known,
     )
-
-
-def shrink(value: float, var: float, k: float) -> float:
-    """``value (1 - k^2 var / value^2)+``: zero within k sigmas, nearly unchanged far outside."""
-    if value * value <= k * k * var:
-        return 0.0
-    return value * (1.0 - k * k * var / (value * value))
 
 
 def _non_negative(name: str, value: float) -> float:

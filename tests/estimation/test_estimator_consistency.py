@@ -41,7 +41,7 @@ def test_nees_over_runs_is_inside_its_chi_square_interval() -> None:
     for run in range(runs):
         rng = np.random.default_rng(500 + run)
         truth = model_truth(rng, n + lag60, q)
-        est = TargetEstimator(pos_std_m=3.0)
+        est = TargetEstimator(pos_std_m=3.0, model="ekf")
         ests.append(est)
         for k in range(n):
             est.update(k / RATE_HZ, truth[k, :3] + rng.normal(0.0, 3.0, 3))

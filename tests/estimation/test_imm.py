@@ -1,0 +1,301 @@
+"""The IMM (issue 12 §1): its models against closed forms and finite differences, its cycle
+against filterpy's ``IMMEstimator``, and its forecast combination."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from filterpy.kalman import IMMEstimator, KalmanFilter
+
+from companion.estimation import TargetEstimator
+from companion.estimation.forecast_skill import SKILL_HORIZONS_S, SKILL_MIN_SCORES, ForecastSkill
+from companion.estimation.imm_models import (
+    DEFAULT_MODELS,
+    DIM,
+    IAE,
+    IAN,
+    IE,
+    IN,
+    IVE,
+    IVN,
+    IW,
+    IWD,
+    PINNED,
+    PINNED_VAR,
+    ImmModel,
+    keep_mask,
+    position_forecasts,
+    transition,
+    transition_matrix,
+)
+from companion.estimation.imm_track import ImmTrack
+from companion.estimation.track import Tuning
+
+BY_NAME = {m.name: m for m in DEFAULT_MODELS}
+KINDS = {m.kind: m for m in DEFAULT_MODELS}
+
+
+def state(model: ImmModel, **kw: float) -> np.ndarray:
+    """A moving target's state for ``model`` (its pinned states zero)."""
+    x = np.zeros(DIM)
+    x[IE], x[IN], x[IVE], x[IVN] = 10.0, -5.0, 9.0, 4.0
+    x[IW], x[IAE], x[IAN], x[IWD] = 0.08, 0.6, -0.3, 0.01
+    for k, v in kw.items():
+        x[{"w": IW, "ae": IAE, "an": IAN, "wd": IWD}[k]] = v
+    return x * keep_mask(model)
+
+
+@pytest.mark.parametrize("kind", sorted(KINDS))
+@pytest.mark.parametrize("h_s", [0.2, 3.0])
+def test_jacobian_matches_finite_differences(kind: str, h_s: float) -> None:
+    model = KINDS[kind]
+    x = state(model)
+    _, f, _ = transition(model, x, h_s)
+    used = [i for i in range(DIM) if i not in PINNED[kind]]
+    for i in used:
+        d = np.zeros(DIM)
+        d[i] = 1e-6
+        num = (transition(model, x + d, h_s)[0] - transition(model, x - d, h_s)[0]) / 2e-6
+        assert np.allclose(f[:, i], num, atol=1e-5), (kind, i)
+
+
+def test_a_turn_is_an_exact_circle_over_any_horizon() -> None:
+    model = BY_NAME["turn"]
+    x = state(model, w=0.1)
+    v = np.array([x[IVE], x[IVN]])
+    centre = np.array([x[IE], x[IN]]) + np.array([-v[1], v[0]]) / 0.1
+    for h in (1.0, 17.0, 60.0):
+        out, _, _ = transition(model, x, h)
+        assert np.hypot(*(out[:2] - centre)) == pytest.approx(np.hypot(*v) / 0.1, rel=1e-12)
+        heading = math.atan2(out[IVN], out[IVE])
+        assert math.remainder(heading - math.atan2(v[1], v[0]) - 0.1 * h, 2 * math.pi) == (
+            pytest.approx(0.0, abs=1e-12)
+        )
+
+
+def test_a_ramp_without_turn_acceleration_is_the_plain_turn() -> None:
+    weave, turn = BY_NAME["weaving"], BY_NAME["turn"]
+    x = state(weave, wd=0.0)
+    for h in (0.2, 4.0, 30.0):
+        assert np.allclose(transition(weave, x, h)[0][:5], transition(turn, x, h)[0][:5])
+
+
+def test_a_ramp_turns_the_heading_by_the_integral_of_the_rate() -> None:
+    model = BY_NAME["weaving"]
+    x = state(model, w=0.05, wd=0.02)
+    out, _, _ = transition(model, x, 12.0)  # a 5 s ramp, then the final rate held
+    ramp = model.ramp_s
+    want = 0.05 * 12.0 + 0.5 * 0.02 * ramp**2 + 0.02 * ramp * (12.0 - ramp)
+    turned = math.atan2(out[IVN], out[IVE]) - math.atan2(x[IVN], x[IVE])
+    assert math.remainder(turned - want, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
+    assert out[IW] == pytest.approx(0.05 + 0.02 * ramp)
+
+
+def test_acceleration_is_held_then_cruises_and_braking_stops_at_rest() -> None:
+    model = BY_NAME["accelerating"]
+    x = state(model, ae=0.9, an=0.4)  # speeding up along the track
+    hold = model.accel_hold_s
+    for h in (2.0, hold, 20.0):
+        ta = min(h, hold)
+        want = x[[IE, IN]] + h * x[[IVE, IVN]] + (0.5 * ta * ta + ta * (h - ta)) * x[[IAE, IAN]]
+        assert np.allclose(transition(model, x, h)[0][:2], want)
+    # Braking at 2 m/s^2 from 5 m/s: rest after 2.5 s and 6.25 m, never reversing.
+    xb = np.zeros(DIM)
+    xb[IVE], xb[IAE] = 5.0, -2.0
+    for h in (2.5, 4.0, 40.0):
+        out, _, _ = transition(model, xb, h)
+        assert out[IE] == pytest.approx(6.25)
+        assert out[IVE] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_a_stop_model_comes_to_rest_tau_times_the_speed_ahead() -> None:
+    model = BY_NAME["stopped"]
+    x = state(model)
+    out, _, _ = transition(model, x, 200.0)
+    assert np.allclose(out[:2], x[:2] + model.stop_tau_s * x[[IVE, IVN]])
+    assert np.allclose(out[IVE : IVN + 1], 0.0)
+
+
+@pytest.mark.parametrize("name", [m.name for m in DEFAULT_MODELS])
+def test_position_forecasts_are_the_transition_means(name: str) -> None:
+    model = BY_NAME[name]
+    for x in (state(model), state(model, ae=-3.0, an=-1.5)):  # the second brakes to rest
+        hs = np.array(SKILL_HORIZONS_S)
+        want = np.array([transition(model, x, float(h))[0][:2] for h in hs])
+        assert np.allclose(position_forecasts(model, x, hs), want, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", [m.name for m in DEFAULT_MODELS])
+@pytest.mark.parametrize("h_s", [0.2, 5.0, 60.0])
+def test_process_noise_is_symmetric_positive_semidefinite(name: str, h_s: float) -> None:
+    _, _, q = transition(BY_NAME[name], state(BY_NAME[name]), h_s)
+    assert np.allclose(q, q.T)
+    assert np.min(np.linalg.eigvalsh(q)) >= -1e-9 * max(1.0, float(np.max(np.abs(q))))
+
+
+def test_the_markov_matrix_is_stochastic() -> None:
+    pt = transition_matrix(DEFAULT_MODELS)
+    assert np.allclose(pt.sum(axis=1), 1.0)
+    assert np.all(pt > 0.0)
+    assert np.allclose(np.diag(pt), [m.p_stay for m in DEFAULT_MODELS])
+
+
+def tuning() -> Tuning:
+    return TargetEstimator(pos_std_m=3.0)._tun
+
+
+@pytest.mark.parametrize("q_accels", [(0.3,), (0.1, 1.5)])
+def test_the_imm_cycle_is_filterpy_s_imm_estimator(q_accels: tuple[float, ...]) -> None:
+    """Linear models (constant velocity) only, so filterpy's IMMEstimator on the same F, Q, H,
+    R and Markov matrix is an independent implementation of the same equations."""
+    models = tuple(
+        ImmModel(f"cv{k}", "cv", q_accel_m2_s3=q, p_stay=0.97) for k, q in enumerate(q_accels)
+    )
+    tun = tuning()
+    rng = np.random.default_rng(3)
+    dt = 0.2
+    z0 = np.array([1.0, 2.0, 0.0])
+    track = ImmTrack(tun, models, 0.0, z0, None)
+    filters = []
+    for j, mod in enumerate(models):
+        kf = KalmanFilter(dim_x=DIM, dim_z=2)
+        kf.x = track.x[j].copy()
+        kf.P = track.p[j].copy()
+        _, kf.F, kf.Q = transition(mod, track.x[j], dt)
+        kf.H = np.eye(2, DIM)
+        kf.R = np.diag([tun.pos_var_m2, tun.pos_var_m2])
+        filters.append(kf)
+    single = len(models) == 1  # filterpy's IMM needs two models; one is a Kalman filter
+    imm = None if single else IMMEstimator(filters, track.mu.copy(), transition_matrix(models))
+    for k in range(1, 150):
+        t = k * dt
+        z = np.array([12.0 * t, 3.0 * t + (0.4 * (t - 15.0) ** 2 if t > 15.0 else 0.0), 0.0])
+        z[:2] += rng.normal(0.0, 3.0, 2)
+        assert track.try_update(t, z, None)
+        ref = filters[0] if imm is None else imm
+        ref.predict()
+        ref.update(z[:2])
+    if imm is not None:
+        assert np.allclose(track.mu, imm.mu, rtol=1e-7)
+        assert imm.mu.min() > 0.01  # both models alive: the probability floor never acted
+    for j, kf in enumerate(filters):
+        assert np.allclose(track.x[j], kf.x, rtol=1e-9, atol=1e-9)
+        assert np.allclose(track.p[j], kf.P, rtol=1e-9, atol=1e-12)
+
+
+def test_pinned_states_stay_pinned_through_mixing() -> None:
+    est = TargetEstimator(pos_std_m=3.0, model="imm")
+    rng = np.random.default_rng(2)
+    for k in range(300):
+        t = 0.2 * k
+        circle = 500.0 * np.array([math.cos(0.05 * t), math.sin(0.05 * t), 0.0])
+        est.update(t, circle + rng.normal(0.0, 3.0, 3))
+    track = est._track
+    assert isinstance(track, ImmTrack)
+    for j, mod in enumerate(track.models):
+        for i in PINNED[mod.kind]:
+            assert track.x[j, i] == 0.0
+            assert track.p[j, i, i] == PINNED_VAR
+            assert np.count_nonzero(track.p[j, i]) == 1
+        assert np.min(np.linalg.eigvalsh(track.p[j])) > 0.0
+
+
+# -- the forecast combination --------------------------------------------------------------
+
+
+def _scored_skill(errors_m: list[float], n: int = 200) -> ForecastSkill:
+    """A record where model j's forecasts are ``errors_m[j]`` off (random sign), every horizon."""
+    m = len(errors_m)
+    skill = ForecastSkill(m)
+    rng = np.random.default_rng(0)
+    mu = np.full(m, 1.0 / m)
+    for k in range(n):
+        t = 0.5 * k
+        truth = np.zeros(2)
+        skill.score(t, truth, np.zeros(2))
+        fc = np.zeros((len(SKILL_HORIZONS_S), m, 2))
+        for j, e in enumerate(errors_m):
+            fc[:, j, 0] = e * rng.choice([-1.0, 1.0], len(SKILL_HORIZONS_S))
+        skill.file(t, fc, mu)
+    return skill
+
+
+def test_with_no_record_the_weights_are_the_model_probabilities() -> None:
+    skill = ForecastSkill(3)
+    mu = np.array([0.7, 0.2, 0.1])
+    for h in (0.0, 3.0, 10.0, 60.0):
+        assert np.array_equal(skill.weights(h, mu), mu)
+
+
+def test_the_record_moves_the_weight_to_the_model_that_forecasts_well() -> None:
+    skill = _scored_skill([1.0, 40.0, 60.0])
+    assert skill.n_scores.min() >= SKILL_MIN_SCORES
+    mu = np.array([0.1, 0.8, 0.1])  # the one-step fit prefers a poor forecaster
+    cross = np.diag([1.0, 40.0**2, 60.0**2])  # the errors' cross-moments, as scored
+    for h in (5.0, 10.0, 40.0, 90.0):
+        w = skill.weights(h, mu)
+        assert w.sum() == pytest.approx(1.0)
+        assert w[0] > 0.6, (h, w)  # shrunk towards mu, but the record wins
+        assert w @ cross @ w < 0.1 * (mu @ cross @ mu)
+    # At 0 s the weights are the probabilities; in between they are interpolated.
+    assert np.allclose(skill.weights(0.0, mu), mu)
+    w_half = skill.weights(2.5, mu)
+    assert np.allclose(w_half, 0.5 * mu + 0.5 * skill.weights(5.0, mu))
+
+
+def test_weights_are_continuous_in_the_horizon() -> None:
+    skill = _scored_skill([3.0, 5.0, 9.0])
+    mu = np.array([0.2, 0.3, 0.5])
+    hs = np.linspace(0.0, 70.0, 1401)
+    ws = np.array([skill.weights(float(h), mu) for h in hs])
+    assert np.max(np.abs(np.diff(ws, axis=0))) < 0.02
+
+
+# -- the estimator with the IMM --------------------------------------------------------------
+
+
+def _rms_at(model: str, path: str, h_s: float, seed: int = 1) -> float:
+    """RMS forecast error h_s ahead on a simulated path (bench_estimator's families)."""
+    rng = np.random.default_rng(seed)
+    n, dt = 600, 0.2
+    th, v = 0.3, 12.0
+    pos = np.zeros((n + 200, 3))
+    for k in range(1, n + 200):
+        t = k * dt
+        w = 0.6 * (2 * math.pi / 40.0) * math.cos(2 * math.pi * t / 40.0) if path == "s" else 0.1
+        th += w * dt
+        pos[k] = pos[k - 1] + dt * np.array([v * math.cos(th), v * math.sin(th), 0.0])
+    est = TargetEstimator(pos_std_m=3.0, model=model)
+    lag = round(h_s / dt)
+    sq = []
+    for k in range(n):
+        est.update(k * dt, pos[k] + rng.normal(0.0, 3.0, 3))
+        if k * dt >= 30.0:
+            e = est.predict(k * dt + h_s).pos_enu_m - pos[k + lag]
+            sq.append(float(e @ e))
+    return math.sqrt(float(np.mean(sq)))
+
+
+def test_the_imm_forecasts_an_s_curve_better_than_the_ekf_and_cv() -> None:
+    imm, ekf, cv = (_rms_at(m, "s", 20.0) for m in ("imm", "ekf", "cv"))
+    assert imm < 0.8 * ekf
+    assert imm < 0.9 * cv
+
+
+def test_the_imm_forecasts_a_constant_turn_better_than_cv_and_no_worse_than_the_ekf() -> None:
+    imm, ekf, cv = (_rms_at(m, "turn", 10.0) for m in ("imm", "ekf", "cv"))
+    assert imm < 0.5 * cv
+    assert imm < 1.05 * ekf
+
+
+def test_the_cv_choice_is_one_constant_velocity_model() -> None:
+    est = TargetEstimator(pos_std_m=3.0, model="cv")
+    est.update(0.0, [0.0, 0.0, 0.0])
+    track = est._track
+    assert isinstance(track, ImmTrack)
+    assert [m.kind for m in track.models] == ["cv"]
+    assert not track.drift
+    assert dataclasses.asdict(track.models[0])["q_accel_m2_s3"] == 2.0
