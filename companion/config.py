@@ -22,6 +22,7 @@ import yaml
 Profile = Literal["ardupilot", "px4"]
 Model = Literal["hale", "male"]
 TargetSource = Literal["global_position_int", "follow_target"]
+TargetModel = Literal["ekf", "imm", "cv"]
 Law = Literal["time-optimal", "smooth", "lyapunov2d", "lyapunov3d"]
 # Laws whose t* is the §3 plan's minimum time, held on C by the circle hold (smooth: the same
 # synthesis with a boundary layer, which reaches C within T / (1 - delta/4)).
@@ -243,6 +244,13 @@ class TargetConfig:
         default=3.0,
         metadata=_meta(
             "standard deviation of one target position report", unit="m", lo=0.01, hi=1000.0
+        ),
+    )
+    model: TargetModel = field(
+        default="imm",
+        metadata=_meta(
+            "target predictor: ekf (eq. 4.1's Dubins EKF), imm (a bank of motion models whose "
+            "forecasts are mixed by their record at each horizon), cv (constant velocity)"
         ),
     )
     max_predict_std_m: float = field(

@@ -72,7 +72,9 @@ class CompanionCore:
 
     def __init__(self, config: Config) -> None:
         self.config = config
-        self.estimator = TargetEstimator(pos_std_m=config.target.pos_std_m)
+        self.estimator = TargetEstimator(
+            pos_std_m=config.target.pos_std_m, model=config.target.model
+        )
         self.supervisor = Supervisor()
         self.tracker = Tracker(config)
         self.radius_policy = RadiusPolicy(config.guidance, config.vehicle)

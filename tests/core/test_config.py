@@ -5,12 +5,22 @@ from __future__ import annotations
 import dataclasses
 import re
 from pathlib import Path
+from typing import get_args
 
 import pytest
 import yaml
 
 from companion import config as cfgmod
-from companion.config import Config, ConfigError, key_specs, load_config, parse_config, to_mapping
+from companion.config import (
+    Config,
+    ConfigError,
+    TargetModel,
+    key_specs,
+    load_config,
+    parse_config,
+    to_mapping,
+)
+from companion.estimation.estimator import TARGET_MODELS
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = sorted(p for p in (ROOT / "configs").glob("*.yaml"))
@@ -26,7 +36,13 @@ def test_round_trip_through_yaml_with_every_section(tmp_path: Path) -> None:
     data = {
         "link": {"autopilot": "tcp:127.0.0.1:5760", "autopilot_sysid": 7},
         "vehicle": {"profile": "px4", "model": "male", "airspeed_m_s": 25, "r_min_m": 90.0},
-        "target": {"source": "follow_target", "sysid": 9, "compid": 1, "link": "udpin:0.0.0.0:1"},
+        "target": {
+            "source": "follow_target",
+            "sysid": 9,
+            "compid": 1,
+            "link": "udpin:0.0.0.0:1",
+            "model": "imm",
+        },
         "guidance": {"law": "lyapunov3d", "radius": 120, "eps_m": 4.5},
         "output": {"style": "path", "rate_hz": 50, "lookahead_m": 80.0},
         "origin": {"lat_deg": -35.36, "lon_deg": 149.16, "alt_m": 584.0},
@@ -38,6 +54,7 @@ def test_round_trip_through_yaml_with_every_section(tmp_path: Path) -> None:
     assert c.vehicle.airspeed_m_s == 25.0 and isinstance(c.vehicle.airspeed_m_s, float)
     assert c.guidance.radius == 120.0 and c.origin is not None and c.origin.alt_m == 584.0
     assert c.vehicle.rate_limits_rad_s[2] == pytest.approx(25.0 / 90.0)
+    assert c.target.model == "imm"
     p2 = tmp_path / "c2.yaml"
     p2.write_text(yaml.safe_dump(to_mapping(c)))
     assert load_config(p2) == c
@@ -105,6 +122,7 @@ def test_range_ends_are_accepted(spec: cfgmod.KeySpec) -> None:
         ({"guidance": {"nope": 1}}, ["guidance.nope", "1", "allowed keys"]),
         ({"wat": {}}, ["wat", "allowed sections"]),
         ({"guidance": {"law": "pid"}}, ["guidance.law", "'pid'", "'time-optimal'"]),
+        ({"target": {"model": "IMM"}}, ["target.model", "'IMM'", "'ekf'", "'imm'", "'cv'"]),
         ({"output": {"style": "Rates"}}, ["output.style", "'Rates'", "'autopilot-loiter'"]),
         ({"guidance": {"radius": "big"}}, ["guidance.radius", "'big'", "'min'", "'auto'"]),
         ({"guidance": {"radius": 10}}, ["guidance.radius", "10", "vehicle.r_min_m", "[60"]),
@@ -256,3 +274,7 @@ def test_ardupilot_waypoint_carrot_inside_loiter_radius_is_warned() -> None:
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
 def test_shipped_configs_raise_no_warning(path: Path) -> None:
     assert cfgmod.config_warnings(load_config(path)) == []
+
+
+def test_the_target_models_are_the_estimator_s() -> None:
+    assert sorted(get_args(TargetModel)) == sorted(TARGET_MODELS)

@@ -289,12 +289,14 @@ def test_straight_convoy_at_20_percent_of_airspeed(
         assert rms <= 0.1 * radius
 
 
-def test_turning_road(tmp_path: Path) -> None:
+@pytest.mark.parametrize("model", ["ekf", "imm"])
+def test_turning_road(tmp_path: Path, model: str) -> None:
+    """Also with the IMM target model (issue 12 §1): bench_convoy_models flies every model."""
     res = fly(tmp_path, "ap_turning_road.yaml", "ardupilot_hale_time_optimal_rates.yaml", 115.0,
-              guidance={"radius": "auto"})  # fmt: skip
+              guidance={"radius": "auto"}, target={"model": model})  # fmt: skip
     radius, mean, rms, worst = _moving_figures(res, settle_s=50.0)
-    report("ardupilot turning road rates", radius_m=radius, steady_mean_m=mean,
-           steady_rms_m=rms, steady_max_m=worst)  # fmt: skip
+    report(f"ardupilot turning road rates, target.model {model}", radius_m=radius,
+           steady_mean_m=mean, steady_rms_m=rms, steady_max_m=worst)  # fmt: skip
     # eff 0.9 and bank lag: the airframe turns 10 % less than the bank it is given implies
     assert rms <= 0.2 * radius
 

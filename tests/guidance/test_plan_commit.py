@@ -65,7 +65,14 @@ def _capture(
     start: tuple[float, float, float, int],
 ) -> tuple[float, float, list[str], np.ndarray, Log]:
     cfg = load_config(ROOT_CONFIGS / "ardupilot_hale_time_optimal_rates.yaml")
-    cfg = dataclasses.replace(cfg, output=dataclasses.replace(cfg.output, rate_hz=10.0))
+    # The knife-edge starts were found with the EKF's centre estimates: a centre a few cm off
+    # (another target model) puts a start on the other side of the edge (the IMM's, at d108:
+    # captured at 22.8 s, then a 13 s re-plan lap 7 m outside C: docs/benchmarks.md).
+    cfg = dataclasses.replace(
+        cfg,
+        output=dataclasses.replace(cfg.output, rate_hz=10.0),
+        target=dataclasses.replace(cfg.target, model="ekf"),
+    )
     x, y, th, seed = start
     log = fly(cfg, duration_s=60.0, start=(x, y, th), pos_noise_m=0.5, seed=seed)
     err = log.radial_error_m(R)
