@@ -1,15 +1,17 @@
-"""Benchmark of ``TargetEstimator`` (paper §4.2, eq. 4.1) against a constant-velocity Kalman filter.
+"""Benchmark of ``TargetEstimator``'s target models (paper §4.2 eq. 4.1's EKF, the IMM, CV).
 
-Seeded simulated targets (straight road, constant turn, S-curve, stop-and-go), 5 Hz positions
-with 3 m noise per axis. For each, the RMS 3D error of ``predict(t + h)`` against the truth for
-h = 5, 10, 20 s, from every sample after a 10 s warm-up, beside a constant-velocity (CV) Kalman
-filter on the same samples (its acceleration PSD tuned once for all four targets, from a grid,
-to minimise its summed RMS at h = 10 s, as the EKF's defaults were; the per-scenario best CV is
-printed too). Then the filter's consistency: NEES over
-100 runs of a target that moves exactly as the filter's noise model says, and the cost per
-``update`` / ``predict`` call.
+Seeded simulated targets (straight road, constant turn, S-curve, stop-and-go, corners), 5 Hz
+positions with 3 m noise per axis. For each, the RMS 3D error of ``predict(t + h)`` against the
+truth for h = 5, 10, 20, 60 s, from every sample after a 10 s warm-up, for ``target.model``
+ekf, imm and cv, beside the bench's own constant-velocity (CV) Kalman filter on the same
+samples (its acceleration PSD tuned once for all targets, from a grid, to minimise its summed
+RMS at h = 10 s, as the estimators' defaults were). Issue 12 §1's bar: the IMM within 0.9 x
+the better of that CV and the EKF on every family at 5, 10 and 20 s. The IMM was tuned on seeds
+0-7; ``--seed-base 100`` runs seeds it never saw. Then the consistency: NEES over 100 runs of a
+target that moves exactly as the EKF's noise model says, and the cost per ``update`` /
+``predict`` call.
 
-    .venv/bin/python bench/bench_estimator.py [--seeds 20] [--nees-runs 100]
+    .venv/bin/python bench/bench_estimator.py [--seeds 20] [--seed-base 0] [--nees-runs 100]
 """
 
 from __future__ import annotations
@@ -112,12 +114,43 @@ def stop_and_go(rng: np.random.Generator, duration_s: float) -> Array:
     return integrate(duration_s, speed, w, lambda t: 0.0, rng.uniform(-3, 3))
 
 
+def corners(rng: np.random.Generator, duration_s: float) -> Array:
+    """A street grid: blocks of 15-40 s at ~12 m/s, 90 deg corners either way, each taken at
+    6 m/s over 4 s after braking for 3 s, then 3 s back up to speed."""
+    v_top = rng.uniform(10.0, 14.0)
+    events: list[tuple[float, float]] = []  # (corner start, side)
+    t = rng.uniform(5.0, 20.0)
+    while t < duration_s + 10.0:
+        events.append((t, float(rng.choice([-1.0, 1.0]))))
+        t += 4.0 + rng.uniform(15.0, 40.0)
+
+    def speed(tt: float) -> float:
+        for tc, _ in events:
+            if tc - 3.0 <= tt < tc:
+                return v_top + (6.0 - v_top) * (tt - (tc - 3.0)) / 3.0
+            if tc <= tt < tc + 4.0:
+                return 6.0
+            if tc + 4.0 <= tt < tc + 7.0:
+                return 6.0 + (v_top - 6.0) * (tt - tc - 4.0) / 3.0
+        return v_top
+
+    def w(tt: float) -> float:
+        for tc, side in events:
+            if tc <= tt < tc + 4.0:
+                return side * (math.pi / 2) / 4.0
+        return 0.0
+
+    return integrate(duration_s, speed, w, lambda t: 0.0, rng.uniform(-3, 3))
+
+
 SCENARIOS: dict[str, Callable[[np.random.Generator, float], Array]] = {
     "straight road": straight,
     "constant turn": constant_turn,
     "S-curve": s_curve,
     "stop-and-go": stop_and_go,
+    "corners": corners,
 }
+MODELS = ("ekf", "imm", "cv")  # TargetEstimator's target.model choices
 
 
 # -- the constant-velocity baseline ---------------------------------------------------------
@@ -180,30 +213,37 @@ class Errors:
 
 def run_scenario(
     make: Callable[[np.random.Generator, float], Array],
-    seeds: int,
+    seeds: range,
     duration_s: float,
     estimator_kwargs: dict[str, float | None],
-) -> tuple[Errors, dict[float, Errors]]:
-    ours = Errors.empty()
+) -> tuple[dict[str, Errors], dict[float, Errors]]:
+    """RMS errors of each ``MODELS`` estimator and of the CV baseline over the q grid."""
+    ours = {m: Errors.empty() for m in MODELS}
     cvs = {q: Errors.empty() for q in CV_Q_GRID}
     lag = {h: round(h * RATE_HZ) for h in HORIZONS_S}
-    for seed in range(seeds):
+    for seed in seeds:
         rng = np.random.default_rng(seed)
         truth = make(rng, duration_s + max(HORIZONS_S))
         n_meas = round(duration_s * RATE_HZ) + 1
         z = truth[:n_meas] + rng.normal(0.0, NOISE_M, (n_meas, 3))
-        est = TargetEstimator(pos_std_m=NOISE_M, **estimator_kwargs)  # type: ignore[arg-type]
+        ests = {
+            m: TargetEstimator(pos_std_m=NOISE_M, model=m, **estimator_kwargs)  # type: ignore[arg-type]
+            for m in MODELS
+        }
         cv = {q: ConstantVelocityKf(q, NOISE_M) for q in CV_Q_GRID}
         for k in range(n_meas):
             t = k / RATE_HZ
-            est.update(t, z[k])
+            for est in ests.values():
+                est.update(t, z[k])
             for f in cv.values():
                 f.update(t, z[k])
             if t < WARMUP_S:
                 continue
             for h in HORIZONS_S:
                 truth_h = truth[k + lag[h]]
-                ours.sq[h].append(float(np.sum((est.predict(t + h).pos_enu_m - truth_h) ** 2)))
+                for m, est in ests.items():
+                    err = est.predict(t + h).pos_enu_m - truth_h
+                    ours[m].sq[h].append(float(err @ err))
                 for q, f in cv.items():
                     cvs[q].sq[h].append(float(np.sum((f.predict(t + h) - truth_h) ** 2)))
     return ours, cvs
@@ -228,38 +268,43 @@ def model_truth(
 FORECAST_NEES_S = (10.0, 60.0)
 
 
-def nees(runs: int, duration_s: float) -> dict[str, tuple[float, float, float, float]]:
+def nees(
+    runs: int, duration_s: float, model: str = "ekf"
+) -> dict[str, tuple[float, float, float, float]]:
     """Average NEES over ``runs`` model-consistent targets, per quantity.
 
-    The truth follows the filter's own continuous model (eq. 4.1 with white-noise u1, u2, u3 of
-    the default PSDs), integrated with 50 substeps per sample. Quantities: the 7-state, the 3D
-    position, and the 3D position forecast h s ahead (``FORECAST_NEES_S``). For each: the
-    time-mean of the run-averaged NEES, the 95 % chi-square interval of one run-average, and
-    the fraction of sample times whose run-average lies inside it.
+    The truth follows the EKF's own continuous model (eq. 4.1 with white-noise u1, u2, u3 of
+    the default PSDs), integrated with 50 substeps per sample. Quantities: the 7-state (the
+    EKF's only), the 3D position, and the 3D position forecast h s ahead (``FORECAST_NEES_S``).
+    For each: the time-mean of the run-averaged NEES, the 95 % chi-square interval of one
+    run-average, and the fraction of sample times whose run-average lies inside it.
     """
     q1, q2, q3 = TargetEstimator(pos_std_m=NOISE_M).process_noise_psd
     n = round(duration_s * RATE_HZ) + 1
     start = round(20.0 * RATE_HZ)
     lags = {h: round(h * RATE_HZ) for h in FORECAST_NEES_S}
-    dofs = {"state": 7, "position": 3} | {f"forecast {h:.0f} s": 3 for h in FORECAST_NEES_S}
+    dofs = ({"state": 7} if model == "ekf" else {}) | {"position": 3}
+    dofs |= {f"forecast {h:.0f} s": 3 for h in FORECAST_NEES_S}
     sums = {name: np.zeros(n - start) for name in dofs}
     sub = 50
     dt = 1.0 / RATE_HZ / sub
     for run in range(runs):
         rng = np.random.default_rng(10_000 + run)
         truth = model_truth(rng, n + max(lags.values()), sub, dt, (q1, q2, q3))
-        est = TargetEstimator(pos_std_m=NOISE_M)
+        est = TargetEstimator(pos_std_m=NOISE_M, model=model)
         for k in range(n):
             x = truth[k]
             t = k / RATE_HZ
             est.update(t, x[:3] + rng.normal(0.0, NOISE_M, 3))
             if k < start:
                 continue
-            e = est.state - x
-            e[3] = math.remainder(e[3], 2 * math.pi)
-            p = est.covariance
-            sums["state"][k - start] += float(e @ np.linalg.solve(p, e))
-            sums["position"][k - start] += float(e[:3] @ np.linalg.solve(p[:3, :3], e[:3]))
+            if model == "ekf":
+                e = est.state - x
+                e[3] = math.remainder(e[3], 2 * math.pi)
+                sums["state"][k - start] += float(e @ np.linalg.solve(est.covariance, e))
+            now = est.predict(t)
+            ep = now.pos_enu_m - x[:3]
+            sums["position"][k - start] += float(ep @ np.linalg.solve(now.pos_cov_m2, ep))
             for h, lag in lags.items():
                 f = est.predict(t + h)
                 ef = f.pos_enu_m - truth[k + lag, :3]
@@ -274,7 +319,7 @@ def nees(runs: int, duration_s: float) -> dict[str, tuple[float, float, float, f
     return out
 
 
-def timing(n: int = 2000, repeats: int = 7) -> tuple[list[float], list[float]]:
+def timing(model: str, n: int = 2000, repeats: int = 7) -> tuple[list[float], list[float]]:
     """Microseconds per ``update`` and per ``predict`` (20 s ahead) on a turning target.
 
     Thread CPU time (``time.thread_time``), so a shared machine's descheduling is not counted;
@@ -286,7 +331,7 @@ def timing(n: int = 2000, repeats: int = 7) -> tuple[list[float], list[float]]:
     t_last = (truth.shape[0] - 1) / RATE_HZ
     per_update, per_predict = [], []
     for _ in range(repeats):
-        est = TargetEstimator(pos_std_m=NOISE_M)
+        est = TargetEstimator(pos_std_m=NOISE_M, model=model)
         t0 = time.thread_time()
         for k in range(truth.shape[0]):
             est.update(k / RATE_HZ, z[k])
@@ -302,6 +347,7 @@ def timing(n: int = 2000, repeats: int = 7) -> tuple[list[float], list[float]]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--seed-base", type=int, default=0, help="first seed (held-out: 100)")
     ap.add_argument("--duration", type=float, default=120.0)
     ap.add_argument("--nees-runs", type=int, default=100, help="0 skips the NEES runs")
     ap.add_argument("--turn-hold", type=float, default=None, help="override turn_hold_s")
@@ -309,46 +355,62 @@ def main() -> None:
     kwargs: dict[str, float | None] = {}
     if args.turn_hold is not None:
         kwargs["turn_hold_s"] = args.turn_hold if args.turn_hold > 0 else None
+    seeds = range(args.seed_base, args.seed_base + args.seeds)
     print(
-        f"targets: {args.seeds} seeds x {args.duration:.0f} s, {RATE_HZ:.0f} Hz, "
-        f"{NOISE_M} m noise; predictions from every sample after {WARMUP_S:.0f} s"
+        f"targets: seeds {seeds.start}-{seeds.stop - 1} x {args.duration:.0f} s, "
+        f"{RATE_HZ:.0f} Hz, {NOISE_M} m noise; predictions from every sample after "
+        f"{WARMUP_S:.0f} s"
     )
     results = {
-        name: run_scenario(make, args.seeds, args.duration, kwargs)
-        for name, make in SCENARIOS.items()
+        name: run_scenario(make, seeds, args.duration, kwargs) for name, make in SCENARIOS.items()
     }
-    # The CV filter tuned once for all targets, as the EKF is: its q with the lowest summed
-    # RMS at h = 10 s over the four scenarios.
+    # The CV filter tuned once for all targets, as the EKF and the IMM are: its q with the
+    # lowest summed RMS at h = 10 s over the scenarios.
     q_once = min(CV_Q_GRID, key=lambda q: sum(r[1][q].rms(10.0) for r in results.values()))
-    print(f"RMS 3D error of predict(t + h), m; CV = constant-velocity KF with q = {q_once} m^2/s^3")
-    print("(its best single q over the grid); gain = 1 - EKF / CV")
-    hdr = " | ".join(f"h={h:2.0f} s: EKF    CV   gain" for h in HORIZONS_S)
-    print(f"{'scenario':14s} | {hdr}")
+    print(
+        f"RMS 3D error of predict(t + h), m, at h = {' / '.join(f'{h:.0f}' for h in HORIZONS_S)}"
+        f" s. CV = the bench's constant-velocity KF, q = {q_once} m^2/s^3 (its best single q);"
+    )
+    print("bar = 0.9 x the better of CV and the EKF, at 5, 10 and 20 s (issue 12 §1)")
+    met_all = True
     for name, (ours, cvs) in results.items():
-        cells = []
-        for h in HORIZONS_S:
-            a, b = ours.rms(h), cvs[q_once].rms(h)
-            cells.append(f"{a:10.1f} {b:5.1f} {100 * (1 - a / b):+4.0f}%")
-        print(f"{name:14s} | " + " | ".join(cells))
+        cv = cvs[q_once]
+        cells = [f"{name:14s}"]
+        for label, err in (("EKF", ours["ekf"]), ("CV", cv), ("IMM", ours["imm"])):
+            cells.append(f"{label} " + "/".join(f"{err.rms(h):5.1f}" for h in HORIZONS_S))
+        bar = [0.9 * min(ours["ekf"].rms(h), cv.rms(h)) for h in HORIZONS_S[:3]]
+        met = all(ours["imm"].rms(h) <= b for h, b in zip(HORIZONS_S[:3], bar, strict=True))
+        met_all &= met
+        cells.append("bar " + "/".join(f"{b:5.1f}" for b in bar) + (" met" if met else " MISSED"))
+        cells.append("cv option " + "/".join(f"{ours['cv'].rms(h):5.1f}" for h in HORIZONS_S))
+        print(" | ".join(cells))
+    print(f"IMM bar met on every family: {'yes' if met_all else 'NO'}")
     print("CV tuned per scenario (its most favourable q at h = 10 s), for reference:")
     for name, (ours, cvs) in results.items():
         q_best = min(CV_Q_GRID, key=lambda q: cvs[q].rms(10.0))
-        a, b = ours.rms(10.0), cvs[q_best].rms(10.0)
-        gain = 100 * (1 - a / b)
-        print(f"  {name:14s} q = {q_best:<4}: h=10 s EKF {a:5.1f}  CV {b:5.1f}  {gain:+4.0f}%")
+        print(
+            f"  {name:14s} q = {q_best:<4}: h=10 s CV {cvs[q_best].rms(10.0):5.1f}  "
+            f"EKF {ours['ekf'].rms(10.0):5.1f}  IMM {ours['imm'].rms(10.0):5.1f}"
+        )
     if args.nees_runs > 0:
-        print(f"NEES over {args.nees_runs} model-consistent runs of 60 s (from t = 20 s):")
-        for name, (avg, lo, hi, inside) in nees(args.nees_runs, 60.0).items():
+        for model in ("ekf", "imm"):
             print(
-                f"  {name:12s} {avg:5.2f}  95 % interval of a run-average [{lo:.2f}, {hi:.2f}]"
-                f"  ({100 * inside:.0f} % of sample times inside)"
+                f"NEES, {model}, over {args.nees_runs} runs of 60 s of eq. 4.1's model "
+                "(from t = 20 s):"
             )
-    us_u, us_p = timing()
-    print(
-        f"CPU cost (best / median of {len(us_u)}): {min(us_u):.0f} / {np.median(us_u):.0f} us per "
-        f"update, {min(us_p):.0f} / {np.median(us_p):.0f} us per predict (20 s ahead); "
-        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
-    )
+            for name, (avg, lo, hi, inside) in nees(args.nees_runs, 60.0, model).items():
+                print(
+                    f"  {name:12s} {avg:5.2f}  95 % interval of a run-average "
+                    f"[{lo:.2f}, {hi:.2f}]  ({100 * inside:.0f} % of sample times inside)"
+                )
+    for model in MODELS:
+        us_u, us_p = timing(model)
+        print(
+            f"CPU cost, {model} (best / median of {len(us_u)}): {min(us_u):.0f} / "
+            f"{np.median(us_u):.0f} us per update, {min(us_p):.0f} / {np.median(us_p):.0f} us "
+            f"per predict (20 s ahead); load average {os.getloadavg()[0]:.1f} on "
+            f"{os.cpu_count()} CPUs"
+        )
 
 
 if __name__ == "__main__":
