@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike
 
 from companion.geometry.so3 import rodrigues_coefficients
 from companion.guidance.lyapunov2d import kbar_nd, law_2d
-from companion.guidance.lyapunov3d import _checked_state, law_3d, rates_nd
+from companion.guidance.lyapunov3d import Law3D, _checked_state, law_3d
 from companion.validation import finite, positive
 
 # Step control (nondimensional): where the control varies, a step may grow past dt_s only while
@@ -30,6 +30,8 @@ from companion.validation import finite, positive
 # (a tenth of the time to turn one radian at full rate), and never beyond the band's distance.
 DU_TOL = 0.01
 H_CAP = 0.1
+# 3D: local error allowed per step, in rad of attitude (the held control's error x the step).
+TOL_RAD = 3e-4
 
 
 def _sinc(x: float) -> float:
@@ -123,6 +125,174 @@ def time_to_band_2d(
     return math.inf
 
 
+def _kbar_slope_nd(x_bar: float, a: float, eps: float, u_circle: float) -> tuple[float, float]:
+    """Eq. 2.4's k-bar (lyapunov2d.kbar_nd) and its slope d k-bar / d x_bar, nondimensional."""
+    if x_bar < 0.0:
+        t, lo, hi = x_bar, a, u_circle
+    elif u_circle >= 1.0:
+        return 1.0, 0.0
+    else:
+        t, lo, hi = x_bar - eps, u_circle, 1.0
+    if t >= 0.0:
+        return hi, 0.0
+    if t <= -eps:
+        return lo, 0.0
+    s = kbar_nd(x_bar, a, eps, u_circle)
+    f = (s - lo) / (hi - lo)  # the logistic 1 / (1 + exp(z)), z = 1/(t + eps) + 1/t
+    return s, (hi - lo) * f * (1.0 - f) * (1.0 / ((t + eps) * (t + eps)) + 1.0 / (t * t))
+
+
+def _phi123(z: float) -> tuple[float, float, float]:
+    """phi_k(z) = (e^z - sum_{i<k} z^i / i!) / z^k for k = 1, 2, 3, without cancellation."""
+    if abs(z) < 1e-2:
+        return (
+            1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0)),
+            0.5 + z * (1.0 / 6.0 + z * (1.0 / 24.0 + z / 120.0)),
+            1.0 / 6.0 + z * (1.0 / 24.0 + z * (1.0 / 120.0 + z / 720.0)),
+        )
+    z = min(z, 50.0)  # an unstable channel (j > 0) over a step the error control rejects
+    p1 = math.expm1(z) / z
+    p2 = (p1 - 1.0) / z
+    return p1, p2, (p2 - 0.5) / z
+
+
+def _reach_time(gap: float, speed: float, accel: float) -> float:
+    """Earliest t with gap - speed t - accel t^2 / 2 <= 0 (gap >= 0): a distance closing at
+    ``speed`` now, accelerating by at most ``accel``, and never faster than 1."""
+    root = speed + math.sqrt(speed * speed + 2.0 * accel * gap)
+    return max(gap, 2.0 * gap / root if root > 0.0 else 0.0)  # and speed <= 1
+
+
+def _band_reach_nd(
+    x1: float, g1: float, z: float, rho: float, rc: float, eps: float, w: float
+) -> float:
+    """A lower bound on the time until C1's band can be entered (nondimensional, speed 1).
+
+    The band needs both |rho - R_c| < eps and |z| < eps, so the later of the two bounds holds.
+    z' = g1 and |z''| <= w, the turn rate of the velocity (w = |(u2, u3)|max); from outside,
+    rho' = (x_bar1 - z g1) / rho and rho'' >= -w; from inside, only |rho'| <= 1 is used.
+    """
+    t_z = 0.0
+    if abs(z) >= eps:
+        t_z = _reach_time(abs(z) - eps, -g1 if z > 0.0 else g1, w)
+    if rho >= rc + eps:
+        t_rho = _reach_time(rho - rc - eps, -(x1 - z * g1) / rho, w)
+    else:
+        t_rho = max(rc - eps - rho, 0.0)
+    return max(t_z, t_rho)
+
+
+def _closed_loop_3d(
+    law: Law3D,
+    xb: tuple[float, float, float],
+    g: tuple[float, float, float],
+    t_end: float,
+    h_min: float,
+    tol: float,
+) -> tuple[float, tuple[float, float, float], tuple[float, float, float]]:
+    """Fly eq. 2.5 under eq. 2.9-2.11 in the body frame until C1's band or ``t_end`` (all nd).
+
+    State: xb = R^T X and g = R^T e3 (R's third row), which is all the law and the band see.
+    Returns (entry time or inf, xb, g at the end).
+    """
+    eps, rc = law.eps_nd, law.circle_nd
+    sr, u1m, u2m, a3 = law.sigma * rc, law.u1_nd, law.u2_nd, law.a_nd
+    uc = 1.0 / rc
+    x1, x2, x3 = xb
+    g1, g2, g3 = g
+    w = math.sqrt(1.0 + u2m * u2m)  # bound on the velocity's turn rate, |(k2, k3)|
+    z = g1 * x1 + g2 * x2 + g3 * x3
+    rho = math.sqrt(max(x1 * x1 + x2 * x2 + x3 * x3 - z * z, 0.0))
+    e = max(abs(rho - rc), abs(z))
+    if e < eps:
+        return 0.0, xb, g
+    reach = _band_reach_nd(x1, g1, z, rho, rc, eps, w)
+    th1 = math.tanh(sr * x3 + 2.0 * g2)
+    th2 = math.tanh(-2.0 * g1)
+    k3, s3 = _kbar_slope_nd(x1, a3, eps, uc)
+    # dr_i: the drift of k_i'' the linear model misses (the quasi-steady control moving with the
+    # slow state), measured over the previous step: with it the step is second order also
+    # where the channel is stiff (without it, first order there).
+    dr1 = dr2 = dr3 = 0.0
+    h = h_min
+    t = 0.0
+    while t < t_end:
+        # eq. 2.9-2.11; per channel, dk_i/dt along the flow (xb' = e1 + xb x u, g' = g x u)
+        # d_i, and j_i = d(dk_i/dt)/du_i, its feedback through the channel's own control
+        k1, k2 = -u1m * th1, -u2m * th2
+        s1 = -u1m * (1.0 - th1 * th1)
+        s2 = -u2m * (1.0 - th2 * th2)
+        j1 = s1 * (2.0 * g3 - sr * x2)
+        j2 = s2 * 2.0 * g3
+        j3 = s3 * x2
+        d1 = s1 * (sr * (x1 * k2 - x2 * k1) + 2.0 * (g3 * k1 - g1 * k3))
+        d2 = s2 * -2.0 * (g2 * k3 - g3 * k2)
+        d3 = s3 * (1.0 + x2 * k3 - x3 * k2)
+        while True:
+            h = min(max(h_min, min(h, reach)), t_end - t)  # never past the band
+            # held control: the mean over the step of k_i(t) = k_i + d_i (e^(j_i t) - 1) / j_i,
+            # the channel's linearised closed loop (exponential integrator). j_i is as low as
+            # -12 per time unit: an explicit stage (midpoint k_i + h d_i / 2) would be unstable
+            # for the steps the slow drift allows.
+            _, q1, r1 = _phi123(h * j1)
+            _, q2, r2 = _phi123(h * j2)
+            _, q3, r3 = _phi123(h * j3)
+            hh = h * h
+            u1 = k1 + h * d1 * q1 + hh * dr1 * r1
+            u2 = k2 + h * d2 * q2 + hh * dr2 * r2
+            u3 = k3 + h * d3 * q3 + hh * dr3 * r3
+            # Magnus to second order in the control's slope over the step, (u - k) 2 / h: the
+            # twist h (u, e1) plus h^3 / 12 [A, A'] (this, not u's mean, is the attitude-to-
+            # position coupling that biased t* early)
+            c = hh / 6.0
+            w1 = h * u1 - c * (u2 * k3 - u3 * k2)
+            w2 = h * u2 - c * (u3 * k1 - u1 * k3)
+            w3 = h * u3 - c * (u1 * k2 - u2 * k1)
+            v2, v3 = -c * (u3 - k3), c * (u2 - k2)
+            t2 = w1 * w1 + w2 * w2 + w3 * w3
+            ca, cb, cc = rodrigues_coefficients(math.sqrt(t2))
+            # exact flow of the twist (w, v = (h, v2, v3)): xb <- E^T (xb + Jl(w) v), g <- E^T g,
+            # E = exp(hat w)
+            c1, c2, c3 = w2 * v3 - w3 * v2, w3 * h - w1 * v3, w1 * v2 - w2 * h
+            y1 = x1 + h + cb * c1 + cc * (w2 * c3 - w3 * c2)
+            y2 = x2 + v2 + cb * c2 + cc * (w3 * c1 - w1 * c3)
+            y3 = x3 + v3 + cb * c3 + cc * (w1 * c2 - w2 * c1)
+            c1, c2, c3 = w2 * y3 - w3 * y2, w3 * y1 - w1 * y3, w1 * y2 - w2 * y1
+            n1 = y1 - ca * c1 + cb * (w2 * c3 - w3 * c2)
+            n2 = y2 - ca * c2 + cb * (w3 * c1 - w1 * c3)
+            n3 = y3 - ca * c3 + cb * (w1 * c2 - w2 * c1)
+            c1, c2, c3 = w2 * g3 - w3 * g2, w3 * g1 - w1 * g3, w1 * g2 - w2 * g1
+            f1 = g1 - ca * c1 + cb * (w2 * c3 - w3 * c2)
+            f2 = g2 - ca * c2 + cb * (w3 * c1 - w1 * c3)
+            f3 = g3 - ca * c3 + cb * (w1 * c2 - w2 * c1)
+            # k_i at the step's end against the held control's linear prediction k_i + h (d_i +
+            # j_i (u_i - k_i)): the miss is dr_i h^2 / 2, which gives this step's drift; the held
+            # mean is off by h^2 phi3 times its change (the error estimate, rad of attitude)
+            n_th1 = math.tanh(sr * n3 + 2.0 * f2)
+            n_th2 = math.tanh(-2.0 * f1)
+            n_k3, n_s3 = _kbar_slope_nd(n1, a3, eps, uc)
+            m1 = 2.0 * (-u1m * n_th1 - k1 - h * (d1 + j1 * (u1 - k1))) / hh
+            m2 = 2.0 * (-u2m * n_th2 - k2 - h * (d2 + j2 * (u2 - k2))) / hh
+            m3 = 2.0 * (n_k3 - k3 - h * (d3 + j3 * (u3 - k3))) / hh
+            err = h * hh * max(abs(m1 - dr1) * r1, abs(m2 - dr2) * r2, abs(m3 - dr3) * r3)
+            if err <= tol or h <= h_min:
+                break
+            h = max(h_min, h * max(0.2, 0.9 * (tol / err) ** (1.0 / 3.0)))
+        z = f1 * n1 + f2 * n2 + f3 * n3
+        rho = math.sqrt(max(n1 * n1 + n2 * n2 + n3 * n3 - z * z, 0.0))
+        e_now = max(abs(rho - rc), abs(z))
+        x1, x2, x3, g1, g2, g3 = n1, n2, n3, f1, f2, f3
+        th1, th2, k3, s3 = n_th1, n_th2, n_k3, n_s3
+        dr1, dr2, dr3 = m1, m2, m3
+        if e_now < eps:
+            return _entry_time(t, h, e, e_now, eps), (x1, x2, x3), (g1, g2, g3)
+        e = e_now
+        reach = _band_reach_nd(x1, g1, z, rho, rc, eps, w)
+        t += h
+        h *= min(4.0, 0.9 * (tol / err) ** (1.0 / 3.0)) if err > 0.0 else 4.0
+    return math.inf, (x1, x2, x3), (g1, g2, g3)
+
+
 def time_to_band_3d(
     pos_m: ArrayLike,
     R: ArrayLike,
@@ -136,6 +306,7 @@ def time_to_band_3d(
     circle_radius_m: float | None = None,
     dt_s: float = 0.1,
     horizon_s: float = 600.0,
+    tol_rad: float = TOL_RAD,
 ) -> float:
     """Seconds until the 3D closed loop of eq. 2.9-2.11 is within ``eps_m`` of C1's band, or inf.
 
@@ -154,63 +325,15 @@ def time_to_band_3d(
     ts = law.time_scale_s
     h_min = positive("dt_s", dt_s) / ts
     t_end = positive("horizon_s", horizon_s) / ts
-    eps, rc = law.eps_nd, law.circle_nd
-    x1, x2, x3 = (float(v) / law.radius_m for v in p)
-    r11, r12, r13 = (float(v) for v in m[0])
-    r21, r22, r23 = (float(v) for v in m[1])
-    r31, r32, r33 = (float(v) for v in m[2])
-
-    e = max(abs(math.hypot(x1, x2) - rc), abs(x3))
-    if e < eps:
-        return 0.0
-    h = h_min
-    p1 = p2 = p3 = math.nan
-    t = 0.0
-    while t < t_end:
-        xb1 = r11 * x1 + r21 * x2 + r31 * x3
-        xb3 = r13 * x1 + r23 * x2 + r33 * x3
-        k1, k2, k3 = rates_nd(law, xb1, xb3, r31, r32)
-        du = max(abs(k1 - p1), abs(k2 - p2), abs(k3 - p3))
-        h = min(_adapt(h, du, h_min, e - eps), t_end - t)  # last step ends at the horizon
-        p1, p2, p3 = k1, k2, k3
-        w1, w2, w3 = k1 * h, k2 * h, k3 * h
-        t2 = w1 * w1 + w2 * w2 + w3 * w3
-        ca, cb, cc = rodrigues_coefficients(math.sqrt(t2))
-        # body-frame displacement h Jl(w) e1 = h (e1 + cb w x e1 + cc w x (w x e1))
-        d1 = h * (1.0 + cc * (w1 * w1 - t2))
-        d2 = h * (cb * w3 + cc * w1 * w2)
-        d3 = h * (-cb * w2 + cc * w1 * w3)
-        x1 += r11 * d1 + r12 * d2 + r13 * d3
-        x2 += r21 * d1 + r22 * d2 + r23 * d3
-        x3 += r31 * d1 + r32 * d2 + r33 * d3
-        # E = exp(hat w) = I + ca hat(w) + cb (w w^T - t2 I); R <- R E
-        e11 = 1.0 + cb * (w1 * w1 - t2)
-        e22 = 1.0 + cb * (w2 * w2 - t2)
-        e33 = 1.0 + cb * (w3 * w3 - t2)
-        e12 = -ca * w3 + cb * w1 * w2
-        e21 = ca * w3 + cb * w1 * w2
-        e13 = ca * w2 + cb * w1 * w3
-        e31 = -ca * w2 + cb * w1 * w3
-        e23 = -ca * w1 + cb * w2 * w3
-        e32 = ca * w1 + cb * w2 * w3
-        r11, r12, r13 = (
-            r11 * e11 + r12 * e21 + r13 * e31,
-            r11 * e12 + r12 * e22 + r13 * e32,
-            r11 * e13 + r12 * e23 + r13 * e33,
-        )
-        r21, r22, r23 = (
-            r21 * e11 + r22 * e21 + r23 * e31,
-            r21 * e12 + r22 * e22 + r23 * e32,
-            r21 * e13 + r22 * e23 + r23 * e33,
-        )
-        r31, r32, r33 = (
-            r31 * e11 + r32 * e21 + r33 * e31,
-            r31 * e12 + r32 * e22 + r33 * e32,
-            r31 * e13 + r32 * e23 + r33 * e33,
-        )
-        e_now = max(abs(math.hypot(x1, x2) - rc), abs(x3))
-        if e_now < eps:
-            return _entry_time(t, h, e, e_now, eps) * ts
-        e = e_now
-        t += h
-    return math.inf
+    tol = positive("tol_rad", tol_rad)
+    x = p / law.radius_m
+    xb = m.T @ x
+    t, _, _ = _closed_loop_3d(
+        law,
+        (float(xb[0]), float(xb[1]), float(xb[2])),
+        (float(m[2, 0]), float(m[2, 1]), float(m[2, 2])),
+        t_end,
+        h_min,
+        tol,
+    )
+    return t * ts
