@@ -32,6 +32,9 @@ DU_TOL = 0.01
 H_CAP = 0.1
 # 3D: local error allowed per step, in rad of attitude (the held control's error x the step).
 TOL_RAD = 3e-4
+# ... which may shorten a step down to this fraction of dt_s (far out, k-bar switches within
+# 0.05 r_min / V: x_bar1 runs at up to 1 + |X| u3).
+STEP_FLOOR = 0.01
 
 
 def _sinc(x: float) -> float:
@@ -137,23 +140,16 @@ def _kbar_slope_nd(x_bar: float, a: float, eps: float, u_circle: float) -> tuple
         return hi, 0.0
     if t <= -eps:
         return lo, 0.0
-    s = kbar_nd(x_bar, a, eps, u_circle)
-    f = (s - lo) / (hi - lo)  # the logistic 1 / (1 + exp(z)), z = 1/(t + eps) + 1/t
-    return s, (hi - lo) * f * (1.0 - f) * (1.0 / ((t + eps) * (t + eps)) + 1.0 / (t * t))
-
-
-def _phi123(z: float) -> tuple[float, float, float]:
-    """phi_k(z) = (e^z - sum_{i<k} z^i / i!) / z^k for k = 1, 2, 3, without cancellation."""
-    if abs(z) < 1e-2:
-        return (
-            1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0)),
-            0.5 + z * (1.0 / 6.0 + z * (1.0 / 24.0 + z / 120.0)),
-            1.0 / 6.0 + z * (1.0 / 24.0 + z * (1.0 / 120.0 + z / 720.0)),
-        )
-    z = min(z, 50.0)  # an unstable channel (j > 0) over a step the error control rejects
-    p1 = math.expm1(z) / z
-    p2 = (p1 - 1.0) / z
-    return p1, p2, (p2 - 0.5) / z
+    # lyapunov2d._smooth_step's logistic 1 / (1 + exp(z)), z = 1/(t + eps) + 1/t, inlined
+    ti = 1.0 / (t + eps)
+    tj = 1.0 / t
+    z = ti + tj
+    if z > 0.0:
+        ez = math.exp(-z)
+        f = ez / (1.0 + ez)
+    else:
+        f = 1.0 / (1.0 + math.exp(z))
+    return lo + (hi - lo) * f, (hi - lo) * f * (1.0 - f) * (ti * ti + tj * tj)
 
 
 def _reach_time(gap: float, speed: float, accel: float) -> float:
@@ -214,6 +210,7 @@ def _closed_loop_3d(
     # slow state), measured over the previous step: with it the step is second order also
     # where the channel is stiff (without it, first order there).
     dr1 = dr2 = dr3 = 0.0
+    h_floor = STEP_FLOOR * h_min
     h = h_min
     t = 0.0
     while t < t_end:
@@ -229,14 +226,38 @@ def _closed_loop_3d(
         d2 = s2 * -2.0 * (g2 * k3 - g3 * k2)
         d3 = s3 * (1.0 + x2 * k3 - x3 * k2)
         while True:
-            h = min(max(h_min, min(h, reach)), t_end - t)  # never past the band
+            # never past the band (but dt_s there: the entry is interpolated within dt_s)
+            h = min(h, max(reach, h_min), t_end - t)
             # held control: the mean over the step of k_i(t) = k_i + d_i (e^(j_i t) - 1) / j_i,
             # the channel's linearised closed loop (exponential integrator). j_i is as low as
             # -12 per time unit: an explicit stage (midpoint k_i + h d_i / 2) would be unstable
             # for the steps the slow drift allows.
-            _, q1, r1 = _phi123(h * j1)
-            _, q2, r2 = _phi123(h * j2)
-            _, q3, r3 = _phi123(h * j3)
+            # phi2(z) = (e^z - 1 - z) / z^2 and phi3(z) = (e^z - 1 - z - z^2/2) / z^3 at z = h j_i,
+            # series near 0 (inlined: a call costs as much as the arithmetic)
+            z = h * j1
+            if -1e-2 < z < 1e-2:
+                q1 = 0.5 + z * (1.0 / 6.0 + z * (1.0 / 24.0 + z / 120.0))
+                r1 = 1.0 / 6.0 + z * (1.0 / 24.0 + z * (1.0 / 120.0 + z / 720.0))
+            else:
+                z = min(z, 50.0)
+                q1 = (math.expm1(z) / z - 1.0) / z
+                r1 = (q1 - 0.5) / z
+            z = h * j2
+            if -1e-2 < z < 1e-2:
+                q2 = 0.5 + z * (1.0 / 6.0 + z * (1.0 / 24.0 + z / 120.0))
+                r2 = 1.0 / 6.0 + z * (1.0 / 24.0 + z * (1.0 / 120.0 + z / 720.0))
+            else:
+                z = min(z, 50.0)
+                q2 = (math.expm1(z) / z - 1.0) / z
+                r2 = (q2 - 0.5) / z
+            z = h * j3
+            if -1e-2 < z < 1e-2:
+                q3 = 0.5 + z * (1.0 / 6.0 + z * (1.0 / 24.0 + z / 120.0))
+                r3 = 1.0 / 6.0 + z * (1.0 / 24.0 + z * (1.0 / 120.0 + z / 720.0))
+            else:
+                z = min(z, 50.0)
+                q3 = (math.expm1(z) / z - 1.0) / z
+                r3 = (q3 - 0.5) / z
             hh = h * h
             u1 = k1 + h * d1 * q1 + hh * dr1 * r1
             u2 = k2 + h * d2 * q2 + hh * dr2 * r2
@@ -275,15 +296,18 @@ def _closed_loop_3d(
             m2 = 2.0 * (-u2m * n_th2 - k2 - h * (d2 + j2 * (u2 - k2))) / hh
             m3 = 2.0 * (n_k3 - k3 - h * (d3 + j3 * (u3 - k3))) / hh
             err = h * hh * max(abs(m1 - dr1) * r1, abs(m2 - dr2) * r2, abs(m3 - dr3) * r3)
-            if err <= tol or h <= h_min:
+            if err <= tol or h <= h_floor:
                 break
-            h = max(h_min, h * max(0.2, 0.9 * (tol / err) ** (1.0 / 3.0)))
+            h = max(h_floor, h * max(0.2, 0.9 * (tol / err) ** (1.0 / 3.0)))
         z = f1 * n1 + f2 * n2 + f3 * n3
         rho = math.sqrt(max(n1 * n1 + n2 * n2 + n3 * n3 - z * z, 0.0))
         e_now = max(abs(rho - rc), abs(z))
         x1, x2, x3, g1, g2, g3 = n1, n2, n3, f1, f2, f3
         th1, th2, k3, s3 = n_th1, n_th2, n_k3, n_s3
-        dr1, dr2, dr3 = m1, m2, m3
+        if err <= tol:
+            dr1, dr2, dr3 = m1, m2, m3
+        else:  # a step at the floor that did not resolve k: no drift from it
+            dr1 = dr2 = dr3 = 0.0
         if e_now < eps:
             return _entry_time(t, h, e, e_now, eps), (x1, x2, x3), (g1, g2, g3)
         e = e_now
