@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -9,9 +10,15 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from companion.geometry.so3 import exp_so3, hat
-from companion.guidance.lyapunov2d import turn_rate
-from companion.guidance.lyapunov3d import body_rates
-from companion.guidance.lyapunov_tstar import time_to_band_2d, time_to_band_3d
+from companion.guidance.lyapunov2d import kbar_nd, turn_rate
+from companion.guidance.lyapunov3d import Law3D, body_rates, law_3d, rates_nd
+from companion.guidance.lyapunov_tstar import (
+    _band_reach_nd,
+    _closed_loop_3d,
+    _kbar_slope_nd,
+    time_to_band_2d,
+    time_to_band_3d,
+)
 
 RNG = np.random.default_rng(5)
 
@@ -188,3 +195,63 @@ def test_bad_state_raises() -> None:
         time_to_band_3d(np.ones(3), np.eye(3) * 2.0, **LAW3)
     with pytest.raises(ValueError, match="pos_m"):
         time_to_band_3d(np.ones(2), np.eye(3), **LAW3)
+
+
+def _body_frame_reference(law: Law3D, xb0: np.ndarray, g0: np.ndarray, t_nd: float) -> np.ndarray:
+    """Eq. 2.5 in the body frame, xb' = e1 + xb x u, g' = g x u, by DOP853 (nondimensional)."""
+
+    def rhs(_t: float, s: np.ndarray) -> list[float]:
+        k = rates_nd(law, s[0], s[2], s[3], s[4])
+        return [*(np.array([1.0, 0.0, 0.0]) + np.cross(s[:3], k)), *np.cross(s[3:], k)]
+
+    s0 = np.concatenate([xb0, g0])
+    sol = solve_ivp(rhs, (0, t_nd), s0, method="DOP853", rtol=1e-12, atol=1e-12, max_step=0.01)
+    return sol.y[:, -1]
+
+
+def test_3d_integrator_is_second_order_and_keeps_g_a_unit_vector() -> None:
+    # flown short of the band (t* is 51 time units here) so the flight is compared whole
+    law = law_3d(**LAW3)
+    p, r = np.array([25.0, 10.0, 10.0]), exp_so3([0.3, -0.2, 2.0])
+    xb0, g0 = r.T @ p, r[2]
+    ref = _body_frame_reference(law, xb0, g0, 20.0)
+    errs = []
+    for tol in (1e-3, 1e-4, 1e-5, 1e-6):
+        t, xb, g = _closed_loop_3d(law, tuple(xb0), tuple(g0), 20.0, 0.01, tol)
+        assert t == math.inf
+        # R's third row is moved by exact rotations only
+        assert math.sqrt(sum(v * v for v in g)) == pytest.approx(1.0, abs=1e-12)
+        errs.append(float(np.max(np.abs(np.array(xb + g) - ref))))
+    assert errs[-1] < 5e-4
+    # local error ~ h^3 held at tol: the global error falls as tol^(2/3), ~4.6 per decade
+    for coarse, fine in itertools.pairwise(errs):
+        assert fine < coarse / 3.0
+
+
+def test_3d_tolerance_tightens_t_star() -> None:
+    p, r = np.array([-6.0, 3.0, -4.0]), exp_so3([0.3, -0.2, 2.0])
+    ref = _reference_3d(LAW3, p, r, 400.0)
+    misses = [abs(time_to_band_3d(p, r, **LAW3, tol_rad=tol) - ref) for tol in (3e-4, 1e-5)]
+    assert misses[1] < misses[0] < 0.2  # seconds, t* = 84 s
+    assert misses[1] < 0.02
+    with pytest.raises(ValueError, match="tol_rad"):
+        time_to_band_3d(p, r, **LAW3, tol_rad=0.0)
+
+
+@pytest.mark.parametrize("circle", [1.0, 3.0])
+def test_kbar_slope_is_kbar_and_its_derivative(circle: float) -> None:
+    a, eps, uc = 0.1, 0.5, 1.0 / circle
+    for xb in np.linspace(-0.8, 0.8, 33):
+        k, s = _kbar_slope_nd(float(xb), a, eps, uc)
+        assert k == pytest.approx(kbar_nd(float(xb), a, eps, uc), abs=1e-15)
+        dx = 1e-6
+        fd = (kbar_nd(float(xb) + dx, a, eps, uc) - kbar_nd(float(xb) - dx, a, eps, uc)) / (2 * dx)
+        assert s == pytest.approx(fd, rel=1e-5, abs=1e-8)
+
+
+def test_band_reach_is_a_lower_bound() -> None:
+    # straight at the band from outside, level: exactly the gap; grazing: more than the gap
+    assert _band_reach_nd(-3.0, 0.0, 0.0, 3.0, 1.0, 0.5, 1.0) == pytest.approx(1.5)
+    assert _band_reach_nd(0.0, 0.0, 0.0, 3.0, 1.0, 0.5, 1.0) > 1.5
+    # inside the band horizontally but high: the climb-down bound
+    assert _band_reach_nd(0.0, 0.0, 2.0, 1.0, 1.0, 0.5, 1.0) >= 1.5
