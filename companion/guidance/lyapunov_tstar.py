@@ -1,17 +1,31 @@
 """Paper §4.2 STEP 1 for the Lyapunov laws: t*, the time the closed loop needs to reach C's band.
 
-The law (eq. 2.4, or eq. 2.9-2.11 in 3D) is flown forward from the given state with its control
-held over each step and the step integrated exactly (a circular arc in 2D; the exponential map and
-the left Jacobian of SO(3) in 3D), in nondimensional scalar arithmetic, until the vehicle is within
-``eps_m`` of the circle: | |(x, y)| - R | < eps (3D: and |altitude| < eps). The crossing inside the
-last step is interpolated linearly. Returns math.inf if it does not happen within ``horizon_s``;
-0.0 if the start is already inside the band.
+The law (eq. 2.4, or eq. 2.9-2.11 in 3D) is flown forward from the given state, in nondimensional
+scalar arithmetic, until the vehicle is within ``eps_m`` of the circle: | |(x, y)| - R | < eps
+(3D: and |altitude| < eps). The crossing inside the last step is interpolated linearly. Returns
+math.inf if it does not happen within ``horizon_s``; 0.0 if the start is already inside the band.
 
-Steps are ``dt_s`` where the control varies. Where eq. 2.4's k-bar is exactly constant
-(x_bar <= -eps, or x_bar >= 0 on the minimum-radius circle) a 2D step runs to the bound at which
-x_bar could first leave that region (|x_bar'| <= 1 + |u| |X|), which is exact; elsewhere a step
-doubles, up to H_CAP, while the held control changes by less than DU_TOL / 4 per step. No step is
-longer than the distance to the band (speed 1: the band cannot be reached sooner).
+2D: the control is held over each step and the step is an exact circular arc. Steps are ``dt_s``
+where the control varies. Where eq. 2.4's k-bar is exactly constant (x_bar <= -eps, or x_bar >= 0
+on the minimum-radius circle) a step runs to the bound at which x_bar could first leave that
+region (|x_bar'| <= 1 + |u| |X|), which is exact; elsewhere a step doubles, up to H_CAP, while the
+held control changes by less than DU_TOL / 4 per step. No step is longer than the distance to the
+band (speed 1: the band cannot be reached sooner).
+
+3D: eq. 2.5 in the body frame, x_bar' = e1 + x_bar x u and g' = g x u with g = R^T e3, which is
+all eq. 2.9-2.11 and the band depend on (C1 is symmetric about the vertical). The closed loop is
+stiff: each control feeds back on itself with rates down to -12 per time unit (roll and pitch
+through tanh, yaw through k-bar's transition while x_bar1 slides on it), so explicit steps, Lie
+group (RKMK) or not, are held to ~0.2 time units by stability, not accuracy. Each step holds the
+mean over the step of each channel's linearised closed loop, k_i(t) = k_i + d_i (e^(j_i t) - 1) /
+j_i + drift (an exponential integrator: phi2 and phi3 of h j_i; d_i = dk_i/dt, j_i its part
+through u_i, the drift measured over the previous step), and flies it exactly: SO(3)'s
+exponential map and left Jacobian, with the second-order Magnus term h^3 / 12 [A, A'] of the
+twist (u, e1). That is second order also where a channel is stiff, and g stays a unit vector.
+The local error (the held mean's error, from k at the step's end, in rad) is held below
+``tol_rad`` by step-size control; a step is never longer than the earliest time the band can be
+entered (speed 1, |z''| and -rho'' at most the velocity's turn rate), but may be dt_s there, and
+may shrink to STEP_FLOOR dt_s where k-bar switches within a step far out.
 """
 
 from __future__ import annotations
@@ -335,6 +349,9 @@ def time_to_band_3d(
     """Seconds until the 3D closed loop of eq. 2.9-2.11 is within ``eps_m`` of C1's band, or inf.
 
     Band: horizontal distance within eps of R_c and altitude within eps of the circle's.
+    ``dt_s``: the first step and the step at the band's edge; ``tol_rad``: the local error
+    allowed per step (module docstring); at the default, t* is within 0.07 s (median) and 0.3 s
+    (worst) of DOP853 on the benchmark's 100 starts (t* ~2 min).
     """
     law = law_3d(
         radius_m=radius_m,
