@@ -12,6 +12,7 @@ target at 5 Hz, and measures
   i.e. CPU seconds per second of flight, as a % of one core.
 
     .venv/bin/python bench/bench_daemon.py [--seconds 20] [--rate-hz 50] [--law time-optimal]
+                                           [--target-model imm|ekf|cv]
 """
 
 from __future__ import annotations
@@ -101,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup", type=float, default=5.0, help="unmeasured start (s)")
     ap.add_argument("--rate-hz", type=float, default=50.0, help="telemetry and control rate")
     ap.add_argument("--law", default="time-optimal", choices=["time-optimal", "lyapunov2d"])
+    ap.add_argument("--target-model", default="imm", choices=["imm", "ekf", "cv"])
     ap.add_argument(
         "--profile", default=None, help="run the daemon under cProfile, writing stats here"
     )
@@ -122,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
         "link": {"autopilot": f"udpout:127.0.0.1:{port}", "autopilot_sysid": 1},
         "vehicle": {"profile": "ardupilot", "airspeed_m_s": 20.0, "r_min_m": 80.0,
                     "roll_limit_deg": 45.0},
-        "target": {"sysid": 2},
+        "target": {"sysid": 2, "model": args.target_model},
         "guidance": {"law": args.law, "radius": "min"},
         "output": {"style": "rates", "rate_hz": args.rate_hz},
         "origin": {"lat_deg": ORIGIN[0], "lon_deg": ORIGIN[1], "alt_m": ORIGIN[2]},

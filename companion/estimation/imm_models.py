@@ -19,6 +19,7 @@ track (q h^3 / 3 to the velocity's direction), which keeps a long forecast's cov
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -158,7 +159,7 @@ def transition(model: ImmModel, x: Array, h_s: float) -> tuple[Array, Array, Arr
     return out, f, q
 
 
-def accel_time_s(model: ImmModel, x: Array, h_s: float) -> float:
+def accel_time_s(model: ImmModel, x: Sequence[float] | Array, h_s: float) -> float:
     """How long of ``h_s`` a ``ca`` model's acceleration acts: at most ``accel_hold_s``, and
     braking only until the speed it opposes is gone (the target stops; it does not reverse)."""
     ae, an = float(x[IAE]), float(x[IAN])
@@ -263,6 +264,38 @@ def _arc_mean(
         ca * ve - sa * vn,
         sa * ve + ca * vn,
     )
+
+
+def mean_forecast(
+    model: ImmModel, x: Sequence[float] | Array, h_s: float
+) -> tuple[float, float, float, float]:
+    """``transition``'s mean (e, n, ve, vn) alone, in scalars (the forecast's fast path; ``x``
+    a list is fastest)."""
+    e, n, ve, vn, w = x[IE], x[IN], x[IVE], x[IVN], x[IW]
+    kind = model.kind
+    if kind == "cv" or (kind == "ct" and w == 0.0):
+        return e + h_s * ve, n + h_s * vn, ve, vn
+    if kind == "ct":
+        return _arc_mean(e, n, ve, vn, w, h_s)
+    if kind == "stop":
+        dec = math.exp(-h_s / model.stop_tau_s)
+        g = model.stop_tau_s * (1.0 - dec)
+        return e + g * ve, n + g * vn, dec * ve, dec * vn
+    if kind == "ca":
+        ae, an = x[IAE], x[IAN]
+        ta = accel_time_s(model, x, h_s)
+        reach = 0.5 * ta * ta + ta * (h_s - ta)
+        return e + h_s * ve + reach * ae, n + h_s * vn + reach * an, ve + ta * ae, vn + ta * an
+    wd = x[IWD]  # cta: the ramp in arcs, then the final rate held
+    ramp = min(h_s, model.ramp_s)
+    k = math.ceil(ramp / RAMP_STEP_S)
+    for _ in range(k):
+        d = ramp / k
+        e, n, ve, vn = _arc_mean(e, n, ve, vn, w + 0.5 * wd * d, d)
+        w += wd * d
+    if h_s > ramp:
+        e, n, ve, vn = _arc_mean(e, n, ve, vn, w, h_s - ramp)
+    return e, n, ve, vn
 
 
 def position_forecasts(model: ImmModel, x: Array, horizons_s: Array) -> Array:

@@ -40,6 +40,7 @@ from companion.estimation.imm_models import (
     PINNED_VAR,
     ImmModel,
     keep_mask,
+    mean_forecast,
     position_forecasts,
     transition,
     transition_matrix,
@@ -107,6 +108,9 @@ class ImmTrack:
         self.drift = drift
         self._trail: deque[tuple[float, float, float]] = deque()
         self.skill = ForecastSkill(m + 1 if drift else m)
+        self._mixed_cov: Array | None = None  # caches of the state, dropped by an update
+        self._probs: Array | None = None
+        self._x_list: list[list[float]] | None = None
         self._r2 = np.diag([tun.pos_var_m2, tun.pos_var_m2])
         self._r4 = np.diag([tun.pos_var_m2, tun.pos_var_m2, tun.vel_var_m2_s2, tun.vel_var_m2_s2])
 
@@ -177,6 +181,7 @@ class ImmTrack:
         self.pz = i_kz @ pzv @ i_kz.T + kz @ rz @ kz.T
         self.t_s = t_s
         self.n_used += 1
+        self._mixed_cov = self._probs = self._x_list = None
         mean = self.mean
         self.skill.score(t_s, mean[:2], mean[IVE : IVN + 1])
         if self.skill.due(t_s):
@@ -192,16 +197,26 @@ class ImmTrack:
         return True
 
     def mixed_covariance(self) -> Array:
-        """The bank's covariance about its probability-weighted mean."""
-        d = self.x - self.mean
-        return np.asarray(
-            np.einsum("j,jab->ab", self.mu, self.p) + np.einsum("j,ja,jb->ab", self.mu, d, d),
-            dtype=np.float64,
-        )
+        """The bank's covariance about its probability-weighted mean (kept until an update)."""
+        if self._mixed_cov is None:
+            d = self.x - self.mean
+            self._mixed_cov = np.asarray(
+                np.einsum("j,jab->ab", self.mu, self.p) + np.einsum("j,ja,jb->ab", self.mu, d, d),
+                dtype=np.float64,
+            )
+        return self._mixed_cov
 
     def probabilities(self) -> Array:
         """The model probabilities, and 0 for the drift forecast (the IMM's own forecast)."""
-        return np.append(self.mu, 0.0) if self.drift else self.mu.copy()
+        if self._probs is None:
+            self._probs = np.append(self.mu, 0.0) if self.drift else self.mu.copy()
+        return self._probs
+
+    def x_list(self) -> list[list[float]]:
+        """The models' states as lists (the scalar forecasts read them fastest)."""
+        if self._x_list is None:
+            self._x_list = self.x.tolist()
+        return self._x_list
 
     def drift_velocity(self) -> Array:
         """The mean velocity over the trail (``DRIFT_WINDOW_S``), or the mixed one if short."""
@@ -258,15 +273,19 @@ def _straight(x: Array, h_s: float) -> tuple[Array, Array, Array]:
 def forecast(track: ImmTrack, t_s: float) -> TargetPrediction:
     """The models' forecasts at ``t_s`` mixed with the weights they earned at that horizon.
 
-    Covariance: the mixture's, sum_j |w_j| (P_j + d_j d_j^T) / sum_j |w_j| with d_j the model's
-    offset from the mixed mean; where the horizon has a record, its horizontal position block
-    is scaled to the record's squared error plus the estimate's own variance, and floored by
-    eq. 4.1's random walks (the EKF's noise model). Behind the track
-    (``PREDICT_BACK_S``) the models run back at their velocity, with no process noise.
+    Where the horizon has a record (``_forecast_from_record``) the covariance is the record's
+    squared error; before it, the mixture's, sum_j |w_j| (P_j + d_j d_j^T) / sum_j |w_j| with
+    d_j the model's offset from the mixed mean. Either is floored by eq. 4.1's random walks
+    (``_floor_m2``). Behind the track (``PREDICT_BACK_S``) the models run back at their
+    velocity, with no process noise.
     """
     h = t_s - track.t_s
     hq = max(h, 0.0)
-    wts = track.skill.weights(hq, track.probabilities())
+    probs = track.probabilities()
+    wts = track.skill.weights(hq, probs)
+    mse = track.skill.expected_mse_m2(hq, probs)
+    if mse is not None:
+        return _forecast_from_record(track, t_s, h, wts, mse)
     used = np.flatnonzero(np.abs(wts) > 1e-4)
     wu = wts[used] / wts[used].sum()
     m = len(track.models)
@@ -290,56 +309,109 @@ def forecast(track: ImmTrack, t_s: float) -> TargetPrediction:
     d = xa - xm
     aw = np.abs(wu) / np.abs(wu).sum()
     pm = np.einsum("j,jab->ab", aw, pa) + np.einsum("j,ja,jb->ab", aw, d, d)
-    # A climb rate within noise of zero is forecast shrunk towards level flight, as the EKF
-    # does (``climb_shrink_sigma``); the squared bias joins the variance.
-    z, pz0 = track.z.copy(), track.pz.copy()
-    shrunk = shrink(float(z[1]), float(pz0[1, 1]), track.tun.climb_shrink_sigma)
-    pz0[1, 1] += (float(z[1]) - shrunk) ** 2
-    z[1] = shrunk
-    zf, pz = vertical_forecast(z, pz0, track.tun.q_climb, h)
-    mse = track.skill.expected_mse_m2(hq, track.probabilities())
     ph = pm[IE : IN + 1, IE : IN + 1]
-    now = track.mixed_covariance()
-    if mse is not None:
-        # The mixture's spread is no error estimate (a model far off with a small weight
-        # widens it): its size is set to the record's, about the estimate's own spread.
-        ph *= (mse + float(np.trace(now[IE : IN + 1, IE : IN + 1]))) / float(np.trace(ph))
-    # Never narrower than eq. 4.1's random walks from the estimate (the EKF's q_speed along
-    # the track, q_turn across it): a record is of a target that was seen, and a target
-    # unseen for long must still be held (target.max_predict_std_m) as soon as with the EKF.
-    tun = track.tun
-    v_var = 0.5 * float(now[IVE, IVE] + now[IVN, IVN])
-    speed2 = float(xm[IVE] ** 2 + xm[IVN] ** 2)
-    floor = 0.5 * float(now[IE, IE] + now[IN, IN]) + v_var * hq * hq
-    floor += tun.q_speed * hq**3 / 3.0 + speed2 * tun.q_turn * hq**5 / 20.0
-    a, b, d = float(ph[0, 0]), float(ph[0, 1]), float(ph[1, 1])
-    lam_min = 0.5 * (a + d) - math.hypot(0.5 * (a - d), b)
+    floor = _floor_m2(track, track.mixed_covariance(), float(xm[IVE]), float(xm[IVN]), hq)
+    pee, pen, pnn = float(ph[0, 0]), float(ph[0, 1]), float(ph[1, 1])
+    lam_min = 0.5 * (pee + pnn) - math.hypot(0.5 * (pee - pnn), pen)
     if lam_min < floor:
         ph += (floor - lam_min) * np.eye(2)
-    pos = np.array([xm[IE], xm[IN], zf[0]])
-    vel = np.array([xm[IVE], xm[IVN], zf[1]])
-    pos_cov = np.zeros((3, 3))
-    pos_cov[:2, :2] = pm[IE : IN + 1, IE : IN + 1]
-    pos_cov[2, 2] = pz[0, 0]
-    vel_cov = np.zeros((3, 3))
-    vel_cov[:2, :2] = pm[IVE : IVN + 1, IVE : IVN + 1]
-    vel_cov[2, 2] = pz[1, 1]
-    speed = math.hypot(vel[0], vel[1])
+    pee, pen, pnn = float(ph[0, 0]), 0.5 * float(ph[0, 1] + ph[1, 0]), float(ph[1, 1])
+    vel = (float(pm[IVE, IVE]), 0.5 * float(pm[IVE, IVN] + pm[IVN, IVE]), float(pm[IVN, IVN]))
+    mean = (float(xm[IE]), float(xm[IN]), float(xm[IVE]), float(xm[IVN]))
+    return _prediction(track, t_s, mean, (pee, pen, pnn), vel, h)
+
+
+def _forecast_from_record(
+    track: ImmTrack, t_s: float, h_s: float, wts: Array, mse_m2: float
+) -> TargetPrediction:
+    """The fast path, where the horizon has a record: the models' means alone, mixed, and the
+    record's squared error (plus the estimate's own variance) as an isotropic covariance,
+    floored as the full path is. The velocity's covariance is the estimate's, grown by the
+    floor's walk. Behind the track every model runs back at its velocity."""
+    e = n = ve = vn = tot = 0.0
+    rows = track.x_list()
+    for j, wj in enumerate(wts.tolist()):
+        if abs(wj) <= 1e-4:
+            continue
+        if j == len(track.models):  # the drift forecast
+            xd = track.mean
+            vde, vdn = (float(v) for v in track.drift_velocity())
+            fe, fn, fve, fvn = xd[IE] + h_s * vde, xd[IN] + h_s * vdn, vde, vdn
+        elif h_s < 0.0:  # behind the track: back at the model's velocity
+            xj = rows[j]
+            fe, fn, fve, fvn = xj[IE] + h_s * xj[IVE], xj[IN] + h_s * xj[IVN], xj[IVE], xj[IVN]
+        else:
+            fe, fn, fve, fvn = mean_forecast(track.models[j], rows[j], h_s)
+        e += wj * fe
+        n += wj * fn
+        ve += wj * fve
+        vn += wj * fvn
+        tot += wj
+    e, n, ve, vn = e / tot, n / tot, ve / tot, vn / tot
+    hq = max(h_s, 0.0)
+    now = track.mixed_covariance()
+    var = 0.5 * (mse_m2 + float(now[IE, IE] + now[IN, IN]))
+    var = max(var, _floor_m2(track, now, ve, vn, hq))
+    grow = track.tun.q_speed * hq
+    pv = (float(now[IVE, IVE]) + grow, float(now[IVE, IVN]), float(now[IVN, IVN]) + grow)
+    return _prediction(track, t_s, (e, n, ve, vn), (var, 0.0, var), pv, h_s)
+
+
+def _floor_m2(track: ImmTrack, now: Array, ve: float, vn: float, h_s: float) -> float:
+    """Per-axis variance floor: eq. 4.1's random walks from the estimate (the EKF's q_speed
+    along the track, q_turn across it). A record is of a target that was seen; a target unseen
+    for long must still be held (target.max_predict_std_m) as soon as with the EKF."""
+    tun = track.tun
+    v_var = 0.5 * float(now[IVE, IVE] + now[IVN, IVN])
+    floor = 0.5 * float(now[IE, IE] + now[IN, IN]) + v_var * h_s * h_s
+    return floor + tun.q_speed * h_s**3 / 3.0 + (ve * ve + vn * vn) * tun.q_turn * h_s**5 / 20.0
+
+
+def _vertical(track: ImmTrack, h_s: float) -> tuple[float, float, float, float]:
+    """(up, climb, their variances) ``h_s`` ahead: the vertical filter's forecast, a climb rate
+    within noise of zero shrunk towards level flight as the EKF does (``climb_shrink_sigma``),
+    its squared bias joining the variance; no process noise backwards."""
+    u, c = float(track.z[0]), float(track.z[1])
+    puu, puc, pcc = float(track.pz[0, 0]), float(track.pz[0, 1]), float(track.pz[1, 1])
+    shrunk = shrink(c, pcc, track.tun.climb_shrink_sigma)
+    pcc += (c - shrunk) ** 2
+    hq = max(h_s, 0.0)
+    q = track.tun.q_climb
+    up = u + h_s * shrunk
+    var_up = puu + 2.0 * h_s * puc + h_s * h_s * pcc + q * hq**3 / 3.0
+    return up, shrunk, var_up, pcc + q * hq
+
+
+def _prediction(
+    track: ImmTrack,
+    t_s: float,
+    mean: tuple[float, float, float, float],
+    pos_h: tuple[float, float, float],
+    vel_h: tuple[float, float, float],
+    h_s: float,
+) -> TargetPrediction:
+    """The prediction from the horizontal (e, n, ve, vn), its position and velocity
+    covariances (ee, en, nn) and the vertical filter ``h_s`` ahead."""
+    e, n, ve, vn = mean
+    up, climb, var_up, var_climb = _vertical(track, h_s)
+    pee, pen, pnn = pos_h
+    vee, ven, vnn = vel_h
+    speed = math.hypot(ve, vn)
     if speed > 0.0:
-        u = vel[:2] / speed
-        speed_var = float(u @ vel_cov[:2, :2] @ u)
+        ue, un = ve / speed, vn / speed
+        speed_var = ue * ue * vee + 2.0 * ue * un * ven + un * un * vnn
     else:
-        speed_var = float(np.trace(vel_cov[:2, :2]))
+        speed_var = vee + vnn
     speed_std = math.sqrt(max(speed_var, 0.0))
     return TargetPrediction(
         t_s=t_s,
-        pos_enu_m=pos,
-        vel_enu_m_s=vel,
-        pos_cov_m2=0.5 * (pos_cov + pos_cov.T),
-        vel_cov_m2_s2=0.5 * (vel_cov + vel_cov.T),
+        pos_enu_m=np.array([e, n, up]),
+        vel_enu_m_s=np.array([ve, vn, climb]),
+        pos_cov_m2=np.array([[pee, pen, 0.0], [pen, pnn, 0.0], [0.0, 0.0, var_up]]),
+        vel_cov_m2_s2=np.array([[vee, ven, 0.0], [ven, vnn, 0.0], [0.0, 0.0, var_climb]]),
         speed_m_s=speed,
         speed_std_m_s=speed_std,
-        heading_rad=math.atan2(vel[1], vel[0]),
+        heading_rad=math.atan2(vn, ve),
         turn_rate_rad_s=float(track.mu @ track.x[:, IW]),
         heading_known=speed > max(track.tun.speed_stop_m_s, 2.0 * speed_std),
     )

@@ -27,6 +27,7 @@ from companion.estimation.imm_models import (
     PINNED_VAR,
     ImmModel,
     keep_mask,
+    mean_forecast,
     position_forecasts,
     transition,
     transition_matrix,
@@ -126,6 +127,17 @@ def test_position_forecasts_are_the_transition_means(name: str) -> None:
         hs = np.array(SKILL_HORIZONS_S)
         want = np.array([transition(model, x, float(h))[0][:2] for h in hs])
         assert np.allclose(position_forecasts(model, x, hs), want, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", [m.name for m in DEFAULT_MODELS])
+def test_the_scalar_mean_forecast_is_the_transition_mean(name: str) -> None:
+    """The forecast's fast path (mean_forecast) against the full one (transition)."""
+    model = BY_NAME[name]
+    for x in (state(model), state(model, ae=-3.0, an=-1.5), state(model, w=-0.3, wd=-0.02)):
+        x = x * keep_mask(model)
+        for h in (0.0, 0.2, 3.3, 7.0, 45.0):
+            want = transition(model, x, h)[0][[IE, IN, IVE, IVN]]
+            assert np.allclose(mean_forecast(model, x, h), want, atol=1e-9), (name, h)
 
 
 @pytest.mark.parametrize("name", [m.name for m in DEFAULT_MODELS])
