@@ -202,13 +202,17 @@ class ConstantVelocityKf:
 @dataclass
 class Errors:
     sq: dict[float, list[float]]
+    nees: dict[float, list[float]]  # e^T P^-1 e of the forecast (3 dof), where P is given
 
     @classmethod
     def empty(cls) -> Errors:
-        return cls({h: [] for h in HORIZONS_S})
+        return cls({h: [] for h in HORIZONS_S}, {h: [] for h in HORIZONS_S})
 
     def rms(self, h: float) -> float:
         return math.sqrt(float(np.mean(self.sq[h])))
+
+    def mean_nees(self, h: float) -> float:
+        return float(np.mean(self.nees[h]))
 
 
 def run_scenario(
@@ -242,8 +246,10 @@ def run_scenario(
             for h in HORIZONS_S:
                 truth_h = truth[k + lag[h]]
                 for m, est in ests.items():
-                    err = est.predict(t + h).pos_enu_m - truth_h
+                    pred = est.predict(t + h)
+                    err = pred.pos_enu_m - truth_h
                     ours[m].sq[h].append(float(err @ err))
+                    ours[m].nees[h].append(float(err @ np.linalg.solve(pred.pos_cov_m2, err)))
                 for q, f in cv.items():
                     cvs[q].sq[h].append(float(np.sum((f.predict(t + h) - truth_h) ** 2)))
     return ours, cvs
@@ -385,6 +391,13 @@ def main() -> None:
         cells.append("cv option " + "/".join(f"{ours['cv'].rms(h):5.1f}" for h in HORIZONS_S))
         print(" | ".join(cells))
     print(f"IMM bar met on every family: {'yes' if met_all else 'NO'}")
+    print("mean forecast NEES (3 dof: 3 is consistent, above overconfident) at h = 5/10/20/60 s:")
+    for name, (ours, _) in results.items():
+        cells = [
+            f"{m} " + "/".join(f"{ours[m].mean_nees(h):5.2f}" for h in HORIZONS_S)
+            for m in ("ekf", "imm")
+        ]
+        print(f"  {name:14s} " + " | ".join(cells))
     print("CV tuned per scenario (its most favourable q at h = 10 s), for reference:")
     for name, (ours, cvs) in results.items():
         q_best = min(CV_Q_GRID, key=lambda q: cvs[q].rms(10.0))

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from companion import validation
-from companion.estimation import chi2, imm_track
+from companion.estimation import chi2, imm_forecast
 from companion.estimation import dubins_model as dm
 from companion.estimation.imm_models import DEFAULT_MODELS, ImmModel
 from companion.estimation.imm_track import ImmTrack
@@ -293,7 +293,7 @@ class TargetEstimator:
         if t < track.t_s - PREDICT_BACK_S:
             raise ValueError(f"t_s must be >= last_update_t_s ({track.t_s!r}), got {t_s!r}")
         if isinstance(track, ImmTrack):
-            return imm_track.forecast(track, t)
+            return imm_forecast.forecast(track, t)
         return forecast(track, t)
 
 

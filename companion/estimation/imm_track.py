@@ -13,8 +13,7 @@ hostile-input checks are the estimator's, for every model. A sample is used when
 expects it best passes it through the chi-square gate (a manoeuvre the quiet models do not
 expect is inside the agile models' gates); a refused sample leaves no trace.
 
-The forecast mixes the models' forecasts with the weights ``forecast_skill`` gives at that
-horizon; it never takes the most probable model alone.
+Its forecast is ``imm_forecast``'s.
 """
 
 from __future__ import annotations
@@ -28,7 +27,6 @@ from numpy.typing import NDArray
 from companion.estimation.forecast_skill import ForecastSkill
 from companion.estimation.imm_models import (
     DIM,
-    DRIFT_MODEL,
     IAE,
     IAN,
     IE,
@@ -40,17 +38,17 @@ from companion.estimation.imm_models import (
     PINNED_VAR,
     ImmModel,
     keep_mask,
-    mean_forecast,
     position_forecasts,
     transition,
     transition_matrix,
 )
-from companion.estimation.prediction import TargetPrediction, shrink
 from companion.estimation.track import Tuning
 
 Array = NDArray[np.float64]
 
 _LOG_2PI = math.log(2.0 * math.pi)
+# The drift forecast: the mixed position moving at its mean velocity over the last 30 s (a
+# weaving road's direction), once the trail spans 5 s (before, the mixed velocity).
 DRIFT_WINDOW_S = 30.0
 DRIFT_MIN_S = 5.0
 PROBABILITY_FLOOR = 1e-6  # no model is ever ruled out: it must be able to take over
@@ -261,157 +259,3 @@ def vertical_forecast(z: Array, pz: Array, q_climb: float, h_s: float) -> tuple[
     f = np.array([[1.0, h_s], [0.0, 1.0]])
     q = q_climb * np.array([[hq**3 / 3.0, hq * hq / 2.0], [hq * hq / 2.0, hq]])
     return f @ z, f @ pz @ f.T + q
-
-
-def _straight(x: Array, h_s: float) -> tuple[Array, Array, Array]:
-    """(mean, F, Q = 0) at constant velocity over ``h_s`` (backwards for h_s < 0)."""
-    f = np.eye(DIM)
-    f[IE, IVE] = f[IN, IVN] = h_s
-    return f @ x, f, np.zeros((DIM, DIM))
-
-
-def forecast(track: ImmTrack, t_s: float) -> TargetPrediction:
-    """The models' forecasts at ``t_s`` mixed with the weights they earned at that horizon.
-
-    Where the horizon has a record (``_forecast_from_record``) the covariance is the record's
-    squared error; before it, the mixture's, sum_j |w_j| (P_j + d_j d_j^T) / sum_j |w_j| with
-    d_j the model's offset from the mixed mean. Either is floored by eq. 4.1's random walks
-    (``_floor_m2``). Behind the track (``PREDICT_BACK_S``) the models run back at their
-    velocity, with no process noise.
-    """
-    h = t_s - track.t_s
-    hq = max(h, 0.0)
-    probs = track.probabilities()
-    wts = track.skill.weights(hq, probs)
-    mse = track.skill.expected_mse_m2(hq, probs)
-    if mse is not None:
-        return _forecast_from_record(track, t_s, h, wts, mse)
-    used = np.flatnonzero(np.abs(wts) > 1e-4)
-    wu = wts[used] / wts[used].sum()
-    m = len(track.models)
-    parts = []
-    for j in used:
-        if j == m:  # the drift forecast: the mixed state moving at the trail's mean velocity
-            xd = track.mean
-            xd[IVE : IVN + 1] = track.drift_velocity()
-            xd[IW:] = 0.0
-            parts.append(transition(DRIFT_MODEL, xd, hq) if h >= 0.0 else _straight(xd, h))
-        elif h >= 0.0:
-            parts.append(transition(track.models[j], track.x[j], h))
-        else:
-            parts.append(_straight(track.x[j], h))
-    xs, fs, qs = zip(*parts, strict=True)
-    xa = np.array(xs)
-    f = np.array(fs)
-    p_used = np.array([track.p[j] if j < m else track.mixed_covariance() for j in used])
-    pa = f @ p_used @ f.transpose(0, 2, 1) + np.array(qs)
-    xm = wu @ xa
-    d = xa - xm
-    aw = np.abs(wu) / np.abs(wu).sum()
-    pm = np.einsum("j,jab->ab", aw, pa) + np.einsum("j,ja,jb->ab", aw, d, d)
-    ph = pm[IE : IN + 1, IE : IN + 1]
-    floor = _floor_m2(track, track.mixed_covariance(), float(xm[IVE]), float(xm[IVN]), hq)
-    pee, pen, pnn = float(ph[0, 0]), float(ph[0, 1]), float(ph[1, 1])
-    lam_min = 0.5 * (pee + pnn) - math.hypot(0.5 * (pee - pnn), pen)
-    if lam_min < floor:
-        ph += (floor - lam_min) * np.eye(2)
-    pee, pen, pnn = float(ph[0, 0]), 0.5 * float(ph[0, 1] + ph[1, 0]), float(ph[1, 1])
-    vel = (float(pm[IVE, IVE]), 0.5 * float(pm[IVE, IVN] + pm[IVN, IVE]), float(pm[IVN, IVN]))
-    mean = (float(xm[IE]), float(xm[IN]), float(xm[IVE]), float(xm[IVN]))
-    return _prediction(track, t_s, mean, (pee, pen, pnn), vel, h)
-
-
-def _forecast_from_record(
-    track: ImmTrack, t_s: float, h_s: float, wts: Array, mse_m2: float
-) -> TargetPrediction:
-    """The fast path, where the horizon has a record: the models' means alone, mixed, and the
-    record's squared error (plus the estimate's own variance) as an isotropic covariance,
-    floored as the full path is. The velocity's covariance is the estimate's, grown by the
-    floor's walk. Behind the track every model runs back at its velocity."""
-    e = n = ve = vn = tot = 0.0
-    rows = track.x_list()
-    for j, wj in enumerate(wts.tolist()):
-        if abs(wj) <= 1e-4:
-            continue
-        if j == len(track.models):  # the drift forecast
-            xd = track.mean
-            vde, vdn = (float(v) for v in track.drift_velocity())
-            fe, fn, fve, fvn = xd[IE] + h_s * vde, xd[IN] + h_s * vdn, vde, vdn
-        elif h_s < 0.0:  # behind the track: back at the model's velocity
-            xj = rows[j]
-            fe, fn, fve, fvn = xj[IE] + h_s * xj[IVE], xj[IN] + h_s * xj[IVN], xj[IVE], xj[IVN]
-        else:
-            fe, fn, fve, fvn = mean_forecast(track.models[j], rows[j], h_s)
-        e += wj * fe
-        n += wj * fn
-        ve += wj * fve
-        vn += wj * fvn
-        tot += wj
-    e, n, ve, vn = e / tot, n / tot, ve / tot, vn / tot
-    hq = max(h_s, 0.0)
-    now = track.mixed_covariance()
-    var = 0.5 * (mse_m2 + float(now[IE, IE] + now[IN, IN]))
-    var = max(var, _floor_m2(track, now, ve, vn, hq))
-    grow = track.tun.q_speed * hq
-    pv = (float(now[IVE, IVE]) + grow, float(now[IVE, IVN]), float(now[IVN, IVN]) + grow)
-    return _prediction(track, t_s, (e, n, ve, vn), (var, 0.0, var), pv, h_s)
-
-
-def _floor_m2(track: ImmTrack, now: Array, ve: float, vn: float, h_s: float) -> float:
-    """Per-axis variance floor: eq. 4.1's random walks from the estimate (the EKF's q_speed
-    along the track, q_turn across it). A record is of a target that was seen; a target unseen
-    for long must still be held (target.max_predict_std_m) as soon as with the EKF."""
-    tun = track.tun
-    v_var = 0.5 * float(now[IVE, IVE] + now[IVN, IVN])
-    floor = 0.5 * float(now[IE, IE] + now[IN, IN]) + v_var * h_s * h_s
-    return floor + tun.q_speed * h_s**3 / 3.0 + (ve * ve + vn * vn) * tun.q_turn * h_s**5 / 20.0
-
-
-def _vertical(track: ImmTrack, h_s: float) -> tuple[float, float, float, float]:
-    """(up, climb, their variances) ``h_s`` ahead: the vertical filter's forecast, a climb rate
-    within noise of zero shrunk towards level flight as the EKF does (``climb_shrink_sigma``),
-    its squared bias joining the variance; no process noise backwards."""
-    u, c = float(track.z[0]), float(track.z[1])
-    puu, puc, pcc = float(track.pz[0, 0]), float(track.pz[0, 1]), float(track.pz[1, 1])
-    shrunk = shrink(c, pcc, track.tun.climb_shrink_sigma)
-    pcc += (c - shrunk) ** 2
-    hq = max(h_s, 0.0)
-    q = track.tun.q_climb
-    up = u + h_s * shrunk
-    var_up = puu + 2.0 * h_s * puc + h_s * h_s * pcc + q * hq**3 / 3.0
-    return up, shrunk, var_up, pcc + q * hq
-
-
-def _prediction(
-    track: ImmTrack,
-    t_s: float,
-    mean: tuple[float, float, float, float],
-    pos_h: tuple[float, float, float],
-    vel_h: tuple[float, float, float],
-    h_s: float,
-) -> TargetPrediction:
-    """The prediction from the horizontal (e, n, ve, vn), its position and velocity
-    covariances (ee, en, nn) and the vertical filter ``h_s`` ahead."""
-    e, n, ve, vn = mean
-    up, climb, var_up, var_climb = _vertical(track, h_s)
-    pee, pen, pnn = pos_h
-    vee, ven, vnn = vel_h
-    speed = math.hypot(ve, vn)
-    if speed > 0.0:
-        ue, un = ve / speed, vn / speed
-        speed_var = ue * ue * vee + 2.0 * ue * un * ven + un * un * vnn
-    else:
-        speed_var = vee + vnn
-    speed_std = math.sqrt(max(speed_var, 0.0))
-    return TargetPrediction(
-        t_s=t_s,
-        pos_enu_m=np.array([e, n, up]),
-        vel_enu_m_s=np.array([ve, vn, climb]),
-        pos_cov_m2=np.array([[pee, pen, 0.0], [pen, pnn, 0.0], [0.0, 0.0, var_up]]),
-        vel_cov_m2_s2=np.array([[vee, ven, 0.0], [ven, vnn, 0.0], [0.0, 0.0, var_climb]]),
-        speed_m_s=speed,
-        speed_std_m_s=speed_std,
-        heading_rad=math.atan2(vn, ve),
-        turn_rate_rad_s=float(track.mu @ track.x[:, IW]),
-        heading_known=speed > max(track.tun.speed_stop_m_s, 2.0 * speed_std),
-    )
