@@ -12,7 +12,9 @@ Ramanathan), shrunk towards the model probabilities: w minimises w^T S w + lam |
 sum(w) = 1, lam = ``SKILL_RIDGE`` x the mean squared error. With no record they are the
 probabilities, the textbook IMM forecast; a weight may be negative, a model erring the same way
 as a better one used against it. Between 0 s (the probabilities) and the scored horizons the
-weights are interpolated in log h.
+weights are interpolated in log h. The record also gives the combination's expected squared
+error (``expected_mse_m2``), the forecast's covariance (``imm_forecast``). A young record is a
+plain mean of its scores; forgetting starts once it holds more than 1 / (1 - e^(-0.5 / 60)).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ Array = NDArray[np.float64]
 SKILL_HORIZONS_S = (5.0, 10.0, 20.0, 40.0, 60.0)
 SKILL_STRIDE_S = 0.5  # a forecast is filed for scoring at most this often
 SKILL_FORGET_S = 60.0  # time constant of the scores' forgetting
-BORROW_ABOVE_S = 20.0
+BORROW_ABOVE_S = 20.0  # a horizon above this borrows the next shorter one's weights until scored
 SKILL_MIN_SCORES = 10  # fewer scores at a horizon: the probabilities are used there
 REGIME_MIN_MASS = 5.0  # a regime's record is used once it holds this many (soft) scores
 SKILL_RIDGE = 0.15  # shrinkage towards the probabilities, in units of the mean squared error

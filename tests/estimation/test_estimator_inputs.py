@@ -75,7 +75,9 @@ def test_first_sample_initialises_and_rejections_start_at_zero(model: str) -> No
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 @pytest.mark.parametrize("field", ["t", "e", "n", "u", "ve", "vn", "vu"])
-def test_non_finite_fields_are_refused_counted_and_harmless(field: str, bad: float, model: str) -> None:
+def test_non_finite_fields_are_refused_counted_and_harmless(
+    field: str, bad: float, model: str
+) -> None:
     est, t_last = driven(model, 5.0)
     snap = snapshot(est)
     t = t_last + 0.2
@@ -181,7 +183,9 @@ def test_out_of_order_samples_are_refused_then_the_stream_continues(model: str) 
 @pytest.mark.parametrize(
     ("t_late", "reason"), [(5.0, "out_of_order"), (2.0, "backwards_candidate")]
 )
-def test_refused_samples_and_one_late_one_leave_the_track_alone(t_late: float, reason: str, model: str) -> None:
+def test_refused_samples_and_one_late_one_leave_the_track_alone(
+    t_late: float, reason: str, model: str
+) -> None:
     """Issue 11: a steady track to 10 s; NaN, inf and a 1.5 km outlier stamped 10.2 s (all
     refused); then one delayed sample. Before the fix the outlier became the newest time, the
     5.0 s sample was 5.2 s behind it, and the track was thrown away for that one sample."""
@@ -237,7 +241,9 @@ def test_a_source_reboot_resets_after_a_run_on_the_new_clock(model: str) -> None
 
 
 def test_a_run_of_slightly_older_samples_is_a_reboot_too(model: str) -> None:
-    est, t_last = driven(model, 20.0, backwards_reset_s=5.0, glitch_reset_s=3.0, glitch_reset_samples=5)
+    est, t_last = driven(
+        model, 20.0, backwards_reset_s=5.0, glitch_reset_s=3.0, glitch_reset_samples=5
+    )
     t0 = t_last - 4.8  # a restart a little behind: within backwards_reset_s all the way
     for k in range(15):
         assert not est.update(t0 + 0.2 * k, road(t_last))
@@ -248,7 +254,9 @@ def test_a_run_of_slightly_older_samples_is_a_reboot_too(model: str) -> None:
 
 
 @pytest.mark.parametrize("old_per_new", [1, 3])
-def test_old_stamps_interleaved_with_the_live_stream_never_reset(old_per_new: int, model: str) -> None:
+def test_old_stamps_interleaved_with_the_live_stream_never_reset(
+    old_per_new: int, model: str
+) -> None:
     """A replay of the track 20 s late (it agrees with itself) interleaved with the live stream:
     every live sample shows the current clock alive, so the replay never gets its run."""
     rng = np.random.default_rng(8)
