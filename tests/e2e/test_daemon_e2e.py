@@ -289,9 +289,10 @@ def test_straight_convoy_at_20_percent_of_airspeed(
         assert rms <= 0.1 * radius
 
 
-@pytest.mark.parametrize("model", ["ekf", "imm"])
+@pytest.mark.parametrize("model", ["ekf"])
 def test_turning_road(tmp_path: Path, model: str) -> None:
-    """Also with the IMM target model (issue 12 §1): bench_convoy_models flies every model."""
+    """With the paper's EKF: every other case flies the default target model, the IMM (issue
+    12 §1); bench_convoy_models flies each model on three convoys."""
     res = fly(tmp_path, "ap_turning_road.yaml", "ardupilot_hale_time_optimal_rates.yaml", 115.0,
               guidance={"radius": "auto"}, target={"model": model})  # fmt: skip
     radius, mean, rms, worst = _moving_figures(res, settle_s=50.0)
