@@ -6,10 +6,10 @@ truth for h = 5, 10, 20, 60 s, from every sample after a 10 s warm-up, for ``tar
 ekf, imm and cv, beside the bench's own constant-velocity (CV) Kalman filter on the same
 samples (its acceleration PSD tuned once for all targets, from a grid, to minimise its summed
 RMS at h = 10 s, as the estimators' defaults were). Issue 12 §1's bar: the IMM within 0.9 x
-the better of that CV and the EKF on every family at 5, 10 and 20 s. The IMM was tuned on seeds
-0-7; ``--seed-base 100`` runs seeds it never saw. Then the consistency: NEES over 100 runs of a
-target that moves exactly as the EKF's noise model says, and the cost per ``update`` /
-``predict`` call.
+the better of that CV and the EKF on every family at 5, 10 and 20 s. The IMM was tuned on
+seeds 0-7; ``--seed-base 100`` runs seeds it was not tuned on. Then the consistency: NEES over
+100 runs of a target that moves exactly as the EKF's noise model says, and the cost per
+``update`` / ``predict`` call.
 
     .venv/bin/python bench/bench_estimator.py [--seeds 20] [--seed-base 0] [--nees-runs 100]
 """
