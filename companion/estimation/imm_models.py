@@ -299,33 +299,6 @@ def mean_forecast(
 
 
 def position_forecasts(model: ImmModel, x: Array, horizons_s: Array) -> Array:
-    """The model's mean horizontal position at each (ascending) horizon, (len(horizons_s), 2)."""
-    e, n, ve, vn, w = (float(v) for v in x[:5])
-    if model.kind == "cv" or (model.kind == "ct" and w == 0.0):
-        return np.column_stack([e + horizons_s * ve, n + horizons_s * vn])
-    if model.kind == "stop":
-        g = model.stop_tau_s * (1.0 - np.exp(-horizons_s / model.stop_tau_s))
-        return np.column_stack([e + g * ve, n + g * vn])
-    if model.kind == "ca":
-        ae, an = float(x[IAE]), float(x[IAN])
-        ta = np.minimum(horizons_s, accel_time_s(model, x, float(horizons_s[-1])))
-        reach = horizons_s * 0.0 + 0.5 * ta * ta + ta * (horizons_s - ta)
-        return np.column_stack([e + horizons_s * ve + reach * ae, n + horizons_s * vn + reach * an])
-    if model.kind == "ct":
-        a = w * horizons_s
-        s_h, c_h = np.sin(a) / w, (1.0 - np.cos(a)) / w  # h S(a), h C(a)
-        return np.column_stack([e + s_h * ve - c_h * vn, n + c_h * ve + s_h * vn])
-    # cta: the ramp flown once, then an exact arc at the final rate to each horizon.
-    out = np.empty((len(horizons_s), 2))
-    wd = float(x[IWD])
-    t = 0.0
-    for k, h in enumerate(horizons_s):
-        ramp_end = min(float(h), model.ramp_s)
-        while t < ramp_end - 1e-12:
-            d = min(RAMP_STEP_S, ramp_end - t)
-            e, n, ve, vn = _arc_mean(e, n, ve, vn, w + 0.5 * wd * d, d)
-            w += wd * d
-            t += d
-        pe, pn, _, _ = _arc_mean(e, n, ve, vn, w, float(h) - t)
-        out[k] = pe, pn
-    return out
+    """The model's mean horizontal position at each horizon, (len(horizons_s), 2)."""
+    xl = x.tolist()
+    return np.array([mean_forecast(model, xl, float(h))[:2] for h in horizons_s])
