@@ -2,8 +2,9 @@
 
 The law (eq. 2.4, or eq. 2.9-2.11 in 3D) is flown forward from the given state, in nondimensional
 scalar arithmetic, until the vehicle is within ``eps_m`` of the circle: | |(x, y)| - R | < eps
-(3D: and |altitude| < eps). The crossing inside the last step is interpolated linearly. Returns
-math.inf if it does not happen within ``horizon_s``; 0.0 if the start is already inside the band.
+(3D: and |altitude| < eps). The crossing inside the last step is interpolated (2D linearly, 3D on
+cubic Hermites). Returns math.inf if it does not happen within ``horizon_s``; 0.0 if the start is
+already inside the band.
 
 2D: the control is held over each step and the step is an exact circular arc. Steps are ``dt_s``
 where the control varies. Where eq. 2.4's k-bar is exactly constant (x_bar <= -eps, or x_bar >= 0
@@ -19,24 +20,31 @@ through tanh, yaw through k-bar's transition while x_bar1 slides on it), so expl
 group (RKMK) or not, are held to ~0.2 time units by stability, not accuracy. Each step holds the
 mean over the step of each channel's linearised closed loop, k_i(t) = k_i + d_i (e^(j_i t) - 1) /
 j_i + drift (an exponential integrator: phi2 and phi3 of h j_i; d_i = dk_i/dt, j_i its part
-through u_i, the drift measured over the previous step), and flies it exactly: SO(3)'s
-exponential map and left Jacobian, with the second-order Magnus term h^3 / 12 [A, A'] of the
-twist (u, e1). That is second order also where a channel is stiff, and g stays a unit vector.
-The local error (the held mean's error, from k at the step's end, in rad) is held below
-``tol_rad`` by step-size control; a step is never longer than the earliest time the band can be
-entered (speed 1, |z''| and -rho'' at most the velocity's turn rate), but may be dt_s there, and
-may shrink to STEP_FLOOR dt_s where k-bar switches within a step far out.
+through u_i, the drift measured over the previous step, yaw's extrapolated to this one), and
+flies it exactly: SO(3)'s exponential map and left Jacobian, with the second-order Magnus term
+h^3 / 12 [A, A'] of the twist (u, e1). That is second order also where a channel is stiff, and g
+stays a unit vector. The local error (the held mean's error, from k at the step's end, in rad)
+is held below ``tol_rad`` by a PI step-size controller, and may shrink a step to STEP_FLOOR dt_s
+where k-bar switches within a step far out.
+Band guard: each step is the exact flow of a constant twist, whose derivatives are bounded
+(|X^(k)| <= |omega|^(k-1) |nu|), so z and rho^2 stay within a known distance of their cubic
+Hermite interpolants between the step's ends; a step that these bounds cannot keep out of the
+band is cut to the earliest time the band can be entered (_band_reach_nd), but dt_s there. So a
+band entered and left within a step is never missed, and steps run through the approach to the
+band at the accuracy's length instead of shrinking to the distance left (Zeno-like, ~10 steps).
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import math
 
+import numpy as np
 from numpy.typing import ArrayLike
 
-from companion.geometry.so3 import rodrigues_coefficients
 from companion.guidance.lyapunov2d import kbar_nd, law_2d
-from companion.guidance.lyapunov3d import Law3D, _checked_state, law_3d
+from companion.guidance.lyapunov3d import ROTATION_TOL, Law3D, _checked_state, law_3d
 from companion.validation import finite, positive
 
 # Step control (nondimensional): where the control varies, a step may grow past dt_s only while
@@ -45,10 +53,21 @@ from companion.validation import finite, positive
 DU_TOL = 0.01
 H_CAP = 0.1
 # 3D: local error allowed per step, in rad of attitude (the held control's error x the step).
-TOL_RAD = 3e-4
+# 2e-3: with the PI controller and yaw's extrapolated drift (below) ~60 steps a call, and t*
+# within 0.2 s median, 0.8 s worst of DOP853 (time_to_band_3d; 2.5e-3: 7 % fewer steps, 1 s
+# worst); the fixed-gain controller took ~90 steps at 3e-4 for 0.08 s and 0.3 s, and was off
+# by 1.5 s at 1e-3.
+TOL_RAD = 2e-3
 # ... which may shorten a step down to this fraction of dt_s (far out, k-bar switches within
 # 0.05 r_min / V: x_bar1 runs at up to 1 + |X| u3).
 STEP_FLOOR = 0.01
+# Step-size controller (PI, Gustafsson): with the previous error in it the sequence is smooth,
+# which takes rejected steps from 15 to 6 per call and keeps each step's drift, measured on the
+# previous step, a good guess (t*'s median error fell sevenfold at the same tol).
+STEP_SAFETY = 0.9
+STEP_KI = 0.2
+STEP_KP = 0.1
+STEP_GROWTH = 4.0
 
 
 def _sinc(x: float) -> float:
@@ -192,6 +211,75 @@ def _band_reach_nd(
     return max(t_z, t_rho)
 
 
+def _cubic_range(f0: float, s0: float, f1: float, s1: float) -> tuple[float, float]:
+    """(min, max) over u in [0, 1] of the cubic with values f0, f1 and slopes s0, s1 at 0, 1."""
+    c = 3.0 * (f1 - f0) - 2.0 * s0 - s1
+    d = 2.0 * (f0 - f1) + s0 + s1
+    lo, hi = min(f0, f1), max(f0, f1)
+    # stationary points: s0 + 2 c u + 3 d u^2 = 0
+    if d != 0.0:
+        disc = c * c - 3.0 * d * s0
+        if disc > 0.0:
+            r = math.sqrt(disc)
+            for u in ((-c - r) / (3.0 * d), (-c + r) / (3.0 * d)):
+                if 0.0 < u < 1.0:
+                    f = f0 + u * (s0 + u * (c + u * d))
+                    lo, hi = min(lo, f), max(hi, f)
+    elif c != 0.0:
+        u = -0.5 * s0 / c
+        if 0.0 < u < 1.0:
+            f = f0 + u * (s0 + u * c)
+            lo, hi = min(lo, f), max(hi, f)
+    return lo, hi
+
+
+def _hermite_entry(
+    h: float,
+    a: tuple[float, float, float, float],
+    b: tuple[float, float, float, float],
+    eps: float,
+) -> float:
+    """Time within a step of length h at which max(|a|, |b|) falls to eps (a = rho - R_c, b = z).
+
+    a and b, given as (value, slope) at the step's start and then at its end, are taken as their
+    cubic Hermite interpolants (steps at the band are up to ~1 time unit: a chord of the band
+    error would be off by a tenth of it). Outside at 0, inside at h: regula falsi (Illinois).
+    """
+    a0, da0, a1, da1 = a
+    b0, db0, b1, db1 = b
+
+    def band(s: float) -> float:
+        u = s / h
+        v = 1.0 - u
+        p0 = v * v * (1.0 + 2.0 * u)  # Hermite basis: values at 0, h; slopes at 0, h
+        p1 = u * u * (3.0 - 2.0 * u)
+        q0 = s * v * v
+        q1 = -s * u * v
+        fa = abs(p0 * a0 + p1 * a1 + q0 * da0 + q1 * da1)
+        fb = abs(p0 * b0 + p1 * b1 + q0 * db0 + q1 * db1)
+        return max(fa, fb) - eps
+
+    lo, hi = 0.0, h
+    f_lo, f_hi = band(lo), band(hi)
+    side = 0
+    for _ in range(40):
+        s = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
+        f = band(s)
+        if f > 0.0:
+            lo, f_lo = s, f
+            if side == 1:
+                f_hi *= 0.5
+            side = 1
+        else:
+            hi, f_hi = s, f
+            if side == -1:
+                f_lo *= 0.5
+            side = -1
+        if hi - lo < 1e-6 * h:
+            break
+    return 0.5 * (lo + hi)
+
+
 def _closed_loop_3d(
     law: Law3D,
     xb: tuple[float, float, float],
@@ -208,15 +296,17 @@ def _closed_loop_3d(
     eps, rc = law.eps_nd, law.circle_nd
     sr, u1m, u2m, a3 = law.sigma * rc, law.u1_nd, law.u2_nd, law.a_nd
     uc = 1.0 / rc
+    x_hi = 0.0 if uc >= 1.0 else eps  # k-bar is u_max from here up (and a up to -eps)
+    out2 = (rc + eps) * (rc + eps)  # the band in rho^2
+    in2 = (rc - eps) * (rc - eps) if rc > eps else -1.0
     x1, x2, x3 = xb
     g1, g2, g3 = g
     w = math.sqrt(1.0 + u2m * u2m)  # bound on the velocity's turn rate, |(k2, k3)|
-    z = g1 * x1 + g2 * x2 + g3 * x3
-    rho = math.sqrt(max(x1 * x1 + x2 * x2 + x3 * x3 - z * z, 0.0))
-    e = max(abs(rho - rc), abs(z))
+    z_s = g1 * x1 + g2 * x2 + g3 * x3
+    rho_s = math.sqrt(max(x1 * x1 + x2 * x2 + x3 * x3 - z_s * z_s, 0.0))
+    e = max(abs(rho_s - rc), abs(z_s))
     if e < eps:
         return 0.0, xb, g
-    reach = _band_reach_nd(x1, g1, z, rho, rc, eps, w)
     th1 = math.tanh(sr * x3 + 2.0 * g2)
     th2 = math.tanh(-2.0 * g1)
     k3, s3 = _kbar_slope_nd(x1, a3, eps, uc)
@@ -224,8 +314,21 @@ def _closed_loop_3d(
     # slow state), measured over the previous step: with it the step is second order also
     # where the channel is stiff (without it, first order there).
     dr1 = dr2 = dr3 = 0.0
+    # Yaw's drift, sliding on k-bar (h j3 down to -10), is the one at the previous step's
+    # middle; it grows steadily as the spiral tightens, so held it lags one-signed and t* came
+    # out early (-0.14 s mean at tol 1e-3, -0.07 s with dd3). dd3 (its slope over the last two
+    # steps, h_p the previous one) takes it to this step's middle. Roll's and pitch's change
+    # within their transients: extrapolated, t* got worse.
+    dd3 = h_p = 0.0
+    # the hot loop's names as locals (a global or attribute lookup costs about an addition)
+    tanh, expm1, sqrt, cbrt = math.tanh, math.expm1, math.sqrt, math.cbrt
+    sin, cos = math.sin, math.cos
+    kbar_slope = _kbar_slope_nd
+    safety, ki, kp, growth = STEP_SAFETY, STEP_KI, STEP_KP, STEP_GROWTH
     h_floor = STEP_FLOOR * h_min
     h = h_min
+    err_p = tol
+    err_lo = 1e-3 * tol  # the PI controller's floor on the error (a step that made none)
     t = 0.0
     while t < t_end:
         # eq. 2.9-2.11; per channel, dk_i/dt along the flow (xb' = e1 + xb x u, g' = g x u)
@@ -239,9 +342,10 @@ def _closed_loop_3d(
         d1 = s1 * (sr * (x1 * k2 - x2 * k1) + 2.0 * (g3 * k1 - g1 * k3))
         d2 = s2 * -2.0 * (g2 * k3 - g3 * k2)
         d3 = s3 * (1.0 + x2 * k3 - x3 * k2)
+        guarded = False  # cut to the band guard's bound: no further band test
+        if h > t_end - t:
+            h = t_end - t
         while True:
-            # never past the band (but dt_s there: the entry is interpolated within dt_s)
-            h = min(h, max(reach, h_min), t_end - t)
             # held control: the mean over the step of k_i(t) = k_i + d_i (e^(j_i t) - 1) / j_i,
             # the channel's linearised closed loop (exponential integrator). j_i is as low as
             # -12 per time unit: an explicit stage (midpoint k_i + h d_i / 2) would be unstable
@@ -253,29 +357,36 @@ def _closed_loop_3d(
                 q1 = 0.5 + z * (1.0 / 6.0 + z * (1.0 / 24.0 + z / 120.0))
                 r1 = 1.0 / 6.0 + z * (1.0 / 24.0 + z * (1.0 / 120.0 + z / 720.0))
             else:
-                z = min(z, 50.0)
-                q1 = (math.expm1(z) / z - 1.0) / z
+                if z > 50.0:
+                    z = 50.0
+                q1 = (expm1(z) / z - 1.0) / z
                 r1 = (q1 - 0.5) / z
             z = h * j2
             if -1e-2 < z < 1e-2:
                 q2 = 0.5 + z * (1.0 / 6.0 + z * (1.0 / 24.0 + z / 120.0))
                 r2 = 1.0 / 6.0 + z * (1.0 / 24.0 + z * (1.0 / 120.0 + z / 720.0))
             else:
-                z = min(z, 50.0)
-                q2 = (math.expm1(z) / z - 1.0) / z
+                if z > 50.0:
+                    z = 50.0
+                q2 = (expm1(z) / z - 1.0) / z
                 r2 = (q2 - 0.5) / z
-            z = h * j3
-            if -1e-2 < z < 1e-2:
-                q3 = 0.5 + z * (1.0 / 6.0 + z * (1.0 / 24.0 + z / 120.0))
-                r3 = 1.0 / 6.0 + z * (1.0 / 24.0 + z * (1.0 / 120.0 + z / 720.0))
+            if s3 == 0.0:  # on k-bar's flat parts (most of the flight) j3 = d3 = 0
+                q3, r3 = 0.5, 1.0 / 6.0
             else:
-                z = min(z, 50.0)
-                q3 = (math.expm1(z) / z - 1.0) / z
-                r3 = (q3 - 0.5) / z
+                z = h * j3
+                if -1e-2 < z < 1e-2:
+                    q3 = 0.5 + z * (1.0 / 6.0 + z * (1.0 / 24.0 + z / 120.0))
+                    r3 = 1.0 / 6.0 + z * (1.0 / 24.0 + z * (1.0 / 120.0 + z / 720.0))
+                else:
+                    if z > 50.0:
+                        z = 50.0
+                    q3 = (expm1(z) / z - 1.0) / z
+                    r3 = (q3 - 0.5) / z
             hh = h * h
+            e3 = dr3 + dd3 * (0.5 * (h_p + h))
             u1 = k1 + h * d1 * q1 + hh * dr1 * r1
             u2 = k2 + h * d2 * q2 + hh * dr2 * r2
-            u3 = k3 + h * d3 * q3 + hh * dr3 * r3
+            u3 = k3 + h * d3 * q3 + hh * e3 * r3
             # Magnus to second order in the control's slope over the step, (u - k) 2 / h: the
             # twist h (u, e1) plus h^3 / 12 [A, A'] (this, not u's mean, is the attitude-to-
             # position coupling that biased t* early)
@@ -285,7 +396,17 @@ def _closed_loop_3d(
             w3 = h * u3 - c * (u1 * k2 - u2 * k1)
             v2, v3 = -c * (u3 - k3), c * (u2 - k2)
             t2 = w1 * w1 + w2 * w2 + w3 * w3
-            ca, cb, cc = rodrigues_coefficients(math.sqrt(t2))
+            # so3.rodrigues_coefficients inlined, in closed form: at small angles b and c lose
+            # relative digits to cancellation but not absolute ones of the map (they multiply
+            # |w|^2), and sin^2 + cos^2 = 1 keeps g a unit vector
+            if t2 < 1e-8:
+                ca, cb, cc = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0
+            else:
+                an = sqrt(t2)
+                sn = sin(an)
+                ca = sn / an
+                cb = (1.0 - cos(an)) / t2
+                cc = (an - sn) / (t2 * an)
             # exact flow of the twist (w, v = (h, v2, v3)): xb <- E^T (xb + Jl(w) v), g <- E^T g,
             # E = exp(hat w)
             c1, c2, c3 = w2 * v3 - w3 * v2, w3 * h - w1 * v3, w1 * v2 - w2 * h
@@ -303,32 +424,177 @@ def _closed_loop_3d(
             # k_i at the step's end against the held control's linear prediction k_i + h (d_i +
             # j_i (u_i - k_i)): the miss is dr_i h^2 / 2, which gives this step's drift; the held
             # mean is off by h^2 phi3 times its change (the error estimate, rad of attitude)
-            n_th1 = math.tanh(sr * n3 + 2.0 * f2)
-            n_th2 = math.tanh(-2.0 * f1)
-            n_k3, n_s3 = _kbar_slope_nd(n1, a3, eps, uc)
-            m1 = 2.0 * (-u1m * n_th1 - k1 - h * (d1 + j1 * (u1 - k1))) / hh
-            m2 = 2.0 * (-u2m * n_th2 - k2 - h * (d2 + j2 * (u2 - k2))) / hh
-            m3 = 2.0 * (n_k3 - k3 - h * (d3 + j3 * (u3 - k3))) / hh
-            err = h * hh * max(abs(m1 - dr1) * r1, abs(m2 - dr2) * r2, abs(m3 - dr3) * r3)
-            if err <= tol or h <= h_floor:
+            n_th1 = tanh(sr * n3 + 2.0 * f2)
+            n_th2 = tanh(-2.0 * f1)
+            if n1 <= -eps:
+                n_k3, n_s3 = a3, 0.0
+            elif n1 >= x_hi:
+                n_k3, n_s3 = 1.0, 0.0
+            else:
+                n_k3, n_s3 = kbar_slope(n1, a3, eps, uc)
+            c = 2.0 / hh
+            m1 = c * (-u1m * n_th1 - k1 - h * (d1 + j1 * (u1 - k1)))
+            m2 = c * (-u2m * n_th2 - k2 - h * (d2 + j2 * (u2 - k2)))
+            m3 = c * (n_k3 - k3 - h * (d3 + j3 * (u3 - k3)))
+            # (conditionals, not max and abs: a builtin call costs several multiplications)
+            err = (m1 - dr1) * r1
+            if err < 0.0:
+                err = -err
+            c = (m2 - dr2) * r2
+            if c < 0.0:
+                c = -c
+            if c > err:
+                err = c
+            c = (m3 - e3) * r3
+            if c < 0.0:
+                c = -c
+            if c > err:
+                err = c
+            err *= h * hh
+            if err > tol and h > h_floor:
+                h = max(h_floor, h * max(0.2, safety * cbrt(tol / err)))
+                continue
+            z = f1 * n1 + f2 * n2 + f3 * n3
+            rho = n1 * n1 + n2 * n2 + n3 * n3 - z * z
+            rho = sqrt(rho) if rho > 0.0 else 0.0
+            e_now = rho - rc if rho > rc else rc - rho
+            if z > e_now:
+                e_now = z
+            elif -z > e_now:
+                e_now = -z
+            if e_now < eps or guarded:
                 break
-            h = max(h_floor, h * max(0.2, 0.9 * (tol / err) ** (1.0 / 3.0)))
-        z = f1 * n1 + f2 * n2 + f3 * n3
-        rho = math.sqrt(max(n1 * n1 + n2 * n2 + n3 * n3 - z * z, 0.0))
-        e_now = max(abs(rho - rc), abs(z))
+            # The band guard. The step's flight is the exact flow of a constant twist: speed
+            # |nu|, nu = (1, v2, v3) / h, and |X^(k)| <= |omega|^(k-1) |nu|, omega = w / h.
+            # (i) |rho'|, |z'| <= |nu|: the band is at least e - eps away from either end.
+            c = e + e_now - 2.0 * eps
+            sp = hh + v2 * v2 + v3 * v3  # (h |nu|)^2
+            if c > 0.0 and c * c >= sp:
+                break
+            sp = sqrt(sp)
+            # (ii) z and rho^2 are within |f''''| h^4 / 384 of their cubic Hermite interpolants
+            # from both ends' values and slopes; with |z''''| <= |omega|^3 |nu| and
+            # |(rho^2)''''| <= 2 |nu| (rho |omega|^3 + 7 |nu| |omega|^2), either one staying
+            # outside its band over the whole step keeps the flight out of C1's band.
+            an = sqrt(t2)
+            gv0 = g1 * h + g2 * v2 + g3 * v3  # h z' at either end (g . nu h)
+            gv1 = f1 * h + f2 * v2 + f3 * v3
+            rz = an * t2 * sp / 384.0
+            lo, hi = _cubic_range(z_s, gv0, z, gv1)
+            if lo - rz >= eps or hi + rz <= -eps:
+                break
+            rho_max = max(rho_s, rho) + 0.5 * sp
+            rr = 2.0 * sp * (rho_max * an * t2 + 7.0 * sp * t2) / 384.0
+            lo, hi = _cubic_range(
+                rho_s * rho_s,
+                2.0 * (x1 * h + x2 * v2 + x3 * v3 - z_s * gv0),
+                rho * rho,
+                2.0 * (n1 * h + n2 * v2 + n3 * v3 - z * gv1),
+            )
+            if lo - rr >= out2 or hi + rr <= in2:
+                break
+            # could have entered and left unseen: cut to the earliest possible entry (but
+            # dt_s there: the entry is interpolated within dt_s)
+            reach = max(_band_reach_nd(x1, g1, z_s, rho_s, rc, eps, w), h_min)
+            if reach >= h:
+                break
+            h = reach
+            guarded = True
+        if e_now < eps:
+            # the entry, on the cubic Hermite of rho - R_c and z: rho' = (x . nu - z z') / rho
+            gv0 = g1 + (g2 * v2 + g3 * v3) / h
+            gv1 = f1 + (f2 * v2 + f3 * v3) / h
+            rs0 = (x1 + (x2 * v2 + x3 * v3) / h - z_s * gv0) / rho_s if rho_s > 0.0 else 0.0
+            rs1 = (n1 + (n2 * v2 + n3 * v3) / h - z * gv1) / rho if rho > 0.0 else 0.0
+            t_in = _hermite_entry(h, (rho_s - rc, rs0, rho - rc, rs1), (z_s, gv0, z, gv1), eps)
+            return t + t_in, (n1, n2, n3), (f1, f2, f3)
         x1, x2, x3, g1, g2, g3 = n1, n2, n3, f1, f2, f3
         th1, th2, k3, s3 = n_th1, n_th2, n_k3, n_s3
         if err <= tol:
+            if h_p > 0.0:
+                dd3 = (m3 - dr3) * 2.0 / (h_p + h)
             dr1, dr2, dr3 = m1, m2, m3
+            h_p = h
         else:  # a step at the floor that did not resolve k: no drift from it
             dr1 = dr2 = dr3 = 0.0
-        if e_now < eps:
-            return _entry_time(t, h, e, e_now, eps), (x1, x2, x3), (g1, g2, g3)
-        e = e_now
-        reach = _band_reach_nd(x1, g1, z, rho, rc, eps, w)
+            dd3 = h_p = 0.0
+        e, z_s, rho_s = e_now, z, rho
         t += h
-        h *= min(4.0, 0.9 * (tol / err) ** (1.0 / 3.0)) if err > 0.0 else 4.0
+        c = safety * (tol / err) ** ki * (err_p / tol) ** kp if err > err_lo else growth
+        h *= c if c < growth else growth
+        err_p = err if err > err_lo else err_lo
     return math.inf, (x1, x2, x3), (g1, g2, g3)
+
+
+def _body_state_nd(
+    pos_m: ArrayLike, R: ArrayLike, radius_m: float
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """(R^T pos_m / radius_m, R's third row) as floats, refused as lyapunov3d._checked_state does.
+
+    In scalar arithmetic: numpy's checks and products on 3x3 arrays cost more than the rest of
+    a call's setup. Whatever this does not accept goes through _checked_state, which reports it.
+    """
+    try:
+        p = np.asarray(pos_m, dtype=np.float64)
+        m = np.asarray(R, dtype=np.float64)
+    except (TypeError, ValueError):
+        p = m = np.empty(0)
+    if p.shape == (3,) and m.shape == (3, 3):
+        x, y, z = p.tolist()
+        (r11, r12, r13), (r21, r22, r23), (r31, r32, r33) = m.tolist()
+        # max|R^T R - I| and det R; a hair stricter than ROTATION_TOL, so that a rounding
+        # difference to _checked_state's can only send a matrix there
+        off = max(
+            abs(r11 * r11 + r21 * r21 + r31 * r31 - 1.0),
+            abs(r12 * r12 + r22 * r22 + r32 * r32 - 1.0),
+            abs(r13 * r13 + r23 * r23 + r33 * r33 - 1.0),
+            abs(r11 * r12 + r21 * r22 + r31 * r32),
+            abs(r11 * r13 + r21 * r23 + r31 * r33),
+            abs(r12 * r13 + r22 * r23 + r32 * r33),
+        )
+        det = r11 * (r22 * r33 - r23 * r32) - r12 * (r21 * r33 - r23 * r31)
+        det += r13 * (r21 * r32 - r22 * r31)
+        if math.isfinite(x + y + z) and off <= ROTATION_TOL * (1.0 - 1e-9) and det > 0.0:
+            s = 1.0 / radius_m
+            xb = (
+                (r11 * x + r21 * y + r31 * z) * s,
+                (r12 * x + r22 * y + r32 * z) * s,
+                (r13 * x + r23 * y + r33 * z) * s,
+            )
+            return xb, (r31, r32, r33)
+    pc, mc = _checked_state(pos_m, R)
+    xc = mc.T @ (pc / radius_m)
+    return (float(xc[0]), float(xc[1]), float(xc[2])), (
+        float(mc[2, 0]),
+        float(mc[2, 1]),
+        float(mc[2, 2]),
+    )
+
+
+def _law_3d_positional(
+    radius_m: float,
+    speed_m_s: float,
+    rate_limits_rad_s: ArrayLike,
+    sigma: float,
+    eps_m: float,
+    a_rad_s: float,
+    circle_radius_m: float | None,
+) -> Law3D:
+    return law_3d(
+        radius_m=radius_m,
+        speed_m_s=speed_m_s,
+        rate_limits_rad_s=rate_limits_rad_s,
+        sigma=sigma,
+        eps_m=eps_m,
+        a_rad_s=a_rad_s,
+        circle_radius_m=circle_radius_m,
+    )
+
+
+# The daemon asks with the same few laws every step (a_rad_s moves with the circle's radius);
+# their checks cost as much as 4 % of a call. Keyed on the arguments themselves: a value the
+# checks refuse raises, and an exception is not cached.
+_law_3d_cached = functools.lru_cache(maxsize=16)(_law_3d_positional)
 
 
 def time_to_band_3d(
@@ -350,31 +616,20 @@ def time_to_band_3d(
 
     Band: horizontal distance within eps of R_c and altitude within eps of the circle's.
     ``dt_s``: the first step and the step at the band's edge; ``tol_rad``: the local error
-    allowed per step (module docstring); at the default, t* is within 0.07 s (median) and 0.3 s
-    (worst) of DOP853 on the benchmark's 100 starts (t* ~2 min).
+    allowed per step (module docstring); at the default, t* is within 0.19 s (median) and 0.6 s
+    (worst) of DOP853 on the benchmark's 100 starts (t* ~2 min; 0.17 s and 0.8 s on 100 others).
     """
-    law = law_3d(
-        radius_m=radius_m,
-        speed_m_s=speed_m_s,
-        rate_limits_rad_s=rate_limits_rad_s,
-        sigma=sigma,
-        eps_m=eps_m,
-        a_rad_s=a_rad_s,
-        circle_radius_m=circle_radius_m,
-    )
-    p, m = _checked_state(pos_m, R)
+    lim = rate_limits_rad_s
+    law = None
+    if isinstance(lim, tuple):  # as the config holds it; an array or a list is not hashable
+        with contextlib.suppress(TypeError):  # an unhashable element: afresh, below
+            law = _law_3d_cached(radius_m, speed_m_s, lim, sigma, eps_m, a_rad_s, circle_radius_m)
+    if law is None:
+        law = _law_3d_positional(radius_m, speed_m_s, lim, sigma, eps_m, a_rad_s, circle_radius_m)
+    xb, g = _body_state_nd(pos_m, R, law.radius_m)
     ts = law.time_scale_s
     h_min = positive("dt_s", dt_s) / ts
     t_end = positive("horizon_s", horizon_s) / ts
     tol = positive("tol_rad", tol_rad)
-    x = p / law.radius_m
-    xb = m.T @ x
-    t, _, _ = _closed_loop_3d(
-        law,
-        (float(xb[0]), float(xb[1]), float(xb[2])),
-        (float(m[2, 0]), float(m[2, 1]), float(m[2, 2])),
-        t_end,
-        h_min,
-        tol,
-    )
+    t, _, _ = _closed_loop_3d(law, xb, g, t_end, h_min, tol)
     return t * ts

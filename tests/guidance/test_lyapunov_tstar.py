@@ -11,10 +11,13 @@ from scipy.integrate import solve_ivp
 
 from companion.geometry.so3 import exp_so3, hat
 from companion.guidance.lyapunov2d import kbar_nd, turn_rate
-from companion.guidance.lyapunov3d import Law3D, body_rates, law_3d, rates_nd
+from companion.guidance.lyapunov3d import Law3D, _checked_state, body_rates, law_3d, rates_nd
 from companion.guidance.lyapunov_tstar import (
     _band_reach_nd,
+    _body_state_nd,
     _closed_loop_3d,
+    _cubic_range,
+    _hermite_entry,
     _kbar_slope_nd,
     time_to_band_2d,
     time_to_band_3d,
@@ -255,3 +258,151 @@ def test_band_reach_is_a_lower_bound() -> None:
     assert _band_reach_nd(0.0, 0.0, 0.0, 3.0, 1.0, 0.5, 1.0) > 1.5
     # inside the band horizontally but high: the climb-down bound
     assert _band_reach_nd(0.0, 0.0, 2.0, 1.0, 1.0, 0.5, 1.0) >= 1.5
+
+
+def _hermite(u: np.ndarray, f0: float, s0: float, f1: float, s1: float) -> np.ndarray:
+    """The cubic with values f0, f1 and slopes s0, s1 at u = 0, 1 (Hermite basis)."""
+    v = 1.0 - u
+    return v * v * (1 + 2 * u) * f0 + u * v * v * s0 + u * u * (3 - 2 * u) * f1 - u * u * v * s1
+
+
+def test_cubic_range_is_the_range_of_the_hermite_cubic() -> None:
+    rng = np.random.default_rng(11)
+    u = np.linspace(0.0, 1.0, 200001)
+    cases = [tuple(float(c) for c in rng.normal(size=4)) for _ in range(200)]
+    cases += [(0.0, 1.0, 1.0, 1.0), (2.0, -0.5, 2.0, -0.5), (0.0, 2.0, 1.0, 0.0), (1.0, 0, 1.0, 0)]
+    for f0, s0, f1, s1 in cases:
+        f = _hermite(u, f0, s0, f1, s1)
+        lo, hi = _cubic_range(f0, s0, f1, s1)
+        assert lo == pytest.approx(float(f.min()), abs=1e-9)
+        assert hi == pytest.approx(float(f.max()), abs=1e-9)
+
+
+def test_hermite_entry_finds_where_the_band_error_falls_to_eps() -> None:
+    # a = rho - R_c and b = z as cubics on a step of length h; the band error max(|a|, |b|)
+    h, eps = 0.8, 0.5
+    s = np.linspace(0.0, h, 400001)
+    for a_poly, b_poly in [
+        ((1.0, -1.5, 0.2, 0.3), (0.1, 0.2, -0.1, 0.0)),  # radial entry
+        ((0.2, 0.1, 0.0, 0.0), (1.2, -0.4, -0.9, 0.3)),  # descending into the band
+        ((0.9, -0.6, -0.5, 0.2), (-0.7, 0.6, 0.3, -0.2)),  # both at once
+    ]:
+        a, b = np.polyval(a_poly[::-1], s), np.polyval(b_poly[::-1], s)
+        da = np.polyval(np.polyder(np.array(a_poly[::-1])), s)
+        db = np.polyval(np.polyder(np.array(b_poly[::-1])), s)
+        band = np.maximum(np.abs(a), np.abs(b)) - eps
+        assert band[0] > 0.0 > band[-1]
+        first = float(s[np.argmax(band < 0.0)])
+        t = _hermite_entry(
+            h, (a[0], da[0], a[-1], da[-1]), (b[0], db[0], b[-1], db[-1]), eps
+        )  # cubics: the Hermite interpolants are exact
+        assert t == pytest.approx(first, abs=1e-5)
+
+
+def test_body_state_is_checked_states_and_refuses_what_it_refuses() -> None:
+    rng = np.random.default_rng(12)
+    for _ in range(200):
+        p = rng.normal(scale=300.0, size=3)
+        r = exp_so3(rng.normal(scale=2.0, size=3))
+        xb, g = _body_state_nd(p, r, 80.0)
+        pc, rc = _checked_state(p, r)
+        np.testing.assert_allclose(xb, rc.T @ pc / 80.0, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(g, rc[2], rtol=0, atol=0)
+    r = exp_so3([0.3, -0.2, 1.0])
+    near = r + 4e-6 * np.outer([1.0, 0.0, 0.0], [0.0, 1.0, 0.0])  # within ROTATION_TOL
+    np.testing.assert_allclose(_body_state_nd(np.ones(3), near, 1.0)[1], near[2], atol=0)
+    for bad_p, bad_r, key in [
+        (np.ones(3), r * 1.001, "R must be a rotation"),
+        (np.ones(3), r @ np.diag([1.0, 1.0, -1.0]), "R must be a rotation"),  # a reflection
+        (np.ones(3), np.full((3, 3), math.nan), "R"),
+        ([1.0, math.inf, 0.0], r, "pos_m"),
+        (np.ones(4), r, "pos_m"),
+        (np.ones(3), "abc", "R"),
+    ]:
+        with pytest.raises(ValueError, match=key):
+            _checked_state(bad_p, bad_r)
+        with pytest.raises(ValueError, match=key):
+            _body_state_nd(bad_p, bad_r, 1.0)
+
+
+def _first_entry_dense(law: Law3D, xb0: np.ndarray, g0: np.ndarray, t_nd: float) -> tuple:
+    """(first time the band error is below eps, how long it stays), nd, by DOP853 every 1e-3."""
+    rc, eps = law.circle_nd, law.eps_nd
+
+    def rhs(_t: float, s: np.ndarray) -> list[float]:
+        k = rates_nd(law, s[0], s[2], s[3], s[4])
+        return [*(np.array([1.0, 0.0, 0.0]) + np.cross(s[:3], k)), *np.cross(s[3:], k)]
+
+    s0 = np.concatenate([xb0, g0])
+    sol = solve_ivp(rhs, (0, t_nd), s0, method="DOP853", rtol=1e-10, atol=1e-10, dense_output=True)
+    ts = np.arange(0.0, t_nd, 1e-3)
+    y = sol.sol(ts)
+    z = np.einsum("ij,ij->j", y[:3], y[3:])
+    rho = np.sqrt(np.maximum(np.einsum("ij,ij->j", y[:3], y[:3]) - z * z, 0.0))
+    inside = np.maximum(np.abs(rho - rc), np.abs(z)) < eps
+    if not inside.any():
+        return math.inf, 0.0
+    first = int(np.argmax(inside))
+    stay = int(np.argmax(~inside[first:])) if (~inside[first:]).any() else len(ts) - first
+    return float(ts[first]), stay * 1e-3
+
+
+GUARD_LAW = dict(
+    radius_m=100.0,
+    speed_m_s=20.0,
+    rate_limits_rad_s=(0.5, 0.5, 0.2),
+    sigma=1.0,
+    eps_m=50.0,
+    a_rad_s=0.04,
+)
+
+
+@pytest.mark.parametrize(
+    "pos_m, att",
+    [
+        # they cross a corner of the band in 0.9 s and 0.27 s; without the guard (steps only
+        # cut by the accuracy) t* was 28.4 s and 49.6 s, the next entry
+        ((-9.19, 21.16, 57.81), (-0.166, 0.204, 2.408)),
+        ((-21.33, 43.45, -54.11), (-0.176, 0.081, -0.17)),
+    ],
+)
+def test_3d_band_guard_catches_an_entry_that_grazes_the_band(pos_m: tuple, att: tuple) -> None:
+    law = law_3d(**GUARD_LAW)
+    p, r = np.array(pos_m), exp_so3(att)
+    ref, stay = _first_entry_dense(law, r.T @ p / law.radius_m, r[2], 30.0)
+    ref, stay = ref * law.time_scale_s, stay * law.time_scale_s
+    assert stay < 1.0
+    assert time_to_band_3d(p, r, **GUARD_LAW) == pytest.approx(ref, abs=0.1)
+
+
+def test_3d_band_guard_misses_no_entry_near_the_band() -> None:
+    # starts near the band's edge, where a step could enter and leave it: every first entry of
+    # a dense reference flight is found, at the accuracy t* has elsewhere
+    rng = np.random.default_rng(13)
+    law = law_3d(**GUARD_LAW)
+    checked = 0
+    for _ in range(24):
+        ang = rng.uniform(0.0, 2.0 * math.pi)
+        rad = rng.choice([rng.uniform(150.0, 200.0), rng.uniform(0.0, 50.0)])
+        p = np.array([rad * math.cos(ang), rad * math.sin(ang), rng.uniform(-80.0, 80.0)])
+        r = exp_so3([rng.normal(scale=0.3), rng.normal(scale=0.3), rng.uniform(-3.0, 3.0)])
+        t = time_to_band_3d(p, r, **GUARD_LAW, horizon_s=150.0)
+        if t == 0.0:
+            continue
+        ref, _ = _first_entry_dense(law, r.T @ p / law.radius_m, r[2], 30.0)
+        checked += 1
+        assert t == pytest.approx(ref * law.time_scale_s, abs=0.5 + 2e-2 * ref)
+    assert checked >= 12
+
+
+def test_3d_law_cache_is_the_uncached_law_and_still_refuses_bad_values() -> None:
+    p, r = np.array([30.0, -10.0, 8.0]), exp_so3([0.2, -0.1, 0.5])
+    cached = time_to_band_3d(p, r, **LAW3)
+    as_array = dict(LAW3, rate_limits_rad_s=np.array(LAW3["rate_limits_rad_s"]))  # unhashable
+    assert time_to_band_3d(p, r, **as_array) == cached
+    assert time_to_band_3d(p, r, **dict(LAW3, a_rad_s=0.05)) != cached  # a key, not a stale law
+    for _ in range(2):  # a refusal is not cached
+        with pytest.raises(ValueError, match="sigma"):
+            time_to_band_3d(p, r, **dict(LAW3, sigma=-1.0))
+        with pytest.raises(ValueError, match="rate_limits_rad_s"):
+            time_to_band_3d(p, r, **dict(LAW3, rate_limits_rad_s=(0.1, math.nan, 0.5)))
