@@ -39,6 +39,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -571,30 +572,10 @@ def _body_state_nd(
     )
 
 
-def _law_3d_positional(
-    radius_m: float,
-    speed_m_s: float,
-    rate_limits_rad_s: ArrayLike,
-    sigma: float,
-    eps_m: float,
-    a_rad_s: float,
-    circle_radius_m: float | None,
-) -> Law3D:
-    return law_3d(
-        radius_m=radius_m,
-        speed_m_s=speed_m_s,
-        rate_limits_rad_s=rate_limits_rad_s,
-        sigma=sigma,
-        eps_m=eps_m,
-        a_rad_s=a_rad_s,
-        circle_radius_m=circle_radius_m,
-    )
-
-
 # The daemon asks with the same few laws every step (a_rad_s moves with the circle's radius);
 # their checks cost as much as 4 % of a call. Keyed on the arguments themselves: a value the
 # checks refuse raises, and an exception is not cached.
-_law_3d_cached = functools.lru_cache(maxsize=16)(_law_3d_positional)
+_law_3d_cached = functools.lru_cache(maxsize=16)(law_3d)
 
 
 def time_to_band_3d(
@@ -619,13 +600,22 @@ def time_to_band_3d(
     allowed per step (module docstring); at the default, t* is within 0.19 s (median) and 0.6 s
     (worst) of DOP853 on the benchmark's 100 starts (t* ~2 min; 0.17 s and 0.8 s on 100 others).
     """
-    lim = rate_limits_rad_s
+    kw: dict[str, Any] = dict(
+        radius_m=radius_m,
+        speed_m_s=speed_m_s,
+        rate_limits_rad_s=rate_limits_rad_s,
+        sigma=sigma,
+        eps_m=eps_m,
+        a_rad_s=a_rad_s,
+        circle_radius_m=circle_radius_m,
+    )
     law = None
-    if isinstance(lim, tuple):  # as the config holds it; an array or a list is not hashable
+    # a tuple as the config holds it; an array or a list is not hashable
+    if isinstance(rate_limits_rad_s, tuple):
         with contextlib.suppress(TypeError):  # an unhashable element: afresh, below
-            law = _law_3d_cached(radius_m, speed_m_s, lim, sigma, eps_m, a_rad_s, circle_radius_m)
+            law = _law_3d_cached(**kw)
     if law is None:
-        law = _law_3d_positional(radius_m, speed_m_s, lim, sigma, eps_m, a_rad_s, circle_radius_m)
+        law = law_3d(**kw)
     xb, g = _body_state_nd(pos_m, R, law.radius_m)
     ts = law.time_scale_s
     h_min = positive("dt_s", dt_s) / ts
