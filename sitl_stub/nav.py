@@ -11,8 +11,6 @@ the firmware, not copied:
   NAVL1_PERIOD (15 s) and the 0.70 efficiency of ArduPlane SITL's plane model, the 64 m that
   ArduPlane makes of 60 m (EAS2TAS^2, autopilot/ardupilot.py) becomes ~79 m (78 m measured in
   real SITL, docs/design.md).
-- with ``integral_gain`` > 0 the same law removes the steady radial error, as PX4's NPFG orbit
-  does (PX4 SITL: 0.7 m RMS around a fixed point).
 - :func:`goto_bank`: PX4's go-to-point for fixed wing in OFFBOARD: steer the course at the
   point with the bank saturating at the limit, so once over the point it keeps circling it at
   its tightest turn.
@@ -21,7 +19,8 @@ the firmware, not copied:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,6 +37,18 @@ def bank_for_left_accel(accel_left_m_s2: float, roll_limit_rad: float) -> float:
     return max(-roll_limit_rad, min(roll_limit_rad, bank))
 
 
+class Loiter(Protocol):
+    """A loiter controller as the autopilots hold one: re-centred in place, a bank per tick."""
+
+    centre_en_m: tuple[float, float]
+    radius_m: float
+    ccw: bool
+
+    def retarget(self, centre_en_m: tuple[float, float], radius_m: float, ccw: bool) -> None: ...
+
+    def bank(self, truth: VehicleTruth, roll_limit_rad: float, dt_s: float) -> float: ...
+
+
 @dataclass
 class L1Loiter:
     """Loiter on the circle (centre_en_m, radius_m), counter-clockwise if ``ccw``.
@@ -51,19 +62,12 @@ class L1Loiter:
     ccw: bool = False
     period_s: float = 17.0
     damping: float = 0.75
-    integral_gain: float = 0.0
-    _integral_m_s: float = field(default=0.0, repr=False)
 
     def retarget(self, centre_en_m: tuple[float, float], radius_m: float, ccw: bool) -> None:
-        """Move the circle; the integral state is kept (the error it cancels is the vehicle's)."""
+        """Move the circle (the law keeps no state)."""
         self.centre_en_m = centre_en_m
         self.radius_m = radius_m
         self.ccw = ccw
-
-    def radial_error_m(self, truth: VehicleTruth) -> float:
-        de = float(truth.pos_enu_m[0]) - self.centre_en_m[0]
-        dn = float(truth.pos_enu_m[1]) - self.centre_en_m[1]
-        return math.hypot(de, dn) - self.radius_m
 
     def bank(self, truth: VehicleTruth, roll_limit_rad: float, dt_s: float) -> float:
         d = 1.0 if self.ccw else -1.0
@@ -92,13 +96,6 @@ class L1Loiter:
             # Moving out and the wrong way round: never steer further into the wrong circulation
             # (AP_L1_Control::update_loiter, ltrackVelCap < 0 && velTangent < 0).
             pd = max(pd, 0.0)
-        # Integrate only once on the circle and going round the right way: during a capture the
-        # error says nothing about the airframe's bias and would wind the integrator up.
-        on_circle = abs(err) < 0.25 * self.radius_m and v_tangent > 0.9 * speed
-        if self.integral_gain > 0.0 and on_circle:
-            self._integral_m_s += err * dt_s
-            self._integral_m_s = max(-500.0, min(500.0, self._integral_m_s))
-            pd += self.integral_gain * self._integral_m_s
         centripetal = v_tangent * v_tangent / max(0.5 * self.radius_m, rho)
         acc_circ = d * (pd + centripetal)
         acc = acc_cap if err > 0.0 and d * acc_cap < d * acc_circ else acc_circ

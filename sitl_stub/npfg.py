@@ -15,6 +15,8 @@ profile flies a position + velocity + acceleration setpoint the way the firmware
   lateralAccel, lateralAccelFF, updateRollSetpoint), with the parameter defaults of
   fw_path_navigation_params.c. Nothing of the wind handling is dropped.
 - :meth:`Npfg.navigate_path_tangent`: ``FixedwingPositionControl::navigatePathTangent``.
+- :meth:`Npfg.navigate_loiter`: ``FixedwingPositionControl::navigateLoiter``, which
+  ``control_auto_loiter`` (HOLD, and MAV_CMD_DO_ORBIT's re-centred loiter) runs.
 - :class:`RollSlewRate`: ``Run()``'s roll slew (FW_PN_R_SLEW_MAX, lib/slew_rate SlewRate).
 
 Not modelled: ``NPFG::canRun`` (the stub's wind estimate is the true wind, so it is valid and
@@ -253,6 +255,32 @@ class Npfg:
             position_setpoint,
             curvature,
         )
+
+    # ----- FixedwingPositionControl::navigateLoiter ----------------------------------------------
+    def navigate_loiter(
+        self,
+        loiter_center: Vec2,
+        vehicle_pos: Vec2,
+        radius: float,
+        counter_clockwise: bool,
+        ground_vel: Vec2,
+        wind_vel: Vec2,
+    ) -> None:
+        """guideToPath on the circle's closest point, its tangent and curvature +-1 / radius.
+
+        The direction multiplier is -1 counter-clockwise (NED: a positive curvature turns
+        right). Within 0.1 m of the centre the point is taken along the ground velocity, or
+        due north below 0.1 m/s.
+        """
+        mult = -1.0 if counter_clockwise else 1.0
+        to_vehicle = (vehicle_pos[0] - loiter_center[0], vehicle_pos[1] - loiter_center[1])
+        if norm(to_vehicle) < 0.1:
+            unit = (1.0, 0.0) if norm(ground_vel) < 0.1 else normalized(ground_vel)
+        else:
+            unit = normalized(to_vehicle)
+        tangent = (mult * -unit[1], mult * unit[0])  # 90 deg clockwise times the direction
+        point = (loiter_center[0] + unit[0] * radius, loiter_center[1] + unit[1] * radius)
+        self.guide_to_path(vehicle_pos, ground_vel, wind_vel, tangent, point, mult / radius)
 
     # ----- NPFG::guideToPath ----------------------------------------------------------------------
     def guide_to_path(

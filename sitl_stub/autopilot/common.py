@@ -22,7 +22,7 @@ from sitl_stub.autopilot.streams import STREAM_GROUPS, Streams
 from sitl_stub.autopilot.telemetry import EPOCH_UNIX_US as EPOCH_UNIX_US  # re-exported
 from sitl_stub.autopilot.wgs84 import LocalFrame
 from sitl_stub.mav import MAV
-from sitl_stub.nav import L1Loiter
+from sitl_stub.nav import L1Loiter, Loiter
 from sitl_stub.scenario import VehicleSpec
 from sitl_stub.vehicles import HaleInputs, VehicleTruth
 
@@ -92,7 +92,7 @@ class Autopilot:
         self._silent_until_s = -1.0
         self._pending_reboot_s: float | None = None
         self._last_t_s = 0.0
-        self._loiter: L1Loiter | None = None
+        self._loiter: Loiter | None = None
         self._bank_hold_rad: float | None = 0.0
         self._started = False
         self.home_enu_m = (0.0, 0.0, 0.0)
@@ -176,7 +176,7 @@ class Autopilot:
         else:
             self._loiter.retarget(centre_en_m, radius_m, ccw)
 
-    def make_loiter(self, centre_en_m: tuple[float, float], radius_m: float, ccw: bool) -> L1Loiter:
+    def make_loiter(self, centre_en_m: tuple[float, float], radius_m: float, ccw: bool) -> Loiter:
         return L1Loiter(centre_en_m, radius_m, ccw)
 
     def hold_bank(self, bank_rad: float) -> None:

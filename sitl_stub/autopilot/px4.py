@@ -14,8 +14,8 @@ docs/design.md "How the autopilots take commands".
   circles over the point at its tightest turn). After COM_OF_LOSS_T without a setpoint it
   falls back to HOLD.
 - HOLD (AUTO.LOITER): loiter at NAV_LOITER_RAD (positive = clockwise); MAV_CMD_DO_ORBIT
-  (param1 radius, sign = direction, positive clockwise; x/y centre) re-centres it. The orbit
-  controller has an integral term: it converges to the commanded circle (0.7 m RMS measured).
+  (param1 radius, sign = direction, positive clockwise; x/y centre) re-centres it. Flown as
+  control_auto_loiter does (:class:`NpfgLoiter`): navigateLoiter, NPFG, the roll slew.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from sitl_stub.autopilot.common import (
     finite,
 )
 from sitl_stub.mav import MAV
-from sitl_stub.nav import L1Loiter, course_bank, goto_bank
+from sitl_stub.nav import Loiter, course_bank, goto_bank
 from sitl_stub.npfg import (
     FW_AIRSPD_MAX,
     FW_AIRSPD_TRIM,
@@ -64,7 +64,6 @@ MODE_CODES: dict[str, tuple[int, int]] = {
 _MODE_BY_CODE = {v: k for k, v in MODE_CODES.items()}
 OFFBOARD_MIN_STREAM_S = 2.0  # PX4 docs: "more than a second"; 1.5 s was refused on v1.16 SITL
 STREAM_MAX_GAP_S = 0.5  # above 2 Hz
-ORBIT_INTEGRAL_GAIN = 0.01
 # POSITION_TARGET_TYPEMASK bits
 _POS_IGNORE = 0x7
 _VEL_IGNORE = 0x38
@@ -130,7 +129,7 @@ class Px4(Autopilot):
         # FW_R_LIM = the vehicle's roll limit).
         self._npfg = Npfg(NpfgParams(roll_limit_rad=self.roll_limit_rad))
         self._roll_slew = RollSlewRate()
-        self._path_active = False
+        self._position_control = False
 
     def attitude_target_stamp_ms(self, t_s: float) -> int:
         """Boot time of the last setpoint received (0 before any), frozen while none arrives:
@@ -138,8 +137,16 @@ class Px4(Autopilot):
         (zeroed if none), streams/ATTITUDE_TARGET.hpp."""
         return self.boot_ms(self._sp_t_s) if math.isfinite(self._sp_t_s) else 0
 
-    def make_loiter(self, centre_en_m: tuple[float, float], radius_m: float, ccw: bool) -> L1Loiter:
-        return L1Loiter(centre_en_m, radius_m, ccw, integral_gain=ORBIT_INTEGRAL_GAIN)
+    def make_loiter(self, centre_en_m: tuple[float, float], radius_m: float, ccw: bool) -> Loiter:
+        return NpfgLoiter(self, centre_en_m, radius_m, ccw)
+
+    def position_roll(self, roll_rad: float, truth: VehicleTruth, dt_s: float) -> float:
+        """Run()'s roll slew on the position controller's roll: it starts from the roll flown
+        when the position controller takes over (setForcedValue outside position control)."""
+        if not self._position_control:
+            self._roll_slew.set_forced_value(truth.roll_rad)
+            self._position_control = True
+        return self._roll_slew.update(roll_rad, control_interval_s(dt_s))
 
     def heartbeat_mode(self) -> tuple[int, int]:
         f = MAV
@@ -224,12 +231,13 @@ class Px4(Autopilot):
 
     def guided_demand(self, t_s: float, truth: VehicleTruth, dt_s: float) -> Demand | None:
         if self.mode != "OFFBOARD" or self._sp is None:
-            self._path_active = False
+            if self._loiter is None:  # no position control: the slew restarts from the roll
+                self._position_control = False
             return None
         sp = self._sp
         if sp.kind == "path":
             return self._control_auto_path(truth, sp, dt_s)
-        self._path_active = False
+        self._position_control = False
         if sp.kind == "rates":
             return Demand(rates_frd_rad_s=(sp.a, sp.b, sp.c))
         if sp.kind == "attitude":
@@ -251,7 +259,6 @@ class Px4(Autopilot):
         airspeed is the vehicle's airspeed, its maximum that times FW_AIRSPD_MAX /
         FW_AIRSPD_TRIM (20 / 15, the defaults). Frames: local NED (north, east).
         """
-        dt = control_interval_s(dt_s)
         vel, air = truth.vel_enu_m_s, truth.air_vel_enu_m_s
         ground_vel = (float(vel[1]), float(vel[0]))
         wind = (float(vel[1] - air[1]), float(vel[0] - air[0]))
@@ -261,11 +268,7 @@ class Px4(Autopilot):
         curvature = path_curvature(sp.loiter_radius_m)
         tangent = normalized((sp.vel_ned_m_s[0], sp.vel_ned_m_s[1]))
         self._npfg.navigate_path_tangent(pos, (sp.b, sp.a), tangent, ground_vel, wind, curvature)
-        if not self._path_active:
-            # The slew starts from the roll flown when the position controller takes over.
-            self._roll_slew.set_forced_value(truth.roll_rad)
-            self._path_active = True
-        roll = self._roll_slew.update(self._npfg.roll_setpoint, dt)
+        roll = self.position_roll(self._npfg.roll_setpoint, truth, dt_s)
         return Demand(roll, altitude_m=sp.alt_m)
 
     # ----- companion input ------------------------------------------------------------------------
@@ -413,3 +416,32 @@ class Px4(Autopilot):
         self.loiter_at(centre, abs(radius), ccw=radius < 0.0)  # positive radius: clockwise
         self.last_command = f"DO_ORBIT r={radius:g}"
         return ACCEPTED
+
+
+class NpfgLoiter:
+    """control_auto_loiter's lateral part (HOLD and MAV_CMD_DO_ORBIT, FixedwingPositionControl):
+    navigateLoiter on the circle -> NPFG guideToPath -> Run()'s roll slew, with the airspeeds
+    set as for a path (:meth:`Px4._control_auto_path`). Re-centring keeps NPFG's state, as a
+    new position setpoint does in the firmware. Frames: ENU in, local NED inside."""
+
+    def __init__(self, px4: Px4, centre_en_m: tuple[float, float], radius_m: float, ccw: bool):
+        self._px4 = px4
+        self.retarget(centre_en_m, radius_m, ccw)
+
+    def retarget(self, centre_en_m: tuple[float, float], radius_m: float, ccw: bool) -> None:
+        self.centre_en_m, self.radius_m, self.ccw = centre_en_m, radius_m, ccw
+
+    def bank(self, truth: VehicleTruth, roll_limit_rad: float, dt_s: float) -> float:
+        npfg = self._px4._npfg
+        vel, air = truth.vel_enu_m_s, truth.air_vel_enu_m_s
+        npfg.set_airspeed_nom(truth.airspeed_m_s)
+        npfg.set_airspeed_max(truth.airspeed_m_s * FW_AIRSPD_MAX / FW_AIRSPD_TRIM)
+        npfg.navigate_loiter(
+            (self.centre_en_m[1], self.centre_en_m[0]),
+            (float(truth.pos_enu_m[1]), float(truth.pos_enu_m[0])),
+            self.radius_m,
+            self.ccw,
+            (float(vel[1]), float(vel[0])),
+            (float(vel[1] - air[1]), float(vel[0] - air[0])),
+        )
+        return self._px4.position_roll(npfg.roll_setpoint, truth, dt_s)

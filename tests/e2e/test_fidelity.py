@@ -211,18 +211,9 @@ KNOWN: dict[tuple[str, str], str] = {
         "airplane wanders 3-4 m in the banked orbit"
     ),
     ("px4_orbit_u_turn", "capture_s"): (
-        "stub never (inf) vs 39.0 s: the stub's DO_ORBIT is an L1 loiter (NAVL1_PERIOD 17 s, "
-        "slow integral) that swings -10 / +8 m once per lap round a centre moving 3 m/s; "
-        "PX4's NPFG orbit stays within +-5 m"
-    ),
-    ("px4_orbit_u_turn", "steady_rms_m"): (
-        "stub 6.7 m vs 2.38 m: the L1 loiter lags the moving orbit centre (see capture_s)"
-    ),
-    ("px4_orbit_u_turn", "rms_last_120s_m"): (
-        "stub 6.6 m vs 2.35 m: the L1 loiter lags the moving orbit centre (see capture_s)"
-    ),
-    ("px4_orbit_u_turn", "flown_radius_m"): (
-        "stub 56.3 m vs 60.4 m: the lagging L1 loiter flies 3.7 m inside the commanded 60 m"
+        "stub 81.3 s vs 39.0 s: both orbits swing about +-3.5 m once per lap round the centre "
+        "moving 3 m/s (the same NPFG loiter; steady RMS 2.35 vs 2.38 m), at the 5 % band's edge "
+        "(3 m), so the capture is the first lap whose swing stays inside: a knife edge"
     ),
     ("px4_orbit_u_turn", "height_range_m"): (
         "stub 0.0 m vs 4.2 m: the stub holds the height exactly in HOLD"

@@ -94,6 +94,36 @@ def test_far_off_the_path_it_steers_straight_at_it_and_on_it_flies_the_feed_forw
         assert n.roll_setpoint == pytest.approx(math.atan(k * V * V / G_M_S2))
 
 
+@pytest.mark.parametrize("ccw", [False, True])
+def test_navigate_loiter_is_guide_to_path_on_the_closest_point_and_its_tangent(ccw: bool) -> None:
+    # NED. The vehicle 100 m east of a 60 m circle round (10, 20): the closest point is
+    # 60 m east of the centre; clockwise the tangent there points south, the curvature +1/60.
+    pos, vel, wind = (10.0, 120.0), (3.0, -V), (1.0, 2.0)
+    n, ref = _npfg(), _npfg()
+    n.navigate_loiter((10.0, 20.0), pos, 60.0, ccw, vel, wind)
+    sign = -1.0 if ccw else 1.0
+    ref.guide_to_path(pos, vel, wind, (-sign, 0.0), (10.0, 80.0), sign / 60.0)
+    assert n.lateral_accel == ref.lateral_accel
+    assert n.roll_setpoint == ref.roll_setpoint
+    # On the circle, heading along it: the feed-forward turn, right (> 0) when clockwise
+    on = _npfg()
+    on.navigate_loiter((0.0, 0.0), (0.0, 60.0), 60.0, ccw, (-sign * V, 0.0), (0.0, 0.0))
+    assert on.lateral_accel == pytest.approx(sign * V * V / 60.0)
+
+
+def test_navigate_loiter_over_the_centre_takes_the_point_along_the_ground_velocity() -> None:
+    n, ref = _npfg(), _npfg()
+    n.navigate_loiter((0.0, 0.0), (0.05, 0.0), 60.0, False, (0.0, V), (0.0, 0.0))
+    ref.guide_to_path((0.05, 0.0), (0.0, V), (0.0, 0.0), (-1.0, 0.0), (0.0, 60.0), 1.0 / 60.0)
+    assert n.lateral_accel == ref.lateral_accel
+    still = _npfg()  # and due north when not moving either
+    still.navigate_loiter((0.0, 0.0), (0.0, 0.0), 60.0, False, (0.0, 0.0), (0.0, 0.0))
+    ref.guide_to_path((0.0, 0.0), (0.0, 0.0), (0.0, 0.0), (0.0, 1.0), (60.0, 0.0), 1.0 / 60.0)
+    assert still.lateral_accel == ref.lateral_accel or (
+        math.isnan(still.lateral_accel) and math.isnan(ref.lateral_accel)
+    )
+
+
 def test_roll_is_clipped_to_fw_r_lim_and_a_nan_input_keeps_the_last_roll() -> None:
     n = _npfg(roll_limit_rad=math.radians(50.0))
     n.guide_to_path((0.0, 0.0), (V, 0.0), (0.0, 0.0), (1.0, 0.0), (0.0, 0.0), 1.0 / 5.0)

@@ -270,15 +270,20 @@ def _orbit(h: Harness, e: float, n: float, radius: float) -> None:
     h.run(0.1)
 
 
-@pytest.mark.parametrize("efficiency", [1.0, 0.75])
-def test_do_orbit_in_hold_converges_to_the_circle(efficiency: float) -> None:
+@pytest.mark.parametrize("efficiency, outside_m", [(1.0, (-0.1, 0.1)), (0.75, (1.0, 5.0))])
+def test_do_orbit_in_hold_settles_on_the_circle_as_npfg_does(
+    efficiency: float, outside_m: tuple[float, float]
+) -> None:
+    # NPFG has no integral: an airframe that turns 0.75 of what it is asked settles outside,
+    # where the track-error feedback asks the rest (PX4 SITL, efficiency ~1: 0.7 m RMS)
     h = px4(turn_efficiency=efficiency)
     _orbit(h, 300.0, -200.0, 150.0)
     assert h.acks(MAV.MAV_CMD_DO_ORBIT) == [MAV.MAV_RESULT_ACCEPTED]
     track(h, 300.0)
     pts = track(h, 60.0)
     err = radii_about(pts, (300.0, -200.0)) - 150.0
-    assert float(np.sqrt(np.mean(err**2))) < 1.5  # PX4 SITL: 0.7 m RMS
+    assert outside_m[0] <= float(np.mean(err)) <= outside_m[1]
+    assert float(np.std(err)) < 0.5
     assert angular_momentum_sign(pts, (300.0, -200.0)) == -1.0  # positive radius: clockwise
 
 
