@@ -131,7 +131,10 @@ def _floor_m2(track: ImmTrack, now: Array, ve: float, vn: float, h_s: float) -> 
     tun = track.tun
     v_var = 0.5 * float(now[IVE, IVE] + now[IVN, IVN])
     floor = 0.5 * float(now[IE, IE] + now[IN, IN]) + v_var * h_s * h_s
-    return floor + tun.q_speed * h_s**3 / 3.0 + (ve * ve + vn * vn) * tun.q_turn * h_s**5 / 20.0
+    speed2 = ve * ve + vn * vn
+    # the turn rate's own uncertainty (the models' spread in it included), across the track
+    floor += 0.5 * speed2 * float(now[IW, IW]) * h_s**4 / 4.0
+    return floor + tun.q_speed * h_s**3 / 3.0 + speed2 * tun.q_turn * h_s**5 / 20.0
 
 
 def _vertical(track: ImmTrack, h_s: float) -> tuple[float, float, float, float]:

@@ -12,6 +12,7 @@ from filterpy.kalman import IMMEstimator, KalmanFilter
 
 from companion.estimation import TargetEstimator
 from companion.estimation.forecast_skill import SKILL_HORIZONS_S, SKILL_MIN_SCORES, ForecastSkill
+from companion.estimation.imm_forecast import _floor_m2
 from companion.estimation.imm_models import (
     DEFAULT_MODELS,
     DIM,
@@ -311,3 +312,22 @@ def test_the_cv_choice_is_one_constant_velocity_model() -> None:
     assert [m.kind for m in track.models] == ["cv"]
     assert not track.drift
     assert dataclasses.asdict(track.models[0])["q_accel_m2_s3"] == 2.0
+
+
+def test_the_forecast_floor_holds_the_turn_rate_uncertainty_as_arcs_spread() -> None:
+    """A turn-rate error w ~ N(0, s^2) bends the track at speed v by about v w h^2 / 2 across
+    it: the arcs' positions h ahead spread by v^2 s^2 h^4 / 4, half of it per axis of the
+    floor's isotropic variance. Checked against the spread of exact arcs."""
+    est = TargetEstimator(pos_std_m=3.0)
+    est.update(0.0, [0.0, 0.0, 0.0])
+    track = est._track
+    assert isinstance(track, ImmTrack)
+    v, h, s = 10.0, 20.0, 0.003
+    now = np.zeros((DIM, DIM))
+    base = _floor_m2(track, now, v, 0.0, h)
+    now[IW, IW] = s * s
+    added = _floor_m2(track, now, v, 0.0, h) - base
+    w = np.random.default_rng(8).normal(0.0, s, 200_000)
+    e, n = v * np.sin(w * h) / w, v * (1.0 - np.cos(w * h)) / w
+    per_axis = 0.5 * (np.var(e) + np.var(n))
+    assert added == pytest.approx(per_axis, rel=0.03)
