@@ -126,8 +126,12 @@ def _forecast_from_record(
 
 def _floor_m2(track: ImmTrack, now: Array, ve: float, vn: float, h_s: float) -> float:
     """Per-axis variance floor: eq. 4.1's random walks from the estimate (the EKF's q_speed
-    along the track, q_turn across it). A record is of a target that was seen; a target unseen
-    for long must still be held (target.max_predict_std_m) as soon as with the EKF."""
+    along the track, q_turn across it) and the mixture's turn-rate variance across it. A record
+    is of a target that was seen; a target unseen for long must still be held
+    (target.max_predict_std_m) as soon as with the EKF. Conventions differ on purpose: the
+    estimate's own variance and the turn-rate term enter as per-axis shares (half the trace:
+    consistent, NEES 3.13 of 3 on eq. 4.1's target), the random walks whole, as the floor that
+    times HOLDING was tuned (a per-axis share would halve them)."""
     tun = track.tun
     v_var = 0.5 * float(now[IVE, IVE] + now[IVN, IVN])
     floor = 0.5 * float(now[IE, IE] + now[IN, IN]) + v_var * h_s * h_s

@@ -29,9 +29,11 @@ where k-bar switches within a step far out.
 Band guard: each step is the exact flow of a constant twist, whose derivatives are bounded
 (|X^(k)| <= |omega|^(k-1) |nu|), so z and rho^2 stay within a known distance of their cubic
 Hermite interpolants between the step's ends; a step that these bounds cannot keep out of the
-band is cut to the earliest time the band can be entered (_band_reach_nd), but dt_s there. So a
-band entered and left within a step is never missed, and steps run through the approach to the
-band at the accuracy's length instead of shrinking to the distance left (Zeno-like, ~10 steps).
+band is cut to the earliest time the band can be entered (_band_reach_nd), but dt_s there, and
+such a dt_s step is searched for a dip into the band on the interpolants themselves (to their
+h^4 error). So a band entered and left within a step is caught by a bound, or on a dt_s step
+by the interpolants; and steps run through the approach to the band at the accuracy's length
+instead of shrinking to the distance left (Zeno-like, ~10 steps).
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -53,22 +56,28 @@ from companion.validation import finite, positive
 # (a tenth of the time to turn one radian at full rate), and never beyond the band's distance.
 DU_TOL = 0.01
 H_CAP = 0.1
-# 3D: local error allowed per step, in rad of attitude (the held control's error x the step).
-# 2e-3: with the PI controller and yaw's extrapolated drift (below) ~60 steps a call, and t*
-# within 0.2 s median, 0.8 s worst of DOP853 (time_to_band_3d; 2.5e-3: 7 % fewer steps, 1 s
-# worst); the fixed-gain controller took ~90 steps at 3e-4 for 0.08 s and 0.3 s, and was off
-# by 1.5 s at 1e-3.
+# 3D: local error allowed per step, in rad of attitude (the held control's error x the step),
+# at a band of eps = TOL_EPS_ND r_min; by default it scales with the band (time_to_band_3d): the
+# entry of a shallow approach moves by about the position error over eps. 2e-3 at eps = r_min/2:
+# with the PI controller and yaw's extrapolated drift ~60 steps a call, t* within 0.19 s median
+# and 0.57 s worst of DOP853 (docs/benchmarks.md); unscaled, 2e-3 was up to 11 s off (old code
+# 2.7 s) at eps = 0.1 r_min near the band, scaled 2.0 s.
 TOL_RAD = 2e-3
+TOL_EPS_ND = 0.5
 # ... which may shorten a step down to this fraction of dt_s (far out, k-bar switches within
 # 0.05 r_min / V: x_bar1 runs at up to 1 + |X| u3).
 STEP_FLOOR = 0.01
-# Step-size controller (PI, Gustafsson): with the previous error in it the sequence is smooth,
-# which takes rejected steps from 15 to 6 per call and keeps each step's drift, measured on the
-# previous step, a good guess (t*'s median error fell sevenfold at the same tol).
+# Step-size controller (PI; Hairer's form h (tol / err)^ALPHA (err_prev / tol)^BETA, i.e.
+# Gustafsson's kI = ALPHA - BETA, kP = BETA): with the previous error in it the sequence is
+# smooth, which takes rejected steps from 15 to 6 per call and keeps each step's drift,
+# measured on the previous step, a good guess (t*'s median error fell 8x at the same tol).
 STEP_SAFETY = 0.9
-STEP_KI = 0.2
-STEP_KP = 0.1
+STEP_ALPHA = 0.2
+STEP_BETA = 0.1
 STEP_GROWTH = 4.0
+# A dt_s step near the band that the guard could not clear is searched for a dip at this many
+# points of its interpolants (about 1 % of dt_s apart, 3 % at the least).
+DIP_SAMPLES = 32
 
 
 def _sinc(x: float) -> float:
@@ -234,18 +243,15 @@ def _cubic_range(f0: float, s0: float, f1: float, s1: float) -> tuple[float, flo
     return lo, hi
 
 
-def _hermite_entry(
+def _hermite_band(
     h: float,
     a: tuple[float, float, float, float],
     b: tuple[float, float, float, float],
     eps: float,
-) -> float:
-    """Time within a step of length h at which max(|a|, |b|) falls to eps (a = rho - R_c, b = z).
-
-    a and b, given as (value, slope) at the step's start and then at its end, are taken as their
-    cubic Hermite interpolants (steps at the band are up to ~1 time unit: a chord of the band
-    error would be off by a tenth of it). Outside at 0, inside at h: regula falsi (Illinois).
-    """
+) -> Callable[[float], float]:
+    """max(|a(s)|, |b(s)|) - eps on a step of length h (a = rho - R_c, b = z), a and b given as
+    (value, slope) at the step's start and then at its end and taken as their cubic Hermite
+    interpolants (steps at the band are up to ~1 time unit: a chord would be off by a tenth)."""
     a0, da0, a1, da1 = a
     b0, db0, b1, db1 = b
 
@@ -260,7 +266,20 @@ def _hermite_entry(
         fb = abs(p0 * b0 + p1 * b1 + q0 * db0 + q1 * db1)
         return max(fa, fb) - eps
 
-    lo, hi = 0.0, h
+    return band
+
+
+def _hermite_entry(
+    h: float,
+    a: tuple[float, float, float, float],
+    b: tuple[float, float, float, float],
+    eps: float,
+    inside_s: float | None = None,
+) -> float:
+    """Time within a step of length h at which the band error (``_hermite_band``) falls to eps:
+    outside at 0, inside at ``inside_s`` (default h); regula falsi (Illinois)."""
+    band = _hermite_band(h, a, b, eps)
+    lo, hi = 0.0, h if inside_s is None else inside_s
     f_lo, f_hi = band(lo), band(hi)
     side = 0
     for _ in range(40):
@@ -279,6 +298,23 @@ def _hermite_entry(
         if hi - lo < 1e-6 * h:
             break
     return 0.5 * (lo + hi)
+
+
+def _hermite_dip(
+    h: float,
+    a: tuple[float, float, float, float],
+    b: tuple[float, float, float, float],
+    eps: float,
+) -> float | None:
+    """The entry time if the interpolated band error dips below eps inside a step that ends
+    outside (sampled at 32 points, then located), else None: for a dt_s step the guard's
+    bounds could not clear, the band entered and left within it."""
+    band = _hermite_band(h, a, b, eps)
+    for k in range(1, DIP_SAMPLES):
+        s = h * k / DIP_SAMPLES
+        if band(s) < 0.0:
+            return _hermite_entry(h, a, b, eps, inside_s=s)
+    return None
 
 
 def _closed_loop_3d(
@@ -325,7 +361,7 @@ def _closed_loop_3d(
     tanh, expm1, sqrt, cbrt = math.tanh, math.expm1, math.sqrt, math.cbrt
     sin, cos = math.sin, math.cos
     kbar_slope = _kbar_slope_nd
-    safety, ki, kp, growth = STEP_SAFETY, STEP_KI, STEP_KP, STEP_GROWTH
+    safety, alpha, beta, growth = STEP_SAFETY, STEP_ALPHA, STEP_BETA, STEP_GROWTH
     h_floor = STEP_FLOOR * h_min
     h = h_min
     err_p = tol
@@ -344,6 +380,7 @@ def _closed_loop_3d(
         d2 = s2 * -2.0 * (g2 * k3 - g3 * k2)
         d3 = s3 * (1.0 + x2 * k3 - x3 * k2)
         guarded = False  # cut to the band guard's bound: no further band test
+        floored = False  # ... and the bound was below dt_s: the step may cross the band
         if h > t_end - t:
             h = t_end - t
         while True:
@@ -495,20 +532,25 @@ def _closed_loop_3d(
             if lo - rr >= out2 or hi + rr <= in2:
                 break
             # could have entered and left unseen: cut to the earliest possible entry (but
-            # dt_s there: the entry is interpolated within dt_s)
-            reach = max(_band_reach_nd(x1, g1, z_s, rho_s, rc, eps, w), h_min)
+            # dt_s there: such a step is searched on its interpolants below)
+            reach = _band_reach_nd(x1, g1, z_s, rho_s, rc, eps, w)
             if reach >= h:
                 break
-            h = reach
+            floored = reach < h_min
+            h = reach if reach > h_min else h_min
             guarded = True
-        if e_now < eps:
+        if e_now < eps or floored:
             # the entry, on the cubic Hermite of rho - R_c and z: rho' = (x . nu - z z') / rho
             gv0 = g1 + (g2 * v2 + g3 * v3) / h
             gv1 = f1 + (f2 * v2 + f3 * v3) / h
             rs0 = (x1 + (x2 * v2 + x3 * v3) / h - z_s * gv0) / rho_s if rho_s > 0.0 else 0.0
             rs1 = (n1 + (n2 * v2 + n3 * v3) / h - z * gv1) / rho if rho > 0.0 else 0.0
-            t_in = _hermite_entry(h, (rho_s - rc, rs0, rho - rc, rs1), (z_s, gv0, z, gv1), eps)
-            return t + t_in, (n1, n2, n3), (f1, f2, f3)
+            a_nd, b_nd = (rho_s - rc, rs0, rho - rc, rs1), (z_s, gv0, z, gv1)
+            t_in = _hermite_entry(h, a_nd, b_nd, eps) if e_now < eps else None
+            if t_in is None:
+                t_in = _hermite_dip(h, a_nd, b_nd, eps)
+            if t_in is not None:
+                return t + t_in, (n1, n2, n3), (f1, f2, f3)
         x1, x2, x3, g1, g2, g3 = n1, n2, n3, f1, f2, f3
         th1, th2, k3, s3 = n_th1, n_th2, n_k3, n_s3
         if err <= tol:
@@ -521,7 +563,7 @@ def _closed_loop_3d(
             dd3 = h_p = 0.0
         e, z_s, rho_s = e_now, z, rho
         t += h
-        c = safety * (tol / err) ** ki * (err_p / tol) ** kp if err > err_lo else growth
+        c = safety * (tol / err) ** alpha * (err_p / tol) ** beta if err > err_lo else growth
         h *= c if c < growth else growth
         err_p = err if err > err_lo else err_lo
     return math.inf, (x1, x2, x3), (g1, g2, g3)
@@ -591,14 +633,15 @@ def time_to_band_3d(
     circle_radius_m: float | None = None,
     dt_s: float = 0.1,
     horizon_s: float = 600.0,
-    tol_rad: float = TOL_RAD,
+    tol_rad: float | None = None,
 ) -> float:
     """Seconds until the 3D closed loop of eq. 2.9-2.11 is within ``eps_m`` of C1's band, or inf.
 
     Band: horizontal distance within eps of R_c and altitude within eps of the circle's.
     ``dt_s``: the first step and the step at the band's edge; ``tol_rad``: the local error
-    allowed per step (module docstring); at the default, t* is within 0.19 s (median) and 0.6 s
-    (worst) of DOP853 on the benchmark's 100 starts (t* ~2 min; 0.17 s and 0.8 s on 100 others).
+    allowed per step (module docstring); None: TOL_RAD scaled by eps / (TOL_EPS_ND r_min). At
+    the default t* is within 0.19 s (median) and 0.57 s (worst) of DOP853 on the benchmark's
+    100 starts (eps = r_min / 2, t* ~2 min; 0.17 s and 0.80 s on 100 others).
     """
     kw: dict[str, Any] = dict(
         radius_m=radius_m,
@@ -620,6 +663,6 @@ def time_to_band_3d(
     ts = law.time_scale_s
     h_min = positive("dt_s", dt_s) / ts
     t_end = positive("horizon_s", horizon_s) / ts
-    tol = positive("tol_rad", tol_rad)
+    tol = TOL_RAD * law.eps_nd / TOL_EPS_ND if tol_rad is None else positive("tol_rad", tol_rad)
     t, _, _ = _closed_loop_3d(law, xb, g, t_end, h_min, tol)
     return t * ts

@@ -315,6 +315,7 @@ def test_body_state_is_checked_states_and_refuses_what_it_refuses() -> None:
         (np.ones(3), r * 1.001, "R must be a rotation"),
         (np.ones(3), r @ np.diag([1.0, 1.0, -1.0]), "R must be a rotation"),  # a reflection
         (np.ones(3), np.full((3, 3), math.nan), "R"),
+        (np.ones(3), np.where(np.eye(3, k=2) > 0, math.nan, r), "R"),  # one off-diagonal NaN
         ([1.0, math.inf, 0.0], r, "pos_m"),
         (np.ones(4), r, "pos_m"),
         (np.ones(3), "abc", "R"),
@@ -390,9 +391,41 @@ def test_3d_band_guard_misses_no_entry_near_the_band() -> None:
         if t == 0.0:
             continue
         ref, _ = _first_entry_dense(law, r.T @ p / law.radius_m, r[2], 30.0)
+        ref_s = ref * law.time_scale_s
         checked += 1
-        assert t == pytest.approx(ref * law.time_scale_s, abs=0.5 + 2e-2 * ref)
+        assert t == pytest.approx(ref_s, abs=0.5 + 2e-2 * ref_s)
     assert checked >= 12
+
+
+@pytest.mark.parametrize("dt_s", [0.1, 0.3])
+def test_3d_an_entry_shorter_than_one_step_of_dt_s_is_found(dt_s: float) -> None:
+    # a 10 m band crossed in 0.02 s, 0.225 s from the start: the guard's bound cuts the step
+    # to dt_s, and the interpolants of that step dip into the band (without that search: inf)
+    kw = dict(GUARD_LAW, eps_m=10.0)
+    law = law_3d(**kw)
+    p, r = np.array([-0.0547, 85.990, 8.057]), exp_so3([0.6147, -0.1245, 1.3578])
+    ref, stay = _first_entry_dense(law, r.T @ p / law.radius_m, r[2], 1.0)
+    assert stay * law.time_scale_s < 0.05
+    t = time_to_band_3d(p, r, **kw, dt_s=dt_s, horizon_s=200.0)
+    assert t == pytest.approx(ref * law.time_scale_s, abs=0.01)
+
+
+def test_3d_default_tolerance_scales_with_a_narrow_band() -> None:
+    # eps = 0.1 r_min, starts 1-3 eps off the band: the entry of a shallow approach moves by
+    # the position error over eps, so the default tightens with eps (2e-3 unscaled: 11 s off)
+    kw = dict(GUARD_LAW, eps_m=10.0)
+    rng = np.random.default_rng(21)
+    worst = 0.0
+    for _ in range(30):
+        ang = rng.uniform(0.0, 2.0 * math.pi)
+        rad = 100.0 + rng.choice([-1.0, 1.0]) * 10.0 * rng.uniform(1.0, 3.0)
+        p = np.array([rad * math.cos(ang), rad * math.sin(ang), rng.uniform(-30.0, 30.0)])
+        r = exp_so3([rng.normal(scale=0.3), rng.normal(scale=0.3), rng.uniform(-3.0, 3.0)])
+        ref = time_to_band_3d(p, r, **kw, horizon_s=200.0, tol_rad=1e-6, dt_s=0.005)
+        t = time_to_band_3d(p, r, **kw, horizon_s=200.0)
+        if math.isfinite(ref) and ref < 190.0:
+            worst = max(worst, abs(t - ref))
+    assert worst < 2.5
 
 
 def test_3d_law_cache_is_the_uncached_law_and_still_refuses_bad_values() -> None:
