@@ -328,3 +328,33 @@ def test_scripted_pilot_mode_change_takes_the_vehicle_out_of_offboard_and_rtl_fl
     assert start_m > 600.0
     r = radii_about(track(h, 240.0)[-300:], (0.0, 0.0))  # the last minute: loitering over home
     assert float(np.sqrt(np.mean((r - 80.0) ** 2))) < 5.0  # NAV_LOITER_RAD default
+
+
+def test_the_position_controller_roll_slew_starts_from_the_roll_flown_and_carries_over() -> None:
+    """Run()'s roll slew: forced to the roll flown while no position control runs (attitude or
+    rate setpoints, manual modes), carried over between the path and the loiter (HOLD)."""
+    h = px4()
+    ap = h.autopilot()
+    step = math.radians(90.0) * 0.02  # FW_PN_R_SLEW_MAX over one 50 Hz period
+    rates = rates_sp(0.15)
+    _in_offboard(h, rates)
+    stream(h, rates, 3.0)
+    assert ap.mode == "OFFBOARD" and not ap._position_control  # rates: no slew
+    roll = h.truth().roll_rad
+    assert abs(roll) > 0.2
+    assert ap.position_roll(roll + 1.0, h.truth(), 0.02) == pytest.approx(roll + step)
+    assert ap.position_roll(roll - 1.0, h.truth(), 0.02) == pytest.approx(roll)  # slewing
+    # a path, then its loss: HOLD's loiter takes the slew over, the value carried
+    path = _global_sp(h, 0x0C00)
+    for _ in range(3):
+        stream(h, path, 1.0)
+    assert h.autopilot().mode == "OFFBOARD" and ap._position_control
+    forced: list[float] = []
+    force = ap._roll_slew.set_forced_value
+    ap._roll_slew.set_forced_value = lambda v: (forced.append(v), force(v))
+    h.run(2.0)  # COM_OF_LOSS_T without a setpoint: HOLD
+    assert ap.mode == "HOLD" and ap._position_control
+    assert forced == []  # never reset: from the path to the loiter the slew runs on
+    ap.pilot_mode("STABILIZED", h.t_s, h.truth())
+    h.run(0.1)
+    assert not ap._position_control  # a manual mode: the next position control starts afresh
