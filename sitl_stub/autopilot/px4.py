@@ -42,6 +42,7 @@ from sitl_stub.npfg import (
     Npfg,
     NpfgParams,
     RollSlewRate,
+    Vec2,
     control_interval_s,
     normalized,
     offboard_loiter_radius_m,
@@ -139,6 +140,18 @@ class Px4(Autopilot):
 
     def make_loiter(self, centre_en_m: tuple[float, float], radius_m: float, ccw: bool) -> Loiter:
         return NpfgLoiter(self, centre_en_m, radius_m, ccw)
+
+    def npfg_inputs(self, truth: VehicleTruth) -> tuple[Vec2, Vec2, Vec2]:
+        """(position, ground velocity, wind) in local NED (north, east) for NPFG, whose nominal
+        airspeed is set to the vehicle's and its maximum to that x FW_AIRSPD_MAX / TRIM."""
+        vel, air = truth.vel_enu_m_s, truth.air_vel_enu_m_s
+        self._npfg.set_airspeed_nom(truth.airspeed_m_s)
+        self._npfg.set_airspeed_max(truth.airspeed_m_s * FW_AIRSPD_MAX / FW_AIRSPD_TRIM)
+        return (
+            (float(truth.pos_enu_m[1]), float(truth.pos_enu_m[0])),
+            (float(vel[1]), float(vel[0])),
+            (float(vel[1] - air[1]), float(vel[0] - air[0])),
+        )
 
     def position_roll(self, roll_rad: float, truth: VehicleTruth, dt_s: float) -> float:
         """Run()'s roll slew on the position controller's roll: it starts from the roll flown
@@ -259,12 +272,7 @@ class Px4(Autopilot):
         airspeed is the vehicle's airspeed, its maximum that times FW_AIRSPD_MAX /
         FW_AIRSPD_TRIM (20 / 15, the defaults). Frames: local NED (north, east).
         """
-        vel, air = truth.vel_enu_m_s, truth.air_vel_enu_m_s
-        ground_vel = (float(vel[1]), float(vel[0]))
-        wind = (float(vel[1] - air[1]), float(vel[0] - air[0]))
-        pos = (float(truth.pos_enu_m[1]), float(truth.pos_enu_m[0]))
-        self._npfg.set_airspeed_nom(truth.airspeed_m_s)
-        self._npfg.set_airspeed_max(truth.airspeed_m_s * FW_AIRSPD_MAX / FW_AIRSPD_TRIM)
+        pos, ground_vel, wind = self.npfg_inputs(truth)
         curvature = path_curvature(sp.loiter_radius_m)
         tangent = normalized((sp.vel_ned_m_s[0], sp.vel_ned_m_s[1]))
         self._npfg.navigate_path_tangent(pos, (sp.b, sp.a), tangent, ground_vel, wind, curvature)
@@ -433,15 +441,7 @@ class NpfgLoiter:
 
     def bank(self, truth: VehicleTruth, roll_limit_rad: float, dt_s: float) -> float:
         npfg = self._px4._npfg
-        vel, air = truth.vel_enu_m_s, truth.air_vel_enu_m_s
-        npfg.set_airspeed_nom(truth.airspeed_m_s)
-        npfg.set_airspeed_max(truth.airspeed_m_s * FW_AIRSPD_MAX / FW_AIRSPD_TRIM)
-        npfg.navigate_loiter(
-            (self.centre_en_m[1], self.centre_en_m[0]),
-            (float(truth.pos_enu_m[1]), float(truth.pos_enu_m[0])),
-            self.radius_m,
-            self.ccw,
-            (float(vel[1]), float(vel[0])),
-            (float(vel[1] - air[1]), float(vel[0] - air[0])),
-        )
+        pos, ground_vel, wind = self._px4.npfg_inputs(truth)
+        centre = (self.centre_en_m[1], self.centre_en_m[0])
+        npfg.navigate_loiter(centre, pos, self.radius_m, self.ccw, ground_vel, wind)
         return self._px4.position_roll(npfg.roll_setpoint, truth, dt_s)
