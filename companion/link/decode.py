@@ -243,7 +243,8 @@ class LinkDecoder:
             return []
         t_s = self.clock.vehicle_time(msg.time_boot_ms)
         pos = self.frame.to_enu(lat, lon, alt)
-        vel = ned_to_enu(vel_ned)
+        # ned_to_enu without its checks: the fields were found finite above (50 Hz)
+        vel = np.array([vel_ned[1], vel_ned[0], -vel_ned[2]])
         fresh_att = t_s - self._attitude_t_s <= _ATTITUDE_MAX_AGE_S
         if fresh_att and self._yaw_ned_rad is not None:
             heading = yaw_ned_to_heading(self._yaw_ned_rad)
