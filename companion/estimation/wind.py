@@ -53,8 +53,11 @@ class WindEstimator:
 
     def reset(self) -> None:
         self._t_s: float | None = None
-        self._m = np.zeros((3, 3))
-        self._b = np.zeros(3)
+        # The normal equations' sums, sum dt H^T H and sum dt H^T v_g, as scalars: H^T H =
+        # [[a^2, a c, a s], [a c, 1, 0], [a s, 0, 1]] (c, s of the heading), whose (1, 1) and
+        # (2, 2) entries are the weight itself; H^T v_g = [a (c v_E + s v_N), v_E, v_N].
+        self._m00 = self._m01 = self._m02 = 0.0
+        self._b0 = self._b1 = self._b2 = 0.0
         self._weight_s = 0.0
         self._airspeed_mean: float | None = None
         self._solved_t_s: float | None = None
@@ -88,10 +91,14 @@ class WindEstimator:
         dt = FIRST_SAMPLE_S if self._t_s is None else min(max(t - self._t_s, 0.0), MAX_GAP_S)
         self._t_s = t
         forget = math.exp(-dt / WINDOW_S)
-        e = np.array([math.cos(th), math.sin(th)])
-        h = np.array([[a * e[0], 1.0, 0.0], [a * e[1], 0.0, 1.0]])
-        self._m = forget * self._m + dt * (h.T @ h)
-        self._b = forget * self._b + dt * (h.T @ vg)
+        ac, as_ = a * math.cos(th), a * math.sin(th)
+        ve, vn = float(vg[0]), float(vg[1])
+        self._m00 = forget * self._m00 + dt * (ac * ac + as_ * as_)
+        self._m01 = forget * self._m01 + dt * ac
+        self._m02 = forget * self._m02 + dt * as_
+        self._b0 = forget * self._b0 + dt * (ac * ve + as_ * vn)
+        self._b1 = forget * self._b1 + dt * ve
+        self._b2 = forget * self._b2 + dt * vn
         self._weight_s = forget * self._weight_s + dt
         if self._airspeed_mean is None:
             self._airspeed_mean, self._mean_weight_s = a, FIRST_SAMPLE_S
@@ -109,11 +116,14 @@ class WindEstimator:
     def _solve(self, airspeed_mean_m_s: float) -> None:
         k0 = self._v / airspeed_mean_m_s
         prior = np.diag([PRIOR_S * airspeed_mean_m_s**2, WIND_PRIOR_S, WIND_PRIOR_S])
-        x = np.linalg.solve(self._m + prior, self._b + prior[:, 0] * k0)
+        w = self._weight_s
+        m = np.array([[self._m00, self._m01, self._m02], [self._m01, w, 0.0], [self._m02, 0.0, w]])
+        b = np.array([self._b0, self._b1, self._b2])
+        x = np.linalg.solve(m + prior, b + prior[:, 0] * k0)
         if not np.all(np.isfinite(x)):
             return  # keep the last estimate
         k = min(max(float(x[0]), SCALE_LIMITS[0]), SCALE_LIMITS[1])
         if k != float(x[0]):
             # at a bound: the wind that goes with the bounded scale
-            x[1:] = (self._b[1:] - self._m[1:, 0] * k) / np.maximum(np.diag(self._m)[1:], 1e-9)
+            x[1:] = (b[1:] - m[1:, 0] * k) / max(w, 1e-9)
         self._scale, self._wind = k, np.array(x[1:], dtype=np.float64)

@@ -123,3 +123,42 @@ def test_an_airspeed_lost_from_the_engagement_on_is_not_scaled_away() -> None:
         est.update(0.1 * i, [k0 * cas, 0.0, 0.0], 0.0, cas)
     k = est.airspeed_scale
     assert k is not None and k == pytest.approx(k0, rel=0.01)
+
+
+def test_scalar_sums_agree_with_the_normal_equations_in_matrices() -> None:
+    """The update keeps sum dt H^T H and sum dt H^T v_g as scalars (issue 12 §4: 50 Hz):
+    the fit must be the one the matrix form solves, H = [[a c, 1, 0], [a s, 0, 1]]."""
+    from companion.estimation import wind as wind_mod
+
+    rng = np.random.default_rng(7)
+    est = WindEstimator(V)
+    m, b, t = np.zeros((3, 3)), np.zeros(3), 0.0
+    last_t: float | None = None
+    for i in range(3000):
+        # jittered intervals, a gap and a repeated stamp, a slowing and turning aircraft
+        t += 0.0 if i == 500 else (2.5 if i == 900 else rng.uniform(0.01, 0.05))
+        th = 0.2 * t + rng.normal(0.0, 0.05)
+        a = 21.0 + 1.5 * math.sin(0.01 * t)
+        vg = 23.0 * np.array([math.cos(th), math.sin(th)]) + [3.0, -2.0] + rng.normal(0, 0.3, 2)
+        est.update(t, [vg[0], vg[1], 0.5], th, a)
+        dt = (
+            wind_mod.FIRST_SAMPLE_S
+            if last_t is None
+            else min(max(t - last_t, 0.0), wind_mod.MAX_GAP_S)
+        )
+        last_t = t
+        h = np.array([[a * math.cos(th), 1.0, 0.0], [a * math.sin(th), 0.0, 1.0]])
+        forget = math.exp(-dt / wind_mod.WINDOW_S)
+        m = forget * m + dt * (h.T @ h)
+        b = forget * b + dt * (h.T @ vg)
+        if i % 250 == 249:
+            a0 = est._airspeed_mean
+            assert a0 is not None
+            prior = np.diag(
+                [wind_mod.PRIOR_S * a0**2, wind_mod.WIND_PRIOR_S, wind_mod.WIND_PRIOR_S]
+            )
+            x = np.linalg.solve(m + prior, b + prior[:, 0] * V / a0)
+            est._solve(a0)  # the fit on the sums so far, as the 5 Hz re-solve does
+            assert est.airspeed_scale == pytest.approx(float(x[0]), rel=1e-12)
+            assert est._wind is not None
+            assert np.allclose(est._wind, x[1:], rtol=1e-11, atol=1e-12)
