@@ -98,7 +98,9 @@ class EnvelopeMonitor:
         self._airspeed_bad_since_s: float | None = None
         self._engaged_airspeed_m_s: float | None = None  # forgotten once inside the band
         self._engaged_airspeed_t_s = 0.0
-        self._headings: deque[tuple[float, float]] = deque()
+        # (t_s, heading, heading unwrapped): the unwrapped one is the running sum of the
+        # wrapped steps, so the window's turn is its last minus its first (O(1) per step)
+        self._headings: deque[tuple[float, float, float]] = deque()
         self._last_sample_t_s: float | None = None
         self._cmd_turn_rad_s: float | None = None  # in force since the last step
         self._expected_rad_s: float | None = None
@@ -197,7 +199,10 @@ class EnvelopeMonitor:
         new_sample = self._last_sample_t_s is None or vehicle.t_s > self._last_sample_t_s
         if new_sample:
             self._last_sample_t_s = vehicle.t_s
-            self._headings.append((vehicle.t_s, vehicle.heading_rad))
+            th = vehicle.heading_rad
+            last = self._headings[-1] if self._headings else None
+            unwrapped = th if last is None else last[2] + _wrap_pi(th - last[1])
+            self._headings.append((vehicle.t_s, th, unwrapped))
             while self._headings and self._headings[0][0] < vehicle.t_s - RATE_WINDOW_S:
                 self._headings.popleft()
         for trip in (
@@ -259,14 +264,10 @@ class EnvelopeMonitor:
         """d(heading)/dt over the last samples (> 0 left), None without enough of them."""
         if len(self._headings) < 2:
             return None
-        t0, t1 = self._headings[0][0], self._headings[-1][0]
+        (t0, _, u0), (t1, _, u1) = self._headings[0], self._headings[-1]
         if t1 - t0 < RATE_MIN_SPAN_S:
             return None
-        total = sum(
-            _wrap_pi(b[1] - a[1])
-            for a, b in zip(list(self._headings), list(self._headings)[1:], strict=False)
-        )
-        return total / (t1 - t0)
+        return (u1 - u0) / (t1 - t0)  # the sum of the wrapped heading steps over the window
 
     def _response(self, t_s: float, dt: float) -> Trip | None:
         meas = self.measured_turn_rate_rad_s()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Any
 
@@ -397,3 +398,31 @@ def test_core_trip_stops_at_once_says_why_and_latches_until_reentry() -> None:
     assert out.state is SupervisionState.DISENGAGED and out.status_texts[0].severity == 6
     out = _step(core, 3.1)  # ... and enters GUIDED again: a new engagement, a new band
     assert out.state is SupervisionState.TRACKING and out.setpoint is not None
+
+
+def test_measured_turn_rate_is_the_sum_of_wrapped_steps_over_the_window() -> None:
+    """The window's turn is kept as an unwrapped heading (O(1) per step, issue 12 §4): it must
+    equal the sum of the wrapped heading steps over the samples still in the window, through
+    +-pi wraps, reversals, repeated stamps and a gap that empties the window."""
+    from companion.envelope import RATE_MIN_SPAN_S, RATE_WINDOW_S, _wrap_pi
+
+    m = monitor()
+    rng = np.random.default_rng(3)
+    t, th = 0.0, 3.0
+    kept: list[tuple[float, float]] = []
+    checked = 0
+    for k in range(4000):
+        t += 5.0 if k == 2000 else (0.0 if k % 97 == 0 else rng.uniform(0.01, 0.06))
+        th = _wrap_pi(th + rng.uniform(-0.3, 0.35))
+        m.check(t, sample(t, heading=th), 0)
+        if not kept or t > kept[-1][0]:
+            kept.append((t, th))
+        kept = [(ts, h) for ts, h in kept if ts >= t - RATE_WINDOW_S]
+        got = m.measured_turn_rate_rad_s()
+        if len(kept) < 2 or kept[-1][0] - kept[0][0] < RATE_MIN_SPAN_S:
+            assert got is None
+            continue
+        total = sum(_wrap_pi(b[1] - a[1]) for a, b in itertools.pairwise(kept))
+        assert got == pytest.approx(total / (kept[-1][0] - kept[0][0]), rel=1e-9, abs=1e-12)
+        checked += 1
+    assert checked > 3500
