@@ -19,6 +19,7 @@ plain mean of its scores; forgetting starts once it holds more than 1 / (1 - e^(
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import math
 from collections import deque
@@ -53,6 +54,7 @@ class ForecastSkill:
         self._t_filed_s = -math.inf
         self._rows: Array | None = None  # weights per horizon for the current probabilities
         self._mse: Array | None = None  # and their expected squared errors
+        self._known: list[tuple[float, float]] = []  # (horizon, mse) of the scored horizons
 
     def due(self, t_s: float) -> bool:
         return t_s - self._t_filed_s >= SKILL_STRIDE_S
@@ -122,16 +124,19 @@ class ForecastSkill:
                     rows.append(w)
                     mse.append(e)
             self._rows, self._mse = np.array(rows), np.array(mse)
+            self._known = [
+                (h, max(e, 1e-9)) for h, e in zip(SKILL_HORIZONS_S, mse, strict=True) if e == e
+            ]
         return self._rows, self._mse
 
     def _bracket(self, h_s: float) -> tuple[int, float]:
         """(k, f): h_s lies a fraction f (in log h) from horizon k to k + 1 (k = -1: below)."""
-        hs = self.horizons_s
+        hs = SKILL_HORIZONS_S
         if h_s <= hs[0]:
             return -1, max(h_s, 0.0) / hs[0]
         if h_s >= hs[-1]:
             return len(hs) - 1, 0.0
-        k = int(np.searchsorted(hs, h_s)) - 1
+        k = bisect.bisect_left(hs, h_s) - 1
         return k, math.log(h_s / hs[k]) / math.log(hs[k + 1] / hs[k])
 
     def weights(self, h_s: float, mu: Array) -> Array:
@@ -149,9 +154,8 @@ class ForecastSkill:
         first scored horizon, log-log between scored ones, growing as h^3 beyond the last (a
         turn-rate error grows the error variance faster than h^2: the bench measured
         h^2 to h^2.8 between 20 and 60 s)."""
-        _, mse = self._table(mu)
-        known = [(float(h), float(e)) for h, e in zip(self.horizons_s, mse, strict=True)]
-        known = [(h, max(e, 1e-9)) for h, e in known if not math.isnan(e)]
+        self._table(mu)
+        known = self._known
         if not known:
             return None
         h0, e0 = known[0]
