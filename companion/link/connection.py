@@ -41,6 +41,12 @@ RETRY_S = 1.0  # between reopen attempts of a failed transport
 MAX_REMEMBERED_SOURCES = 64  # udpin: the (sysid, compid) -> address map before pinning
 
 
+def _no_bookkeeping(msg: Any) -> None:
+    """Instead of ``mavfile.post_message``, which files every message in per-sysid tables (the
+    last of each type, sequence loss, parameters, flight mode) that nothing here reads: that
+    took about 5 % of the daemon's CPU at 50 Hz, and a flood of forged ids grew its tables."""
+
+
 class MavConnection:
     """A non-blocking pymavlink connection with our identity (sysid, compid 191)."""
 
@@ -97,6 +103,7 @@ class MavConnection:
         if float(conn.WIRE_PROTOCOL_VERSION) < 2.0:
             raise RuntimeError(f"{self.connstr}: pymavlink did not load the MAVLink 2 dialect")
         conn.mav.robust_parsing = True
+        conn.post_message = _no_bookkeeping
         if getattr(conn, "udp_server", False):
             conn.recv = self._udp_server_recv(conn)
         if self.signing is not None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import select
 import socket
+import struct
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
@@ -49,6 +50,21 @@ def test_first_byte_is_mavlink2_and_ids_are_ours() -> None:
         got = conn.recv_all()
         assert [m.get_type() for m in got] == ["HEARTBEAT"]
         assert packets[-1] == (raw, False)
+        # mavutil's per-sysid bookkeeping is skipped (issue 12 §4): nothing is filed, however
+        # many systems talk, and the messages come out whole.
+        for sysid in range(100, 140):
+            e = mav2.MAVLink(None, srcSystem=sysid, srcComponent=1)
+            peer.sendto(mav2.MAVLink_attitude_message(5, 0.1, 0.2, 0.3, 0, 0, 0).pack(e), addr)
+        seen: list[object] = []
+        for _ in range(100):
+            seen += conn.recv_all()
+            if len(seen) >= 40:
+                break
+            select.select([conn.conn.port], [], [], 0.05)
+        assert sorted(m.get_srcSystem() for m in seen) == list(range(100, 140))
+        f32 = struct.unpack("<3f", struct.pack("<3f", 0.1, 0.2, 0.3))
+        assert all((m.roll, m.pitch, m.yaw) == f32 for m in seen)
+        assert set(conn.conn.sysid_state) == {0} and conn.conn.mav_count == 0
     finally:
         conn.close()
         peer.close()
