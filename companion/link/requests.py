@@ -26,6 +26,11 @@ MSG_GLOBAL_POSITION_INT = 33
 MSG_VFR_HUD = 74
 MSG_HOME_POSITION = 242
 
+# The airspeed joins each position report as the latest one: it changes slowly (a fixed-wing
+# cruise) and feeds the wind fit and the envelope's airspeed check, not the step's geometry.
+# Asked at the step rate it was a third of the messages parsed (issue 12 §4).
+AIRSPEED_RATE_HZ = 10.0
+
 # REQUEST_DATA_STREAM groups (ArduPilot): POSITION carries GLOBAL_POSITION_INT, EXTRA1 ATTITUDE,
 # EXTRA2 VFR_HUD.
 _DATA_STREAM_POSITION = 6
@@ -45,21 +50,41 @@ def _command_long(target: tuple[int, int], command: int, *params: float) -> Any:
     return mav2.MAVLink_command_long_message(target[0], target[1], command, 0, *p)
 
 
+def airspeed_rate_hz(rate_hz: float) -> float:
+    """VFR_HUD's rate for a step rate: at most ``AIRSPEED_RATE_HZ``."""
+    return min(rate_hz, AIRSPEED_RATE_HZ)
+
+
 def stream_requests(profile: str, target: tuple[int, int], rate_hz: float) -> list[Any]:
-    """Ask for position, attitude and airspeed at ``rate_hz`` and HOME_POSITION at 0.5 Hz."""
+    """Ask for position and attitude at ``rate_hz``, airspeed (VFR_HUD) at
+    ``airspeed_rate_hz(rate_hz)`` and HOME_POSITION at 0.5 Hz."""
     if not rate_hz > 0.0:
         raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
-    interval_us = float(round(1e6 / rate_hz))
+    rates = (
+        (MSG_GLOBAL_POSITION_INT, rate_hz),
+        (MSG_ATTITUDE, rate_hz),
+        (MSG_VFR_HUD, airspeed_rate_hz(rate_hz)),
+    )
     msgs = [
-        _command_long(target, MAV_CMD_SET_MESSAGE_INTERVAL, float(mid), interval_us)
-        for mid in (MSG_GLOBAL_POSITION_INT, MSG_ATTITUDE, MSG_VFR_HUD)
+        _command_long(target, MAV_CMD_SET_MESSAGE_INTERVAL, float(mid), float(round(1e6 / hz)))
+        for mid, hz in rates
     ]
     msgs.append(_command_long(target, MAV_CMD_SET_MESSAGE_INTERVAL, float(MSG_HOME_POSITION), 2e6))
     msgs.append(_command_long(target, MAV_CMD_REQUEST_MESSAGE, float(MSG_HOME_POSITION)))
     if profile == "ardupilot":
-        hz = max(1, min(round(rate_hz), 65535))
+        # GCS_MAVLINK::handle_request_data_stream resets every message of the group to the
+        # group's rate (initialise_message_intervals_for_stream): EXTRA2 (VFR_HUD alone in
+        # ArduPlane's STREAM_EXTRA2_msgs) must be asked at the airspeed's rate, or it undoes
+        # the interval above.
+        groups = (
+            (_DATA_STREAM_POSITION, rate_hz),
+            (_DATA_STREAM_EXTRA1, rate_hz),
+            (_DATA_STREAM_EXTRA2, airspeed_rate_hz(rate_hz)),
+        )
         msgs.extend(
-            mav2.MAVLink_request_data_stream_message(target[0], target[1], stream, hz, 1)
-            for stream in (_DATA_STREAM_POSITION, _DATA_STREAM_EXTRA1, _DATA_STREAM_EXTRA2)
+            mav2.MAVLink_request_data_stream_message(
+                target[0], target[1], stream, max(1, min(round(hz), 65535)), 1
+            )
+            for stream, hz in groups
         )
     return msgs
