@@ -1,7 +1,8 @@
 """Daemon latency and CPU at 50 Hz (issue 6 "Speed"): prints figures, asserts nothing.
 
 The bench is the autopilot: it runs `companion run` as a separate process talking udpout to a
-loopback socket, streams ATTITUDE + VFR_HUD + GLOBAL_POSITION_INT at --rate-hz in real time
+loopback socket, streams GLOBAL_POSITION_INT at --rate-hz in real time, and ATTITUDE and VFR_HUD
+at --rate-hz until the daemon's stream requests set their rates, as ArduPlane honours them
 (a HALE airframe flown with the bank angle the daemon commands, in GUIDED) and a stationary
 target at 5 Hz, and measures
 
@@ -50,6 +51,30 @@ def _cpu_s(pid: int) -> tuple[float, float]:
 def _roll_of_q(q: list[float]) -> float:
     w, x, y, z = q
     return math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+
+
+_STREAM_OF_GROUP = {10: "ATTITUDE", 11: "VFR_HUD"}  # REQUEST_DATA_STREAM EXTRA1, EXTRA2
+_STREAM_OF_ID = {30: "ATTITUDE", 74: "VFR_HUD"}
+
+
+def _take_stream_request(m: object, rates_hz: dict[str, float]) -> None:
+    """Honour the daemon's stream requests as ArduPilot does: SET_MESSAGE_INTERVAL sets a
+    message's period, REQUEST_DATA_STREAM resets its group's messages to the group's rate
+    (GCS_MAVLINK::initialise_message_intervals_for_stream)."""
+    kind = m.get_type()  # type: ignore[attr-defined]
+    if kind == "COMMAND_LONG" and m.command == 511:  # type: ignore[attr-defined]
+        name = _STREAM_OF_ID.get(int(m.param1))  # type: ignore[attr-defined]
+        if name is not None and m.param2 > 0:  # type: ignore[attr-defined]
+            rates_hz[name] = 1e6 / m.param2  # type: ignore[attr-defined]
+    elif kind == "REQUEST_DATA_STREAM":
+        name = _STREAM_OF_GROUP.get(m.req_stream_id)  # type: ignore[attr-defined]
+        if name is not None and m.start_stop == 1 and m.req_message_rate > 0:  # type: ignore[attr-defined]
+            rates_hz[name] = float(m.req_message_rate)  # type: ignore[attr-defined]
+
+
+def _due(k: int, tick_hz: float, hz: float) -> bool:
+    """A stream at ``hz`` sends on tick ``k`` of the ``tick_hz`` loop."""
+    return k % max(1, round(tick_hz / hz)) == 0
 
 
 def link_layer_cost_us(n: int = 2000) -> tuple[float, float]:
@@ -102,7 +127,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup", type=float, default=5.0, help="unmeasured start (s)")
     ap.add_argument("--rate-hz", type=float, default=50.0, help="telemetry and control rate")
     ap.add_argument("--law", default="time-optimal", choices=["time-optimal", "lyapunov2d"])
-    ap.add_argument("--target-model", default="imm", choices=["imm", "ekf", "cv"])
+    ap.add_argument(
+        "--target-model",
+        default=None,
+        choices=["imm", "ekf", "cv"],
+        help="target.model (default: the config's default; not written, so older trees run)",
+    )
+    ap.add_argument(
+        "--repo",
+        type=Path,
+        default=REPO,
+        help="run the daemon of another checkout (an A/B against an older tree)",
+    )
     ap.add_argument(
         "--profile", default=None, help="run the daemon under cProfile, writing stats here"
     )
@@ -124,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         "link": {"autopilot": f"udpout:127.0.0.1:{port}", "autopilot_sysid": 1},
         "vehicle": {"profile": "ardupilot", "airspeed_m_s": 20.0, "r_min_m": 80.0,
                     "roll_limit_deg": 45.0},
-        "target": {"sysid": 2, "model": args.target_model},
+        "target": {"sysid": 2, **({"model": args.target_model} if args.target_model else {})},
         "guidance": {"law": args.law, "radius": "min"},
         "output": {"style": "rates", "rate_hz": args.rate_hz},
         "origin": {"lat_deg": ORIGIN[0], "lon_deg": ORIGIN[1], "alt_m": ORIGIN[2]},
@@ -138,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
         cmd = [*fifo, sys.executable, *prof, "-m", "companion.app.cli", "run", "--config"]
         proc = subprocess.Popen(
             [*cmd, str(tmp / "bench.yaml")],
-            cwd=REPO, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True,
+            cwd=args.repo, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True,
         )  # fmt: skip
     enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
     tenc = mav2.MAVLink(None, srcSystem=2, srcComponent=1)
@@ -159,6 +195,8 @@ def main(argv: list[str] | None = None) -> int:
         roll = 0.0
         tgt = pymap3d.enu2geodetic(300.0, 250.0, 0.0, *ORIGIN)
         period = 1.0 / args.rate_hz
+        # as ArduPlane streams them until the daemon asks (then as it asks)
+        rates_hz = {"ATTITUDE": args.rate_hz, "VFR_HUD": args.rate_hz}
         # The bench's own collector must not stall it mid-measurement either.
         gc.collect()
         gc.freeze()
@@ -201,8 +239,12 @@ def main(argv: list[str] | None = None) -> int:
             out = []
             if k % int(args.rate_hz) == 0:
                 out.append(mav2.MAVLink_heartbeat_message(1, 3, 129, 15, 4, 3).pack(enc))
-            out.append(mav2.MAVLink_attitude_message(boot_ms, roll, 0.0, yaw, 0, 0, 0).pack(enc))
-            out.append(mav2.MAVLink_vfr_hud_message(20.0, 20.0, 0, 50, alt, 0.0).pack(enc))
+            if _due(k, args.rate_hz, rates_hz["ATTITUDE"]):
+                out.append(
+                    mav2.MAVLink_attitude_message(boot_ms, roll, 0.0, yaw, 0, 0, 0).pack(enc)
+                )
+            if _due(k, args.rate_hz, rates_hz["VFR_HUD"]):
+                out.append(mav2.MAVLink_vfr_hud_message(20.0, 20.0, 0, 50, alt, 0.0).pack(enc))
             if k % max(1, int(args.rate_hz / 5)) == 0:
                 out.append(
                     mav2.MAVLink_global_position_int_message(
@@ -233,6 +275,7 @@ def main(argv: list[str] | None = None) -> int:
                 data, _ = sock.recvfrom(65535)
                 arrived = time.monotonic()
                 for m in parser.parse_buffer(data) or []:
+                    _take_stream_request(m, rates_hz)
                     if m.get_type() == "SET_ATTITUDE_TARGET":
                         roll = _roll_of_q(list(m.q))
                         if pending is not None:
@@ -259,8 +302,8 @@ def main(argv: list[str] | None = None) -> int:
         r"latency p50 ([0-9.]+) ms p99 ([0-9.]+) ms \(CPU p50 ([0-9.]+) ms p99 ([0-9.]+) ms\)", log
     )
     print(
-        f"bench_daemon: law {args.law}, {args.rate_hz:g} Hz, {args.seconds:g} s measured"
-        + (", daemon and bench SCHED_FIFO 10" if args.fifo else "")
+        f"bench_daemon: {args.repo}, law {args.law}, {args.rate_hz:g} Hz, "
+        f"{args.seconds:g} s measured" + (", daemon and bench SCHED_FIFO 10" if args.fifo else "")
     )
     if len(lat_ms):
         print(
@@ -288,6 +331,10 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"  link layer alone (in-process): GLOBAL_POSITION_INT decode {decode_us:.1f} us, "
         f"SET_ATTITUDE_TARGET encode+pack {encode_us:.1f} us"
+    )
+    print(
+        f"  streamed as the daemon asked: GLOBAL_POSITION_INT {args.rate_hz:g} Hz, "
+        + ", ".join(f"{n} {hz:g} Hz" for n, hz in rates_hz.items())
     )
     print(f"  load average during the run: {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs)")
     print(f"  exit code {proc.returncode}; daemon log {err_path}")
