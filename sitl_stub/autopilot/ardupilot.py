@@ -112,6 +112,7 @@ class ArduPlane(Autopilot):
         "SYS_STATUS": 1.0,
         "GLOBAL_POSITION_INT": 10.0,
         "ATTITUDE": 10.0,
+        "AHRS2": 10.0,
         "LOCAL_POSITION_NED": 10.0,
         "VFR_HUD": 4.0,
         "SYSTEM_TIME": 1.0,

@@ -437,6 +437,8 @@ class Autopilot:
             msg = tm.global_position_int(ms, truth, self._geodetic(truth, cache), self._home_lla[2])
         elif name == "ATTITUDE":
             msg = tm.attitude(ms, truth)
+        elif name == "AHRS2":
+            msg = tm.ahrs2(truth, self._geodetic(truth, cache))
         elif name == "LOCAL_POSITION_NED":
             msg = tm.local_position_ned(ms, truth, self.home_enu_m)
         elif name == "VFR_HUD":

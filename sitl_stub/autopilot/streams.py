@@ -14,7 +14,7 @@ from collections.abc import Mapping
 STREAM_GROUPS: Mapping[int, tuple[str, ...]] = {
     2: ("SYS_STATUS",),  # EXTENDED_STATUS
     6: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),  # POSITION
-    10: ("ATTITUDE",),  # EXTRA1
+    10: ("ATTITUDE", "AHRS2"),  # EXTRA1 (ArduPlane SITL: SIMSTATE, AOA_SSA, ESC_TELEMETRY too)
     11: ("VFR_HUD",),  # EXTRA2
     12: ("SYSTEM_TIME", "WIND"),  # EXTRA3
 }

@@ -101,6 +101,15 @@ def attitude(boot_ms: int, truth: VehicleTruth) -> Any:
     )
 
 
+def ahrs2(truth: VehicleTruth, lla: LatLonAlt) -> Any:
+    """AHRS2, ArduPilot's secondary estimate (``GCS_MAVLINK::send_ahrs2``), streamed in the
+    EXTRA1 group beside ATTITUDE: a companion that asks for EXTRA1 gets it at that rate too."""
+    lat, lon, alt = lla
+    return MAV.MAVLink_ahrs2_message(
+        truth.roll_rad, truth.pitch_rad, yaw_ned_rad(truth), alt, round(lat * 1e7), round(lon * 1e7)
+    )
+
+
 def attitude_target(boot_ms: int, truth: VehicleTruth) -> Any:
     """ATTITUDE_TARGET stamped ``boot_ms``, the *setpoint's* time, not now (PX4 sends
     att_sp.timestamp, streams/ATTITUDE_TARGET.hpp); the target is the true attitude and rates."""
