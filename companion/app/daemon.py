@@ -620,7 +620,7 @@ class Daemon:
         pinned = self.decoder.pin.pinned
         if pinned is None:
             return
-        for m in stream_requests(self.config.vehicle.profile, pinned, self.config.output.rate_hz):
+        for m in stream_requests(pinned, self.config.output.rate_hz):
             self._send(m)
         self._last_stream_req_mono = mono
 

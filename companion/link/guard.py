@@ -6,10 +6,11 @@ lists, both checked by :func:`check_outgoing`:
 - a forbid-list: SET_MODE, PARAM_SET, PARAM_EXT_SET, the arm/disarm and set-mode commands and
   DO_REPOSITION with the CHANGE_MODE flag are never sent, whatever else is allowed;
 - an allow-list: the daemon sends its HEARTBEAT (requests.heartbeat_message), the stream
-  requests (requests.stream_requests: COMMAND_LONG SET_MESSAGE_INTERVAL / REQUEST_MESSAGE, and
-  REQUEST_DATA_STREAM for ArduPilot), its status (STATUSTEXT, NAMED_VALUE_FLOAT) and the
-  setpoints of its profile and style (encode.SetpointEncoder, including the HOLD loiter and
-  PX4's pre-OFFBOARD stream). Anything else is refused.
+  requests (requests.stream_requests: COMMAND_LONG SET_MESSAGE_INTERVAL / REQUEST_MESSAGE; no
+  REQUEST_DATA_STREAM, which would raise whole groups of ArduPilot's streams), its status
+  (STATUSTEXT, NAMED_VALUE_FLOAT) and the setpoints of its profile and style
+  (encode.SetpointEncoder, including the HOLD loiter and PX4's pre-OFFBOARD stream). Anything
+  else is refused.
 
 The encoder cannot produce anything else; the guard makes a future change that could fail loudly
 instead of commanding the vehicle. Without a profile, the allow-list is the union over every
@@ -67,8 +68,6 @@ def allowed_types(profile: str | None = None, style: str | None = None) -> froze
     if style is not None and style not in STYLES:
         raise ValueError(f"style must be one of {STYLES}, got {style!r}")
     out = set(COMMON_TYPES)
-    if profile in (None, "ardupilot"):
-        out.add("REQUEST_DATA_STREAM")
     for (p, s), types in _SETPOINT_TYPES.items():
         if profile in (None, p) and style in (None, s):
             out |= types

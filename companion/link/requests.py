@@ -2,10 +2,14 @@
 
 docs/design.md "Identity on the link".
 
-Streams are asked for with MAV_CMD_SET_MESSAGE_INTERVAL (both firmwares) and, for ArduPilot,
-also REQUEST_DATA_STREAM (older ArduPilot and SR* stream groups). These, HOME_POSITION requests
-and the heartbeat are the only non-setpoint messages the daemon sends: it never arms, never
-changes modes, never sends PARAM_SET.
+Streams are asked for one message at a time with MAV_CMD_SET_MESSAGE_INTERVAL (both firmwares;
+ArduPilot since its GCS_MAVLink commit ef46acda71 of May 2018). Not with ArduPilot's
+REQUEST_DATA_STREAM: a group's rate is every message of the group
+(``GCS_MAVLINK::initialise_message_intervals_for_stream``), and real ArduPlane SITL, asked for
+POSITION, EXTRA1 and EXTRA2 at the step rate, sent 8.7 messages per step (AHRS2, SIMSTATE,
+LOCAL_POSITION_NED, AOA_SSA, ESC_TELEMETRY_1_TO_4 besides ours), each one parsed. These,
+HOME_POSITION requests and the heartbeat are the only non-setpoint messages the daemon sends: it
+never arms, never changes modes, never sends PARAM_SET.
 """
 
 from __future__ import annotations
@@ -31,12 +35,6 @@ MSG_HOME_POSITION = 242
 # Asked at the step rate it was a third of the messages parsed (issue 12 §4).
 AIRSPEED_RATE_HZ = 10.0
 
-# REQUEST_DATA_STREAM groups (ArduPilot): POSITION carries GLOBAL_POSITION_INT, EXTRA1 ATTITUDE,
-# EXTRA2 VFR_HUD.
-_DATA_STREAM_POSITION = 6
-_DATA_STREAM_EXTRA1 = 10
-_DATA_STREAM_EXTRA2 = 11
-
 
 def heartbeat_message() -> Any:
     """HEARTBEAT of an onboard controller: MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID."""
@@ -55,7 +53,7 @@ def airspeed_rate_hz(rate_hz: float) -> float:
     return min(rate_hz, AIRSPEED_RATE_HZ)
 
 
-def stream_requests(profile: str, target: tuple[int, int], rate_hz: float) -> list[Any]:
+def stream_requests(target: tuple[int, int], rate_hz: float) -> list[Any]:
     """Ask for position and attitude at ``rate_hz``, airspeed (VFR_HUD) at
     ``airspeed_rate_hz(rate_hz)`` and HOME_POSITION at 0.5 Hz."""
     if not rate_hz > 0.0:
@@ -71,20 +69,4 @@ def stream_requests(profile: str, target: tuple[int, int], rate_hz: float) -> li
     ]
     msgs.append(_command_long(target, MAV_CMD_SET_MESSAGE_INTERVAL, float(MSG_HOME_POSITION), 2e6))
     msgs.append(_command_long(target, MAV_CMD_REQUEST_MESSAGE, float(MSG_HOME_POSITION)))
-    if profile == "ardupilot":
-        # GCS_MAVLINK::handle_request_data_stream resets every message of the group to the
-        # group's rate (initialise_message_intervals_for_stream): EXTRA2 (VFR_HUD alone in
-        # ArduPlane's STREAM_EXTRA2_msgs) must be asked at the airspeed's rate, or it undoes
-        # the interval above.
-        groups = (
-            (_DATA_STREAM_POSITION, rate_hz),
-            (_DATA_STREAM_EXTRA1, rate_hz),
-            (_DATA_STREAM_EXTRA2, airspeed_rate_hz(rate_hz)),
-        )
-        msgs.extend(
-            mav2.MAVLink_request_data_stream_message(
-                target[0], target[1], stream, max(1, min(round(hz), 65535)), 1
-            )
-            for stream, hz in groups
-        )
     return msgs

@@ -159,7 +159,7 @@ def test_loop_engages_streams_stops_on_mode_change_and_survives_link_loss(tmp_pa
         int(m.param1) for m in fake.received if m.get_type() == "COMMAND_LONG" and m.command == 511
     }
     assert {33, 30, 74} <= asked
-    assert "REQUEST_DATA_STREAM" in types  # ardupilot
+    assert "REQUEST_DATA_STREAM" not in types  # it raises whole ArduPilot groups
     hb = [m for m in fake.received if m.get_type() == "HEARTBEAT"]
     assert all(m.type == 18 and m.autopilot == 8 for m in hb)
     # vehicle state decoded on the mission's plane; target arrivals on the vehicle time base

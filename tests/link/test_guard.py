@@ -65,7 +65,7 @@ def everything_sent(profile: str, style: str, waypoint_message: str = "do_reposi
         profile=profile, style=style, frame=FRAME, target_system=1, target_component=1,
         airspeed_m_s=20.0, ardupilot_waypoint_message=waypoint_message,
     )  # fmt: skip
-    out: list[Any] = [heartbeat_message(), *stream_requests(profile, (1, 1), 20.0)]
+    out: list[Any] = [heartbeat_message(), *stream_requests((1, 1), 20.0)]
     out += statustext_messages(StatusText(4, "disengaged: mode changed by pilot " * 3))
     out.append(named_value_message("radial_err", 1.5, 10))
     for i, sp in enumerate([*SETPOINTS[style], HOLD]):
@@ -125,8 +125,8 @@ def _cmd_int(command: int) -> Any:
         ),
         (
             mav2.MAVLink_request_data_stream_message(1, 1, 6, 10, 1),
-            "px4",
-            "path",
+            "ardupilot",
+            "rates",
             "REQUEST_DATA_STREAM",
         ),
     ],
@@ -149,8 +149,8 @@ def test_the_forbid_list_wins_over_the_allow_list() -> None:
 
 
 def test_allow_lists_differ_where_the_profile_matters() -> None:
-    assert "REQUEST_DATA_STREAM" in allowed_types("ardupilot", "rates")
-    assert "REQUEST_DATA_STREAM" not in allowed_types("px4", "path")
+    # REQUEST_DATA_STREAM raises a whole ArduPilot stream group: never sent (requests.py)
+    assert "REQUEST_DATA_STREAM" not in allowed_types()
     assert "SET_ATTITUDE_TARGET" not in allowed_types("px4", "path")
     assert "COMMAND_INT" not in allowed_types("px4", "path")
     union = allowed_types()
