@@ -7,6 +7,7 @@ through the air plus the wind), pure functions of the sample, the commands and t
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 from collections.abc import Sequence
@@ -22,12 +23,20 @@ Vec3 = NDArray[np.float64]
 MAX_DEAD_RECKON_S = 0.5  # older vehicle samples are used as they are (supervision judges age)
 
 
+def _command_time(c: tuple[float, float]) -> float:
+    return c[0]
+
+
 def dead_reckon(
-    sample: VehicleSample, t_s: float, commands: Sequence[tuple[float, float]]
+    sample: VehicleSample,
+    t_s: float,
+    commands: Sequence[tuple[float, float]],
+    delay_s: float = 0.0,
 ) -> VehicleSample:
     """The vehicle at ``t_s`` from an older sample: exact Dubins arcs (eq. 2.1) through the air
-    under the turn rates commanded since (``commands``: (time issued, turn rate), ascending),
-    plus the sample's wind (ground minus air velocity).
+    under the turn rates commanded since (``commands``: (time issued, turn rate), ascending;
+    each in force ``delay_s`` after it was issued), plus the sample's wind (ground minus air
+    velocity).
 
     A position older than the step makes the hold chase a phantom offset of V (t - t_sample)
     along the heading; this removes it. Attitude matrices (lyapunov3d) are rotated about the
@@ -47,12 +56,18 @@ def dead_reckon(
     climb = float(v0[2])  # the climb rate is carried along as it is
     pe, pn, pu = float(p0[0]) + wind_e * dt, float(p0[1]) + wind_n * dt, float(p0[2]) + climb * dt
     t = sample.t_s
-    w = 0.0
-    for t_cmd, w_cmd in commands:
-        if t_cmd <= t:
-            w = w_cmd
-    bounds = [tc for tc, _ in commands if t < tc < t_s] + [t_s]
-    for t_next in bounds:
+
+    # The commands are ascending in time (a second of them at 50 Hz): bisected, not scanned;
+    # their times in force, tc + delay_s, stay ascending (rounding is monotone).
+    def in_force(c: tuple[float, float]) -> float:
+        return c[0] + delay_s
+
+    key = in_force if delay_s else _command_time
+    first = bisect.bisect_right(commands, t, key=key)
+    last = bisect.bisect_left(commands, t_s, key=key)
+    w = commands[first - 1][1] if first > 0 else 0.0
+    bounds = [commands[k][0] + delay_s for k in range(first, last)] + [t_s]
+    for i, t_next in enumerate(bounds):
         h = t_next - t
         th1 = th + w * h
         if abs(w * h) < 1e-9:
@@ -64,7 +79,8 @@ def dead_reckon(
             pe += k * (sin(th1) - sin(th))
             pn += k * (cos(th) - cos(th1))
         th, t = th1, t_next
-        w = next((wc for tc, wc in reversed(commands) if tc <= t), w)
+        if i + 1 < len(bounds):  # the last command issued by t (several may share its time)
+            w = commands[bisect.bisect_right(commands, t, key=key) - 1][1]
     pos = np.array([pe, pn, pu])
     vel = np.array([va * cos(th) + wind_e, va * sin(th) + wind_n, climb])
     rot = sample.body_to_enu
@@ -75,13 +91,16 @@ def dead_reckon(
 
 
 def _dead_reckon_far(
-    sample: VehicleSample, t_s: float, commands: Sequence[tuple[float, float]]
+    sample: VehicleSample,
+    t_s: float,
+    commands: Sequence[tuple[float, float]],
+    delay_s: float = 0.0,
 ) -> VehicleSample:
     """:func:`dead_reckon` out to ``t_s`` in steps of at most MAX_DEAD_RECKON_S."""
     t0 = sample.t_s
     steps = max(1, math.ceil((t_s - t0) / (0.9 * MAX_DEAD_RECKON_S)))
     for k in range(1, steps + 1):
-        sample = dead_reckon(sample, t0 + (t_s - t0) * k / steps, commands)
+        sample = dead_reckon(sample, t0 + (t_s - t0) * k / steps, commands, delay_s)
     return sample
 
 
@@ -90,7 +109,7 @@ def delayed_ahead(
 ) -> VehicleSample:
     """The vehicle at ``t_s`` if each command takes effect ``delay_s`` after it was sent (a
     pure delay: :func:`dead_reckon` over the commands shifted by it)."""
-    return _dead_reckon_far(sample, t_s, [(tc + delay_s, w) for tc, w in commands])
+    return _dead_reckon_far(sample, t_s, commands, delay_s)
 
 
 def turn_rate_from_bank(sample: VehicleSample, turn_efficiency: float) -> float | None:

@@ -154,6 +154,61 @@ def test_dead_reckoning_follows_the_commanded_arcs_and_the_wind() -> None:
     assert dead_reckon(s, 11.0, commands) is s
 
 
+def _dead_reckon_by_scanning(
+    sample: VehicleSample, t_s: float, commands: list[tuple[float, float]]
+) -> tuple[float, float, float]:
+    """The reference: every command scanned, as dead_reckon did before it bisected."""
+    dt = t_s - sample.t_s
+    th, va = sample.heading_rad, sample.airspeed_m_s
+    we = float(sample.vel_enu_m_s[0]) - va * math.cos(th)
+    wn = float(sample.vel_enu_m_s[1]) - va * math.sin(th)
+    pe, pn = float(sample.pos_enu_m[0]) + we * dt, float(sample.pos_enu_m[1]) + wn * dt
+    t, w = sample.t_s, 0.0
+    for tc, wc in commands:
+        if tc <= t:
+            w = wc
+    for t_next in [tc for tc, _ in commands if t < tc < t_s] + [t_s]:
+        h = t_next - t
+        th1 = th + w * h
+        if abs(w * h) < 1e-9:
+            pe, pn = pe + va * h * math.cos(th), pn + va * h * math.sin(th)
+        else:
+            pe += va / w * (math.sin(th1) - math.sin(th))
+            pn += va / w * (math.cos(th) - math.cos(th1))
+        th, t = th1, t_next
+        w = next((wc for tc, wc in reversed(commands) if tc <= t), w)
+    return pe, pn, th
+
+
+def test_dead_reckoning_bisects_the_commands_as_scanning_them_would() -> None:
+    """Bisected (issue 12 §4: a second of commands at 50 Hz, every step), the same floats as
+    the scan: commands before, within and after the span, at the sample's time, repeated
+    times, a delay."""
+    from companion.vehicle_forecast import delayed_ahead
+
+    rng = np.random.default_rng(11)
+    for trial in range(300):
+        t0 = 100.0 + trial
+        times = np.sort(t0 + rng.uniform(-1.2, 0.6, rng.integers(0, 80)))
+        if trial % 5 == 0 and len(times) > 3:
+            times[2] = times[1] = times[3]  # several commands issued at one time
+        if trial % 3 == 0:  # issued at the sample's own time (steps answer samples)
+            times = np.sort(np.append(times, [t0, t0]))
+        commands = [(float(tc), float(rng.uniform(-0.3, 0.3))) for tc in times]
+        s = VehicleSample(t0, np.array([5.0, -3.0, 90.0]), np.array([19.0, 4.0, 0.5]), 0.3, V, None)
+        t_s = t0 + float(rng.uniform(0.001, 0.5))
+        out = dead_reckon(s, t_s, commands)
+        pe, pn, th = _dead_reckon_by_scanning(s, t_s, commands)
+        assert out.pos_enu_m[:2].tolist() == [pe, pn]
+        assert out.heading_rad == math.atan2(math.sin(th), math.cos(th))
+        # the delayed forecast: the same as scanning commands shifted by the delay
+        d = float(rng.uniform(0.1, 0.6))
+        shifted = [(tc + d, wc) for tc, wc in commands]
+        got = delayed_ahead(s, t0 + 0.4, commands, d)
+        pe, pn, th = _dead_reckon_by_scanning(s, t0 + 0.4, shifted)
+        assert got.pos_enu_m[:2].tolist() == [pe, pn]
+
+
 def test_the_2d_laws_take_the_course_from_the_velocity_not_a_stale_attitude() -> None:
     """The position and its velocity are one message; the attitude may be from another time."""
     th_true = 0.7
