@@ -38,13 +38,15 @@ from companion.core_types import (
 from companion.geometry.geodesy import LocalFrame
 from companion.link.clock import VehicleClock
 from companion.link.connection import MavConnection
-from companion.link.decode import LinkDecoder, LinkEvent
+from companion.link.decode import READ_TYPES, LinkDecoder, LinkEvent
 from companion.link.encode import SetpointEncoder, named_value_message, statustext_messages
 from companion.link.identity import AutopilotPin, TargetFilter
+from companion.link.prefilter import message_ids
 from companion.link.requests import heartbeat_message, stream_requests
 from companion.link.signing import (
     RESTORE_MARGIN,
     SAVE_PERIOD_S,
+    UNSIGNED_ALLOWED_IDS,
     SignatureGuard,
     SigningError,
     TimestampStore,
@@ -190,6 +192,8 @@ class Daemon:
         # Without a tlog, no packet's bytes are copied out for it.
         hook = self._on_packet if self._tlog is not None else None
         ap_guard, target_guard = self._setup_signing()
+        # what the decoder reads, and the radio's unsigned status the signing guard passes
+        read_ids = message_ids(READ_TYPES) | UNSIGNED_ALLOWED_IDS
         self.autopilot = MavConnection(
             self.config.link.autopilot,
             source_system=sysid,
@@ -199,6 +203,7 @@ class Daemon:
             signing=ap_guard,
             profile=self.config.vehicle.profile,
             style=self.config.output.style,
+            read_ids=read_ids,
         )
         if self.config.target.link:
             self.target_link = MavConnection(
@@ -210,6 +215,7 @@ class Daemon:
                 signing=target_guard,
                 profile=self.config.vehicle.profile,
                 style=self.config.output.style,
+                read_ids=read_ids,
             )
         _log.info(
             "connected %s (profile %s, style %s, law %s, %.0f Hz)%s",

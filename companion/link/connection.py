@@ -31,6 +31,7 @@ from typing import Any
 from pymavlink import mavutil
 
 from companion.link.guard import check_outgoing
+from companion.link.prefilter import split_unread
 from companion.link.signing import SignatureGuard
 
 _log = logging.getLogger(__name__)
@@ -61,6 +62,7 @@ class MavConnection:
         signing: SignatureGuard | None = None,
         profile: str | None = None,
         style: str | None = None,
+        read_ids: frozenset[int] | None = None,
     ) -> None:
         if not connstr:
             raise ValueError(f"connstr must be a pymavlink connection string, got {connstr!r}")
@@ -72,6 +74,9 @@ class MavConnection:
         self.source_component = source_component
         self.on_packet = on_packet
         self.signing = signing
+        # UDP: the message ids decoded; other frames are dropped unparsed (link/prefilter.py)
+        self.read_ids = read_ids
+        self.unread = 0  # frames so dropped
         self.conn: Any = None
         self._broken = False
         self._last_open_mono = -float("inf")
@@ -106,6 +111,8 @@ class MavConnection:
         conn.post_message = _no_bookkeeping
         if getattr(conn, "udp_server", False):
             conn.recv = self._udp_server_recv(conn)
+        if self.read_ids is not None and isinstance(conn, mavutil.mavudp):
+            conn.recv = self._unread_dropped(conn.recv, self.read_ids)
         if self.signing is not None:
             self.signing.install(conn)
         self.conn = conn
@@ -133,6 +140,25 @@ class MavConnection:
             return bytes(data)
 
         return recv
+
+    def _unread_dropped(self, recv: Any, read_ids: frozenset[int]) -> Any:
+        """``recv`` returning each datagram without the frames no one reads (``split_unread``;
+        their bytes go to ``on_packet``), reading on past a datagram that held nothing else."""
+
+        def filtered(n: int | None = None) -> bytes | str:
+            while True:
+                data = recv(n)
+                if not data:
+                    return data
+                kept, dropped = split_unread(bytes(data), read_ids)
+                for raw in dropped:
+                    self.unread += 1
+                    if self.on_packet is not None:
+                        self.on_packet(raw, False)
+                if kept:
+                    return kept
+
+        return filtered
 
     def _learn_address(self, msg: Any) -> None:
         """udpin: a frame from the peer (from anyone before it is pinned) makes its datagram's

@@ -71,6 +71,9 @@ CLOCK_SOURCES = frozenset(
 # What a message of these types says would change a belief (vehicle state, clock, mode, home,
 # target) if its ids were believed: from any other ids each one is counted as foreign_<type>.
 BELIEF_TYPES = CLOCK_SOURCES | {"HEARTBEAT", "VFR_HUD", "HOME_POSITION", "FOLLOW_TARGET"}
+# Every type ``handle`` reads (the belief types are also counted from foreign ids): on UDP no
+# other is decoded (link/prefilter.py).
+READ_TYPES = BELIEF_TYPES
 
 
 @dataclass(frozen=True)
