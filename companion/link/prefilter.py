@@ -2,9 +2,10 @@
 
 PX4 streams its link mode's own set whatever the daemon asks: on real PX4 SIH's onboard link
 (UDP 14540, ``mavlink start -m onboard``) 12.8 messages per position report (HIGHRES_IMU and
-ATTITUDE_QUATERNION twice, LOCAL_POSITION_NED, ODOMETRY, ...), 240 us per report to decode
-in-process against 111 us for the types the decoder reads. A UDP datagram carries whole frames
-(PX4 ``Mavlink::send_finish``, ArduPilot's UDP driver). Each MAVLink 2 frame of a dialect type
+ATTITUDE_QUATERNION twice, LOCAL_POSITION_NED, ODOMETRY, ...): 205 us per report to decode
+in-process, 148 us with this filter (5.7 decoded). PX4's UDP datagrams carry whole
+frames (``Mavlink::send_bytes`` buffers whole packets, ``send_finish`` sends the buffer); a
+frame torn across datagrams is passed on whole, as below. Each MAVLink 2 frame of a dialect type
 outside ``wanted`` whose checksum verifies, with no incompatibility flag but signing (so
 exactly a frame pymavlink would decode as that type), is dropped here and handed to the caller
 (the tlog keeps it). Anything else is passed on untouched, and so is the rest of the datagram
