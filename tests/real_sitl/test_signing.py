@@ -31,6 +31,7 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 
+from companion.link.decode import READ_TYPES
 from tests.e2e.harness import free_udp_port, read_tlog
 from tests.real_sitl import flight
 from tests.real_sitl.firmware import (
@@ -163,6 +164,9 @@ def test_signed_daemon_flies_and_every_frame_is_signed(
     from_ap = [(t, m) for t, s, m in records if not s and m.get_srcSystem() == 1]
     sent_ok = sum(_signed_with(bytes(m.get_msgbuf()), KEY) for m in sent)
     ap_ok = sum(_signed_with(bytes(m.get_msgbuf()), KEY) for _, m in from_ap)
+    # the frames of the types the daemon reads were each verified; the others were dropped
+    # before decoding (link/prefilter.py), and are in the tlog only
+    read = [m for _, m in from_ap if m.get_type() in READ_TYPES]
     # ArduPlane's roll against the commanded one a roll-loop delay later (the tlog's wall time);
     # the delay is fitted over 0..1 s of vehicle time (run 1: 0.4 s, median 2.8 deg off)
     cmd = [(t, _roll_of(m.q)) for t, s, m in records if s and m.get_type() == "SET_ATTITUDE_TARGET"]
@@ -184,14 +188,15 @@ def test_signed_daemon_flies_and_every_frame_is_signed(
     flight.report(
         "arduplane signing, right key",
         f"sent {len(sent)} frames ({sent_ok} signed with the key), {len(cmd)} setpoints; read "
-        f"{len(from_ap)} from ArduPlane ({ap_ok} signed with the key); counters {counts}; roll "
+        f"{len(from_ap)} from ArduPlane ({ap_ok} signed with the key, {len(read)} of types read); "
+        f"counters {counts}; roll "
         f"commanded {c_deg.min():.1f}..{c_deg.max():.1f} deg (std {c_deg.std():.1f}), "
         f"ArduPlane's roll {lag_s:.2f} s later off by median {med_err:.1f} deg "
         f"(p90 {np.percentile(err, 90):.1f}), correlation {corr:.2f}",
     )
     assert sent and sent_ok == len(sent)
     assert from_ap and ap_ok == len(from_ap)
-    assert counts.get("accepted", 0) >= len(from_ap) > 100
+    assert counts.get("accepted", 0) >= len(read) > 100
     assert counts.get("unsigned", 0) == 0 and counts.get("bad_signature", 0) == 0
     assert c_deg.max() - c_deg.min() > 10.0  # the commands varied: the comparison means something
     assert med_err < 5.0 and corr > 0.8 and lag_s <= 0.8
