@@ -143,3 +143,30 @@ def test_the_connection_drops_unread_frames_into_the_tlog_and_reads_on() -> None
 def test_unknown_type_names_are_refused() -> None:
     with pytest.raises(ValueError, match="NOT_A_MESSAGE"):
         message_ids(["HEARTBEAT", "NOT_A_MESSAGE"])
+
+
+def test_random_bytes_never_raise_and_only_whole_frames_leave() -> None:
+    """Hostile input (docs/design.md "Fuzzing"): any bytes, frame-like or not, come out as the
+    input less some of its own whole frames, in order."""
+    rng = np.random.default_rng(9)
+    frames = [f for f, _ in _frames(seed=3)]
+    for _ in range(3000):
+        parts: list[bytes] = []
+        for _ in range(int(rng.integers(0, 6))):
+            if rng.random() < 0.5:
+                parts.append(frames[int(rng.integers(0, len(frames)))])
+            else:
+                noise = bytearray(rng.integers(0, 256, int(rng.integers(0, 40)), dtype=np.uint8))
+                if noise and rng.random() < 0.5:
+                    noise[0] = 0xFD  # a frame start with nonsense behind it
+                parts.append(bytes(noise))
+        data = b"".join(parts)
+        kept, dropped = split_unread(data, READ)
+        rest, at = bytearray(), 0
+        for raw in dropped:  # each dropped frame lies in the input, after the previous one
+            i = data.index(raw, at)
+            rest += data[at:i]
+            at = i + len(raw)
+        rest += data[at:]
+        assert kept == bytes(rest)
+        assert all(_parsed(raw) == [raw] for raw in dropped)
