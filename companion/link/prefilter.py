@@ -18,7 +18,6 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from fastcrc import crc16
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 MAGIC_V2 = 0xFD
@@ -60,8 +59,10 @@ def split_unread(data: bytes, wanted_ids: frozenset[int]) -> tuple[bytes, list[b
         if extra is None:
             break
         body = i + _HEADER + plen
-        crc = crc16.mcrf4xx(data[i + 1 : body] + bytes((extra,)))
-        if crc != data[body] | (data[body + 1] << 8):
+        # pymavlink's own checksum (fastcrc when installed, its pure-Python one without)
+        crc = mav2.x25crc(data[i + 1 : body])
+        crc.accumulate(bytes((extra,)))
+        if crc.crc != data[body] | (data[body + 1] << 8):
             break
         (kept if msgid in wanted_ids else dropped).append(data[i:end])
         i = end

@@ -170,3 +170,21 @@ def test_random_bytes_never_raise_and_only_whole_frames_leave() -> None:
         rest += data[at:]
         assert kept == bytes(rest)
         assert all(_parsed(raw) == [raw] for raw in dropped)
+
+
+def test_without_fastcrc_it_checks_with_pymavlinks_own_crc() -> None:
+    """fastcrc is optional to pymavlink (bench_flood blocks it): the filter must not need it."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['fastcrc'] = None\n"
+        "from pymavlink.dialects.v20 import ardupilotmega as mav2\n"
+        "assert mav2.mcrf4xx is None\n"
+        "from companion.link.prefilter import split_unread\n"
+        "e = mav2.MAVLink(None, srcSystem=1, srcComponent=1)\n"
+        "imu = mav2.MAVLink_highres_imu_message(1, *range(13), 0, 0).pack(e)\n"
+        "att = mav2.MAVLink_attitude_message(5, 0.1, 0.2, 0.3, 0, 0, 0).pack(e)\n"
+        "assert split_unread(imu + att, frozenset({30})) == (att, [imu])\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
