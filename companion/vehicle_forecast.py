@@ -23,10 +23,6 @@ Vec3 = NDArray[np.float64]
 MAX_DEAD_RECKON_S = 0.5  # older vehicle samples are used as they are (supervision judges age)
 
 
-def _command_time(c: tuple[float, float]) -> float:
-    return c[0]
-
-
 def dead_reckon(
     sample: VehicleSample,
     t_s: float,
@@ -62,11 +58,10 @@ def dead_reckon(
     def in_force(c: tuple[float, float]) -> float:
         return c[0] + delay_s
 
-    key = in_force if delay_s else _command_time
-    first = bisect.bisect_right(commands, t, key=key)
-    last = bisect.bisect_left(commands, t_s, key=key)
+    first = bisect.bisect_right(commands, t, key=in_force)
+    last = bisect.bisect_left(commands, t_s, key=in_force)
     w = commands[first - 1][1] if first > 0 else 0.0
-    bounds = [commands[k][0] + delay_s for k in range(first, last)] + [t_s]
+    bounds = [in_force(commands[k]) for k in range(first, last)] + [t_s]
     for i, t_next in enumerate(bounds):
         h = t_next - t
         th1 = th + w * h
@@ -79,8 +74,8 @@ def dead_reckon(
             pe += k * (sin(th1) - sin(th))
             pn += k * (cos(th) - cos(th1))
         th, t = th1, t_next
-        if i + 1 < len(bounds):  # the last command issued by t (several may share its time)
-            w = commands[bisect.bisect_right(commands, t, key=key) - 1][1]
+        if first + i < last:  # the command whose time this was (of several at one time, the
+            w = commands[first + i][1]  # next ones follow as steps of length zero)
     pos = np.array([pe, pn, pu])
     vel = np.array([va * cos(th) + wind_e, va * sin(th) + wind_n, climb])
     rot = sample.body_to_enu

@@ -20,11 +20,11 @@ from collections.abc import Iterable
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-MAGIC_V2 = 0xFD
-_IFLAG_SIGNED = 0x01
+_MAGIC_V2 = mav2.PROTOCOL_MARKER_V2
+_IFLAG_SIGNED = mav2.MAVLINK_IFLAG_SIGNED
 _HEADER = 10  # magic, len, incompat, compat, seq, sysid, compid, msgid (3)
 _CRC = 2
-_SIGNATURE = 13
+_SIGNATURE = mav2.MAVLINK_SIGNATURE_BLOCK_LEN
 _CRC_EXTRA: dict[int, int] = {mid: cls.crc_extra for mid, cls in mav2.mavlink_map.items()}
 
 
@@ -46,7 +46,7 @@ def split_unread(data: bytes, wanted_ids: frozenset[int]) -> tuple[bytes, list[b
     kept: list[bytes] = []
     dropped: list[bytes] = []
     while i < n:
-        if data[i] != MAGIC_V2 or n - i < _HEADER + _CRC:
+        if data[i] != _MAGIC_V2 or n - i < _HEADER + _CRC:
             break
         plen, flags = data[i + 1], data[i + 2]
         if flags & ~_IFLAG_SIGNED:
