@@ -286,6 +286,16 @@ class GuidanceConfig:
         default=5.0,
         metadata=_meta("auto: added to the smallest flyable radius", unit="m", lo=0.0, hi=1000.0),
     )
+    radius_target_accel_m_s2: float = field(
+        default=0.0,
+        metadata=_meta(
+            "auto: the target's largest horizontal acceleration (a road corner: v^2 / its "
+            "radius) the circle leaves turn for; 0: a corner is flown at the turn-rate limit",
+            unit="m/s^2",
+            lo=0.0,
+            hi=50.0,
+        ),
+    )
     radius_hysteresis_m: float = field(
         default=5.0,
         metadata=_meta(
@@ -789,6 +799,18 @@ def _cross_checks(cfg: Config) -> None:
             f"guidance.radius = {g.radius!r} is out of range: allowed 'min', 'auto' or a number "
             f"in [{v.r_min_m:g}, 100000] m"
         )
+    a_room = v.airspeed_m_s * v.turn_rate_max_rad_s  # V^2 / r_min
+    if g.radius_target_accel_m_s2 > 0.0 and g.radius != "auto":
+        raise ConfigError(
+            f"guidance.radius_target_accel_m_s2 = {g.radius_target_accel_m_s2!r} is used by "
+            f"guidance.radius = 'auto' only (got {g.radius!r}): set radius: auto, or remove it"
+        )
+    if not g.radius_target_accel_m_s2 < a_room:
+        raise ConfigError(
+            f"guidance.radius_target_accel_m_s2 = {g.radius_target_accel_m_s2!r} leaves no "
+            f"turn for the circle: the airframe turns at most V^2 / r_min = {a_room:.2f} m/s^2 "
+            f"(vehicle.airspeed_m_s, vehicle.r_min_m); allowed [0, {a_room:.2f}) m/s^2"
+        )
     if g.law == "smooth" and (
         g.radius == "min"
         or (not isinstance(g.radius, str) and g.radius < SMOOTH_MIN_RADIUS_FRACTION * v.r_min_m)
@@ -974,6 +996,8 @@ def reference_markdown() -> str:
         "Cross-key rules: `vehicle.r_min_m` >= V^2 / (eta g tan `vehicle.roll_limit_deg`),",
         "eta = `vehicle.turn_efficiency`;",
         "a numeric `guidance.radius` >= `vehicle.r_min_m`;",
+        "`guidance.radius_target_accel_m_s2` needs `guidance.radius: auto` and must be below",
+        "V^2 / `vehicle.r_min_m`;",
         "`lyapunov3d` needs `vehicle.model: male` and `guidance.direction: ccw`;",
         "`link.source_compid` != `link.autopilot_compid`;",
         "the other `link.signing_*` keys need `link.signing_key_file` (docs/operations.md",

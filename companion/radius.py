@@ -6,7 +6,10 @@ Issue 6 "Radius"; docs/design.md "Physical limits".
 - a number: that radius (config loading refuses one below r_min).
 - ``auto``: the smallest flyable radius plus a margin (``smooth``: at least 1.1 r_min). A circle
   carried by a target moving at ground velocity v_t through wind W moves through the air at
-  v_t - W; it is flyable at airspeed V only if R >= r_min (1 + |v_t - W| / V)^2. W is the vehicle's
+  v_t - W; it is flyable at airspeed V only if R >= r_min (1 + |v_t - W| / V)^2, and while the
+  target also accelerates by a (a convoy's corner), only if R >= r_min (1 + |v_t - W| / V)^2 /
+  (1 - a r_min / V^2) (``flyable_radius_m``; a is ``guidance.radius_target_accel_m_s2``, 0 by
+  default: a corner is then flown at the turn-rate limit). W is the vehicle's
   ground velocity minus its air velocity, fitted over laps (``estimation/wind.py``: the reported
   airspeed scaled to the true one); |v_t - W| is low-pass filtered (time constant
   ``radius_smoothing_s``), and the radius only moves when the wanted value differs from the
@@ -33,14 +36,32 @@ Vec2 = NDArray[np.float64]
 RADIUS_SLEW_M_S = 2.0  # auto: how fast the orbit radius moves to a new wanted value
 
 
-def flyable_radius_m(r_min_m: float, airspeed_m_s: float, relative_speed_m_s: float) -> float:
-    """r_min (1 + v/V)^2: the smallest circle flyable around a centre moving at v through the air.
+def flyable_radius_m(
+    r_min_m: float,
+    airspeed_m_s: float,
+    relative_speed_m_s: float,
+    centre_accel_m_s2: float = 0.0,
+) -> float:
+    """r_min (1 + v/V)^2 / (1 - a r_min / V^2): the smallest circle flyable, at the turn-rate
+    limit V / r_min, around a centre moving at v through the air and accelerating by a.
 
-    ``v`` is capped at V: beyond it the centre outruns the vehicle and no circle is flyable; the
-    cap keeps the radius finite (4 r_min) instead of growing without bound.
+    Held exactly on the circle, the vehicle needs the most turn where it flies against the
+    centre (relative speed V + v, centripetal (V + v)^2 / R) while the centre accelerates
+    across its track away from the circle's side the vehicle is on: (V + v)^2 / R + a <= V^2 /
+    r_min. At a = 0 it is the classic r_min (1 + v/V)^2. ``v`` is capped at V: beyond it the
+    centre outruns the vehicle and no circle is flyable; the cap keeps the radius finite (4 r_min
+    / (1 - a r_min / V^2)) instead of growing without bound. ``a`` must leave room for the turn:
+    a < V^2 / r_min.
     """
     v = min(max(finite("relative_speed_m_s", relative_speed_m_s), 0.0), airspeed_m_s)
-    return r_min_m * (1.0 + v / airspeed_m_s) ** 2
+    a = finite("centre_accel_m_s2", centre_accel_m_s2)
+    room = 1.0 - a * r_min_m / airspeed_m_s**2
+    if a < 0.0 or room <= 0.0:
+        raise ValueError(
+            f"centre_accel_m_s2 must be in [0, V^2 / r_min = {airspeed_m_s**2 / r_min_m:g}) "
+            f"m/s^2, got {centre_accel_m_s2!r}"
+        )
+    return r_min_m * (1.0 + v / airspeed_m_s) ** 2 / room
 
 
 class RadiusPolicy:
@@ -116,7 +137,12 @@ class RadiusPolicy:
             else (self._speed_m_s + alpha * (speed - self._speed_m_s))
         )
         wanted = (
-            flyable_radius_m(self._v.r_min_m, self._v.airspeed_m_s, self._speed_m_s)
+            flyable_radius_m(
+                self._v.r_min_m,
+                self._v.airspeed_m_s,
+                self._speed_m_s,
+                self._g.radius_target_accel_m_s2,
+            )
             + self._g.radius_margin_m
         )
         if self._g.law == "smooth":  # the smallest circle it flies (smoothed_synthesis)

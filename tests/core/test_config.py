@@ -139,6 +139,14 @@ def test_range_ends_are_accepted(spec: cfgmod.KeySpec) -> None:
             ["guidance.direction", "'cw'", "'ccw'"],
         ),
         ({"link": {"source_compid": 1}}, ["link.source_compid", "1"]),
+        (
+            {"guidance": {"radius_target_accel_m_s2": 1.0}},
+            ["guidance.radius_target_accel_m_s2", "1.0", "'auto'", "'min'"],
+        ),
+        (
+            {"guidance": {"radius": "auto", "radius_target_accel_m_s2": 30.0}},
+            ["guidance.radius_target_accel_m_s2", "30.0", "vehicle.r_min_m", "allowed [0, "],
+        ),
         ({"guidance": []}, ["guidance", "mapping"]),
     ],
 )

@@ -128,3 +128,55 @@ def test_auto_keeps_its_radius_through_a_corner() -> None:
         vt = 5.5 * np.array([math.cos(turn), math.sin(turn), 0.0])
         radii.append(p.update(t, vt))
     assert max(radii) - min(radii) <= 1e-6
+
+
+def _needed_turn_rate(radius_m: float, v_m_s: float, a_m_s2: float, beta_rad: float) -> float:
+    """The largest turn rate a vehicle at airspeed V needs to stay exactly on a ccw circle of
+    ``radius_m`` round a centre moving at ``v_m_s`` (east) and accelerating by ``a_m_s2`` at
+    ``beta_rad`` from its velocity, over every phase (kinematics, independent of the policy)."""
+    phi = np.linspace(-math.pi, math.pi, 20000, endpoint=False)
+    vc = np.array([v_m_s, 0.0])
+    ac = a_m_s2 * np.array([math.cos(beta_rad), math.sin(beta_rad)])
+    tau = np.stack([-np.sin(phi), np.cos(phi)], 1)
+    nrm = np.stack([np.cos(phi), np.sin(phi)], 1)
+    b = tau @ vc
+    s = -b + np.sqrt(b * b - v_m_s**2 + V**2)  # relative speed along C: |vc + s tau| = V
+    vel = vc[None, :] + s[:, None] * tau  # the air velocity, of norm V
+    w = s / radius_m
+    # d/dt |vc + s tau|^2 = 0 gives s'; the acceleration is ac + s' tau - s w n
+    dot = np.einsum
+    s_dot = -(vel @ ac - s * w * dot("ij,ij->i", vel, nrm)) / dot("ij,ij->i", vel, tau)
+    acc = ac[None, :] + s_dot[:, None] * tau - (s * w)[:, None] * nrm
+    left = np.stack([-vel[:, 1], vel[:, 0]], 1) / V
+    return float(np.max(np.abs(dot("ij,ij->i", acc, left)))) / V
+
+
+@pytest.mark.parametrize(("v", "a"), [(0.0, 0.0), (4.0, 0.0), (4.0, 1.0), (5.0, 1.67), (0.0, 2.5)])
+def test_flyable_radius_is_where_the_worst_phase_needs_exactly_the_turn_limit(
+    v: float, a: float
+) -> None:
+    r = flyable_radius_m(R_MIN, V, v, a)
+    u_max = V / R_MIN
+    worst = max(_needed_turn_rate(r, v, a, b) for b in np.linspace(-math.pi, math.pi, 73))
+    assert worst == pytest.approx(u_max, rel=1e-4)
+    if a > 0.0:  # the worst acceleration is across the track, away from the vehicle's side
+        assert _needed_turn_rate(r, v, a, -0.5 * math.pi) == pytest.approx(u_max, rel=1e-4)
+    assert _needed_turn_rate(0.97 * r, v, a, -0.5 * math.pi) > u_max
+
+
+def test_flyable_radius_with_acceleration_reduces_to_the_classic_and_refuses_no_room() -> None:
+    for v in (0.0, 3.0, 7.5, 30.0):
+        assert flyable_radius_m(R_MIN, V, v, 0.0) == flyable_radius_m(R_MIN, V, v)
+    assert flyable_radius_m(R_MIN, V, 4.0, 1.0) == pytest.approx(R_MIN * 1.44 / 0.8)
+    for bad in (-0.1, V**2 / R_MIN, 10.0, math.inf):
+        with pytest.raises(ValueError, match="centre_accel_m_s2"):
+            flyable_radius_m(R_MIN, V, 4.0, bad)
+
+
+def test_auto_leaves_room_for_the_configured_target_acceleration() -> None:
+    opts = {"radius_margin_m": 5.0, "radius_hysteresis_m": 0.0, "radius_smoothing_s": 0.0}
+    plain = _policy("auto", **opts)
+    corner = _policy("auto", radius_target_accel_m_s2=1.0, **opts)
+    vel = np.array([4.0, 0.0, 0.0])
+    assert plain.update(0.0, vel) == pytest.approx(R_MIN * 1.44 + 5.0)
+    assert corner.update(0.0, vel) == pytest.approx(R_MIN * 1.44 / 0.8 + 5.0)

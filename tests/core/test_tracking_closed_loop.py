@@ -6,6 +6,8 @@ Ground truth, not the core's own figures, scores each run. Figures are printed (
 from __future__ import annotations
 
 import dataclasses
+import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -256,3 +258,66 @@ def test_the_hold_integrates_away_an_airframe_that_turns_tighter_than_modelled()
     print(f"\nturn gain 1.2: mean radial error over the last 60 s {last.mean():+.3f} m")
     assert abs(float(last.mean())) <= 0.1
     assert float(np.abs(last).max()) <= 0.01 * 200.0
+
+
+def _one_corner(
+    speed_m_s: float, corner_radius_m: float, t_corner_s: float
+) -> Callable[[float], tuple[np.ndarray, np.ndarray]]:
+    """A target driving east, turning right (against a ccw orbit) through 90 degrees on an arc
+    of ``corner_radius_m`` from ``t_corner_s``, then south."""
+    arc_s = 0.5 * math.pi * corner_radius_m / speed_m_s
+    x0 = speed_m_s * t_corner_s
+
+    def target(t: float) -> tuple[np.ndarray, np.ndarray]:
+        if t <= t_corner_s:
+            return np.array([speed_m_s * t, 0.0, 0.0]), np.array([speed_m_s, 0.0, 0.0])
+        if t <= t_corner_s + arc_s:
+            a = (t - t_corner_s) * speed_m_s / corner_radius_m
+            pos = [x0 + corner_radius_m * math.sin(a), -corner_radius_m * (1.0 - math.cos(a)), 0.0]
+            return np.array(pos), speed_m_s * np.array([math.cos(a), -math.sin(a), 0.0])
+        s = (t - t_corner_s - arc_s) * speed_m_s
+        return np.array([x0 + corner_radius_m, -corner_radius_m - s, 0.0]), np.array(
+            [0.0, -speed_m_s, 0.0]
+        )
+
+    return target
+
+
+def test_radius_auto_corner_allowance_holds_a_convoy_corner_at_every_phase() -> None:
+    """A convoy at 25 % of V turns a right angle on a 15 m arc (v^2 / r = 1.7 m/s^2) with the
+    vehicle anywhere on its ccw orbit (six corner times over one orbit period), the airframe
+    reaching its turn rate 0.5 s late. Without an allowance (R 130 m) the corner where the
+    vehicle flies against the convoy needs more turn than it has (flyable_radius_m: 30 %
+    more), and it drifts out by over 6 % of R (up to 17 m found); with radius_target_accel_m_s2 =
+    v^2 / r (R 192.5 m) every phase stays within 4 % of R (3.1 % the worst of 16)."""
+    speed, corner = 0.25 * V, 15.0
+    worst = {}
+    for accel in (0.0, speed**2 / corner):
+        cfg = _cfg("time-optimal", "auto", radius_target_accel_m_s2=accel)
+        cfg = dataclasses.replace(cfg, vehicle=dataclasses.replace(cfg.vehicle, turn_lag_s=0.5))
+        expected = flyable_radius_m(R_MIN, V, speed, accel) + cfg.guidance.radius_margin_m
+        period_s = 2.0 * math.pi * expected / V
+        for k in range(6):
+            t_corner = 70.0 + k * period_s / 6.0
+            target = _one_corner(speed, corner, t_corner)
+            log = fly(
+                cfg,
+                duration_s=t_corner + 25.0,
+                start=(400.0, -300.0, 0.0),
+                target=target,
+                turn_lag_s=0.5,
+            )
+            t = np.array(log.t_s)
+            radius = float(log.outputs[-1].log_row["circle_radius_m"])
+            assert abs(radius - expected) <= cfg.guidance.radius_hysteresis_m
+            err = log.radial_error_m(radius)
+            before = err[(t > t_corner - 20.0) & (t <= t_corner)].max()
+            assert before <= 0.01 * radius  # on C when the corner comes
+            worst[accel] = max(worst.get(accel, 0.0), float(err[t > t_corner].max()) / radius)
+        print(
+            f"\nconvoy corner, allowance {accel:.2f} m/s^2, R {expected:.1f} m: worst of six "
+            f"phases {100 * worst[accel]:.1f} % of R"
+        )
+    without, with_allowance = worst.values()
+    assert without > 0.06
+    assert with_allowance <= 0.04
