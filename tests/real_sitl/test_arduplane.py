@@ -55,6 +55,7 @@ def _fly(
     radius: float | str,
     law: str = "time-optimal",
     events: Callable[[Pilot], dict[float, Callable[[], None]]] | None = None,
+    guidance: dict[str, Any] | None = None,
     **over: dict[str, Any],
 ) -> tuple[flight.Record, Path, Pilot]:
     port, tport = free_udp_port(), free_udp_port()
@@ -63,7 +64,7 @@ def _fly(
         f"udpin:127.0.0.1:{port}",
         tport,
         vehicle=VEHICLE,
-        guidance={"radius": radius, "law": law},
+        guidance={"radius": radius, "law": law, **(guidance or {})},
         **over,
     )
     with arduplane(tmp_path / "sitl", port, SPEEDUP) as (_proc, pilot):
@@ -99,6 +100,12 @@ def _engaged_height(rec: flight.Record) -> float:
 
 ROAD_6 = flight.u_turn_road(6.0)
 CONVOY_25 = flight.convoy_corners(5.5)  # 25 % of the 22 m/s cruise
+# Its corners' v^2 / r (15 m arcs), which radius: auto leaves turn for. Without it (R 131-136 m)
+# the corner met flying against the convoy needs 26 % more turn than the airframe has: the
+# plane flew it at its limit for 1.2-5 s and drifted out by up to 11.2 m, 2 of 6 flights over
+# 3 % of R on 2026-12-24, depending only on where on the orbit the third corner came
+# (docs/real_sitl.md).
+CONVOY_25_ACCEL_M_S2 = 5.5**2 / 15.0
 
 
 @pytest.mark.parametrize(
@@ -107,8 +114,6 @@ CONVOY_25 = flight.convoy_corners(5.5)  # 25 % of the 22 m/s cruise
         ("u-turn road 6 m/s, R 200 m", ROAD_6, 200.0),
         # issue 12 §2: the smoothed synthesis, on the same road
         ("smooth: u-turn road 6 m/s, R 200 m", ROAD_6, 200.0),
-        # The convoy corner's max: 3.2-3.3 % of R in the two flights before 2026-12-24 (an
-        # xfail then), 2.3-2.7 % in all four of 2026-12-24 (real_sitl.md): a plain case since.
         ("convoy 25 % with corners, R auto", CONVOY_25, "auto"),
         ("still target, R 100 m", flight.still(), 100.0),
         pytest.param(
@@ -126,8 +131,15 @@ CONVOY_25 = flight.convoy_corners(5.5)  # 25 % of the 22 m/s cruise
 )
 def test_rates(tmp_path: Path, name: str, target: flight.Polyline, radius: float | str) -> None:
     law = "smooth" if name.startswith("smooth") else "time-optimal"
+    corners = {"radius_target_accel_m_s2": CONVOY_25_ACCEL_M_S2} if target is CONVOY_25 else {}
     rec, log, _ = _fly(
-        tmp_path, "ardupilot_hale_time_optimal_rates.yaml", target, 300.0, radius=radius, law=law
+        tmp_path,
+        "ardupilot_hale_time_optimal_rates.yaml",
+        target,
+        300.0,
+        radius=radius,
+        law=law,
+        guidance=corners,
     )
     r = _radius(log)
     t_plan = flight.planned_time_s(log)
