@@ -95,6 +95,9 @@ class CompanionCore:
         # re-solves asks for the same absolute time every step. This step's and the last's.
         self._preds: dict[float, TargetPrediction] = {}
         self._preds_prev: dict[float, TargetPrediction] = {}
+        # ... and of their means alone, which is all the tracker reads ahead
+        self._means: dict[float, tuple[Vec3, Vec3]] = {}
+        self._means_prev: dict[float, tuple[Vec3, Vec3]] = {}
 
     # -- inputs ------------------------------------------------------------------------------
 
@@ -105,6 +108,7 @@ class CompanionCore:
     def on_target(self, s: TargetSample) -> None:
         """Estimator update (§4.2 STEP 0); refused samples are counted in estimator.rejections."""
         self._preds, self._preds_prev = {}, {}
+        self._means, self._means_prev = {}, {}
         self.estimator.update(s.t_s, s.pos_enu_m, s.vel_enu_m_s)
 
     def _predict(self, t_s: float) -> TargetPrediction:
@@ -116,6 +120,20 @@ class CompanionCore:
                 p = self.estimator.predict(t_s)
             self._preds[t_s] = p
         return p
+
+    def _predict_mean(self, t_s: float) -> tuple[Vec3, Vec3]:
+        """``_predict(t_s)``'s position and velocity (``estimator.predict_mean``: bit-equal,
+        without the covariance), remembered the same way (callers copy)."""
+        p = self._preds.get(t_s)
+        if p is not None:
+            return p.pos_enu_m, p.vel_enu_m_s
+        m = self._means.get(t_s)
+        if m is None:
+            m = self._means_prev.get(t_s)
+            if m is None:
+                m = self.estimator.predict_mean(t_s)
+            self._means[t_s] = m
+        return m
 
     def on_autopilot_status(self, s: AutopilotStatus) -> None:
         self._status = s
@@ -160,6 +178,7 @@ class CompanionCore:
         """One control step at vehicle time ``t_s`` (§4.2 STEP 1-3 under supervision)."""
         t = finite("t_s", t_s)
         self._preds_prev, self._preds = self._preds, {}
+        self._means_prev, self._means = self._means, {}
         pred = self._predict(t) if self.estimator.initialised else None
         veh = self._vehicle
         trip = None
@@ -232,8 +251,9 @@ class CompanionCore:
         wind3 = None if wind is None else np.array([wind[0], wind[1], 0.0])
 
         def predict(tt: float) -> tuple[Vec3, Vec3]:
-            p = pred if tt == t else self._predict(tt)
-            return p.pos_enu_m, p.vel_enu_m_s
+            if tt == t:
+                return pred.pos_enu_m, pred.vel_enu_m_s
+            return self._predict_mean(tt)
 
         return self.tracker.step(t, veh, predict, radius, altitude_m=alt, wind_enu_m_s=wind3)
 

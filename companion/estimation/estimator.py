@@ -296,6 +296,17 @@ class TargetEstimator:
             return imm_forecast.forecast(track, t)
         return forecast(track, t)
 
+    def predict_mean(self, t_s: float) -> tuple[Array, Array]:
+        """``predict(t_s)``'s (pos_enu_m, vel_enu_m_s) alone, bit for bit: the IMM skips the
+        covariance (``imm_forecast.forecast_mean``), the EKF and CV filters do not."""
+        track = self._track
+        if isinstance(track, ImmTrack):
+            t = validation.finite("t_s", t_s)
+            if t >= track.t_s - PREDICT_BACK_S:
+                return imm_forecast.forecast_mean(track, t)
+        p = self.predict(t_s)  # every refusal as predict's
+        return p.pos_enu_m, p.vel_enu_m_s
+
 
 def forecast(track: Track, t_s: float) -> TargetPrediction:
     """Forecast of ``track`` at ``t_s``: the Dubins arc (turn held ``turn_hold_s``, then straight).

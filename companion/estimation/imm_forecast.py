@@ -72,19 +72,18 @@ def forecast(track: ImmTrack, t_s: float) -> TargetPrediction:
     f = np.array(fs)
     p_used = np.array([track.p[j] if j < m else track.mixed_covariance() for j in used])
     pa = f @ p_used @ f.transpose(0, 2, 1) + np.array(qs)
-    xm = wu @ xa
-    d = xa - xm
+    d = xa - wu @ xa
     aw = np.abs(wu) / np.abs(wu).sum()
     pm = np.einsum("j,jab->ab", aw, pa) + np.einsum("j,ja,jb->ab", aw, d, d)
     ph = pm[IE : IN + 1, IE : IN + 1]
-    floor = _floor_m2(track, track.mixed_covariance(), float(xm[IVE]), float(xm[IVN]), hq)
+    mean = _mixed_mean(track, h, wts)  # as forecast_mean has it
+    floor = _floor_m2(track, track.mixed_covariance(), mean[2], mean[3], hq)
     pee, pen, pnn = float(ph[0, 0]), float(ph[0, 1]), float(ph[1, 1])
     lam_min = 0.5 * (pee + pnn) - math.hypot(0.5 * (pee - pnn), pen)
     if lam_min < floor:
         ph += (floor - lam_min) * np.eye(2)
     pee, pen, pnn = float(ph[0, 0]), 0.5 * float(ph[0, 1] + ph[1, 0]), float(ph[1, 1])
     vel = (float(pm[IVE, IVE]), 0.5 * float(pm[IVE, IVN] + pm[IVN, IVE]), float(pm[IVN, IVN]))
-    mean = (float(xm[IE]), float(xm[IN]), float(xm[IVE]), float(xm[IVN]))
     return _prediction(track, t_s, mean, (pee, pen, pnn), vel, h)
 
 
@@ -94,7 +93,32 @@ def _forecast_from_record(
     """The fast path, where the horizon has a record: the models' means alone, mixed, and the
     record's squared error (plus the estimate's own variance) as an isotropic covariance,
     floored as the full path is. The velocity's covariance is the estimate's, grown by the
-    floor's walk. Behind the track every model runs back at its velocity."""
+    floor's walk."""
+    e, n, ve, vn = _mixed_mean(track, h_s, wts)
+    hq = max(h_s, 0.0)
+    now = track.mixed_covariance()
+    var = 0.5 * (mse_m2 + float(now[IE, IE] + now[IN, IN]))
+    var = max(var, _floor_m2(track, now, ve, vn, hq))
+    grow = track.tun.q_speed * hq
+    pv = (float(now[IVE, IVE]) + grow, float(now[IVE, IVN]), float(now[IVN, IVN]) + grow)
+    return _prediction(track, t_s, (e, n, ve, vn), (var, 0.0, var), pv, h_s)
+
+
+def forecast_mean(track: ImmTrack, t_s: float) -> tuple[Array, Array]:
+    """``forecast(track, t_s)``'s position and velocity alone, bit for bit, without its
+    covariance: what the tracker reads of a forecast ahead (t + t*, the centre's acceleration).
+    Before a track has a record, the covariance is a mixture of the models' full ones, about
+    ten times the cost of the means."""
+    h = t_s - track.t_s
+    wts = track.skill.weights(max(h, 0.0), track.probabilities())
+    e, n, ve, vn = _mixed_mean(track, h, wts)
+    up, climb, _, _ = _vertical(track, h)
+    return np.array([e, n, up]), np.array([ve, vn, climb])
+
+
+def _mixed_mean(track: ImmTrack, h_s: float, wts: Array) -> tuple[float, float, float, float]:
+    """(e, n, ve, vn) ``h_s`` ahead: the models' means (and the drift forecast's) mixed with the
+    weights above 1e-4, renormalised. Behind the track every model runs back at its velocity."""
     e = n = ve = vn = tot = 0.0
     rows = track.x_list()
     for j, wj in enumerate(wts.tolist()):
@@ -114,14 +138,7 @@ def _forecast_from_record(
         ve += wj * fve
         vn += wj * fvn
         tot += wj
-    e, n, ve, vn = e / tot, n / tot, ve / tot, vn / tot
-    hq = max(h_s, 0.0)
-    now = track.mixed_covariance()
-    var = 0.5 * (mse_m2 + float(now[IE, IE] + now[IN, IN]))
-    var = max(var, _floor_m2(track, now, ve, vn, hq))
-    grow = track.tun.q_speed * hq
-    pv = (float(now[IVE, IVE]) + grow, float(now[IVE, IVN]), float(now[IVN, IVN]) + grow)
-    return _prediction(track, t_s, (e, n, ve, vn), (var, 0.0, var), pv, h_s)
+    return e / tot, n / tot, ve / tot, vn / tot
 
 
 def _floor_m2(track: ImmTrack, now: Array, ve: float, vn: float, h_s: float) -> float:

@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 
 from companion.config import Config, load_config, parse_config
+from companion.core import CompanionCore
+from companion.estimation import TargetEstimator
 from companion.guidance.time_optimal import plan_to_circle
 from companion.radius import flyable_radius_m
 
@@ -321,3 +323,39 @@ def test_radius_auto_corner_allowance_holds_a_convoy_corner_at_every_phase() -> 
     without, with_allowance = worst.values()
     assert without > 0.06
     assert with_allowance <= 0.04
+
+
+@pytest.mark.parametrize("law", ["time-optimal", "lyapunov2d"])
+def test_the_mean_only_forecasts_ahead_fly_what_full_forecasts_fly(
+    law: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The core asks the estimator for the means alone ahead of t (CompanionCore._predict_mean,
+    cached by time like the full forecasts): every log row, setpoint included, is the one the
+    uncached full forecasts give, through the first 10 s of the track (no forecast record:
+    full covariances) and after it, turning road and all."""
+    cfg = _cfg(law, "auto")
+
+    def road(t: float) -> tuple[np.ndarray, np.ndarray]:
+        th = 0.4 + 0.3 * math.sin(t / 15.0)
+        v = 5.0 * np.array([math.cos(th), math.sin(th), 0.0])
+        return np.array([5.0 * t, 15.0 * math.sin(t / 15.0), 0.0]), v
+
+    fast = fly(cfg, duration_s=70.0, start=(500.0, -200.0, 0.0), target=road)
+
+    def full_forecast(self: TargetEstimator, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        p = self.predict(t_s)
+        return p.pos_enu_m, p.vel_enu_m_s
+
+    monkeypatch.setattr(TargetEstimator, "predict_mean", full_forecast)
+    monkeypatch.setattr(
+        CompanionCore, "_predict_mean", lambda self, t: full_forecast(self.estimator, t)
+    )
+    full = fly(cfg, duration_s=70.0, start=(500.0, -200.0, 0.0), target=road)
+    assert len(fast.outputs) == len(full.outputs) > 1000
+    for a, b in zip(fast.outputs, full.outputs, strict=True):
+        assert a.log_row == b.log_row
+        assert type(a.setpoint) is type(b.setpoint)
+        if a.setpoint is not None:
+            for f in dataclasses.fields(a.setpoint):
+                x, y = getattr(a.setpoint, f.name), getattr(b.setpoint, f.name)
+                assert np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y, f.name

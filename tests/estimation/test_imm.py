@@ -331,3 +331,42 @@ def test_the_forecast_floor_holds_the_turn_rate_uncertainty_as_arcs_spread() -> 
     e, n = v * np.sin(w * h) / w, v * (1.0 - np.cos(w * h)) / w
     per_axis = 0.5 * (np.var(e) + np.var(n))
     assert added == pytest.approx(per_axis, rel=0.03)
+
+
+@pytest.mark.parametrize("model", ["imm", "ekf", "cv"])
+@pytest.mark.parametrize("with_velocity", [True, False])
+def test_predict_mean_is_predict_s_position_and_velocity_bit_for_bit(
+    model: str, with_velocity: bool
+) -> None:
+    """The tracker's forecasts ahead skip the covariance (``predict_mean``): the same numbers as
+    ``predict``, on the full-covariance path (no record yet, the first ~10 s) and the record's,
+    behind the last sample, at it and up to 120 s ahead; and the same refusals."""
+    rng = np.random.default_rng(7)
+    est = TargetEstimator(pos_std_m=3.0, model=model)
+    with pytest.raises(ValueError, match="no accepted sample") as want:
+        est.predict(0.0)
+    with pytest.raises(ValueError) as got:
+        est.predict_mean(0.0)
+    assert str(got.value) == str(want.value)
+    th, pos, paths = 0.3, np.zeros(3), 0
+    for k in range(300):
+        t = 0.2 * k
+        w = 0.15 * math.sin(t / 6.0)
+        th += w * 0.2
+        vel = 8.0 * np.array([math.cos(th), math.sin(th), 0.05])
+        pos = pos + 0.2 * vel
+        est.update(t, pos + rng.normal(0.0, 3.0, 3), vel if with_velocity else None)
+        if k % 7:
+            continue
+        for h in (-0.05, 0.0, 0.013, 0.5, 3.0, 7.5, 21.0, 60.0, 120.0):
+            p = est.predict(t + h)
+            m_pos, m_vel = est.predict_mean(t + h)
+            assert np.array_equal(m_pos, p.pos_enu_m) and np.array_equal(m_vel, p.vel_enu_m_s)
+            paths += 1
+    assert paths > 300
+    for bad in (math.nan, 0.2 * 299 - 5.0):
+        with pytest.raises(ValueError) as want:
+            est.predict(bad)
+        with pytest.raises(ValueError) as got:
+            est.predict_mean(bad)
+        assert str(got.value) == str(want.value)
