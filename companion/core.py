@@ -15,6 +15,8 @@ estimate, NONE sends nothing. Status texts come from the table; NAMED_VALUE_FLOA
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
 
@@ -67,6 +69,23 @@ STEPS_CSV_COLUMNS = (
 ENGAGED = (SupervisionState.TRACKING, SupervisionState.PREDICTING, SupervisionState.HOLDING)
 
 
+_T = TypeVar("_T")
+
+
+def _remembered(
+    now: dict[float, _T], before: dict[float, _T], t_s: float, compute: Callable[[float], _T]
+) -> _T:
+    """``compute(t_s)`` remembered by time: this step's, else the last step's (the tracker's
+    countdown asks for the same absolute time again), else computed."""
+    value = now.get(t_s)
+    if value is None:
+        value = before.get(t_s)
+        if value is None:
+            value = compute(t_s)
+        now[t_s] = value
+    return value
+
+
 class CompanionCore:
     """Estimator + supervisor + tracker; pure, one instance per daemon run."""
 
@@ -113,13 +132,7 @@ class CompanionCore:
 
     def _predict(self, t_s: float) -> TargetPrediction:
         """``estimator.predict``, remembered while the filter is unchanged (callers copy)."""
-        p = self._preds.get(t_s)
-        if p is None:
-            p = self._preds_prev.get(t_s)
-            if p is None:
-                p = self.estimator.predict(t_s)
-            self._preds[t_s] = p
-        return p
+        return _remembered(self._preds, self._preds_prev, t_s, self.estimator.predict)
 
     def _predict_mean(self, t_s: float) -> tuple[Vec3, Vec3]:
         """``_predict(t_s)``'s position and velocity (``estimator.predict_mean``: bit-equal,
@@ -127,13 +140,7 @@ class CompanionCore:
         p = self._preds.get(t_s)
         if p is not None:
             return p.pos_enu_m, p.vel_enu_m_s
-        m = self._means.get(t_s)
-        if m is None:
-            m = self._means_prev.get(t_s)
-            if m is None:
-                m = self.estimator.predict_mean(t_s)
-            self._means[t_s] = m
-        return m
+        return _remembered(self._means, self._means_prev, t_s, self.estimator.predict_mean)
 
     def on_autopilot_status(self, s: AutopilotStatus) -> None:
         self._status = s
