@@ -278,7 +278,8 @@ class GuidanceConfig:
     radius: RadiusChoice | float = field(
         default="min",
         metadata=_meta(
-            "orbit radius: min = r_min; auto = r_min (1 + v/V)^2 + margin; or metres >= r_min",
+            "orbit radius: min = r_min; auto = r_min (1 + v/V)^2 / (1 - a r_min / V^2) + margin "
+            "(a: radius_target_accel_m_s2); or metres >= r_min",
             unit="m",
         ),
     )
@@ -289,8 +290,9 @@ class GuidanceConfig:
     radius_target_accel_m_s2: float = field(
         default=0.0,
         metadata=_meta(
-            "auto: the target's largest horizontal acceleration (a road corner: v^2 / its "
-            "radius) the circle leaves turn for; 0: a corner is flown at the turn-rate limit",
+            "auto: the target's largest acceleration across its track (a road corner: v^2 / its "
+            "radius) the circle leaves turn for; 0: a corner may need more turn than the "
+            "airframe has",
             unit="m/s^2",
             lo=0.0,
             hi=50.0,
@@ -778,6 +780,26 @@ def bank_limited_radius_m(v: VehicleConfig) -> float:
     )
 
 
+def _check_target_accel(g: GuidanceConfig, v: VehicleConfig) -> None:
+    """radius_target_accel_m_s2 leaves turn for a circle, whose largest auto radius (the centre
+    at V through the air) is within the numeric radius's 100000 m: checked with the runtime's
+    own formula, so no value passes here and fails in flight."""
+    from companion.radius import flyable_radius_m  # radius.py imports this module
+
+    a, a_room = g.radius_target_accel_m_s2, v.airspeed_m_s * v.turn_rate_max_rad_s
+    try:
+        worst_m = flyable_radius_m(v.r_min_m, v.airspeed_m_s, v.airspeed_m_s, a)
+    except ValueError:
+        worst_m = math.inf
+    if not worst_m + g.radius_margin_m <= 100000.0:
+        raise ConfigError(
+            f"guidance.radius_target_accel_m_s2 = {a!r} leaves too little turn for the circle: "
+            f"the airframe turns at most V^2 / r_min = {a_room:.2f} m/s^2 (vehicle.airspeed_m_s, "
+            f"vehicle.r_min_m), and near it radius auto grows past 100000 m; allowed "
+            f"[0, {a_room:.2f}) m/s^2"
+        )
+
+
 def _cross_checks(cfg: Config) -> None:
     """Constraints between keys (docs/design.md "Physical limits worth knowing")."""
     v = cfg.vehicle
@@ -799,18 +821,12 @@ def _cross_checks(cfg: Config) -> None:
             f"guidance.radius = {g.radius!r} is out of range: allowed 'min', 'auto' or a number "
             f"in [{v.r_min_m:g}, 100000] m"
         )
-    a_room = v.airspeed_m_s * v.turn_rate_max_rad_s  # V^2 / r_min
     if g.radius_target_accel_m_s2 > 0.0 and g.radius != "auto":
         raise ConfigError(
             f"guidance.radius_target_accel_m_s2 = {g.radius_target_accel_m_s2!r} is used by "
             f"guidance.radius = 'auto' only (got {g.radius!r}): set radius: auto, or remove it"
         )
-    if not g.radius_target_accel_m_s2 < a_room:
-        raise ConfigError(
-            f"guidance.radius_target_accel_m_s2 = {g.radius_target_accel_m_s2!r} leaves no "
-            f"turn for the circle: the airframe turns at most V^2 / r_min = {a_room:.2f} m/s^2 "
-            f"(vehicle.airspeed_m_s, vehicle.r_min_m); allowed [0, {a_room:.2f}) m/s^2"
-        )
+    _check_target_accel(g, v)
     if g.law == "smooth" and (
         g.radius == "min"
         or (not isinstance(g.radius, str) and g.radius < SMOOTH_MIN_RADIUS_FRACTION * v.r_min_m)

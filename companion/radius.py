@@ -8,8 +8,9 @@ Issue 6 "Radius"; docs/design.md "Physical limits".
   carried by a target moving at ground velocity v_t through wind W moves through the air at
   v_t - W; it is flyable at airspeed V only if R >= r_min (1 + |v_t - W| / V)^2, and while the
   target also accelerates by a (a convoy's corner), only if R >= r_min (1 + |v_t - W| / V)^2 /
-  (1 - a r_min / V^2) (``flyable_radius_m``; a is ``guidance.radius_target_accel_m_s2``, 0 by
-  default: a corner is then flown at the turn-rate limit). W is the vehicle's
+  (1 - a r_min / V^2) (``flyable_radius_m``; a, across the target's track, is
+  ``guidance.radius_target_accel_m_s2``, 0 by default: a corner may then need more turn than the
+  airframe has). W is the vehicle's
   ground velocity minus its air velocity, fitted over laps (``estimation/wind.py``: the reported
   airspeed scaled to the true one); |v_t - W| is low-pass filtered (time constant
   ``radius_smoothing_s``), and the radius only moves when the wanted value differs from the
@@ -43,15 +44,19 @@ def flyable_radius_m(
     centre_accel_m_s2: float = 0.0,
 ) -> float:
     """r_min (1 + v/V)^2 / (1 - a r_min / V^2): the smallest circle flyable, at the turn-rate
-    limit V / r_min, around a centre moving at v through the air and accelerating by a.
+    limit V / r_min, around a centre moving at v through the air and accelerating by a across
+    its track (a corner at constant speed).
 
     Held exactly on the circle, the vehicle needs the most turn where it flies against the
     centre (relative speed V + v, centripetal (V + v)^2 / R) while the centre accelerates
     across its track away from the circle's side the vehicle is on: (V + v)^2 / R + a <= V^2 /
-    r_min. At a = 0 it is the classic r_min (1 + v/V)^2. ``v`` is capped at V: beyond it the
-    centre outruns the vehicle and no circle is flyable; the cap keeps the radius finite (4 r_min
-    / (1 - a r_min / V^2)) instead of growing without bound. ``a`` must leave room for the turn:
-    a < V^2 / r_min.
+    r_min. That is exact at any v for a across the track. An acceleration along the track
+    (braking) needs no more while v <= V / 2 and a <= 0.6 V^2 / r_min; beyond, up to 12 % more
+    (v = V / 2, a = 0.95 V^2 / r_min). In wind a road's corner is across the ground track, so
+    oblique to v_t - W. At a = 0 it is the classic r_min (1 + v/V)^2. ``v`` is capped at V:
+    beyond it the centre outruns the vehicle and no circle is flyable; the cap keeps the radius
+    finite (4 r_min / (1 - a r_min / V^2)) instead of growing without bound. ``a`` must leave
+    room for the turn: a < V^2 / r_min.
     """
     v = min(max(finite("relative_speed_m_s", relative_speed_m_s), 0.0), airspeed_m_s)
     a = finite("centre_accel_m_s2", centre_accel_m_s2)

@@ -147,6 +147,17 @@ def test_range_ends_are_accepted(spec: cfgmod.KeySpec) -> None:
             {"guidance": {"radius": "auto", "radius_target_accel_m_s2": 30.0}},
             ["guidance.radius_target_accel_m_s2", "30.0", "vehicle.r_min_m", "allowed [0, "],
         ),
+        (  # exactly V^2 / r_min (20 m/s, 60 m by default): no turn left
+            {"guidance": {"radius": "auto", "radius_target_accel_m_s2": 20.0**2 / 60.0}},
+            ["guidance.radius_target_accel_m_s2", "6.66", "100000 m"],
+        ),
+        (  # a float below V^2 / r_min that the runtime's 1 - a r_min / V^2 <= 0 refuses
+            {
+                "vehicle": {"airspeed_m_s": 15.0, "r_min_m": 74.0},
+                "guidance": {"radius": "auto", "radius_target_accel_m_s2": 3.0405405405405403},
+            },
+            ["guidance.radius_target_accel_m_s2", "3.0405405405405403"],
+        ),
         ({"guidance": []}, ["guidance", "mapping"]),
     ],
 )

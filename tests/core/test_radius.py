@@ -151,10 +151,13 @@ def _needed_turn_rate(radius_m: float, v_m_s: float, a_m_s2: float, beta_rad: fl
     return float(np.max(np.abs(dot("ij,ij->i", acc, left)))) / V
 
 
-@pytest.mark.parametrize(("v", "a"), [(0.0, 0.0), (4.0, 0.0), (4.0, 1.0), (5.0, 1.67), (0.0, 2.5)])
+@pytest.mark.parametrize(
+    ("v", "a"), [(0.0, 0.0), (4.0, 0.0), (4.0, 1.0), (5.0, 1.67), (0.0, 2.5), (10.0, 3.0)]
+)
 def test_flyable_radius_is_where_the_worst_phase_needs_exactly_the_turn_limit(
     v: float, a: float
 ) -> None:
+    """Any direction of a, while v <= V / 2 and a <= 0.6 V^2 / r_min (flyable_radius_m)."""
     r = flyable_radius_m(R_MIN, V, v, a)
     u_max = V / R_MIN
     worst = max(_needed_turn_rate(r, v, a, b) for b in np.linspace(-math.pi, math.pi, 73))
@@ -162,6 +165,21 @@ def test_flyable_radius_is_where_the_worst_phase_needs_exactly_the_turn_limit(
     if a > 0.0:  # the worst acceleration is across the track, away from the vehicle's side
         assert _needed_turn_rate(r, v, a, -0.5 * math.pi) == pytest.approx(u_max, rel=1e-4)
     assert _needed_turn_rate(0.97 * r, v, a, -0.5 * math.pi) > u_max
+
+
+@pytest.mark.parametrize(("v", "a"), [(15.0, 4.5), (18.0, 2.5), (10.0, 4.75)])
+def test_flyable_radius_is_exact_for_a_corner_at_any_speed_but_braking_may_need_more(
+    v: float, a: float
+) -> None:
+    """A corner (a across the track) needs exactly the limit at any v; braking or speeding up
+    there needs more (flyable_radius_m's docstring: up to 12 % at v = V / 2, a = 0.95 V^2/r_min):
+    the key is the acceleration across the track."""
+    r = flyable_radius_m(R_MIN, V, v, a)
+    u_max = V / R_MIN
+    across = max(_needed_turn_rate(r, v, a, b) for b in (0.5 * math.pi, -0.5 * math.pi))
+    assert across == pytest.approx(u_max, rel=1e-4)
+    along = max(_needed_turn_rate(r, v, a, b) for b in (0.0, math.pi))
+    assert along > 1.01 * u_max
 
 
 def test_flyable_radius_with_acceleration_reduces_to_the_classic_and_refuses_no_room() -> None:
