@@ -3,8 +3,8 @@
 In-process, hot caches: a HALE airframe flying the core's turn rate (clamped to V / r_min)
 from (0, 0) towards a still target at (300, 250) m reported at 5 Hz, time-optimal rates,
 R min, 50 Hz, as bench_daemon.py flies it. Each step's ``on_autopilot_status + on_vehicle +
-step`` is timed with ``time.thread_time_ns`` and filed by: the track's age (the IMM has no
-forecast record in its first ~10 s), whether a target sample came just before, whether t* was
+step`` is timed with ``time.thread_time_ns`` and filed by: the track's age (here the IMM has no
+forecast record in the first ~10.8 s), whether a target sample came just before, whether t* was
 re-solved (``Tracker._solve_t_star`` counted by a wrapper), and the command's kind. Where a
 p99 comes from, which bench_daemon.py cannot say.
 
@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 WINDOW_S = (5.0, 25.0)  # bench_daemon's default warm-up and measured window
-RECORD_AGE_S = 11.0  # the IMM's forecast record exists from ~10.8 s of a track on
+RECORD_AGE_S = 11.0  # the IMM's forecast record exists from ~10.8 s of this track on
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     core_mod = importlib.import_module("companion.core")
     types = importlib.import_module("companion.core_types")
     tracking = importlib.import_module("companion.tracking")
-    print(f"bench_step_kinds: companion from {Path(core_mod.__file__).parents[1]}")
+    print(f"bench_step_kinds: companion from {Path(str(core_mod.__file__)).parents[1]}")
 
     solves = [0]
     solve = tracking.Tracker._solve_t_star
@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         cost_ms = (time.thread_time_ns() - c0) / 1e6
         kind = str(out.log_row.get("cmd_kind", "")).split(":")[-1]
         label = (
-            f"{'no record' if t < RECORD_AGE_S else 'record':9s} "
+            f"{'first 11 s' if t < RECORD_AGE_S else 'after':10s} "
             f"{'after a sample' if fresh else '-':14s} "
             f"{'re-solve' if solves[0] > before else '-':8s} {kind}"
         )

@@ -137,9 +137,6 @@ class CompanionCore:
     def _predict_mean(self, t_s: float) -> tuple[Vec3, Vec3]:
         """``_predict(t_s)``'s position and velocity (``estimator.predict_mean``: bit-equal,
         without the covariance), remembered the same way (callers copy)."""
-        p = self._preds.get(t_s)
-        if p is not None:
-            return p.pos_enu_m, p.vel_enu_m_s
         return _remembered(self._means, self._means_prev, t_s, self.estimator.predict_mean)
 
     def on_autopilot_status(self, s: AutopilotStatus) -> None:

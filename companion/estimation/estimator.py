@@ -297,8 +297,9 @@ class TargetEstimator:
         return forecast(track, t)
 
     def predict_mean(self, t_s: float) -> tuple[Array, Array]:
-        """``predict(t_s)``'s (pos_enu_m, vel_enu_m_s) alone, bit for bit: the IMM skips the
-        covariance (``imm_forecast.forecast_mean``), the EKF and CV filters do not."""
+        """``predict(t_s)``'s (pos_enu_m, vel_enu_m_s) alone, bit for bit: an IMM track (imm,
+        and cv as a bank of one) skips the covariance (``imm_forecast.forecast_mean``); the EKF
+        (one model, not the default) forecasts in full rather than keep a second path."""
         track = self._track
         if isinstance(track, ImmTrack):
             t = validation.finite("t_s", t_s)

@@ -287,18 +287,21 @@ def _one_corner(
 
 def test_radius_auto_corner_allowance_holds_a_convoy_corner_at_every_phase() -> None:
     """A convoy at 25 % of V turns a right angle on a 15 m arc (v^2 / r = 1.7 m/s^2) with the
-    vehicle anywhere on its ccw orbit (six corner times over one orbit period), the airframe
+    vehicle anywhere on its ccw orbit (six corner times over one lap), the airframe
     reaching its turn rate 0.5 s late. Without an allowance (R 130 m) the corner where the
     vehicle flies against the convoy needs more turn than it has (flyable_radius_m: 30 %
     more), and it drifts out by over 6 % of R (up to 17 m found); with radius_target_accel_m_s2 =
-    v^2 / r (R 192.5 m) every phase stays within 4 % of R (3.1 % the worst of 16)."""
+    v^2 / r (R 192.5 m) every phase stays within 4 % of R (3.3 % the worst of these six)."""
     speed, corner = 0.25 * V, 15.0
     worst = {}
     for accel in (0.0, speed**2 / corner):
         cfg = _cfg("time-optimal", "auto", radius_target_accel_m_s2=accel)
         cfg = dataclasses.replace(cfg, vehicle=dataclasses.replace(cfg.vehicle, turn_lag_s=0.5))
         expected = flyable_radius_m(R_MIN, V, speed, accel) + cfg.guidance.radius_margin_m
-        period_s = 2.0 * math.pi * expected / V
+        # one lap round the moving centre: dt = R dphi / s, s the speed along C (|v_c + s tau| = V)
+        phi = np.linspace(-math.pi, math.pi, 720, endpoint=False)
+        b = -speed * np.sin(phi)
+        period_s = float(np.mean(expected / (-b + np.sqrt(b * b - speed**2 + V**2)))) * 2 * math.pi
         for k in range(6):
             t_corner = 70.0 + k * period_s / 6.0
             target = _one_corner(speed, corner, t_corner)

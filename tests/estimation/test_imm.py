@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from filterpy.kalman import IMMEstimator, KalmanFilter
 
-from companion.estimation import TargetEstimator
+from companion.estimation import TargetEstimator, imm_forecast
 from companion.estimation.forecast_skill import SKILL_HORIZONS_S, SKILL_MIN_SCORES, ForecastSkill
 from companion.estimation.imm_forecast import _floor_m2
 from companion.estimation.imm_models import (
@@ -336,12 +336,20 @@ def test_the_forecast_floor_holds_the_turn_rate_uncertainty_as_arcs_spread() -> 
 @pytest.mark.parametrize("model", ["imm", "ekf", "cv"])
 @pytest.mark.parametrize("with_velocity", [True, False])
 def test_predict_mean_is_predict_s_position_and_velocity_bit_for_bit(
-    model: str, with_velocity: bool
+    model: str, with_velocity: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The tracker's forecasts ahead skip the covariance (``predict_mean``): the same numbers as
     ``predict``, on the full-covariance path (no record yet, the first ~10 s) and the record's,
     behind the last sample, at it and up to 120 s ahead; and the same refusals."""
     rng = np.random.default_rng(7)
+    record_paths = [0]
+    from_record = imm_forecast._forecast_from_record
+
+    def counted(*a: object, **k: object) -> object:
+        record_paths[0] += 1
+        return from_record(*a, **k)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(imm_forecast, "_forecast_from_record", counted)
     est = TargetEstimator(pos_std_m=3.0, model=model)
     with pytest.raises(ValueError, match="no accepted sample") as want:
         est.predict(0.0)
@@ -364,6 +372,8 @@ def test_predict_mean_is_predict_s_position_and_velocity_bit_for_bit(
             assert np.array_equal(m_pos, p.pos_enu_m) and np.array_equal(m_vel, p.vel_enu_m_s)
             paths += 1
     assert paths > 300
+    if model != "ekf":  # both of the IMM's forecast paths were compared
+        assert 0 < record_paths[0] < paths
     for bad in (math.nan, 0.2 * 299 - 5.0):
         with pytest.raises(ValueError) as want:
             est.predict(bad)

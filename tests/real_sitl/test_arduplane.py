@@ -102,7 +102,7 @@ ROAD_6 = flight.u_turn_road(6.0)
 CONVOY_25 = flight.convoy_corners(5.5)  # 25 % of the 22 m/s cruise
 # Its corners' v^2 / r (15 m arcs), which radius: auto leaves turn for. Without it (R 131-136 m)
 # the corner met flying against the convoy needs 26 % more turn than the airframe has: the
-# plane flew it at its limit for 1.2-5 s and drifted out by up to 11.2 m, 2 of 6 flights over
+# plane flew it at its limit for 1.5-5 s and drifted out by up to 11.2 m, 3 of 6 flights over
 # 3 % of R on 2026-12-24, depending only on where on the orbit the third corner came
 # (docs/real_sitl.md).
 CONVOY_25_ACCEL_M_S2 = 5.5**2 / 15.0
