@@ -781,12 +781,17 @@ def bank_limited_radius_m(v: VehicleConfig) -> float:
 
 
 def _check_target_accel(g: GuidanceConfig, v: VehicleConfig) -> None:
-    """radius_target_accel_m_s2 leaves turn for a circle, whose largest auto radius (the centre
-    at V through the air) is within the numeric radius's 100000 m: checked with the runtime's
-    own formula, so no value passes here and fails in flight."""
+    """radius_target_accel_m_s2 is radius auto's, and leaves turn for a circle whose largest
+    auto radius (the centre at V through the air) is within the numeric radius's 100000 m:
+    checked with the runtime's own formula, so no value passes here and fails in flight."""
     from companion.radius import flyable_radius_m  # radius.py imports this module
 
     a, a_room = g.radius_target_accel_m_s2, v.airspeed_m_s * v.turn_rate_max_rad_s
+    if a > 0.0 and g.radius != "auto":
+        raise ConfigError(
+            f"guidance.radius_target_accel_m_s2 = {a!r} is used by guidance.radius = 'auto' "
+            f"only (got {g.radius!r}): set radius: auto, or remove it"
+        )
     try:
         worst_m = flyable_radius_m(v.r_min_m, v.airspeed_m_s, v.airspeed_m_s, a)
     except ValueError:
@@ -820,11 +825,6 @@ def _cross_checks(cfg: Config) -> None:
         raise ConfigError(
             f"guidance.radius = {g.radius!r} is out of range: allowed 'min', 'auto' or a number "
             f"in [{v.r_min_m:g}, 100000] m"
-        )
-    if g.radius_target_accel_m_s2 > 0.0 and g.radius != "auto":
-        raise ConfigError(
-            f"guidance.radius_target_accel_m_s2 = {g.radius_target_accel_m_s2!r} is used by "
-            f"guidance.radius = 'auto' only (got {g.radius!r}): set radius: auto, or remove it"
         )
     _check_target_accel(g, v)
     if g.law == "smooth" and (

@@ -58,13 +58,17 @@ def split_unread(data: bytes, wanted_ids: frozenset[int]) -> tuple[bytes, list[b
         extra = _CRC_EXTRA.get(msgid)
         if extra is None:
             break
-        body = i + _HEADER + plen
-        # pymavlink's own checksum (fastcrc when installed, its pure-Python one without)
-        crc = mav2.x25crc(data[i + 1 : body])
-        crc.accumulate(bytes((extra,)))
-        if crc.crc != data[body] | (data[body + 1] << 8):
-            break
-        (kept if msgid in wanted_ids else dropped).append(data[i:end])
+        wanted = msgid in wanted_ids
+        # The checksum decides a drop, or whether to read on past a kept frame; a kept frame
+        # that ends the datagram goes to pymavlink, which checks it, whatever it holds.
+        if not wanted or end < n:
+            body = i + _HEADER + plen
+            # pymavlink's own checksum (fastcrc when installed, its pure-Python one without)
+            crc = mav2.x25crc(data[i + 1 : body])
+            crc.accumulate(bytes((extra,)))
+            if crc.crc != data[body] | (data[body + 1] << 8):
+                break
+        (kept if wanted else dropped).append(data[i:end])
         i = end
     if not dropped:
         return data, dropped
