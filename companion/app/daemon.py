@@ -382,6 +382,8 @@ class Daemon:
                 break
             mono = self._mono()
             self._maybe_step(mono)
+            if len(msgs) < POLL_CHUNK:
+                break  # recv_all stopped at an empty socket: asking again would find it so
         if self.target_link is not None:
             for msg in self.target_link.recv_all():
                 self._dispatch(self.decoder.handle(msg, mono, from_target_link=True), mono)

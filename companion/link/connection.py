@@ -22,7 +22,6 @@ import os
 os.environ["MAVLINK20"] = "1"
 
 import contextlib
-import errno
 import logging
 import time
 from collections.abc import Callable
@@ -30,8 +29,8 @@ from typing import Any
 
 from pymavlink import mavutil
 
+from companion.link.datagrams import DatagramReader
 from companion.link.guard import check_outgoing
-from companion.link.prefilter import split_unread
 from companion.link.signing import SignatureGuard
 
 _log = logging.getLogger(__name__)
@@ -77,6 +76,7 @@ class MavConnection:
         # UDP: the message ids decoded; other frames are dropped unparsed (link/prefilter.py)
         self.read_ids = read_ids
         self.unread = 0  # frames so dropped
+        self._reader = DatagramReader(read_ids, self._dropped)  # for a UDP link
         self.conn: Any = None
         self._broken = False
         self._last_open_mono = -float("inf")
@@ -84,7 +84,6 @@ class MavConnection:
         self.sent = 0
         self.received = 0
         self.peer: tuple[int, int] | None = None  # (sysid, compid) whose addresses we send to
-        self._rx_addr: Any = None  # udpin: the source of the datagram read last
         self._last_addr: dict[tuple[int, int], Any] = {}  # udpin: (sysid, compid) -> address
         try:
             self.open()
@@ -109,10 +108,6 @@ class MavConnection:
             raise RuntimeError(f"{self.connstr}: pymavlink did not load the MAVLink 2 dialect")
         conn.mav.robust_parsing = True
         conn.post_message = _no_bookkeeping
-        if getattr(conn, "udp_server", False):
-            conn.recv = self._udp_server_recv(conn)
-        if self.read_ids is not None and isinstance(conn, mavutil.mavudp):
-            conn.recv = self._unread_dropped(conn.recv, self.read_ids)
         if self.signing is not None:
             self.signing.install(conn)
         self.conn = conn
@@ -125,46 +120,16 @@ class MavConnection:
         self.close()
         self.open()
 
-    def _udp_server_recv(self, conn: Any) -> Any:
-        """pymavlink's ``mavudp.recv`` for udpin, keeping the source address for
-        :meth:`recv_all` instead of making every sender a destination."""
+    def _dropped(self, raw: bytes) -> None:
+        self.unread += 1
+        if self.on_packet is not None:
+            self.on_packet(raw, False)
 
-        def recv(n: int | None = None) -> bytes | str:
-            try:
-                data, addr = conn.port.recvfrom(65535)
-            except OSError as exc:
-                if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
-                    return ""
-                raise
-            self._rx_addr = addr
-            return bytes(data)
-
-        return recv
-
-    def _unread_dropped(self, recv: Any, read_ids: frozenset[int]) -> Any:
-        """``recv`` returning each datagram without the frames no one reads (``split_unread``;
-        their bytes go to ``on_packet``), reading on past a datagram that held nothing else."""
-
-        def filtered(n: int | None = None) -> bytes | str:
-            while True:
-                data = recv(n)
-                if not data:
-                    return data
-                kept, dropped = split_unread(bytes(data), read_ids)
-                for raw in dropped:
-                    self.unread += 1
-                    if self.on_packet is not None:
-                        self.on_packet(raw, False)
-                if kept:
-                    return kept
-
-        return filtered
-
-    def _learn_address(self, msg: Any) -> None:
+    def _learn_address(self, msg: Any, addr: Any) -> None:
         """udpin: a frame from the peer (from anyone before it is pinned) makes its datagram's
         source a destination."""
-        addr, conn = self._rx_addr, self.conn
-        if addr is None or conn is None:
+        conn = self.conn
+        if addr is None or conn is None or not getattr(conn, "udp_server", False):
             return
         src = (int(msg.get_srcSystem()), int(msg.get_srcComponent()))
         if self.peer is not None and src != self.peer:
@@ -209,12 +174,21 @@ class MavConnection:
             _log.debug("%s link %s: reopen failed: %s", self.name, self.connstr, exc)
 
     def recv_all(self, limit: int = 1000) -> list[Any]:
-        """Every message waiting now (never blocks); BAD_DATA is dropped."""
+        """Every message waiting now, up to about ``limit`` (never blocks); BAD_DATA is
+        dropped. UDP is read a datagram at a time (``DatagramReader``), the rest through
+        pymavlink's ``recv_msg``."""
         out: list[Any] = []
         if self.conn is None:
             self._retry_open()
             if self.conn is None:
                 return out
+        if isinstance(self.conn, mavutil.mavudp):
+            got = self._reader.read(self.conn, limit)
+            for msg, addr in got:
+                self._take(msg, addr, out)
+            if self._reader.failure is not None:
+                self._failed(self._reader.failure)
+            return out
         for _ in range(limit):
             try:
                 msg = self.conn.recv_msg()
@@ -223,21 +197,24 @@ class MavConnection:
                 break
             if msg is None:
                 break
-            kind = msg.get_type()
-            if kind == "BAD_DATA":  # a refused signature arrives as BAD_DATA too
-                continue
-            if self.signing is not None and kind.startswith("UNKNOWN_"):
-                # pymavlink returns an id outside the dialect before checking its signature.
-                self.signing.counts["unknown_unverified"] += 1
-                continue
-            self.received += 1
-            self._learn_address(msg)
-            if self.on_packet is not None:
-                buf = msg.get_msgbuf()
-                if buf:
-                    self.on_packet(bytes(buf), False)
-            out.append(msg)
+            self._take(msg, None, out)
         return out
+
+    def _take(self, msg: Any, addr: Any, out: list[Any]) -> None:
+        kind = msg.get_type()
+        if kind == "BAD_DATA":  # a refused signature arrives as BAD_DATA too
+            return
+        if self.signing is not None and kind.startswith("UNKNOWN_"):
+            # pymavlink returns an id outside the dialect before checking its signature.
+            self.signing.counts["unknown_unverified"] += 1
+            return
+        self.received += 1
+        self._learn_address(msg, addr)
+        if self.on_packet is not None:
+            buf = msg.get_msgbuf()
+            if buf:
+                self.on_packet(bytes(buf), False)
+        out.append(msg)
 
     def send(self, msg: Any) -> bytes:
         """Pack with our ids, write, hand the bytes to ``on_packet``; return the bytes.

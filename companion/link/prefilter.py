@@ -39,8 +39,12 @@ def message_ids(types: Iterable[str]) -> frozenset[int]:
     return frozenset(out)
 
 
-def split_unread(data: bytes, wanted_ids: frozenset[int]) -> tuple[bytes, list[bytes]]:
-    """(the datagram without its unread frames, the unread frames in order)."""
+def split_frames(
+    data: bytes, wanted_ids: frozenset[int] | None
+) -> tuple[list[bytes], list[bytes], bytes]:
+    """(the frames of ``wanted_ids`` (None: every dialect id), the unread frames, the rest of the
+    datagram from the first thing that is neither), each in order. A wanted frame that ends the
+    datagram is not checksummed here: its decoder checks it, whatever it holds."""
     n = len(data)
     i = 0
     kept: list[bytes] = []
@@ -58,9 +62,8 @@ def split_unread(data: bytes, wanted_ids: frozenset[int]) -> tuple[bytes, list[b
         extra = _CRC_EXTRA.get(msgid)
         if extra is None:
             break
-        wanted = msgid in wanted_ids
-        # The checksum decides a drop, or whether to read on past a kept frame; a kept frame
-        # that ends the datagram goes to pymavlink, which checks it, whatever it holds.
+        wanted = wanted_ids is None or msgid in wanted_ids
+        # The checksum decides a drop, or whether to read on past a kept frame.
         if not wanted or end < n:
             body = i + _HEADER + plen
             # pymavlink's own checksum (fastcrc when installed, its pure-Python one without)
@@ -70,7 +73,13 @@ def split_unread(data: bytes, wanted_ids: frozenset[int]) -> tuple[bytes, list[b
                 break
         (kept if wanted else dropped).append(data[i:end])
         i = end
+    return kept, dropped, data[i:]
+
+
+def split_unread(data: bytes, wanted_ids: frozenset[int]) -> tuple[bytes, list[bytes]]:
+    """(the datagram without its unread frames, the unread frames in order)."""
+    kept, dropped, rest = split_frames(data, wanted_ids)
     if not dropped:
         return data, dropped
-    kept.append(data[i:])
+    kept.append(rest)
     return b"".join(kept), dropped
