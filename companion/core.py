@@ -178,8 +178,9 @@ class CompanionCore:
             envelope_trip=trip.text if trip is not None else None,
         )
 
-    def step(self, t_s: float) -> CoreOutput:
-        """One control step at vehicle time ``t_s`` (§4.2 STEP 1-3 under supervision)."""
+    def step(self, t_s: float, *, log_row: bool = True) -> CoreOutput:
+        """One control step at vehicle time ``t_s`` (§4.2 STEP 1-3 under supervision);
+        ``log_row=False``: no steps.csv row (the daemon without a log directory)."""
         t = finite("t_s", t_s)
         self._preds_prev, self._preds = self._preds, {}
         self._means_prev, self._means = self._means, {}
@@ -218,8 +219,8 @@ class CompanionCore:
         self._prev_state = decision.state
         texts: tuple[StatusText, ...] = decision.status_texts
         named = self._named_values(t, result)
-        row = self._log_row(t, decision.state, veh, pred, result, setpoint)
-        if trip is not None:
+        row = self._log_row(t, decision.state, veh, pred, result, setpoint) if log_row else {}
+        if trip is not None and log_row:
             row["envelope"] = trip.text
         return CoreOutput(
             state=decision.state,

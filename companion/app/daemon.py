@@ -79,7 +79,7 @@ class Core(Protocol):
     def on_target(self, s: TargetSample) -> None: ...
     def on_autopilot_status(self, s: AutopilotStatus) -> None: ...
     def on_link(self, connected: bool, t_s: float) -> None: ...
-    def step(self, t_s: float) -> CoreOutput: ...
+    def step(self, t_s: float, *, log_row: bool = True) -> CoreOutput: ...
 
 
 class Notifier(Protocol):
@@ -539,7 +539,7 @@ class Daemon:
 
     def _step(self, t: float) -> None:
         assert self.encoder is not None
-        out = self.core.step(t)
+        out = self.core.step(t, log_row=self._steplog is not None)
         if out.state != self.state:
             _log.info(
                 "supervision %s -> %s", self.state.value if self.state else "-", out.state.value

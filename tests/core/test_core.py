@@ -63,6 +63,23 @@ def test_log_row_has_exactly_the_architecture_columns() -> None:
     assert out.log_row["state"] == "TRACKING" and out.log_row["cmd_kind"].startswith("rates")
 
 
+def test_without_a_row_the_step_decides_the_same() -> None:
+    """``log_row=False`` (the daemon without a log directory) leaves out the row, nothing else."""
+    with_row, without = _core(), _core()
+    for k in range(60):
+        t = 0.1 * k
+        for core in (with_row, without):
+            _feed(core, t, target=k % 5 == 0)
+        a, b = with_row.step(t), without.step(t, log_row=False)
+        assert b.log_row == {} and a.log_row["t_s"] == t
+        assert (a.state, a.status_texts) == (b.state, b.status_texts)
+        assert a.named_values == b.named_values
+        assert type(a.setpoint) is type(b.setpoint)
+        if isinstance(a.setpoint, RateSetpoint) and isinstance(b.setpoint, RateSetpoint):
+            assert a.setpoint.turn_rate_rad_s == b.setpoint.turn_rate_rad_s
+    assert a.state is S.TRACKING
+
+
 def test_nothing_is_sent_before_engagement_and_engaging_says_so() -> None:
     core = _core()
     out = core.step(0.0)

@@ -53,7 +53,7 @@ class ScriptedCore:
     def on_link(self, connected: bool, t_s: float) -> None:
         self.links.append(connected)
 
-    def step(self, t_s: float) -> CoreOutput:
+    def step(self, t_s: float, *, log_row: bool = True) -> CoreOutput:
         self.step_times.append(t_s)
         st = self.status
         ok = (

@@ -29,7 +29,7 @@ class StepRecorder:
     def on_autopilot_status(self, s: Any) -> None: ...
     def on_link(self, connected: bool, t_s: float) -> None: ...
 
-    def step(self, t_s: float) -> CoreOutput:
+    def step(self, t_s: float, *, log_row: bool = True) -> CoreOutput:
         self.step_times.append(t_s)
         return CoreOutput(SupervisionState.DISENGAGED, None, (), (), {})
 

@@ -200,11 +200,11 @@ class _StallableCore:
     def __getattr__(self, name: str) -> Any:
         return getattr(self._inner, name)
 
-    def step(self, t_s: float) -> Any:
+    def step(self, t_s: float, *, log_row: bool = True) -> Any:
         if self.stall.is_set():
             self.blocked.set()
             self.release.wait(DEADLINE_S)
-        return self._inner.step(t_s)
+        return self._inner.step(t_s, log_row=log_row)
 
 
 def test_in_process_blocked_step_stops_watchdog_pings(tmp_path: Path, notify: NotifySocket) -> None:
