@@ -84,48 +84,51 @@ class ForecastSkill:
                 self.regime_cross_m2[k] += ar * (e2[None] - self.regime_cross_m2[k])
         self._rows = self._mse = None  # each update scores, and changes the probabilities
 
-    def _row(self, k: int, mu: Array) -> tuple[Array, float]:
-        """(weights, their expected squared error in m^2, nan without a record) at horizon
-        ``SKILL_HORIZONS_S[k]`` for the model probabilities ``mu``."""
-        if self.n_scores[k] < SKILL_MIN_SCORES:
-            return mu, math.nan
-        cross = self.cross_m2[k]
-        known = self.regime_mass[k] >= REGIME_MIN_MASS
-        if np.any(known):
-            # The record of the regimes the target may be in now, the pooled one for the rest.
-            pk = mu * known
-            f = float(pk.sum())
-            cross = np.einsum("r,rab->ab", pk, self.regime_cross_m2[k]) + (1.0 - f) * cross
+    def _solve(self, ks: NDArray[np.intp], mu: Array) -> tuple[Array, Array]:
+        """(weights (len(ks), m), their expected squared errors in m^2) at the horizons ``ks``
+        for the model probabilities ``mu``, all in one batched solve: w minimises
+        w^T S w + lam |w - mu|^2 with sum(w) = 1 (the module docstring), S the record of the
+        regimes the target may be in now and the pooled one for the rest. A horizon whose
+        solution is not finite (a broken record) gets ``mu`` and nan."""
         m = self.n_models
-        lam = SKILL_RIDGE * float(np.trace(cross)) / m + TIE_M2
-        a_mat = cross + lam * np.eye(m)
-        av = np.linalg.solve(a_mat, lam * mu)
-        bv = np.linalg.solve(a_mat, np.ones(m))
-        w = np.asarray(av + (1.0 - av.sum()) / bv.sum() * bv, dtype=np.float64)
-        if not np.all(np.isfinite(w)):  # never a forecast from a broken record
-            return mu, math.nan
-        return w, float(w @ cross @ w)
+        pk = mu[None, :] * (self.regime_mass[ks] >= REGIME_MIN_MASS)
+        cross = (
+            np.einsum("kr,krab->kab", pk, self.regime_cross_m2[ks])
+            + (1.0 - pk.sum(axis=1))[:, None, None] * self.cross_m2[ks]
+        )
+        lam = SKILL_RIDGE * np.trace(cross, axis1=1, axis2=2) / m + TIE_M2
+        rhs = np.empty((len(ks), m, 2))
+        rhs[:, :, 0] = lam[:, None] * mu[None, :]
+        rhs[:, :, 1] = 1.0
+        sol = np.linalg.solve(cross + lam[:, None, None] * np.eye(m), rhs)
+        av, bv = sol[:, :, 0], sol[:, :, 1]
+        w = av + ((1.0 - av.sum(axis=1)) / bv.sum(axis=1))[:, None] * bv
+        mse = np.einsum("ka,kab,kb->k", w, cross, w)
+        ok = np.all(np.isfinite(w), axis=1)  # never a forecast from a broken record
+        return np.where(ok[:, None], w, mu[None, :]), np.where(ok, mse, math.nan)
 
     def _table(self, mu: Array) -> tuple[Array, Array]:
         """Weights and expected squared errors per horizon (cached until the next score).
 
-        A horizon above ``BORROW_ABOVE_S`` with no record yet borrows the next shorter one's
+        A horizon with fewer than ``SKILL_MIN_SCORES`` scores has the probabilities, and no
+        error; one above ``BORROW_ABOVE_S`` with no record yet borrows the next shorter one's
         weights (its record starts h after the track does); its error stays unknown."""
         if self._rows is None or self._mse is None:
-            rows: list[Array] = []
-            mse: list[float] = []
-            for k in range(len(SKILL_HORIZONS_S)):
-                scored = self.n_scores[k] >= SKILL_MIN_SCORES
-                if not scored and k > 0 and SKILL_HORIZONS_S[k] > BORROW_ABOVE_S:
-                    rows.append(rows[-1])
-                    mse.append(math.nan)
-                else:
-                    w, e = self._row(k, mu)
-                    rows.append(w)
-                    mse.append(e)
-            self._rows, self._mse = np.array(rows), np.array(mse)
+            nh = len(SKILL_HORIZONS_S)
+            scored = self.n_scores >= SKILL_MIN_SCORES
+            rows = np.tile(mu, (nh, 1))
+            mse = np.full(nh, math.nan)
+            ks = np.flatnonzero(scored)
+            if len(ks):
+                rows[ks], mse[ks] = self._solve(ks, mu)
+            for k in range(1, nh):
+                if not scored[k] and SKILL_HORIZONS_S[k] > BORROW_ABOVE_S:
+                    rows[k] = rows[k - 1]
+            self._rows, self._mse = rows, mse
             self._known = [
-                (h, max(e, 1e-9)) for h, e in zip(SKILL_HORIZONS_S, mse, strict=True) if e == e
+                (h, max(float(e), 1e-9))
+                for h, e in zip(SKILL_HORIZONS_S, mse.tolist(), strict=True)
+                if e == e
             ]
         return self._rows, self._mse
 

@@ -119,13 +119,17 @@ def test_cw_capture_time_mirrors_ccw() -> None:
 @pytest.mark.parametrize("law", ["time-optimal", "smooth", "lyapunov2d"])
 def test_convoy_at_20pct_of_airspeed_steady_radial_error_bounded(law: str) -> None:
     cfg = _cfg(law, "auto")
-    log = fly(cfg, duration_s=260.0, start=(600.0, 300.0, 0.0), target=_convoy)
+    log = fly(cfg, duration_s=300.0, start=(600.0, 300.0, 0.0), target=_convoy)
     radius = float(log.outputs[-1].log_row["circle_radius_m"])
     expected = flyable_radius_m(R_MIN, V, 0.2 * V) + cfg.guidance.radius_margin_m
     assert abs(radius - expected) <= cfg.guidance.radius_hysteresis_m
     t = np.array(log.t_s)
-    err = log.radial_error_m(radius)[t > 160.0]
-    core = np.array([o.log_row["radial_error_m"] for o in log.outputs], dtype=float)[t > 160.0]
+    # The steady state from 200 s: the paper's lyapunov2d approaches slowly, its error still
+    # 30 m at 118 s, and its last transient ends near 160 s, where a change of 6e-16 in the
+    # forecast weights moved it across (11.6 m at 160.05 s; 3.9 m from 180 s on).
+    steady = t > 200.0
+    err = log.radial_error_m(radius)[steady]
+    core = np.array([o.log_row["radial_error_m"] for o in log.outputs], dtype=float)[steady]
     rms = float(np.sqrt(np.mean(err**2)))
     print(
         f"\n{law} convoy 20 % V, R={radius:.1f} m: steady radial error RMS {rms:.2f} m, "

@@ -259,6 +259,50 @@ def test_the_record_moves_the_weight_to_the_model_that_forecasts_well() -> None:
     assert np.allclose(w_half, 0.5 * mu + 0.5 * skill.weights(5.0, mu))
 
 
+def test_the_weights_are_the_constrained_least_squares_solution() -> None:
+    """Each horizon's weights (``ForecastSkill._solve``, all horizons in one batched solve)
+    against the KKT system of min w^T S w + lam |w - mu|^2, sum(w) = 1, solved alone, with S
+    the record of the regimes the target may be in (probabilities at filing time random, so
+    some regimes are known and some not)."""
+    from companion.estimation.forecast_skill import REGIME_MIN_MASS, SKILL_RIDGE, TIE_M2
+
+    rng = np.random.default_rng(4)
+    m = 4
+    skill = ForecastSkill(m)
+    for k in range(120):
+        t = 0.5 * k
+        skill.score(t, np.zeros(2), np.zeros(2))
+        fc = (
+            rng.normal(size=(len(SKILL_HORIZONS_S), m, 2))
+            * np.array([1.0, 3.0, 9.0, 2.0])[None, :, None]
+            * np.array(SKILL_HORIZONS_S)[:, None, None] ** 0.5
+        )
+        skill.file(t, fc, rng.dirichlet([0.3, 0.3, 0.3, 0.02]))  # the last rarely probable
+    checked = 0
+    for _ in range(20):
+        mu = rng.dirichlet([1.0] * m)
+        skill._rows = None  # the cached table: as a new score drops it
+        rows, mse = skill._table(mu)
+        for k in range(len(SKILL_HORIZONS_S)):
+            if skill.n_scores[k] < SKILL_MIN_SCORES:
+                continue
+            pk = mu * (skill.regime_mass[k] >= REGIME_MIN_MASS)
+            s = (
+                np.einsum("r,rab->ab", pk, skill.regime_cross_m2[k])
+                + (1.0 - pk.sum()) * (skill.cross_m2[k])
+            )
+            lam = SKILL_RIDGE * np.trace(s) / m + TIE_M2
+            kkt = np.zeros((m + 1, m + 1))
+            kkt[:m, :m] = 2.0 * (s + lam * np.eye(m))
+            kkt[:m, m] = kkt[m, :m] = 1.0
+            w = np.linalg.solve(kkt, np.append(2.0 * lam * mu, 1.0))[:m]
+            assert np.allclose(rows[k], w, rtol=0.0, atol=1e-12)
+            assert mse[k] == pytest.approx(float(w @ s @ w), rel=1e-12)
+            checked += 1
+    known = skill.regime_mass >= REGIME_MIN_MASS
+    assert checked >= 60 and known.any() and not known.all()
+
+
 def test_weights_are_continuous_in_the_horizon() -> None:
     skill = _scored_skill([3.0, 5.0, 9.0])
     mu = np.array([0.2, 0.3, 0.5])
