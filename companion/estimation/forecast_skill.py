@@ -54,6 +54,7 @@ class ForecastSkill:
         self._t_filed_s = -math.inf
         self._rows: Array | None = None  # weights per horizon for the current probabilities
         self._mse: Array | None = None  # and their expected squared errors
+        self._rows_list: list[list[float]] | None = None  # the weights as floats
         self._known: list[tuple[float, float]] = []  # (horizon, mse) of the scored horizons
 
     def due(self, t_s: float) -> bool:
@@ -124,7 +125,7 @@ class ForecastSkill:
             for k in range(1, nh):
                 if not scored[k] and SKILL_HORIZONS_S[k] > BORROW_ABOVE_S:
                     rows[k] = rows[k - 1]
-            self._rows, self._mse = rows, mse
+            self._rows, self._mse, self._rows_list = rows, mse, None
             self._known = [
                 (h, max(float(e), 1e-9))
                 for h, e in zip(SKILL_HORIZONS_S, mse.tolist(), strict=True)
@@ -145,11 +146,18 @@ class ForecastSkill:
     def weights(self, h_s: float, mu: Array) -> Array:
         """Mixing weights (sum 1) at horizon ``h_s`` for the model probabilities ``mu``: mu at
         0 s, interpolated in log h between the horizons, the longest's beyond."""
+        return np.array(self.weights_list(h_s, mu))
+
+    def weights_list(self, h_s: float, mu: Array) -> list[float]:
+        """:meth:`weights` as floats, bit for bit (the scalar forecasts read them so)."""
         rows, _ = self._table(mu)
+        if self._rows_list is None:
+            self._rows_list = rows.tolist()
         k, f = self._bracket(h_s)
-        lo = mu if k < 0 else rows[k]
-        hi = rows[k + 1] if k + 1 < len(rows) else rows[k]
-        return np.asarray((1.0 - f) * lo + f * hi, dtype=np.float64)
+        lo = mu.tolist() if k < 0 else self._rows_list[k]
+        hi = self._rows_list[k + 1] if k + 1 < len(rows) else self._rows_list[k]
+        g = 1.0 - f
+        return [g * a + f * b for a, b in zip(lo, hi, strict=True)]
 
     def expected_mse_m2(self, h_s: float, mu: Array) -> float | None:
         """The combined forecast's squared horizontal error at ``h_s`` as scored against the

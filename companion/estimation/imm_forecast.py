@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from companion.estimation.imm_models import (
     DIM,
     DRIFT_MODEL,
+    IDENTITY,
     IE,
     IN,
     IVE,
@@ -32,7 +33,7 @@ Array = NDArray[np.float64]
 
 def _straight(x: Array, h_s: float) -> tuple[Array, Array, Array]:
     """(mean, F, Q = 0) at constant velocity over ``h_s`` (backwards for h_s < 0)."""
-    f = np.eye(DIM)
+    f = IDENTITY.copy()
     f[IE, IVE] = f[IN, IVN] = h_s
     return f @ x, f, np.zeros((DIM, DIM))
 
@@ -49,10 +50,11 @@ def forecast(track: ImmTrack, t_s: float) -> TargetPrediction:
     h = t_s - track.t_s
     hq = max(h, 0.0)
     probs = track.probabilities()
-    wts = track.skill.weights(hq, probs)
+    wl = track.skill.weights_list(hq, probs)
     mse = track.skill.expected_mse_m2(hq, probs)
     if mse is not None:
-        return _forecast_from_record(track, t_s, h, wts, mse)
+        return _forecast_from_record(track, t_s, h, wl, mse)
+    wts = np.array(wl)
     used = np.flatnonzero(np.abs(wts) > 1e-4)
     wu = wts[used] / wts[used].sum()
     m = len(track.models)
@@ -76,7 +78,7 @@ def forecast(track: ImmTrack, t_s: float) -> TargetPrediction:
     aw = np.abs(wu) / np.abs(wu).sum()
     pm = np.einsum("j,jab->ab", aw, pa) + np.einsum("j,ja,jb->ab", aw, d, d)
     ph = pm[IE : IN + 1, IE : IN + 1]
-    mean = _mixed_mean(track, h, wts)  # as forecast_mean has it
+    mean = _mixed_mean(track, h, wl)  # as forecast_mean has it
     floor = _floor_m2(track, track.mixed_covariance(), mean[2], mean[3], hq)
     pee, pen, pnn = float(ph[0, 0]), float(ph[0, 1]), float(ph[1, 1])
     lam_min = 0.5 * (pee + pnn) - math.hypot(0.5 * (pee - pnn), pen)
@@ -88,7 +90,7 @@ def forecast(track: ImmTrack, t_s: float) -> TargetPrediction:
 
 
 def _forecast_from_record(
-    track: ImmTrack, t_s: float, h_s: float, wts: Array, mse_m2: float
+    track: ImmTrack, t_s: float, h_s: float, wts: list[float], mse_m2: float
 ) -> TargetPrediction:
     """The fast path, where the horizon has a record: the models' means alone, mixed, and the
     record's squared error (plus the estimate's own variance) as an isotropic covariance,
@@ -110,18 +112,18 @@ def forecast_mean(track: ImmTrack, t_s: float) -> tuple[Array, Array]:
     Before a track has a record, the covariance is a mixture of the models' full ones, about
     ten times the cost of the means."""
     h = t_s - track.t_s
-    wts = track.skill.weights(max(h, 0.0), track.probabilities())
+    wts = track.skill.weights_list(max(h, 0.0), track.probabilities())
     e, n, ve, vn = _mixed_mean(track, h, wts)
     up, climb, _, _ = _vertical(track, h)
     return np.array([e, n, up]), np.array([ve, vn, climb])
 
 
-def _mixed_mean(track: ImmTrack, h_s: float, wts: Array) -> tuple[float, float, float, float]:
+def _mixed_mean(track: ImmTrack, h_s: float, wts: list[float]) -> tuple[float, float, float, float]:
     """(e, n, ve, vn) ``h_s`` ahead: the models' means (and the drift forecast's) mixed with the
     weights above 1e-4, renormalised. Behind the track every model runs back at its velocity."""
     e = n = ve = vn = tot = 0.0
     rows = track.x_list()
-    for j, wj in enumerate(wts.tolist()):
+    for j, wj in enumerate(wts):
         if abs(wj) <= 1e-4:
             continue
         if j == len(track.models):  # the drift forecast

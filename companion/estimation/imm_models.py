@@ -41,6 +41,8 @@ PINNED: dict[str, tuple[int, ...]] = {
     "ca": (IW, IWD),
 }
 PINNED_VAR = 1e-8  # a pinned state is held at zero this firmly
+IDENTITY = np.eye(DIM)  # copied, not rebuilt: np.eye's wrapper is 5x a copy (per transition)
+IDENTITY.setflags(write=False)
 RAMP_STEP_S = 1.0  # a turn-rate ramp is flown in arcs this long (midpoint rate)
 
 
@@ -126,7 +128,7 @@ def transition(model: ImmModel, x: Array, h_s: float) -> tuple[Array, Array, Arr
     q[IE, IVE] = q[IVE, IE] = q[IN, IVN] = q[IVN, IN] = qa * h_s * h_s / 2.0
     q[IVE, IVE] = q[IVN, IVN] = qa * h_s
     if kind in ("ct", "cta"):
-        f = np.eye(DIM)
+        f = IDENTITY.copy()
         ramp = min(h_s, model.ramp_s) if kind == "cta" else 0.0
         n = math.ceil(ramp / RAMP_STEP_S)
         for _ in range(n):
@@ -135,7 +137,7 @@ def transition(model: ImmModel, x: Array, h_s: float) -> tuple[Array, Array, Arr
             f = _arc(out, h_s - ramp, 0.0) @ f
         _turn_noise(q, out, model, h_s, ramp)
         return out, f, q
-    f = np.eye(DIM)
+    f = IDENTITY.copy()
     ve, vn = float(x[IVE]), float(x[IVN])
     if kind == "cv":
         f[IE, IVE] = f[IN, IVN] = h_s
@@ -177,7 +179,7 @@ def _transition_ca(model: ImmModel, x: Array, h_s: float) -> tuple[Array, Array,
     PSD q_accel while it accelerates, the matching white acceleration after."""
     ta = accel_time_s(model, x, h_s)
     rest = h_s - ta
-    f = np.eye(DIM)
+    f = IDENTITY.copy()
     out = x.copy()
     h2 = 0.5 * ta * ta
     q = np.zeros((DIM, DIM))
@@ -233,7 +235,7 @@ def _arc(x: Array, d_s: float, turn_accel: float) -> Array:
     a = (w0 + 0.5 * turn_accel * d_s) * d_s
     s, c, ds, dc = arc_functions(a)
     ca, sa = math.cos(a), math.sin(a)
-    f = np.eye(DIM)
+    f = IDENTITY.copy()
     f[IE, IVE], f[IE, IVN] = d_s * s, -d_s * c
     f[IN, IVE], f[IN, IVN] = d_s * c, d_s * s
     f[IVE, IVE], f[IVE, IVN] = ca, -sa

@@ -29,6 +29,7 @@ from companion.estimation.imm_models import (
     DIM,
     IAE,
     IAN,
+    IDENTITY,
     IE,
     IN,
     IVE,
@@ -162,7 +163,7 @@ class ImmTrack:
             return False
         k = pp[:, :, :nz] @ s_inv  # (m, DIM, nz)
         self.x = (xp + np.einsum("jab,jb->ja", k, y)) * self._keep
-        i_kh = np.tile(np.eye(DIM), (len(self.models), 1, 1))
+        i_kh = np.tile(IDENTITY, (len(self.models), 1, 1))
         i_kh[:, :, :nz] -= k
         pn = i_kh @ pp @ i_kh.transpose(0, 2, 1) + k @ r @ k.transpose(0, 2, 1)
         self.p = 0.5 * (pn + pn.transpose(0, 2, 1)) * self._keep2 + self._pin_diag
