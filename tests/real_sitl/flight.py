@@ -234,7 +234,10 @@ def fly(
         since = t - (rec.engaged_t_s if rec.engaged_t_s is not None else engage_at)
         if t - last_pub >= 0.2:
             last_pub = t
-            p, v = target.at(max(0.0, since) if rec.engaged_t_s is not None else 0.0)
+            if rec.engaged_t_s is not None:
+                p, v = target.at(max(0.0, since))
+            else:  # held at its start until the engagement: standing, so no velocity either
+                p, v = target.at(0.0)[0], np.zeros(2)
             lat, lon, alt = pymap3d.enu2geodetic(p[0], p[1], 0.0, lat0, lon0, alt0)
             tgt_link.mav.global_position_int_send(
                 int(t * 1000) & 0xFFFFFFFF,
