@@ -10,7 +10,9 @@ target at 5 Hz, and measures
   SET_ATTITUDE_TARGET arriving after it (so it includes two loopback hops), p50 / p99 / max;
   the daemon's own figure (vehicle message decoded -> setpoint written) from its exit log line;
 - CPU: the daemon process's user + system time over the measured window divided by the window,
-  i.e. CPU seconds per second of flight, as a % of one core.
+  i.e. CPU seconds per second of flight, as a % of one core;
+- then the link layer alone, in-process: a GLOBAL_POSITION_INT decode, a SET_ATTITUDE_TARGET
+  encode, and ``recv_all`` of a step's two datagrams from a loopback socket.
 
     .venv/bin/python bench/bench_daemon.py [--seconds 20] [--rate-hz 50] [--law time-optimal]
                                            [--target-model imm|ekf|cv]
@@ -119,6 +121,39 @@ def link_layer_cost_us(n: int = 2000) -> tuple[float, float]:
         msg.pack(enc_)
     encode_us = (time.perf_counter() - t) / n * 1e6
     return decode_us, encode_us
+
+
+def receive_cost_us(n: int = 2000) -> float:
+    """In-process: microseconds per ``MavConnection.recv_all`` of a step's two ArduPlane
+    datagrams (ATTITUDE, GLOBAL_POSITION_INT) waiting on a loopback socket, reads included."""
+    from companion.link.connection import MavConnection
+    from companion.link.decode import READ_TYPES
+    from companion.link.prefilter import message_ids
+
+    conn = MavConnection("udpin:127.0.0.1:0", source_system=1, read_ids=message_ids(READ_TYPES))
+    port = conn.conn.port
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    att = mav2.MAVLink_attitude_message(1000, 0.1, 0.0, 0.2, 0, 0, 0).pack(enc)
+    gpi = mav2.MAVLink_global_position_int_message(
+        1000, -353632620, 1491652370, 684000, 100000, 0, 2000, 0, 9000
+    ).pack(enc)
+    total_s, got = 0.0, 0
+    try:
+        for _ in range(n):
+            tx.sendto(att, port.getsockname())
+            tx.sendto(gpi, port.getsockname())
+            select.select([port], [], [], 0.1)
+            time.sleep(0.0002)  # both queued
+            t = time.perf_counter()
+            got += len(conn.recv_all())
+            total_s += time.perf_counter() - t
+    finally:
+        conn.close()
+        tx.close()
+    if got != 2 * n:
+        raise RuntimeError(f"receive bench: {got} messages of {2 * n}")
+    return total_s / n * 1e6
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -330,7 +365,8 @@ def main(argv: list[str] | None = None) -> int:
     decode_us, encode_us = link_layer_cost_us()
     print(
         f"  link layer alone (in-process): GLOBAL_POSITION_INT decode {decode_us:.1f} us, "
-        f"SET_ATTITUDE_TARGET encode+pack {encode_us:.1f} us"
+        f"SET_ATTITUDE_TARGET encode+pack {encode_us:.1f} us, the receive of a step's ATTITUDE "
+        f"and GLOBAL_POSITION_INT datagrams {receive_cost_us():.1f} us"
     )
     print(
         f"  streamed as the daemon asked: GLOBAL_POSITION_INT {args.rate_hz:g} Hz, "
