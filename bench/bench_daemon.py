@@ -362,6 +362,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{np.percentile(late_ms, 99):.3f} ms  max {late_ms.max():.3f} ms; {skipped} ticks "
             f"dropped for lateness"
         )
+    if Path(args.repo).resolve() != REPO:
+        sys.path.insert(0, str(Path(args.repo).resolve()))  # the link layer of the tree run
     decode_us, encode_us = link_layer_cost_us()
     print(
         f"  link layer alone (in-process): GLOBAL_POSITION_INT decode {decode_us:.1f} us, "

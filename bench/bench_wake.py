@@ -8,6 +8,9 @@ any of its own work; ``--work-us`` adds that much busy work per wake, to show th
 (a wake's cost is not the sum of its instructions on a virtual machine: caches and the vCPU's
 wake-up come first).
 
+Then the first touch: a 3x3 pure-Python loop and a numpy 3x3 build and product, timed as the
+first thing after an 18 ms sleep (a step's wake) and again right after (median of 300).
+
     .venv/bin/python bench/bench_wake.py [--rate-hz 50] [--seconds 10] [--work-us 0,100,300]
 """
 
@@ -17,6 +20,7 @@ import argparse
 import os
 import select
 import socket
+import statistics
 import sys
 import time
 
@@ -65,6 +69,40 @@ def wake_cost(rate_hz: float, seconds: float, work_us: float) -> tuple[float, fl
     return 100.0 * cpu_s / seconds, cpu_s / max(wakes, 1) * 1e6, wakes
 
 
+def _python_3x3() -> float:
+    a = [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0], [7.0, 8.0, 9.0]]
+    s = 0.0
+    for i in range(3):
+        for j in range(3):
+            s += a[i][j] * a[j][i]
+    return s
+
+
+def _numpy_3x3() -> float:
+    import numpy as np
+
+    a = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0], [7.0, 8.0, 9.0]])
+    return float((a @ a)[0, 0])
+
+
+def first_touch_us(f: object, n: int = 300, sleep_s: float = 0.018) -> tuple[float, float]:
+    """(median us of ``f()`` as the first thing after ``sleep_s``, median us of the call right
+    after it)."""
+    assert callable(f)
+    f()
+    first, second = [], []
+    for _ in range(n):
+        time.sleep(sleep_s)
+        t0 = time.perf_counter_ns()
+        f()
+        t1 = time.perf_counter_ns()
+        f()
+        t2 = time.perf_counter_ns()
+        first.append(t1 - t0)
+        second.append(t2 - t1)
+    return statistics.median(first) / 1e3, statistics.median(second) / 1e3
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rate-hz", type=float, default=50.0)
@@ -78,6 +116,10 @@ def main(argv: list[str] | None = None) -> int:
             f"  work {work:5.0f} us a wake: CPU {pct:.2f} % of one core, "
             f"{per_wake_us:.0f} us a wake ({wakes} wakes)"
         )
+    touches = (("pure-Python 3x3 loop", _python_3x3), ("numpy 3x3 build + product", _numpy_3x3))
+    for name, f in touches:
+        first, again = first_touch_us(f)
+        print(f"  {name}: {first:.1f} us first after an 18 ms sleep, {again:.1f} us again")
     print(f"  load average: {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs)")
     return 0
 

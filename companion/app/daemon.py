@@ -350,6 +350,8 @@ class Daemon:
         return fds
 
     def _wait_s(self) -> float:
+        if self.autopilot is not None and not self.autopilot.drained:
+            return 0.0  # left waiting by the poll's budget, some of it where select cannot see
         wait = _MAX_WAIT_S
         clock = self.decoder.clock
         if self._last_step_t is not None and clock.started:
@@ -378,12 +380,11 @@ class Daemon:
             msgs = self.autopilot.recv_all(POLL_CHUNK)
             for msg in msgs:
                 self._dispatch(self.decoder.handle(msg, mono), mono)
-            if not msgs:
-                break
-            mono = self._mono()
-            self._maybe_step(mono)
-            if len(msgs) < POLL_CHUNK:
-                break  # recv_all stopped at an empty socket: asking again would find it so
+            if msgs:
+                mono = self._mono()
+                self._maybe_step(mono)
+            if self.autopilot.drained:
+                break  # nothing left: asking again would only find the socket empty
         if self.target_link is not None:
             for msg in self.target_link.recv_all():
                 self._dispatch(self.decoder.handle(msg, mono, from_target_link=True), mono)

@@ -47,6 +47,12 @@ def _no_bookkeeping(msg: Any) -> None:
     took about 5 % of the daemon's CPU at 50 Hz, and a flood of forged ids grew its tables."""
 
 
+def _read_through_recv_all(n: int | None = None) -> bytes:
+    """In place of ``mavudp.recv``, which makes every sender of a udpin link a destination and
+    skips the filter: a UDP link is read only through :meth:`MavConnection.recv_all`."""
+    raise RuntimeError("a UDP link is read through MavConnection.recv_all")
+
+
 class MavConnection:
     """A non-blocking pymavlink connection with our identity (sysid, compid 191)."""
 
@@ -77,6 +83,7 @@ class MavConnection:
         self.read_ids = read_ids
         self.unread = 0  # frames so dropped
         self._reader = DatagramReader(read_ids, self._dropped)  # for a UDP link
+        self.drained = True  # the last recv_all left nothing waiting (a budget cut it: False)
         self.conn: Any = None
         self._broken = False
         self._last_open_mono = -float("inf")
@@ -108,6 +115,8 @@ class MavConnection:
             raise RuntimeError(f"{self.connstr}: pymavlink did not load the MAVLink 2 dialect")
         conn.mav.robust_parsing = True
         conn.post_message = _no_bookkeeping
+        if isinstance(conn, mavutil.mavudp):
+            conn.recv = _read_through_recv_all
         if self.signing is not None:
             self.signing.install(conn)
         self.conn = conn
@@ -176,26 +185,33 @@ class MavConnection:
     def recv_all(self, limit: int = 1000) -> list[Any]:
         """Every message waiting now, up to about ``limit`` (never blocks); BAD_DATA is
         dropped. UDP is read a datagram at a time (``DatagramReader``), the rest through
-        pymavlink's ``recv_msg``."""
+        pymavlink's ``recv_msg``. ``drained``: nothing was left to read."""
         out: list[Any] = []
+        self.drained = True
         if self.conn is None:
             self._retry_open()
             if self.conn is None:
                 return out
         if isinstance(self.conn, mavutil.mavudp):
-            got = self._reader.read(self.conn, limit)
-            for msg, addr in got:
-                self._take(msg, addr, out)
-            if self._reader.failure is not None:
-                self._failed(self._reader.failure)
+            reader = self._reader
+            try:
+                reader.read(self.conn, limit, lambda msg, addr: self._take(msg, addr, out))
+            except Exception as exc:  # a parser or tlog failure: as a transport failure
+                reader.failure = exc
+            self.drained = reader.drained or reader.failure is not None
+            if reader.failure is not None:
+                self._failed(reader.failure)
             return out
+        self.drained = False
         for _ in range(limit):
             try:
                 msg = self.conn.recv_msg()
             except Exception as exc:  # any transport failure: drop it and retry
                 self._failed(exc)
+                self.drained = True
                 break
             if msg is None:
+                self.drained = True
                 break
             self._take(msg, None, out)
         return out

@@ -124,10 +124,11 @@ def test_convoy_at_20pct_of_airspeed_steady_radial_error_bounded(law: str) -> No
     expected = flyable_radius_m(R_MIN, V, 0.2 * V) + cfg.guidance.radius_margin_m
     assert abs(radius - expected) <= cfg.guidance.radius_hysteresis_m
     t = np.array(log.t_s)
-    # The steady state from 200 s: the paper's lyapunov2d approaches slowly, its error still
-    # 30 m at 118 s, and its last transient ends near 160 s, where a change of 6e-16 in the
-    # forecast weights moved it across (11.6 m at 160.05 s; 3.9 m from 180 s on).
-    steady = t > 200.0
+    # The steady state from 160 s; for the paper's lyapunov2d from 200 s: it approaches
+    # slowly, its error still 30 m at 118 s, and its last transient ends near 160 s, where a
+    # change of 6e-16 in the forecast weights moved it across (11.6 m at 160.05 s, 4.1 m from
+    # 180 s, 3.9 m from 200 s on).
+    steady = t > (200.0 if law == "lyapunov2d" else 160.0)
     err = log.radial_error_m(radius)[steady]
     core = np.array([o.log_row["radial_error_m"] for o in log.outputs], dtype=float)[steady]
     rms = float(np.sqrt(np.mean(err**2)))

@@ -303,6 +303,25 @@ def test_the_weights_are_the_constrained_least_squares_solution() -> None:
     assert checked >= 60 and known.any() and not known.all()
 
 
+def test_an_unscored_long_horizon_borrows_and_a_broken_record_gives_the_probabilities() -> None:
+    """40 and 60 s without a record borrow the 20 s weights (their error stays unknown); a
+    horizon whose record is not finite falls back to the probabilities; the weights as floats
+    follow every new score."""
+    skill = _scored_skill([1.0, 40.0, 60.0], n=80)  # scores up to 39.5 s: none at 40 or 60 s
+    assert list(skill.n_scores >= SKILL_MIN_SCORES) == [True, True, True, False, False]
+    mu = np.array([0.1, 0.8, 0.1])
+    w20 = skill.weights(20.0, mu)
+    assert not np.allclose(w20, mu)
+    assert np.array_equal(skill.weights(40.0, mu), w20)
+    assert np.array_equal(skill.weights(60.0, mu), w20)
+    assert skill.weights_list(60.0, mu) == w20.tolist()
+    before = skill.weights_list(10.0, mu)
+    skill.cross_m2[1, 0, 0] = np.nan  # the 10 s record broken (a new score drops the table)
+    skill.score(1e3, np.zeros(2), np.zeros(2))
+    assert skill.weights_list(10.0, mu) == mu.tolist() != before
+    assert np.array_equal(skill.weights(10.0, mu), mu)
+
+
 def test_weights_are_continuous_in_the_horizon() -> None:
     skill = _scored_skill([3.0, 5.0, 9.0])
     mu = np.array([0.2, 0.3, 0.5])

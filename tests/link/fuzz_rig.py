@@ -25,6 +25,7 @@ iterations); ``bench/bench_fuzz.py`` also times each input.
 
 from __future__ import annotations
 
+import errno
 import gzip
 import math
 import os
@@ -84,32 +85,43 @@ def fuzz_config(name: str) -> Config:
     return parse_config(data, source=f"fuzz:{name}")
 
 
-class FeedFile(mavutil.mavfile):  # type: ignore[misc]
-    """A pymavlink port fed by hand: ``recv_msg`` is ``mavudp.recv_msg`` (one datagram, then
-    ``parse_char``), ``write`` keeps the frames."""
+class _InboxPort:
+    """A non-blocking UDP socket's ``recvfrom`` over the rig's inbox, one datagram a call."""
+
+    def __init__(self, inbox: deque[bytes]) -> None:
+        self.inbox = inbox
+
+    def recvfrom(self, n: int) -> tuple[bytes, tuple[str, int]]:
+        if not self.inbox:
+            raise BlockingIOError(errno.EAGAIN, "Resource temporarily unavailable")
+        return self.inbox.popleft(), ("127.0.0.1", 14550)
+
+    def close(self) -> None:
+        pass
+
+
+class FeedFile(mavutil.mavudp):  # type: ignore[misc]
+    """A pymavlink UDP port fed by hand: :class:`MavConnection` reads it as any UDP link, with
+    its ``DatagramReader`` (``port.recvfrom``, one datagram a call); ``write`` keeps the
+    frames. No socket is opened."""
 
     def __init__(self, source_system: int, source_component: int) -> None:
         self.inbox: deque[bytes] = deque()
         self.outbox: list[bytes] = []
-        super().__init__(
-            None, "fuzz", source_system=source_system, source_component=source_component
+        self.port = _InboxPort(self.inbox)
+        self.udp_server = False
+        self.broadcast = False
+        self.last_address = None
+        self.clients: set[Any] = set()
+        self.clients_last_alive: dict[Any, float] = {}
+        self.timeout = 0
+        self.resolved_destination_addr = None
+        mavutil.mavfile.__init__(
+            self, None, "fuzz", source_system=source_system, source_component=source_component
         )
-
-    def recv(self, n: int | None = None) -> bytes:
-        return self.inbox.popleft() if self.inbox else b""
 
     def write(self, buf: bytes) -> None:
         self.outbox.append(bytes(buf))
-
-    def recv_msg(self) -> Any:
-        self.pre_message()
-        s = self.recv()
-        if len(s) > 0 and self.first_byte:
-            self.auto_mavlink_version(s)
-        m = self.mav.parse_char(s)
-        if m is not None:
-            self.post_message(m)
-        return m
 
     def close(self) -> None:
         pass

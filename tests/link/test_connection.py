@@ -6,6 +6,7 @@ import select
 import socket
 import struct
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from companion.link.connection import MAVLINK2_MAGIC, MavConnection
@@ -155,3 +156,49 @@ def test_udpin_sends_only_to_the_pinned_autopilots_address() -> None:
         conn.close()
         autopilot.close()
         spoofer.close()
+
+
+def test_udpin_learns_each_message_from_its_own_datagram() -> None:
+    """A datagram of two frames from the autopilot, then one from another system: each message
+    is learned with the address of the datagram it came in (pymavlink's ``recv_msg`` took the
+    second frame out of its buffer after reading the next datagram, and filed it under that
+    datagram's sender)."""
+    probe = _udp_peer()
+    port = probe.getsockname()[1]
+    probe.close()
+    conn = MavConnection(f"udpin:127.0.0.1:{port}", source_system=1)
+    autopilot, other = _udp_peer(), _udp_peer()
+    try:
+        ap_enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+        other_enc = mav2.MAVLink(None, srcSystem=42, srcComponent=1)
+        att = mav2.MAVLink_attitude_message(5, 0.1, 0.0, 0.2, 0, 0, 0).pack(ap_enc)
+        gpi = mav2.MAVLink_global_position_int_message(5, 1, 2, 3, 4, 5, 6, 7, 8).pack(ap_enc)
+        hb = mav2.MAVLink_heartbeat_message(1, 3, 0, 0, 4, 3).pack(other_enc)
+        autopilot.sendto(att + gpi, ("127.0.0.1", port))
+        other.sendto(hb, ("127.0.0.1", port))
+        got: list[str] = []
+        for _ in range(50):
+            select.select([], [], [], 0.02)
+            got += [m.get_type() for m in conn.recv_all()]
+            if len(got) >= 3:
+                break
+        assert got == ["ATTITUDE", "GLOBAL_POSITION_INT", "HEARTBEAT"]
+        assert conn._last_addr[(1, 1)] == autopilot.getsockname()
+        assert conn._last_addr[(42, 1)] == other.getsockname()
+        conn.pin_peer(1, 1)
+        conn.send(heartbeat_message())
+        assert _recv(autopilot) and _silent(other)
+    finally:
+        conn.close()
+        autopilot.close()
+        other.close()
+
+
+def test_a_udp_link_is_read_only_through_recv_all() -> None:
+    """``mavudp.recv`` would make every udpin sender a destination and skip the filter."""
+    conn = MavConnection("udpin:127.0.0.1:0", source_system=1)
+    try:
+        with pytest.raises(RuntimeError, match="recv_all"):
+            conn.conn.recv_msg()
+    finally:
+        conn.close()

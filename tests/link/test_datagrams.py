@@ -46,6 +46,18 @@ class _Conn:
         self.broadcast = False
         self.first_byte = False
         self.last_address: Any = None
+        self.versions_seen: list[int] = []
+
+    def auto_mavlink_version(self, data: bytes) -> None:
+        self.versions_seen.append(data[0])
+        self.first_byte = False
+
+
+def _read(reader: DatagramReader, conn: _Conn, limit: int) -> list[tuple[Any, Any]]:
+    out: list[tuple[Any, Any]] = []
+    n = reader.read(conn, limit, lambda m, addr: out.append((m, addr)))
+    assert n == len(out)
+    return out
 
 
 def _parser(signed: bool) -> Any:
@@ -144,10 +156,11 @@ def test_the_messages_are_what_pymavlinks_receive_gave(signed: bool) -> None:
         limit = int(rng.integers(1, 6))
         conn.port.queue.extend(datagrams)
         for _ in range(200):  # reads cut by the limit until nothing is left
-            out = reader.read(conn, limit)
+            out = _read(reader, conn, limit)
             assert len(out) <= limit + 1
             got += [(m.get_type(), bytes(m.get_msgbuf())) for m, _ in out]
-            if not out and not conn.port.queue:
+            if reader.drained:
+                assert not conn.port.queue
                 break
         assert got == want
         assert dropped == want_dropped
@@ -162,7 +175,7 @@ def test_the_most_common_datagram_skips_the_parser() -> None:
     reader = DatagramReader(READ, lambda raw: None)
     conn.port.queue.extend([frames[2], frames[1] + frames[4] + frames[3]])
     conn.mav.parse_char = None  # any call would fail
-    out = reader.read(conn, 100)
+    out = _read(reader, conn, 100)
     assert [m.get_type() for m, _ in out] == ["GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD"]
     assert all(addr == ADDR for _, addr in out)
     assert conn.mav.total_packets_received == 3
@@ -174,13 +187,47 @@ def test_a_socket_error_ends_the_read_after_what_came_before() -> None:
     reader = DatagramReader(READ, lambda raw: None)
     broken = OSError(errno.EBADF, "Bad file descriptor")
     conn.port.queue.extend([frames[1], broken, frames[2]])
-    out = reader.read(conn, 100)
+    out = _read(reader, conn, 100)
     assert [m.get_type() for m, _ in out] == ["ATTITUDE"]
     assert reader.failure is broken
-    assert [m.get_type() for m, _ in reader.read(conn, 100)] == ["GLOBAL_POSITION_INT"]
+    assert reader.drained
+    assert [m.get_type() for m, _ in _read(reader, conn, 100)] == ["GLOBAL_POSITION_INT"]
     assert reader.failure is None
     conn.port.queue.append(OSError(errno.ECONNREFUSED, "refused"))  # udpout, no peer yet
-    assert reader.read(conn, 100) == [] and reader.failure is None
+    assert _read(reader, conn, 100) == [] and reader.failure is None and reader.drained
+
+
+def test_a_flood_of_datagrams_that_hold_nothing_read_cannot_hold_the_loop() -> None:
+    """Empty datagrams, or ones of frames nothing reads, count against the budget too: a read
+    takes at most ``limit`` datagrams, says it was cut (not drained), and the next goes on."""
+    frames = _frames(5)
+    imu = frames[4]  # HIGHRES_IMU: not read
+    conn = _Conn(signed=False)
+    dropped: list[bytes] = []
+    reader = DatagramReader(READ, dropped.append)
+    conn.port.queue.extend([b"", imu] * 5000 + [frames[2]])
+    assert _read(reader, conn, 100) == [] and not reader.drained
+    assert len(conn.port.queue) == 10001 - 100 and len(dropped) == 50
+    reads = 1
+    got: list[str] = []
+    while not reader.drained:
+        got += [m.get_type() for m, _ in _read(reader, conn, 100)]
+        reads += 1
+    assert got == ["GLOBAL_POSITION_INT"] and reads == 101 and len(dropped) == 5000
+
+
+def test_a_broadcast_link_answers_its_last_peer_and_the_first_datagram_sets_the_version() -> None:
+    """As ``mavudp.recv`` (``last_address``) and ``mavfile.recv_msg`` (``auto_mavlink_version``
+    on the first bytes) do."""
+    frames = _frames(6)
+    conn = _Conn(signed=False)
+    conn.broadcast = True
+    conn.first_byte = True
+    reader = DatagramReader(READ, lambda raw: None)
+    conn.port.queue.extend([frames[1], frames[2]])
+    assert len(_read(reader, conn, 100)) == 2
+    assert conn.last_address == ADDR
+    assert conn.versions_seen == [mav2.PROTOCOL_MARKER_V2]
 
 
 def test_without_a_type_list_every_dialect_frame_is_decoded() -> None:
@@ -188,5 +235,5 @@ def test_without_a_type_list_every_dialect_frame_is_decoded() -> None:
     conn = _Conn(signed=False)
     reader = DatagramReader(None, lambda raw: pytest.fail("nothing is unread"))
     conn.port.queue.append(frames[4] + frames[5] + frames[0])
-    out = reader.read(conn, 100)
+    out = _read(reader, conn, 100)
     assert [m.get_type() for m, _ in out] == ["HIGHRES_IMU", "TIMESYNC", "HEARTBEAT"]
