@@ -82,6 +82,8 @@ ORIGIN_LON_E7 = round(ORIGIN.origin_lon_deg * 1e7)
 
 
 class _NoLink:
+    drained = True
+
     def send(self, msg: Any) -> bytes:
         raise AssertionError(f"nothing is sent by a core that answers None, got {msg}")
 
@@ -116,3 +118,15 @@ def test_a_faster_stream_is_decimated_to_the_rate() -> None:
     assert gaps and min(gaps) >= 0.75 * PERIOD_S * 1000.0
     # about the rate: every other sample, and no clock steps in between
     assert abs(len(core.step_times) - len(stamps) / 2) <= 2
+
+
+def test_the_loop_does_not_wait_while_a_read_left_messages_behind() -> None:
+    """A read cut by its budget may leave a datagram's rest in pymavlink's buffer, where select
+    cannot see it: the loop polls again at once instead of waiting for the next datagram."""
+    d, _ = _daemon()
+    link = _NoLink()
+    d.autopilot = link  # type: ignore[assignment]
+    link.drained = False
+    assert d._wait_s() == 0.0
+    link.drained = True
+    assert d._wait_s() > 0.0
