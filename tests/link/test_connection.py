@@ -116,12 +116,17 @@ def _silent(sock: socket.socket, timeout_s: float = 0.3) -> bool:
     return not r
 
 
-def test_udpin_sends_only_to_the_pinned_autopilots_address() -> None:
-    """pymavlink's udpin answers every address it heard; pinned, only the autopilot's."""
+def _udpin() -> tuple[MavConnection, int]:
+    """A udpin connection on a free loopback port, and the port."""
     probe = _udp_peer()
     port = probe.getsockname()[1]
     probe.close()
-    conn = MavConnection(f"udpin:127.0.0.1:{port}", source_system=1)
+    return MavConnection(f"udpin:127.0.0.1:{port}", source_system=1), port
+
+
+def test_udpin_sends_only_to_the_pinned_autopilots_address() -> None:
+    """pymavlink's udpin answers every address it heard; pinned, only the autopilot's."""
+    conn, port = _udpin()
     autopilot, spoofer = _udp_peer(), _udp_peer()
     try:
         ap_enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
@@ -163,10 +168,7 @@ def test_udpin_learns_each_message_from_its_own_datagram() -> None:
     is learned with the address of the datagram it came in (pymavlink's ``recv_msg`` took the
     second frame out of its buffer after reading the next datagram, and filed it under that
     datagram's sender)."""
-    probe = _udp_peer()
-    port = probe.getsockname()[1]
-    probe.close()
-    conn = MavConnection(f"udpin:127.0.0.1:{port}", source_system=1)
+    conn, port = _udpin()
     autopilot, other = _udp_peer(), _udp_peer()
     try:
         ap_enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
