@@ -219,9 +219,11 @@ class CompanionCore:
         self._prev_state = decision.state
         texts: tuple[StatusText, ...] = decision.status_texts
         named = self._named_values(t, result)
-        row = self._log_row(t, decision.state, veh, pred, result, setpoint) if log_row else {}
-        if trip is not None and log_row:
-            row["envelope"] = trip.text
+        row: dict[str, float | str] = {}
+        if log_row:
+            row = self._log_row(t, decision.state, veh, pred, result, setpoint)
+            if trip is not None:
+                row["envelope"] = trip.text
         return CoreOutput(
             state=decision.state,
             setpoint=setpoint,
