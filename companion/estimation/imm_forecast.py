@@ -13,29 +13,12 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from companion.estimation.imm_models import (
-    DIM,
-    DRIFT_MODEL,
-    IDENTITY,
-    IE,
-    IN,
-    IVE,
-    IVN,
-    IW,
-    mean_forecast,
-    transition,
-)
+from companion.estimation.imm_blocks import block_covariance, block_forecast
+from companion.estimation.imm_models import DRIFT_MODEL, IE, IN, IVE, IVN, IW, mean_forecast
 from companion.estimation.imm_track import ImmTrack
 from companion.estimation.prediction import TargetPrediction, shrink
 
 Array = NDArray[np.float64]
-
-
-def _straight(x: Array, h_s: float) -> tuple[Array, Array, Array]:
-    """(mean, F, Q = 0) at constant velocity over ``h_s`` (backwards for h_s < 0)."""
-    f = IDENTITY.copy()
-    f[IE, IVE] = f[IN, IVN] = h_s
-    return f @ x, f, np.zeros((DIM, DIM))
 
 
 def forecast(track: ImmTrack, t_s: float) -> TargetPrediction:
@@ -54,39 +37,49 @@ def forecast(track: ImmTrack, t_s: float) -> TargetPrediction:
     mse = track.skill.expected_mse_m2(hq, probs)
     if mse is not None:
         return _forecast_from_record(track, t_s, h, wl, mse)
-    wts = np.array(wl)
-    used = np.flatnonzero(np.abs(wts) > 1e-4)
-    wu = wts[used] / wts[used].sum()
+    mean = _mixed_mean(track, h, wl)  # as forecast_mean has it
+    ph, vel = _mixture_block(track, h, wl, mean)
+    floor = _floor_m2(track, track.mixed_covariance(), mean[2], mean[3], hq)
+    pee, pen, pnn = ph
+    lam_min = 0.5 * (pee + pnn) - math.hypot(0.5 * (pee - pnn), pen)
+    if lam_min < floor:
+        pee += floor - lam_min
+        pnn += floor - lam_min
+    return _prediction(track, t_s, mean, (pee, pen, pnn), vel, h)
+
+
+def _mixture_block(
+    track: ImmTrack, h_s: float, wts: list[float], mean: tuple[float, float, float, float]
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """The mixture's (ee, en, nn) position and velocity covariances ``h_s`` ahead: over the
+    weights above 1e-4, sum_j |w_j| (P_j + d_j d_j^T) / sum_j |w_j|, each model's P_j its
+    forecast F P F^T + Q on the (e, n, ve, vn) block (``imm_blocks``) and d_j its mean's
+    offset from ``mean``, the mixed one."""
     m = len(track.models)
-    parts = []
-    for j in used:
+    rows = track.x_list()
+    acc = [[0.0] * 4 for _ in range(4)]
+    tot = 0.0
+    for j, wj in enumerate(wts):
+        if abs(wj) <= 1e-4:
+            continue
         if j == m:  # the drift forecast: the mixed state moving at the trail's mean velocity
             xd = track.mean
             xd[IVE : IVN + 1] = track.drift_velocity()
             xd[IW:] = 0.0
-            parts.append(transition(DRIFT_MODEL, xd, hq) if h >= 0.0 else _straight(xd, h))
-        elif h >= 0.0:
-            parts.append(transition(track.models[j], track.x[j], h))
+            fc, f_rows, q = block_forecast(DRIFT_MODEL, xd.tolist(), h_s)
+            p: list[list[float]] = track.mixed_covariance().tolist()
         else:
-            parts.append(_straight(track.x[j], h))
-    xs, fs, qs = zip(*parts, strict=True)
-    xa = np.array(xs)
-    f = np.array(fs)
-    p_used = np.array([track.p[j] if j < m else track.mixed_covariance() for j in used])
-    pa = f @ p_used @ f.transpose(0, 2, 1) + np.array(qs)
-    d = xa - wu @ xa
-    aw = np.abs(wu) / np.abs(wu).sum()
-    pm = np.einsum("j,jab->ab", aw, pa) + np.einsum("j,ja,jb->ab", aw, d, d)
-    ph = pm[IE : IN + 1, IE : IN + 1]
-    mean = _mixed_mean(track, h, wl)  # as forecast_mean has it
-    floor = _floor_m2(track, track.mixed_covariance(), mean[2], mean[3], hq)
-    pee, pen, pnn = float(ph[0, 0]), float(ph[0, 1]), float(ph[1, 1])
-    lam_min = 0.5 * (pee + pnn) - math.hypot(0.5 * (pee - pnn), pen)
-    if lam_min < floor:
-        ph += (floor - lam_min) * np.eye(2)
-    pee, pen, pnn = float(ph[0, 0]), 0.5 * float(ph[0, 1] + ph[1, 0]), float(ph[1, 1])
-    vel = (float(pm[IVE, IVE]), 0.5 * float(pm[IVE, IVN] + pm[IVN, IVE]), float(pm[IVN, IVN]))
-    return _prediction(track, t_s, mean, (pee, pen, pnn), vel, h)
+            fc, f_rows, q = block_forecast(track.models[j], rows[j], h_s)
+            p = track.p_list()[j]
+        pj = block_covariance(f_rows, p, q)
+        d = [fc[k] - mean[k] for k in range(4)]
+        aw = abs(wj)
+        for r in range(4):
+            for s in range(r, 4):
+                acc[r][s] += aw * (pj[r][s] + d[r] * d[s])
+        tot += aw
+    ee, en, nn = acc[0][0] / tot, acc[0][1] / tot, acc[1][1] / tot
+    return (ee, en, nn), (acc[2][2] / tot, acc[2][3] / tot, acc[3][3] / tot)
 
 
 def _forecast_from_record(

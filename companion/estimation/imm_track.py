@@ -110,6 +110,7 @@ class ImmTrack:
         self._mixed_cov: Array | None = None  # caches of the state, dropped by an update
         self._probs: Array | None = None
         self._x_list: list[list[float]] | None = None
+        self._p_list: list[list[list[float]]] | None = None
         self._r2 = np.diag([tun.pos_var_m2, tun.pos_var_m2])
         self._r4 = np.diag([tun.pos_var_m2, tun.pos_var_m2, tun.vel_var_m2_s2, tun.vel_var_m2_s2])
 
@@ -180,7 +181,7 @@ class ImmTrack:
         self.pz = i_kz @ pzv @ i_kz.T + kz @ rz @ kz.T
         self.t_s = t_s
         self.n_used += 1
-        self._mixed_cov = self._probs = self._x_list = None
+        self._mixed_cov = self._probs = self._x_list = self._p_list = None
         mean = self.mean
         self.skill.score(t_s, mean[:2], mean[IVE : IVN + 1])
         if self.skill.due(t_s):
@@ -216,6 +217,12 @@ class ImmTrack:
         if self._x_list is None:
             self._x_list = self.x.tolist()
         return self._x_list
+
+    def p_list(self) -> list[list[list[float]]]:
+        """The models' covariances as lists (a young track's forecast reads them in floats)."""
+        if self._p_list is None:
+            self._p_list = self.p.tolist()
+        return self._p_list
 
     def drift_velocity(self) -> Array:
         """The mean velocity over the trail (``DRIFT_WINDOW_S``), or the mixed one if short."""
