@@ -45,6 +45,19 @@ def finite_array(
     return a
 
 
+def finite_floats(name: str, value: ArrayLike) -> list[float]:
+    """A short vector as floats, refused as ``finite_array`` refuses it: numpy's checks cost
+    ~10x the floats' in a 50 Hz step (issue 12 §4)."""
+    try:
+        out = [float(x) for x in value]  # type: ignore[arg-type, union-attr]
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of numbers, got {value!r}") from None
+    for x in out:
+        if not math.isfinite(x):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+    return out
+
+
 def direction_sign(direction: str) -> float:
     """+1.0 for a counter-clockwise circle (the paper's C), -1.0 for clockwise (its mirror)."""
     if direction == "ccw":

@@ -29,7 +29,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from companion.validation import finite, finite_array, positive
+from companion.validation import finite, finite_floats, positive
 
 Vec2 = NDArray[np.float64]
 
@@ -83,7 +83,7 @@ class WindEstimator:
         self, t_s: float, vel_enu_m_s: ArrayLike, heading_rad: float, airspeed_m_s: float
     ) -> None:
         t = finite("t_s", t_s)
-        vg = finite_array("vel_enu_m_s", vel_enu_m_s)[:2]
+        vg = finite_floats("vel_enu_m_s", vel_enu_m_s)
         th = finite("heading_rad", heading_rad)
         a = finite("airspeed_m_s", airspeed_m_s)
         if a <= 0.0:
@@ -92,7 +92,7 @@ class WindEstimator:
         self._t_s = t
         forget = math.exp(-dt / WINDOW_S)
         ac, as_ = a * math.cos(th), a * math.sin(th)
-        ve, vn = float(vg[0]), float(vg[1])
+        ve, vn = vg[0], vg[1]
         self._m00 = forget * self._m00 + dt * (ac * ac + as_ * as_)
         self._m01 = forget * self._m01 + dt * ac
         self._m02 = forget * self._m02 + dt * as_
@@ -114,16 +114,24 @@ class WindEstimator:
             self._solved_t_s = t
 
     def _solve(self, airspeed_mean_m_s: float) -> None:
+        """The normal equations with their prior, M x = b for x = (k, W_E, W_N), by the Schur
+        complement of W's diagonal block d = w + WIND_PRIOR_S: k first, then W = (b_W - m_kW k)
+        / d. M is positive definite (the prior on k is > 0), so d and k's pivot are > 0."""
         k0 = self._v / airspeed_mean_m_s
-        prior = np.diag([PRIOR_S * airspeed_mean_m_s**2, WIND_PRIOR_S, WIND_PRIOR_S])
+        p0 = PRIOR_S * airspeed_mean_m_s**2
         w = self._weight_s
-        m = np.array([[self._m00, self._m01, self._m02], [self._m01, w, 0.0], [self._m02, 0.0, w]])
-        b = np.array([self._b0, self._b1, self._b2])
-        x = np.linalg.solve(m + prior, b + prior[:, 0] * k0)
-        if not np.all(np.isfinite(x)):
+        d = w + WIND_PRIOR_S
+        m01, m02, b1, b2 = self._m01, self._m02, self._b1, self._b2
+        pivot = self._m00 + p0 - (m01 * m01 + m02 * m02) / d
+        if not pivot > 0.0:  # only through overflow or NaN: keep the last estimate
+            return
+        k_fit = (self._b0 + p0 * k0 - (m01 * b1 + m02 * b2) / d) / pivot
+        we, wn = (b1 - m01 * k_fit) / d, (b2 - m02 * k_fit) / d
+        if not (math.isfinite(k_fit) and math.isfinite(we) and math.isfinite(wn)):
             return  # keep the last estimate
-        k = min(max(float(x[0]), SCALE_LIMITS[0]), SCALE_LIMITS[1])
-        if k != float(x[0]):
+        k = min(max(k_fit, SCALE_LIMITS[0]), SCALE_LIMITS[1])
+        if k != k_fit:
             # at a bound: the wind that goes with the bounded scale
-            x[1:] = (b[1:] - m[1:, 0] * k) / max(w, 1e-9)
-        self._scale, self._wind = k, np.array(x[1:], dtype=np.float64)
+            g = max(w, 1e-9)
+            we, wn = (b1 - m01 * k) / g, (b2 - m02 * k) / g
+        self._scale, self._wind = k, np.array([we, wn])
