@@ -176,34 +176,34 @@ def accel_time_s(model: ImmModel, x: Sequence[float] | Array, h_s: float) -> flo
 
 def _transition_ca(model: ImmModel, x: Array, h_s: float) -> tuple[Array, Array, Array]:
     """``ca``: constant acceleration for ``accel_time_s``, then constant velocity; white jerk of
-    PSD q_accel while it accelerates, the matching white acceleration after."""
+    PSD q_accel while it accelerates, the matching white acceleration after.
+
+    Per axis (position, velocity, acceleration) the noise is G B G^T + the cruise's, with B the
+    white jerk's over ta and G = [[1, rest, 0], [0, 1, 0], [0, 0, 1]] carrying it through the
+    cruise of ``rest``; written out entry by entry (a 3 x 3 numpy product per axis cost more
+    than the whole model)."""
     ta = accel_time_s(model, x, h_s)
     rest = h_s - ta
     f = IDENTITY.copy()
     out = x.copy()
-    h2 = 0.5 * ta * ta
+    reach = 0.5 * ta * ta + ta * rest
     q = np.zeros((DIM, DIM))
     qj = model.q_accel_m2_s3
-    blk = qj * np.array(
-        [
-            [ta**5 / 20.0, ta**4 / 8.0, ta**3 / 6.0],
-            [ta**4 / 8.0, ta**3 / 3.0, ta * ta / 2.0],
-            [ta**3 / 6.0, ta * ta / 2.0, ta],
-        ]
-    )
+    b00, b01, b02 = qj * ta**5 / 20.0, qj * ta**4 / 8.0, qj * ta**3 / 6.0
+    b11, b12, b22 = qj * ta**3 / 3.0, qj * ta * ta / 2.0, qj * ta
     qa = qj * model.accel_hold_s**2  # the acceleration's spread, as velocity noise after
+    pp = b00 + 2.0 * rest * b01 + rest * rest * b11 + qa * rest**3 / 3.0
+    pv = b01 + rest * b11 + qa * rest * rest / 2.0
+    vv = b11 + qa * rest
+    pa = b02 + rest * b12
     for ip, iv, ia in ((IE, IVE, IAE), (IN, IVN, IAN)):
-        f[ip, iv], f[ip, ia], f[iv, ia] = h_s, h2 + ta * rest, ta
-        out[ip] += h_s * x[iv] + (h2 + ta * rest) * x[ia]
+        f[ip, iv], f[ip, ia], f[iv, ia] = h_s, reach, ta
+        out[ip] += h_s * x[iv] + reach * x[ia]
         out[iv] += ta * x[ia]
-        g = np.array([[1.0, rest, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
-        idx = (ip, iv, ia)
-        qr = g @ blk @ g.T
-        qr[0, 0] += qa * rest**3 / 3.0
-        qr[0, 1] += qa * rest * rest / 2.0
-        qr[1, 0] += qa * rest * rest / 2.0
-        qr[1, 1] += qa * rest
-        q[np.ix_(idx, idx)] = qr
+        q[ip, ip], q[iv, iv], q[ia, ia] = pp, vv, b22
+        q[ip, iv] = q[iv, ip] = pv
+        q[ip, ia] = q[ia, ip] = pa
+        q[iv, ia] = q[ia, iv] = b12
     return out, f, q
 
 
