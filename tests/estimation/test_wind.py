@@ -70,6 +70,9 @@ def test_the_scale_is_bounded_and_bad_samples_are_refused() -> None:
     assert est.airspeed_scale is None and est.wind_enu_m_s is None
     est.update(0.0, [V, 0.0, 0.0], 0.0, 1.0)  # a reported 1 m/s: k0 = 23.5, out of bounds
     assert est.airspeed_scale == SCALE_LIMITS[1]
+    # the wind that goes with the bounded scale: v_ground - k a e(heading)
+    assert est._wind is not None
+    np.testing.assert_allclose(est._wind, [V - SCALE_LIMITS[1] * 1.0, 0.0], rtol=1e-12, atol=1e-12)
     with pytest.raises(ValueError, match="heading_rad"):
         est.update(1.0, [V, 0.0, 0.0], math.nan, 22.0)
     with pytest.raises(ValueError, match="vel_enu_m_s"):
