@@ -4,8 +4,9 @@ A young track's forecast (``imm_forecast``, before the skill record) mixes the m
 covariances F P F^T + Q; the prediction reads only their position and velocity block. Here each
 model's F comes as its four rows over that block, sparse ``(column, entry)`` pairs in the
 closed forms of ``imm_models.transition`` (``cta``'s product of arcs is taken from it whole),
-and Q as its 4 x 4 block. In floats: a numpy 8 x 8 product per model, built afresh each
-step, cost the daemon ~0.5 ms a step cold (docs/benchmarks.md).
+and Q as its 4 x 4 block, in floats. A trade (docs/benchmarks.md, four target paths, seven
+models used): 1.2-1.3 x the numpy path's cost in a hot loop, 0.75-0.85 x as the daemon runs it,
+the first thing after an 18 ms sleep, where numpy's many small calls cost most.
 """
 
 from __future__ import annotations
@@ -26,7 +27,10 @@ from companion.estimation.imm_models import (
     IW,
     ImmModel,
     accel_time_s,
+    ca_noise,
+    stop_terms,
     transition,
+    white_accel_noise,
 )
 
 Rows = list[list[tuple[int, float]]]  # F's rows e, n, ve, vn: (column, entry) pairs
@@ -34,27 +38,29 @@ Block = list[list[float]]  # 4 x 4, in the order e, n, ve, vn
 Mean = tuple[float, float, float, float]
 
 
-def _cv(x: Sequence[float], h_s: float, qa: float) -> tuple[Mean, Rows, Block]:
-    """Constant velocity over ``h_s`` (any sign) with white acceleration of PSD ``qa``."""
-    p, c, v = qa * h_s**3 / 3.0, qa * h_s * h_s / 2.0, qa * h_s
+def _axes(pos_var: float, pos_vel: float, vel_var: float) -> Block:
+    """The block of two axes alike and uncorrelated (e with ve, n with vn)."""
+    return [
+        [pos_var, 0.0, pos_vel, 0.0],
+        [0.0, pos_var, 0.0, pos_vel],
+        [pos_vel, 0.0, vel_var, 0.0],
+        [0.0, pos_vel, 0.0, vel_var],
+    ]
+
+
+def _cv(x: Sequence[float], h_s: float, q_accel_m2_s3: float) -> tuple[Mean, Rows, Block]:
+    """Constant velocity over ``h_s`` (any sign) with white acceleration of that PSD."""
     rows = [[(IE, 1.0), (IVE, h_s)], [(IN, 1.0), (IVN, h_s)], [(IVE, 1.0)], [(IVN, 1.0)]]
-    q = [[p, 0.0, c, 0.0], [0.0, p, 0.0, c], [c, 0.0, v, 0.0], [0.0, c, 0.0, v]]
     mean = (x[IE] + h_s * x[IVE], x[IN] + h_s * x[IVN], x[IVE], x[IVN])
-    return mean, rows, q
+    return mean, rows, _axes(*white_accel_noise(q_accel_m2_s3, h_s))
 
 
 def _stop(model: ImmModel, x: Sequence[float], h_s: float) -> tuple[Mean, Rows, Block]:
     """``transition``'s stop model: an Ornstein-Uhlenbeck velocity and its integral."""
-    tau, sig2 = model.stop_tau_s, model.stop_speed_std_m_s**2
-    e = math.exp(-h_s / tau)
-    g = tau * (1.0 - e)
-    p = sig2 * tau * (2.0 * h_s - tau * (3.0 - 4.0 * e + e * e))
-    c = sig2 * tau * (1.0 - e) ** 2
-    v = sig2 * (1.0 - e * e)
+    e, g, pos_var, pos_vel, vel_var = stop_terms(model, h_s)
     rows = [[(IE, 1.0), (IVE, g)], [(IN, 1.0), (IVN, g)], [(IVE, e)], [(IVN, e)]]
-    q = [[p, 0.0, c, 0.0], [0.0, p, 0.0, c], [c, 0.0, v, 0.0], [0.0, c, 0.0, v]]
     mean = (x[IE] + g * x[IVE], x[IN] + g * x[IVN], e * x[IVE], e * x[IVN])
-    return mean, rows, q
+    return mean, rows, _axes(pos_var, pos_vel, vel_var)
 
 
 def _ca(model: ImmModel, x: Sequence[float], h_s: float) -> tuple[Mean, Rows, Block]:
@@ -62,19 +68,13 @@ def _ca(model: ImmModel, x: Sequence[float], h_s: float) -> tuple[Mean, Rows, Bl
     ta = accel_time_s(model, x, h_s)
     rest = h_s - ta
     reach = 0.5 * ta * ta + ta * rest
-    qj = model.q_accel_m2_s3
-    qa = qj * model.accel_hold_s**2
-    b00, b01, b11 = qj * ta**5 / 20.0, qj * ta**4 / 8.0, qj * ta**3 / 3.0
-    p = b00 + 2.0 * rest * b01 + rest * rest * b11 + qa * rest**3 / 3.0
-    c = b01 + rest * b11 + qa * rest * rest / 2.0
-    v = b11 + qa * rest
+    pos_var, pos_vel, vel_var, _, _, _ = ca_noise(model, ta, rest)
     rows = [
         [(IE, 1.0), (IVE, h_s), (IAE, reach)],
         [(IN, 1.0), (IVN, h_s), (IAN, reach)],
         [(IVE, 1.0), (IAE, ta)],
         [(IVN, 1.0), (IAN, ta)],
     ]
-    q = [[p, 0.0, c, 0.0], [0.0, p, 0.0, c], [c, 0.0, v, 0.0], [0.0, c, 0.0, v]]
     ae, an = x[IAE], x[IAN]
     mean = (
         x[IE] + h_s * x[IVE] + reach * ae,
@@ -82,7 +82,7 @@ def _ca(model: ImmModel, x: Sequence[float], h_s: float) -> tuple[Mean, Rows, Bl
         x[IVE] + ta * ae,
         x[IVN] + ta * an,
     )
-    return mean, rows, q
+    return mean, rows, _axes(pos_var, pos_vel, vel_var)
 
 
 def _ct(model: ImmModel, x: Sequence[float], h_s: float) -> tuple[Mean, Rows, Block]:
@@ -90,21 +90,21 @@ def _ct(model: ImmModel, x: Sequence[float], h_s: float) -> tuple[Mean, Rows, Bl
     walk across the final track (``_turn_noise``)."""
     ve, vn, w = x[IVE], x[IVN], x[IW]
     d = h_s
-    s, c, ds, dc = arc_functions(w * d)
+    sinc, cosc, dsinc, dcosc = arc_functions(w * d)  # sin(a) / a, (1 - cos a) / a, d/da
     ca, sa = math.cos(w * d), math.sin(w * d)
     rows = [
-        [(IE, 1.0), (IVE, d * s), (IVN, -d * c), (IW, d * d * (ds * ve - dc * vn))],
-        [(IN, 1.0), (IVE, d * c), (IVN, d * s), (IW, d * d * (dc * ve + ds * vn))],
+        [(IE, 1.0), (IVE, d * sinc), (IVN, -d * cosc), (IW, d * d * (dsinc * ve - dcosc * vn))],
+        [(IN, 1.0), (IVE, d * cosc), (IVN, d * sinc), (IW, d * d * (dcosc * ve + dsinc * vn))],
         [(IVE, ca), (IVN, -sa), (IW, d * (-sa * ve - ca * vn))],
         [(IVE, sa), (IVN, ca), (IW, d * (ca * ve - sa * vn))],
     ]
     mean = (
-        x[IE] + d * (s * ve - c * vn),
-        x[IN] + d * (c * ve + s * vn),
+        x[IE] + d * (sinc * ve - cosc * vn),
+        x[IN] + d * (cosc * ve + sinc * vn),
         ca * ve - sa * vn,
         sa * ve + ca * vn,
     )
-    _, _, q = _cv(x, h_s, model.q_accel_m2_s3)
+    q = _axes(*white_accel_noise(model.q_accel_m2_s3, h_s))
     ne, nn = -mean[3], mean[2]
     qt = model.q_turn_rad2_s3
     for k, scale in ((0, qt * h_s**5 / 20.0), (2, qt * h_s**3 / 3.0)):
@@ -125,7 +125,7 @@ def _dense(model: ImmModel, x: Sequence[float], h_s: float) -> tuple[Mean, Rows,
 
 def block_forecast(model: ImmModel, x: Sequence[float], h_s: float) -> tuple[Mean, Rows, Block]:
     """(mean, F's rows, Q's block) on (e, n, ve, vn) of ``transition(model, x, h_s)``; h_s < 0:
-    back at the state's velocity with no process noise (``imm_forecast._straight``)."""
+    back at the state's velocity with no process noise, as the forecast runs behind a track."""
     if h_s < 0.0:
         return _cv(x, h_s, 0.0)
     kind = model.kind
@@ -144,9 +144,8 @@ def block_covariance(rows: Rows, p: Sequence[Sequence[float]], q: Block) -> Bloc
     """(F P F^T + Q) on the block, from F's sparse rows and the full covariance ``p``."""
     fp = []  # F's rows times P
     for row in rows:
-        (a, fa), *more = row
-        acc = [fa * v for v in p[a]]
-        for a, fa in more:
+        acc = [0.0] * len(p)
+        for a, fa in row:
             acc = [u + fa * v for u, v in zip(acc, p[a], strict=True)]
         fp.append(acc)
     out = [[0.0] * 4 for _ in range(4)]

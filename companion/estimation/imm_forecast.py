@@ -56,7 +56,7 @@ def _mixture_block(
     forecast F P F^T + Q on the (e, n, ve, vn) block (``imm_blocks``) and d_j its mean's
     offset from ``mean``, the mixed one."""
     m = len(track.models)
-    rows = track.x_list()
+    states = track.x_list()
     acc = [[0.0] * 4 for _ in range(4)]
     tot = 0.0
     for j, wj in enumerate(wts):
@@ -69,7 +69,7 @@ def _mixture_block(
             fc, f_rows, q = block_forecast(DRIFT_MODEL, xd.tolist(), h_s)
             p: list[list[float]] = track.mixed_covariance().tolist()
         else:
-            fc, f_rows, q = block_forecast(track.models[j], rows[j], h_s)
+            fc, f_rows, q = block_forecast(track.models[j], states[j], h_s)
             p = track.p_list()[j]
         pj = block_covariance(f_rows, p, q)
         d = [fc[k] - mean[k] for k in range(4)]
@@ -102,8 +102,8 @@ def _forecast_from_record(
 def forecast_mean(track: ImmTrack, t_s: float) -> tuple[Array, Array]:
     """``forecast(track, t_s)``'s position and velocity alone, bit for bit, without its
     covariance: what the tracker reads of a forecast ahead (t + t*, the centre's acceleration).
-    Before a track has a record, the covariance is a mixture of the models' full ones, about
-    ten times the cost of the means."""
+    Before a track has a record, the covariance is a mixture of every used model's F P F^T + Q
+    (``imm_blocks``), several times the cost of the means."""
     h = t_s - track.t_s
     wts = track.skill.weights_list(max(h, 0.0), track.probabilities())
     e, n, ve, vn = _mixed_mean(track, h, wts)

@@ -123,10 +123,10 @@ def transition(model: ImmModel, x: Array, h_s: float) -> tuple[Array, Array, Arr
     kind = model.kind
     if kind == "ca":
         return _transition_ca(model, x, h_s)
-    qa = model.q_accel_m2_s3
-    q[IE, IE] = q[IN, IN] = qa * h_s**3 / 3.0
-    q[IE, IVE] = q[IVE, IE] = q[IN, IVN] = q[IVN, IN] = qa * h_s * h_s / 2.0
-    q[IVE, IVE] = q[IVN, IVN] = qa * h_s
+    pos_var, pos_vel, vel_var = white_accel_noise(model.q_accel_m2_s3, h_s)
+    q[IE, IE] = q[IN, IN] = pos_var
+    q[IE, IVE] = q[IVE, IE] = q[IN, IVN] = q[IVN, IN] = pos_vel
+    q[IVE, IVE] = q[IVN, IVN] = vel_var
     if kind in ("ct", "cta"):
         f = IDENTITY.copy()
         ramp = min(h_s, model.ramp_s) if kind == "cta" else 0.0
@@ -144,21 +144,37 @@ def transition(model: ImmModel, x: Array, h_s: float) -> tuple[Array, Array, Arr
         out[IE] += h_s * ve
         out[IN] += h_s * vn
         return out, f, q
-    # stop: the velocity an Ornstein-Uhlenbeck process of time constant tau and stationary
-    # spread sigma, the position its integral (the exact discrete covariance of the pair).
-    tau, sig2 = model.stop_tau_s, model.stop_speed_std_m_s**2
-    e = math.exp(-h_s / tau)
-    g = tau * (1.0 - e)
+    e, g, pos_var, pos_vel, vel_var = stop_terms(model, h_s)
     f[IE, IVE] = f[IN, IVN] = g
     f[IVE, IVE] = f[IVN, IVN] = e
     out[IE] += g * ve
     out[IN] += g * vn
     out[IVE], out[IVN] = e * ve, e * vn
     q[:] = 0.0
-    q[IE, IE] = q[IN, IN] = sig2 * tau * (2.0 * h_s - tau * (3.0 - 4.0 * e + e * e))
-    q[IE, IVE] = q[IVE, IE] = q[IN, IVN] = q[IVN, IN] = sig2 * tau * (1.0 - e) ** 2
-    q[IVE, IVE] = q[IVN, IVN] = sig2 * (1.0 - e * e)
+    q[IE, IE] = q[IN, IN] = pos_var
+    q[IE, IVE] = q[IVE, IE] = q[IN, IVN] = q[IVN, IN] = pos_vel
+    q[IVE, IVE] = q[IVN, IVN] = vel_var
     return out, f, q
+
+
+def white_accel_noise(q_accel_m2_s3: float, h_s: float) -> tuple[float, float, float]:
+    """(position variance, position-velocity covariance, velocity variance) per axis of a
+    white acceleration of PSD ``q_accel_m2_s3`` over ``h_s``."""
+    qa = q_accel_m2_s3
+    return qa * h_s**3 / 3.0, qa * h_s * h_s / 2.0, qa * h_s
+
+
+def stop_terms(model: ImmModel, h_s: float) -> tuple[float, float, float, float, float]:
+    """The ``stop`` model over ``h_s``: (velocity decay e^(-h / tau), position reach
+    tau (1 - e^(-h / tau)), and per axis the position variance, position-velocity covariance
+    and velocity variance). The velocity is an Ornstein-Uhlenbeck process of time constant tau
+    and stationary spread sigma, the position its integral: the pair's exact discrete
+    covariance."""
+    tau, sig2 = model.stop_tau_s, model.stop_speed_std_m_s**2
+    e = math.exp(-h_s / tau)
+    g = tau * (1.0 - e)
+    pos_var = sig2 * tau * (2.0 * h_s - tau * (3.0 - 4.0 * e + e * e))
+    return e, g, pos_var, sig2 * tau * (1.0 - e) ** 2, sig2 * (1.0 - e * e)
 
 
 def accel_time_s(model: ImmModel, x: Sequence[float] | Array, h_s: float) -> float:
@@ -174,36 +190,41 @@ def accel_time_s(model: ImmModel, x: Sequence[float] | Array, h_s: float) -> flo
     return t
 
 
+def ca_noise(
+    model: ImmModel, accel_s: float, cruise_s: float
+) -> tuple[float, float, float, float, float, float]:
+    """Per axis, the ``ca`` model's noise on (position, velocity, acceleration): (pos var,
+    pos-vel, vel var, pos-acc, vel-acc, acc var). G B G^T + the cruise's: B the white jerk's
+    (PSD q_accel) over ``accel_s``, G = [[1, cruise, 0], [0, 1, 0], [0, 0, 1]] carrying it
+    through the cruise of ``cruise_s``, during which the acceleration's spread q_accel
+    accel_hold_s^2 acts as a white acceleration."""
+    ta, rest = accel_s, cruise_s
+    qj = model.q_accel_m2_s3
+    b00, b01, b02 = qj * ta**5 / 20.0, qj * ta**4 / 8.0, qj * ta**3 / 6.0
+    b11, b12, b22 = qj * ta**3 / 3.0, qj * ta * ta / 2.0, qj * ta
+    c_pp, c_pv, c_vv = white_accel_noise(qj * model.accel_hold_s**2, rest)
+    pos_var = b00 + 2.0 * rest * b01 + rest * rest * b11 + c_pp
+    return pos_var, b01 + rest * b11 + c_pv, b11 + c_vv, b02 + rest * b12, b12, b22
+
+
 def _transition_ca(model: ImmModel, x: Array, h_s: float) -> tuple[Array, Array, Array]:
     """``ca``: constant acceleration for ``accel_time_s``, then constant velocity; white jerk of
-    PSD q_accel while it accelerates, the matching white acceleration after.
-
-    Per axis (position, velocity, acceleration) the noise is G B G^T + the cruise's, with B the
-    white jerk's over ta and G = [[1, rest, 0], [0, 1, 0], [0, 0, 1]] carrying it through the
-    cruise of ``rest``; written out entry by entry (a 3 x 3 numpy product per axis cost more
-    than the whole model)."""
+    PSD q_accel while it accelerates, the matching white acceleration after (``ca_noise``)."""
     ta = accel_time_s(model, x, h_s)
     rest = h_s - ta
     f = IDENTITY.copy()
     out = x.copy()
     reach = 0.5 * ta * ta + ta * rest
     q = np.zeros((DIM, DIM))
-    qj = model.q_accel_m2_s3
-    b00, b01, b02 = qj * ta**5 / 20.0, qj * ta**4 / 8.0, qj * ta**3 / 6.0
-    b11, b12, b22 = qj * ta**3 / 3.0, qj * ta * ta / 2.0, qj * ta
-    qa = qj * model.accel_hold_s**2  # the acceleration's spread, as velocity noise after
-    pp = b00 + 2.0 * rest * b01 + rest * rest * b11 + qa * rest**3 / 3.0
-    pv = b01 + rest * b11 + qa * rest * rest / 2.0
-    vv = b11 + qa * rest
-    pa = b02 + rest * b12
+    pos_var, pos_vel, vel_var, pos_acc, vel_acc, acc_var = ca_noise(model, ta, rest)
     for ip, iv, ia in ((IE, IVE, IAE), (IN, IVN, IAN)):
         f[ip, iv], f[ip, ia], f[iv, ia] = h_s, reach, ta
         out[ip] += h_s * x[iv] + reach * x[ia]
         out[iv] += ta * x[ia]
-        q[ip, ip], q[iv, iv], q[ia, ia] = pp, vv, b22
-        q[ip, iv] = q[iv, ip] = pv
-        q[ip, ia] = q[ia, ip] = pa
-        q[iv, ia] = q[ia, iv] = b12
+        q[ip, ip], q[iv, iv], q[ia, ia] = pos_var, vel_var, acc_var
+        q[ip, iv] = q[iv, ip] = pos_vel
+        q[ip, ia] = q[ia, ip] = pos_acc
+        q[iv, ia] = q[ia, iv] = vel_acc
     return out, f, q
 
 

@@ -27,6 +27,7 @@ from companion.estimation.imm_models import (
     PINNED,
     PINNED_VAR,
     ImmModel,
+    accel_time_s,
     keep_mask,
     mean_forecast,
     position_forecasts,
@@ -111,6 +112,39 @@ def test_acceleration_is_held_then_cruises_and_braking_stops_at_rest() -> None:
         out, _, _ = transition(model, xb, h)
         assert out[IE] == pytest.approx(6.25)
         assert out[IVE] == pytest.approx(0.0, abs=1e-12)
+
+
+def _quadrature(f: object, t_s: float) -> np.ndarray:
+    """The integral of the matrix function ``f`` over [0, t_s], by 5-point Gauss-Legendre
+    (exact for the polynomials of degree <= 9 integrated here)."""
+    nodes, weights = np.polynomial.legendre.leggauss(5)
+    tau = 0.5 * t_s * (nodes + 1.0)
+    return 0.5 * t_s * sum(w * f(t) for t, w in zip(tau, weights, strict=True))  # type: ignore[operator]
+
+
+@pytest.mark.parametrize("ae", [0.9, -2.0, 0.0])  # speeding up, braking to rest, cruising
+@pytest.mark.parametrize("h_s", [0.0, 0.2, 2.5, 7.0, 40.0])
+def test_the_ca_noise_is_the_white_jerk_carried_through_the_cruise(ae: float, h_s: float) -> None:
+    """Per axis (position, velocity, acceleration): white jerk of PSD q for the ta the
+    acceleration acts, integrated by quadrature, carried through the cruise of h - ta, plus the
+    cruise's white acceleration of PSD q hold^2; the two axes alike and uncorrelated."""
+    model = BY_NAME["accelerating"]
+    x = np.zeros(DIM)
+    x[IVE], x[IAE] = 5.0, ae
+    ta = accel_time_s(model, x, h_s)
+    rest = h_s - ta
+    q_jerk, q_cruise = model.q_accel_m2_s3, model.q_accel_m2_s3 * model.accel_hold_s**2
+    jerk = _quadrature(lambda t: q_jerk * np.outer([t * t / 2, t, 1.0], [t * t / 2, t, 1.0]), ta)
+    g = np.array([[1.0, rest, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    cruise = _quadrature(lambda t: q_cruise * np.outer([t, 1.0, 0.0], [t, 1.0, 0.0]), rest)
+    want = g @ jerk @ g.T + cruise
+    _, _, q = transition(model, x, h_s)
+    scale = max(float(np.abs(want).max()), 1e-300)
+    for axis in ((IE, IVE, IAE), (IN, IVN, IAN)):
+        np.testing.assert_allclose(q[np.ix_(axis, axis)], want, rtol=1e-12, atol=1e-13 * scale)
+    q_cross = q[np.ix_((IE, IVE, IAE), (IN, IVN, IAN))]
+    assert not q_cross.any()
+    assert not q[[IW, IWD]].any() and not q[:, [IW, IWD]].any()
 
 
 def test_a_stop_model_comes_to_rest_tau_times_the_speed_ahead() -> None:

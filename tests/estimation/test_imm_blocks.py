@@ -118,7 +118,7 @@ def _close(got: list[list[float]], want: np.ndarray) -> None:
 def test_a_young_track_s_mixture_is_the_dense_one(with_velocity: bool) -> None:
     """On a weaving target's first 9 s (no record: the mixture path), at horizons behind the
     track, at it and up to 60 s ahead; with the weights it has (the probabilities) and with
-    weights a record could give (one negative, one on the drift forecast)."""
+    weights a record could give (one negative, one on the drift forecast; summing to 1 or not)."""
     rng = np.random.default_rng(11)
     est = TargetEstimator(pos_std_m=3.0, model="imm")
     th, pos, compared = 0.4, np.zeros(3), 0
@@ -138,11 +138,11 @@ def test_a_young_track_s_mixture_is_the_dense_one(with_velocity: bool) -> None:
             crafted = [0.7 * w for w in probs]
             crafted[0] -= 0.1
             crafted[-1] = 0.4
-            for wl in (probs, crafted):
+            for wl in (probs, crafted, [0.3 * w for w in crafted]):  # the last sums to 0.3
                 mean = imm_forecast._mixed_mean(track, h, wl)
                 (ee, en, nn), (vee, ven, vnn) = imm_forecast._mixture_block(track, h, wl, mean)
                 want_pos, want_vel = _dense_mixture(track, h, wl)
                 _close([[ee, en], [en, nn]], want_pos)
                 _close([[vee, ven], [ven, vnn]], want_vel)
                 compared += 1
-    assert compared == 45 * 7 * 2
+    assert compared == 45 * 7 * 3
