@@ -194,7 +194,21 @@ class ImmTrack:
                 v = self.drift_velocity()
                 fcs.append(mean[None, :2] + hs[:, None] * v[None, :])
             self.skill.file(t_s, np.stack(fcs, axis=1), self.probabilities())
+        self._prepare_forecasts()
         return True
+
+    def _prepare_forecasts(self) -> None:
+        """Make now what every forecast reads until the next sample: the skill's weights for
+        the new probabilities (a batched solve), the mixed covariance, the states (and, with no
+        record yet, the covariances) as floats. Else the first control step after a sample made
+        them, 0.2-0.25 ms of its time in a hot loop (bench_step_kinds.py); a target sample is
+        handed in before the vehicle's of the same wake, or in a wake of its own."""
+        probs = self.probabilities()
+        self.skill.weights_list(0.0, probs)
+        self.mixed_covariance()
+        self.x_list()
+        if self.skill.expected_mse_m2(0.0, probs) is None:
+            self.p_list()
 
     def mixed_covariance(self) -> Array:
         """The bank's covariance about its probability-weighted mean (kept until an update)."""

@@ -477,3 +477,41 @@ def test_predict_mean_is_predict_s_position_and_velocity_bit_for_bit(
         with pytest.raises(ValueError) as got:
             est.predict_mean(bad)
         assert str(got.value) == str(want.value)
+
+
+def test_a_sample_leaves_the_forecasts_ready_and_the_same(monkeypatch: pytest.MonkeyPatch) -> None:
+    """After an update the skill's weights, the mixed covariance and the states as floats are
+    made (``_prepare_forecasts``): a forecast then solves nothing, and its numbers are those of
+    a track that made them on demand, with a record and without."""
+    rng = np.random.default_rng(4)
+    ready = TargetEstimator(pos_std_m=3.0, model="imm")
+    lazy = TargetEstimator(pos_std_m=3.0, model="imm")
+    solves = [0]
+    real_solve = ForecastSkill._solve
+
+    def counted(self: ForecastSkill, *a: object) -> object:
+        solves[0] += 1
+        return real_solve(self, *a)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(ForecastSkill, "_solve", counted)
+    compared, lazy_solves = 0, 0
+    for k in range(150):  # 30 s: the record starts at ~10.8 s
+        t = 0.2 * k
+        pos = np.array([6.0 * t, 40.0 * math.sin(t / 8.0), 0.0]) + rng.normal(0.0, 3.0, 3)
+        ready.update(t, pos, None)
+        with monkeypatch.context() as m:
+            m.setattr(ImmTrack, "_prepare_forecasts", lambda self: None)
+            lazy.update(t, pos, None)
+        hs = (0.0, 0.1, 4.0, 30.0)
+        before = solves[0]
+        got = [ready.predict(t + h) for h in hs]
+        assert solves[0] == before  # nothing left to solve after the sample
+        want = [lazy.predict(t + h) for h in hs]
+        lazy_solves += solves[0] - before
+        for a, b in zip(got, want, strict=True):
+            assert np.array_equal(a.pos_enu_m, b.pos_enu_m)
+            assert np.array_equal(a.pos_cov_m2, b.pos_cov_m2)
+            assert np.array_equal(a.vel_cov_m2_s2, b.vel_cov_m2_s2)
+            compared += 1
+    assert lazy_solves > 50  # the lazy track solved on demand once it had a record
+    assert compared == 600
