@@ -201,8 +201,9 @@ class ImmTrack:
         """Make now what every forecast reads until the next sample: the skill's weights for
         the new probabilities (a batched solve), the mixed covariance, the states (and, with no
         record yet, the covariances) as floats. Else the first control step after a sample made
-        them, 0.2-0.25 ms of its time in a hot loop (bench_step_kinds.py); a target sample is
-        handed in before the vehicle's of the same wake, or in a wake of its own."""
+        them, 0.17-0.22 ms of its time in a hot loop (bench_step_kinds.py). The vehicle sample's
+        path to its setpoint now holds them only when the target's datagram is read after the
+        vehicle's in the same wake."""
         probs = self.probabilities()
         self.skill.weights_list(0.0, probs)
         self.mixed_covariance()
