@@ -12,7 +12,11 @@ core's ``on_autopilot_status + on_vehicle + step`` timed with ``time.thread_time
   adds to a step after a wake, its first touches included: more than its cost in a hot loop.
 
     .venv/bin/python bench/bench_cold.py [--sleeps-s 0,0.0005,0.002,0.005,0.018,0.05]
-                                         [--sleep-s 0.018] [--repo PATH]
+                                         [--sleep-s 0.018] [--repo PATH] [--variants]
+
+``--variants``: the step after ``--sleep-s`` spent spinning (is it the idle vCPU's halt?) and
+after five numpy operations done untimed between the sleep and the step (what numpy's own
+first touches add: a step that used no numpy would not pay them).
 
 The track's first ~10.8 s (no forecast record: ``imm_forecast``'s mixture) are reported apart
 from the rest of bench_daemon's 5-25 s window.
@@ -69,13 +73,20 @@ class _Flight:
         self.pos, self.heading = np.array([0.0, 0.0, 100.0]), 0.0
         self.costs_us: dict[str, list[float]] = collections.defaultdict(list)
 
-    def step(self, k: int, sleep_s: float) -> None:
+    def step(self, k: int, sleep_s: float, *, spin: bool = False, warm: bool = False) -> None:
         t = k / RATE_HZ
         types, core = self.types, self.core
         if k % round(RATE_HZ / 5.0) == 0:
             core.on_target(types.TargetSample(t, np.array([300.0, 250.0, 0.0]), np.zeros(3)))
-        if sleep_s > 0.0:
+        if sleep_s > 0.0 and spin:  # the CPU kept busy meanwhile (no idle, no vCPU halt)
+            end = time.perf_counter() + sleep_s
+            while time.perf_counter() < end:
+                pass
+        elif sleep_s > 0.0:
             time.sleep(sleep_s)
+        if warm:  # numpy's common paths touched first (array, arithmetic, indexing, matmul)
+            a = self.pos + np.array([1.0, 2.0, 3.0])
+            float((a[:2] * 2.0) @ a[:2])
         c0 = time.thread_time_ns()
         core.on_autopilot_status(types.AutopilotStatus(t, True, "GUIDED", True))
         vel = SPEED_M_S * np.array([math.cos(self.heading), math.sin(self.heading), 0.0])
@@ -110,6 +121,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sleeps-s", default="0,0.0005,0.002,0.005,0.018,0.05")
     ap.add_argument("--sleep-s", type=float, default=0.018, help="sleep for the parts (s)")
     ap.add_argument("--repo", default=str(Path(__file__).resolve().parents[1]))
+    ap.add_argument(
+        "--variants",
+        action="store_true",
+        help="also the step after the sleep-s spent spinning, and after touching numpy first",
+    )
     args = ap.parse_args(argv)
     sys.path.insert(0, args.repo)
     config = importlib.import_module("companion.config")
@@ -125,6 +141,16 @@ def main(argv: list[str] | None = None) -> int:
             flight.step(k, sleep_s)
         early, late = (statistics.median(flight.costs_us[p]) for p in ("first 10.8 s", "after"))
         print(f"    sleep {sleep_s * 1e3:5.1f} ms: {early:6.0f} / {late:6.0f}")
+    if args.variants:
+        for label, spin, warm in (
+            ("spinning instead of sleeping", True, False),
+            ("after 5 numpy operations (untimed)", False, True),
+        ):
+            flight = _Flight(core_mod.CompanionCore(cfg), types)
+            for k in range(n):
+                flight.step(k, args.sleep_s, spin=spin, warm=warm)
+            early, late = (statistics.median(flight.costs_us[p]) for p in ("first 10.8 s", "after"))
+            print(f"    {args.sleep_s * 1e3:g} ms {label}: {early:6.0f} / {late:6.0f}")
     print(f"  what each part adds to a step after a {args.sleep_s * 1e3:g} ms sleep, p50 (us):")
     for part in PARTS:
         whole = _Flight(core_mod.CompanionCore(cfg), types)

@@ -18,8 +18,6 @@ import math
 from collections.abc import Callable
 from typing import TypeVar
 
-import numpy as np
-
 from companion.config import Config
 from companion.core_types import (
     AutopilotStatus,
@@ -255,14 +253,13 @@ class CompanionCore:
         radius = self._radius(t, pred, veh)
         alt = None if self.config.guidance.law == "lyapunov3d" else self._circle_altitude(veh)
         wind = self.radius_policy.wind_enu_m_s
-        wind3 = None if wind is None else np.array([wind[0], wind[1], 0.0])
 
         def predict(tt: float) -> tuple[Vec3, Vec3]:
             if tt == t:
                 return pred.pos_enu_m, pred.vel_enu_m_s
             return self._predict_mean(tt)
 
-        return self.tracker.step(t, veh, predict, radius, altitude_m=alt, wind_enu_m_s=wind3)
+        return self.tracker.step(t, veh, predict, radius, altitude_m=alt, wind_enu_m_s=wind)
 
     def _hold(self, t: float, pred: TargetPrediction, veh: VehicleSample) -> LoiterSetpoint:
         """Loiter at the last good estimate: the filtered position at the last accepted sample."""

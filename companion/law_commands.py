@@ -60,7 +60,7 @@ class LawCommands:
         heading: float,
         radius_m: float,
         prev: float | None,
-        v_c: NDArray[np.float64] | None = None,
+        v_c: tuple[float, float] | None = None,
     ) -> float:
         g = self._cfg.guidance
         if g.law == "smooth":
@@ -94,7 +94,7 @@ class LawCommands:
         return self.lyapunov_relative(x, y, heading, radius_m, v_c)
 
     def lyapunov_relative(
-        self, x: float, y: float, heading: float, radius_m: float, v_c: NDArray[np.float64] | None
+        self, x: float, y: float, heading: float, radius_m: float, v_c: tuple[float, float] | None
     ) -> float:
         """Eq. 2.4 applied to the motion relative to a centre moving at ``v_c``."""
         g = self._cfg.guidance
@@ -117,7 +117,7 @@ class LawCommands:
     def relative(
         self,
         heading: float,
-        v_c: NDArray[np.float64] | None,
+        v_c: tuple[float, float] | None,
         law: Callable[[float, float], float],
     ) -> float:
         """A 2D law ``law(theta_rel, w)`` steering the velocity relative to a centre moving at
@@ -127,30 +127,29 @@ class LawCommands:
         """
         v = self._speed
         theta_rel, w = heading, v
-        if v_c is not None and float(v_c @ v_c) > 1e-6:
-            e = np.array([math.cos(heading), math.sin(heading)])
-            rel_v = v * e - v_c
-            w = math.hypot(rel_v[0], rel_v[1])
-            along = v - float(v_c @ e)
+        e0, e1 = math.cos(heading), math.sin(heading)
+        if v_c is not None and v_c[0] * v_c[0] + v_c[1] * v_c[1] > 1e-6:
+            rel_e, rel_n = v * e0 - v_c[0], v * e1 - v_c[1]
+            w = math.hypot(rel_e, rel_n)
+            along = v - (v_c[0] * e0 + v_c[1] * e1)
             if w > 0.2 * v and along > 0.2 * v:
-                theta_rel = math.atan2(rel_v[1], rel_v[0])
+                theta_rel = math.atan2(rel_n, rel_e)
             else:  # centre about as fast as the vehicle: fall back to the quasi-static law
                 v_c, w = None, v
         u_rel = law(theta_rel, w)
         if v_c is None:
             return u_rel
-        e = np.array([math.cos(heading), math.sin(heading)])
-        u = u_rel * w * w / (v * (v - float(v_c @ e)))
+        u = u_rel * w * w / (v * (v - (v_c[0] * e0 + v_c[1] * e1)))
         u_max = v / self._r_min
         return min(max(u, -u_max), u_max)
 
     def command(
         self,
-        rel: Vec3,
+        rel: tuple[float, float, float],
         heading: float,
-        attitude: NDArray[np.float64],
+        attitude: NDArray[np.float64] | None,
         radius_m: float,
-        v_c: NDArray[np.float64],
+        v_c: tuple[float, float],
         prev: float | None,
     ) -> tuple[float, Vec3 | None, float | None]:
         """(turn rate, lyapunov3d's body rates or None, the law's roll rate on a path or None)
@@ -159,6 +158,7 @@ class LawCommands:
         x, y = float(rel[0]), float(rel[1])
         if g.law != "lyapunov3d":
             return self.turn_rate_2d(x, y, heading, radius_m, prev, v_c), None, None
+        assert attitude is not None  # lyapunov3d's
         damped = g.vertical == "damped"
         law_3d = self.law_3d_kwargs(radius_m)
 
@@ -180,7 +180,7 @@ class LawCommands:
             )
 
         u = rates(smooth(heading, self._speed) if damped else None)
-        if float(v_c @ v_c) > (RELATIVE_3D_MIN_SPEED * self._speed) ** 2:
+        if v_c[0] * v_c[0] + v_c[1] * v_c[1] > (RELATIVE_3D_MIN_SPEED * self._speed) ** 2:
             # Moving centre: k3 from the law applied to the motion relative to the centre (as
             # lyapunov2d does), near-level flight: the paper's k-bar, or the damped k3 (the
             # smooth synthesis put on eq. 2.8's side of V/R_c), mapped back to the heading rate.

@@ -30,7 +30,7 @@ autopilot-loiter -> LoiterSetpoint(C_{t+t*}, R, direction).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,14 +59,18 @@ from companion.vehicle_forecast import (
     MAX_DEAD_RECKON_S,
     course_from_velocity,
     dead_reckon,
-    delayed_ahead,
+    reckon_ahead,
     turn_rate_from_bank,
-    turning_ahead,
 )
 
 Vec3 = NDArray[np.float64]
 # t_s -> the target's predicted (pos_enu_m, vel_enu_m_s) at that time (estimator.predict).
 Predictor = Callable[[float], tuple[Vec3, Vec3]]
+# Inside a step, points and vectors are floats: each numpy operation on a 3-vector costs a few
+# microseconds after the daemon's wake between steps, where arithmetic on floats costs a tenth
+# of that (bench/bench_wake.py); arrays are made only for what a step returns.
+P2 = tuple[float, float]
+P3 = tuple[float, float, float]
 
 # Circle hold (time-optimal law, once on C): enter within this fraction of R and heading
 # error, leave beyond the wider pair (hysteresis, so the discontinuous minimum-time function of
@@ -163,7 +167,7 @@ class Tracker:
         self._holding = False
         self._radial_int_m = 0.0  # the hold's integral of the radial error (m)
         self._int_t_s: float | None = None
-        self._accel = np.zeros(2)  # the centre's forecast acceleration, and when it was made
+        self._accel: P2 = (0.0, 0.0)  # the centre's forecast acceleration, and when made
         self._accel_t_s: float | None = None
         self._solved_t_s: float | None = None
         self._solved_at_s = 0.0  # t + t* of the last re-solve: C's time, fixed while t* counts down
@@ -226,7 +230,7 @@ class Tracker:
         return self._laws.a_rad_s(radius_m)
 
     def _time_to_circle(
-        self, rel: Vec3, heading: float, attitude: NDArray[np.float64], radius_m: float
+        self, rel: P3, heading: float, attitude: NDArray[np.float64] | None, radius_m: float
     ) -> tuple[float, str]:
         g = self._cfg.guidance
         law = g.law
@@ -254,6 +258,7 @@ class Tracker:
                 horizon_s=g.tstar_horizon_s,
             )
             return t, "lyapunov2d"
+        assert attitude is not None  # lyapunov3d's
         t = time_to_band_3d(
             rel,
             attitude,
@@ -270,21 +275,19 @@ class Tracker:
         t_s: float,
         t_star: float,
         predict: Predictor,
-        wind: Vec3,
+        wind: P2,
         alt_m: float | None,
         at_s: float | None = None,
-    ) -> Vec3:
+    ) -> P3:
         """C_{t+t*}: z(t + t*) - W t*, at the circle's altitude (3D: present target altitude
         plus ``height_above_target_m``; 2D: ``alt_m``). ``at_s``: t + t* when already known."""
-        c = np.array(predict(t_s + t_star if at_s is None else at_s)[0], dtype=np.float64)
-        c[:2] -= wind[:2] * t_star
+        ze, zn, zu = _floats3(predict(t_s + t_star if at_s is None else at_s)[0])
+        ce, cn = ze - wind[0] * t_star, zn - wind[1] * t_star
         if self._cfg.guidance.law == "lyapunov3d":
             # The target's present altitude: a climb-rate estimate extrapolated over t* would
             # move the circle's altitude by tens of metres for a ground target.
-            c[2] = float(predict(t_s)[0][2]) + self._cfg.guidance.height_above_target_m
-        elif alt_m is not None:
-            c[2] = alt_m
-        return c
+            return ce, cn, float(predict(t_s)[0][2]) + self._cfg.guidance.height_above_target_m
+        return ce, cn, zu if alt_m is None else float(alt_m)
 
     def step(
         self,
@@ -294,10 +297,11 @@ class Tracker:
         radius_m: float,
         *,
         altitude_m: float | None = None,
-        wind_enu_m_s: Vec3 | None = None,
+        wind_enu_m_s: Sequence[float] | NDArray[np.float64] | None = None,
     ) -> TrackResult:
         """One §4.2 step. ``predict(t)`` gives the target's ENU position at time t;
-        ``altitude_m`` is the 2D laws' circle altitude (None: the target's own altitude)."""
+        ``altitude_m`` is the 2D laws' circle altitude (None: the target's own altitude);
+        ``wind_enu_m_s``: (east, north[, up]), of which the horizontal is used."""
         t = finite("t_s", t_s)
         r = positive("radius_m", radius_m)
         if r < self._r_min * (1.0 - 1e-9):
@@ -305,15 +309,21 @@ class Tracker:
                 f"radius_m must be >= vehicle.r_min_m ({self._r_min!r}), got {radius_m!r}"
             )
         g = self._cfg.guidance
-        wind = np.zeros(3) if wind_enu_m_s is None else np.asarray(wind_enu_m_s, dtype=np.float64)
+        wind: P2 = (0.0, 0.0)
+        if wind_enu_m_s is not None:
+            wind = (float(wind_enu_m_s[0]), float(wind_enu_m_s[1]))
         if g.law != "lyapunov3d":
-            vehicle = course_from_velocity(vehicle, wind)
+            vehicle = course_from_velocity(vehicle, wind[0], wind[1])
         sample = vehicle
         vehicle = dead_reckon(vehicle, t, self._commands)
-        pos = np.asarray(vehicle.pos_enu_m, dtype=np.float64)
+        now = _floats3(vehicle.pos_enu_m)
+        pos = now
         heading = finite("vehicle.heading_rad", vehicle.heading_rad)
-        attitude = level_attitude(heading) if vehicle.body_to_enu is None else vehicle.body_to_enu
+        attitude: NDArray[np.float64] | None = None  # lyapunov3d's alone
         if g.law == "lyapunov3d":
+            attitude = vehicle.body_to_enu
+            if attitude is None:
+                attitude = level_attitude(heading)
             # the horizontal laws' heading and the 3D law's attitude must agree
             heading = math.atan2(attitude[1, 0], attitude[0, 0])
             if self._cfg.output.style == "path":
@@ -323,8 +333,9 @@ class Tracker:
         circle_path: PathSetpoint | None = None
         kind = ""
         # The centre's velocity through the air mass (the laws' frame), and its acceleration.
-        v_c = np.asarray(predict(t)[1], dtype=np.float64)[:2] - wind[:2]
-        a_c = np.zeros(2)
+        target_vel = _floats3(predict(t)[1])
+        v_c = (target_vel[0] - wind[0], target_vel[1] - wind[1])
+        a_c = (0.0, 0.0)
         # Rates: the turn lags the command by vehicle.turn_lag_s, so the bang-bang decisions
         # (the plan, the slide law) are made from the state then (``turning_ahead``): switches
         # and arrivals come that much early. The field hold, a smooth feedback law, needs none.
@@ -334,20 +345,22 @@ class Tracker:
         # (``delayed_ahead``: held from the measured rate it missed its own straight pieces
         # and oscillated +-4 m on real ArduPlane SITL; from the commands, 0.5-0.9 m).
         lead = self._plan_lead_s()
-        ahead, slid = sample, sample
+        ae, an, au, heading_ahead = se, sn, su, heading_slid = (
+            *_floats3(sample.pos_enu_m),
+            sample.heading_rad,
+        )
         if lead > 0.0:
             w_now = turn_rate_from_bank(sample, self._cfg.vehicle.turn_efficiency)
             if w_now is None:  # no attitude: the rate last commanded
                 w_now = self._prev_turn_rate if self._prev_turn_rate is not None else 0.0
-            ahead = turning_ahead(sample, t + lead, w_now)
-            slid = delayed_ahead(sample, t + lead, self._commands, lead)
-        pos_ahead = np.asarray(ahead.pos_enu_m, dtype=np.float64)
+            ae, an, au, heading_ahead = reckon_ahead(sample, t + lead, [(sample.t_s, w_now)])
+            se, sn, su, heading_slid = reckon_ahead(sample, t + lead, self._commands, lead)
         centre_now = self._centre(t, 0.0, predict, wind, altitude_m)
         # The state a turn lag ahead is held against the centre then (it moves meanwhile).
         centre_lead = (
             self._centre(t + lead, 0.0, predict, wind, altitude_m) if lead > 0.0 else centre_now
         )
-        slide_state = (np.asarray(slid.pos_enu_m, dtype=np.float64) - centre_lead, slid.heading_rad)
+        slide_state = (_minus(se, sn, su, centre_lead), heading_slid)
         # The autopilot flies its own orbit in the loiter style: the law is not flown, only
         # STEP 1-2's predicted centre C_{t+t*} is used, so there is no hold to latch.
         flies_law = self._cfg.output.style != "autopilot-loiter"
@@ -357,8 +370,10 @@ class Tracker:
                 circle_path, hold_turn = held
         elif g.law in SYNTHESIS_LAWS and flies_law:
             a_c = self._centre_acceleration(t, v_c, predict, wind)
-            hold_turn = self._circle_hold(t, pos - centre_now, heading, r, v_c, a_c, slide_state)
-        elif flies_law and self._in_band(pos - centre_now, r):
+            hold_turn = self._circle_hold(
+                t, _minus(*pos, centre_now), heading, r, v_c, a_c, slide_state
+            )
+        elif flies_law and self._in_band(_minus(*pos, centre_now), r):
             # Lyapunov laws in C's band: t* = 0, the law itself keeps the circle (§4.2).
             t_star, centre, converged, iterations, kind = 0.0, centre_now, True, 0, "in-band"
         if hold_turn is not None:
@@ -369,7 +384,7 @@ class Tracker:
         elif kind != "in-band":
             tp = t + lead
             if lead > 0.0:
-                pos, heading = pos_ahead, ahead.heading_rad
+                pos, heading = (ae, an, au), heading_ahead
             prev_t_star = self._warm_t_star(t)
             if (
                 self._solved_t_s is not None
@@ -405,10 +420,9 @@ class Tracker:
                 # Arriving, and the plan jumps to another lap: the discontinuity of the
                 # minimum-time function on gamma^- (Remark 3.12). We are on C: hold it.
                 self._holding = True
-                now = np.asarray(vehicle.pos_enu_m, dtype=np.float64)
                 hold_turn = self._circle_hold(
                     t,
-                    now - centre_now,
+                    _minus(*now, centre_now),
                     vehicle.heading_rad,
                     r,
                     v_c,
@@ -422,7 +436,7 @@ class Tracker:
         self._prev_t_s = t
         self._prev_t_star_s = t_star
 
-        rel = pos - centre
+        rel = _minus(*pos, centre)
         if hold_turn is not None:
             self._commit, self._committed = None, False
             turn, body = hold_turn, None
@@ -444,8 +458,7 @@ class Tracker:
         keep_s = 2.0 * MAX_DEAD_RECKON_S + self._plan_lead_s()
         while self._commands and self._commands[0][0] < t - keep_s:
             self._commands.pop(0)
-        target_now = np.asarray(predict(t)[0], dtype=np.float64)
-        now = np.asarray(vehicle.pos_enu_m, dtype=np.float64)
+        target_now = _floats3(predict(t)[0])
         radial = abs(math.hypot(now[0] - target_now[0], now[1] - target_now[1]) - r)
         setpoint: Setpoint
         if circle_path is not None:
@@ -453,30 +466,28 @@ class Tracker:
         elif self._cfg.output.style == "path":
             setpoint, style_kind = self._path(pos, heading, attitude, centre, turn, wind), "path"
         else:
-            centre_vel = np.asarray(predict(t)[1], dtype=np.float64)
             setpoint, style_kind = self._setpoint(
-                rel, heading, centre, r, turn, body, radial, centre_vel, v_c
+                rel, heading, centre, r, turn, body, radial, target_vel, v_c
             )
         return TrackResult(
             setpoint=setpoint,
             t_star_s=t_star,
             converged=converged,
             iterations=iterations,
-            centre_enu_m=centre,
+            centre_enu_m=np.array(centre),
             radius_m=r,
             radial_error_m=radial,
             turn_rate_rad_s=turn,
             kind=f"{style_kind}:{kind}",
         )
 
-    def _centre_acceleration(
-        self, t: float, v_c: NDArray[np.float64], predict: Predictor, wind: Vec3
-    ) -> NDArray[np.float64]:
+    def _centre_acceleration(self, t: float, v_c: P2, predict: Predictor, wind: P2) -> P2:
         """The centre's acceleration from the forecast ACCEL_FF_DT_S ahead, re-made at the
         t* re-solve rate (a forecast per step doubled the estimator's share of the step)."""
         if self._accel_t_s is None or not 0.0 <= t - self._accel_t_s < TSTAR_PERIOD_S:
-            v_ahead = np.asarray(predict(t + ACCEL_FF_DT_S)[1], dtype=np.float64)[:2] - wind[:2]
-            self._accel = (v_ahead - v_c) / ACCEL_FF_DT_S
+            ve, vn, _ = _floats3(predict(t + ACCEL_FF_DT_S)[1])
+            dt = ACCEL_FF_DT_S
+            self._accel = ((ve - wind[0] - v_c[0]) / dt, (vn - wind[1] - v_c[1]) / dt)
             self._accel_t_s = t
         return self._accel
 
@@ -500,13 +511,13 @@ class Tracker:
         tp: float,
         t_star: float,
         kind: str,
-        pos: Vec3,
+        pos: P3,
         heading: float,
         r: float,
         predict: Predictor,
-        wind: Vec3,
+        wind: P2,
         altitude_m: float | None,
-    ) -> tuple[float, Vec3, str] | None:
+    ) -> tuple[float, P3, str] | None:
         """After a re-solve at plan time ``tp``: keep the last plan if T jumped past what it had
         left and it still ends on C from here (``plan_commit``); else adopt the new plan.
         Returns the kept plan's (t*, centre, kind), or None."""
@@ -515,8 +526,7 @@ class Tracker:
             left_s = commit.remaining_time_s(tp)
             if t_star > left_s + plan_commit.JUMP_S:
                 centre = self._centre(tp, left_s, predict, wind, altitude_m)
-                rel = pos - centre
-                x, y = float(rel[0]), float(rel[1])
+                x, y = pos[0] - centre[0], pos[1] - centre[1]
                 if plan_commit.keeps(commit, tp, x, y, heading, self._speed, r, self._sign):
                     self._committed = True
                     return left_s, centre, commit.kind
@@ -531,21 +541,21 @@ class Tracker:
     def _solve_t_star(
         self,
         t: float,
-        pos: Vec3,
+        pos: P3,
         heading: float,
-        attitude: NDArray[np.float64],
+        attitude: NDArray[np.float64] | None,
         r: float,
         predict: Predictor,
-        wind: Vec3,
+        wind: P2,
         altitude_m: float | None,
-    ) -> tuple[float, Vec3, bool, int, str]:
+    ) -> tuple[float, P3, bool, int, str]:
         """STEP 1-2: the fixed point t* = T(C_{t+t*}), warm-started from the previous step."""
         g = self._cfg.guidance
         t_star = self._warm_t_star(t)
         centre = self._centre(t, t_star, predict, wind, altitude_m)
         kind = ""
         for iterations in range(1, g.tstar_iterations + 1):
-            new_t, kind = self._time_to_circle(pos - centre, heading, attitude, r)
+            new_t, kind = self._time_to_circle(_minus(*pos, centre), heading, attitude, r)
             if not math.isfinite(new_t):
                 # Not within the horizon: aim at the target's present position.
                 return (
@@ -563,34 +573,38 @@ class Tracker:
         return t_star, centre, False, g.tstar_iterations, kind
 
     def _hold_course(
-        self, phi: float, d: float, r: float, v_c: NDArray[np.float64], bias_m: float = 0.0
+        self, phi: float, d: float, r: float, v_c: P2, bias_m: float = 0.0
     ) -> tuple[float, float]:
         """Heading that makes the velocity relative to the moving centre follow the circle's
         vector field at polar (phi, d): tangent, turned inward by atan((e + bias) / L); and the
         rate at which the relative motion sweeps phi."""
         sg = self._sign
-        n = np.array([math.cos(phi), math.sin(phi)])
-        tau = sg * np.array([-n[1], n[0]])
+        n0, n1 = math.cos(phi), math.sin(phi)
+        tau0, tau1 = sg * -n1, sg * n0
         length = max(HOLD_APPROACH_FRACTION * r, HOLD_APPROACH_MIN_S * self._speed)
         alpha = math.atan((d - r + bias_m) / length)
-        u_d = math.cos(alpha) * tau - math.sin(alpha) * n
-        b = float(u_d @ v_c)
-        disc = b * b - float(v_c @ v_c) + self._speed**2
+        ca, sa = math.cos(alpha), math.sin(alpha)
+        u0, u1 = ca * tau0 - sa * n0, ca * tau1 - sa * n1  # the field's unit direction
+        vc0, vc1 = v_c
+        b = u0 * vc0 + u1 * vc1
+        disc = b * b - (vc0 * vc0 + vc1 * vc1) + self._speed**2
         speed_rel = -b + math.sqrt(disc) if disc > 0.0 else 0.0
-        ground = speed_rel * u_d + v_c
-        course = math.atan2(ground[1], ground[0]) if speed_rel > 0.0 else math.atan2(u_d[1], u_d[0])
-        phi_rate = speed_rel * float(u_d @ tau) * sg / max(d, 1e-6)
+        if speed_rel > 0.0:
+            course = math.atan2(speed_rel * u1 + vc1, speed_rel * u0 + vc0)
+        else:
+            course = math.atan2(u1, u0)
+        phi_rate = speed_rel * (u0 * tau0 + u1 * tau1) * sg / max(d, 1e-6)
         return course, phi_rate
 
     def _circle_hold(
         self,
         t: float,
-        rel: Vec3,
+        rel: P3,
         heading: float,
         r: float,
-        v_c: NDArray[np.float64],
-        a_c: NDArray[np.float64] | None = None,
-        lagged: tuple[Vec3, float] | None = None,
+        v_c: P2,
+        a_c: P2 | None = None,
+        lagged: tuple[P3, float] | None = None,
     ) -> float | None:
         """Turn rate that holds C around a centre moving at ``v_c`` with acceleration ``a_c``
         (air-mass frame), or None while off C (hysteresis between the enter and exit bands).
@@ -605,7 +619,7 @@ class Tracker:
         u_max = self._speed / self._r_min
         if (
             r <= self._r_min * (1.0 + 1e-6)
-            and float(v_c @ v_c) < (SLIDE_MAX_SPEED * self._speed) ** 2
+            and v_c[0] * v_c[0] + v_c[1] * v_c[1] < (SLIDE_MAX_SPEED * self._speed) ** 2
         ):
             rel_s, heading_s = (rel, heading) if lagged is None else lagged
             off = self._turning_centre_offset(rel_s, heading_s, r)
@@ -642,9 +656,10 @@ class Tracker:
         dphi = 1e-3
         ahead, _ = self._hold_course(phi + dphi, d, r, v_c, bias)
         feedforward = _wrap(ahead - course) / dphi * phi_rate
-        if a_c is not None and float(a_c @ a_c) > 0.0:
+        if a_c is not None and a_c[0] * a_c[0] + a_c[1] * a_c[1] > 0.0:
             dt = 0.1
-            later, _ = self._hold_course(phi, d, r, v_c + a_c * dt, bias)
+            v_later = (v_c[0] + a_c[0] * dt, v_c[1] + a_c[1] * dt)
+            later, _ = self._hold_course(phi, d, r, v_later, bias)
             feedforward += _wrap(later - course) / dt
         lead = self._plan_lead_s()
         gain = HOLD_HEADING_GAIN_1_S if lead <= 0.0 else min(HOLD_HEADING_GAIN_1_S, 0.5 / lead)
@@ -653,12 +668,12 @@ class Tracker:
 
     def _path_hold(
         self,
-        pos: Vec3,
+        pos: P3,
         heading: float,
-        centre: Vec3,
+        centre: P3,
         r: float,
-        v_c: NDArray[np.float64],
-        wind: Vec3,
+        v_c: P2,
+        wind: P2,
     ) -> tuple[PathSetpoint, float] | None:
         """Path style near C (bands above, with hysteresis): C itself as the path, or None.
 
@@ -666,9 +681,9 @@ class Tracker:
         keeps the vehicle on C as C moves (the circle's vector field at zero radial error,
         V e(course) + W); the acceleration V u_ff along the left normal, u_ff the heading rate
         of that field along C. The returned rate is u_ff (dead reckoning, the log)."""
-        rel = pos - centre
-        d = math.hypot(rel[0], rel[1])
-        phi = math.atan2(rel[1], rel[0])
+        rel_e, rel_n = pos[0] - centre[0], pos[1] - centre[1]
+        d = math.hypot(rel_e, rel_n)
+        phi = math.atan2(rel_n, rel_e)
         course_here, _ = self._hold_course(phi, d, r, v_c)
         err = abs(_wrap(course_here - heading))
         e = abs(d - r)
@@ -689,23 +704,23 @@ class Tracker:
         vel = v * e_c + np.array([wind[0], wind[1], 0.0])
         return PathSetpoint(point, vel, v * u_ff * left), u_ff
 
-    def _in_band(self, rel: Vec3, r: float) -> bool:
+    def _in_band(self, rel: P3, r: float) -> bool:
         """Lyapunov laws: within eps of C (3D: and of its altitude), with hysteresis out to
         ``HOLD_EXIT_FRACTION`` R (or 3 eps if wider)."""
         e = abs(math.hypot(rel[0], rel[1]) - r)
         if self._cfg.guidance.law == "lyapunov3d":
-            e = max(e, abs(float(rel[2])))
+            e = max(e, abs(rel[2]))
         eps = self._cfg.guidance.eps_m
         band = max(3.0 * eps, HOLD_EXIT_FRACTION * r) if self._holding else eps
         self._holding = e < band
         return self._holding
 
-    def _turning_centre_offset(self, rel: Vec3, heading: float, r: float) -> NDArray[np.float64]:
+    def _turning_centre_offset(self, rel: P3, heading: float, r: float) -> P2:
         """c - c': from the vehicle's turning centre (turning at u_max the orbit's way) to C's."""
-        left = np.array([-math.sin(heading), math.cos(heading)])
-        return -(np.asarray(rel[:2], dtype=np.float64) + self._sign * r * left)
+        sr = self._sign * r
+        return -(rel[0] + sr * -math.sin(heading)), -(rel[1] + sr * math.cos(heading))
 
-    def _slide_turn_rate(self, offset: NDArray[np.float64], heading: float) -> float:
+    def _slide_turn_rate(self, offset: P2, heading: float) -> float:
         """Hold C when R = r_min (no tighter turn left to correct with): keep turning at u_max,
         and when the heading points from the vehicle's own turning centre c' toward C's
         centre, fly straight for |c - c'|: a straight piece slides c' along the heading.
@@ -730,12 +745,12 @@ class Tracker:
 
     def _path(
         self,
-        pos: Vec3,
+        pos: P3,
         heading: float,
-        attitude: NDArray[np.float64],
-        centre: Vec3,
+        attitude: NDArray[np.float64] | None,
+        centre: P3,
         turn_rate_rad_s: float,
-        wind: Vec3,
+        wind: P2,
     ) -> PathSetpoint:
         """The path the law flies from here: through the vehicle's position, along its ground
         velocity V e(theta) + W, curving with the air-mass turn's acceleration V w (left normal).
@@ -750,6 +765,7 @@ class Tracker:
         left = np.array([-math.sin(heading), math.cos(heading), 0.0])
         vel = v * e + np.array([wind[0], wind[1], 0.0])
         if self._cfg.guidance.law == "lyapunov3d":
+            assert attitude is not None
             vel[2] = v * float(attitude[2, 0])
         point = np.array([pos[0], pos[1], centre[2]])
         return PathSetpoint(point, vel, v * turn_rate_rad_s * left)
@@ -760,15 +776,15 @@ class Tracker:
 
     def _setpoint(
         self,
-        rel: Vec3,
+        rel: P3,
         heading: float,
-        centre: Vec3,
+        centre: P3,
         radius_m: float,
         turn: float,
         body: Vec3 | None,
         radial_m: float,
-        centre_vel: Vec3,
-        v_c: NDArray[np.float64],
+        centre_vel: P3,
+        v_c: P2,
     ) -> tuple[Setpoint, str]:
         style = self._cfg.output.style
         if style == "rates":
@@ -776,7 +792,7 @@ class Tracker:
                 body = coordinated_body_rates(turn, self._speed, self._cfg.vehicle.turn_efficiency)
             return RateSetpoint(turn, body, self._speed), "rates"
         if style == "autopilot-loiter":
-            return LoiterSetpoint(centre.copy(), radius_m, self._sign > 0), "loiter"
+            return LoiterSetpoint(np.array(centre), radius_m, self._sign > 0), "loiter"
         ahead = self._lookahead_m()
         tau = ahead / self._speed  # the lookahead as a time
         on_circle = abs(math.hypot(rel[0], rel[1]) - radius_m) < max(
@@ -785,16 +801,16 @@ class Tracker:
         if on_circle:
             # As far round C as the aircraft gets in the lookahead time, relative to the moving
             # centre (slower when flying with it, faster against it).
-            phi = math.atan2(float(rel[1]), float(rel[0]))
+            phi = math.atan2(rel[1], rel[0])
             _, phi_rate = self._hold_course(phi, radius_m, radius_m, v_c)
             arc_m = abs(phi_rate) * radius_m * tau
-            x, y = self._ahead_on_circle(float(rel[0]), float(rel[1]), radius_m, arc_m)
+            x, y = self._ahead_on_circle(rel[0], rel[1], radius_m, arc_m)
             ahead = arc_m
         elif self._cfg.guidance.law in SYNTHESIS_LAWS or self._damped_3d:
             # (damped lyapunov3d turns as the smooth synthesis does: its carrot is on the plan)
-            x, y = self._ahead_on_plan(float(rel[0]), float(rel[1]), heading, radius_m, ahead)
+            x, y = self._ahead_on_plan(rel[0], rel[1], heading, radius_m, ahead)
         else:
-            x, y = self._ahead_on_law(float(rel[0]), float(rel[1]), heading, radius_m, ahead)
+            x, y = self._ahead_on_law(rel[0], rel[1], heading, radius_m, ahead)
         d = math.hypot(x, y)
         if d > 0.0 and abs(d - radius_m) <= 0.01 * radius_m:
             # A carrot on C, an arc L ahead: homing on it, the aircraft flies the chords, whose
@@ -802,8 +818,8 @@ class Tracker:
             # 180.8 m flown). On R / cos(L / 2R) the chords' midpoints lie on C.
             scale = 1.0 / math.cos(min(ahead / (2.0 * radius_m), CARROT_MAX_HALF_ANGLE_RAD))
             # and where C will be by the time the aircraft gets there (L / V later)
-            x = x * scale + float(centre_vel[0]) * tau
-            y = y * scale + float(centre_vel[1]) * tau
+            x = x * scale + centre_vel[0] * tau
+            y = y * scale + centre_vel[1] * tau
         return WaypointSetpoint(np.array([centre[0] + x, centre[1] + y, centre[2]])), "waypoints"
 
     def _ahead_on_circle(
@@ -843,6 +859,19 @@ class Tracker:
                 th = th1
             t_left -= h
         return x, y
+
+
+def _floats3(v: Sequence[float] | NDArray[np.float64]) -> P3:
+    """(x, y, z) as floats (an array's in one ``tolist``)."""
+    if isinstance(v, np.ndarray):
+        x, y, z = v.tolist()
+        return x, y, z
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+def _minus(x: float, y: float, z: float, c: P3) -> P3:
+    """(x, y, z) - c."""
+    return x - c[0], y - c[1], z - c[2]
 
 
 def _wrap(angle_rad: float) -> float:

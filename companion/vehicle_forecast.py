@@ -8,7 +8,6 @@ through the air plus the wind), pure functions of the sample, the commands and t
 from __future__ import annotations
 
 import bisect
-import dataclasses
 import math
 from collections.abc import Sequence
 
@@ -21,6 +20,23 @@ from companion.core_types import VehicleSample
 Vec3 = NDArray[np.float64]
 
 MAX_DEAD_RECKON_S = 0.5  # older vehicle samples are used as they are (supervision judges age)
+
+
+# (e, n, u) position, (e, n, u) ground velocity and heading of a forecast, as floats
+State = tuple[float, float, float, float, float, float, float]
+
+
+def _state(sample: VehicleSample) -> State:
+    p, v = sample.pos_enu_m, sample.vel_enu_m_s
+    return (
+        float(p[0]),
+        float(p[1]),
+        float(p[2]),
+        float(v[0]),
+        float(v[1]),
+        float(v[2]),
+        sample.heading_rad,
+    )
 
 
 def dead_reckon(
@@ -40,18 +56,38 @@ def dead_reckon(
     dt = t_s - sample.t_s
     if not 0.0 < dt <= MAX_DEAD_RECKON_S:
         return sample
-    # Scalar floats, in numpy's order of operations (the same results, a third of the cost:
-    # it runs every step).
+    (pe, pn, pu, ve, vn, climb, heading), turned = _reckon(
+        _state(sample), sample.t_s, sample.airspeed_m_s, t_s, commands, delay_s
+    )
+    rot = sample.body_to_enu
+    if rot is not None:
+        c, sn = math.cos(turned), math.sin(turned)
+        rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]]) @ rot
+    return VehicleSample(
+        t_s, np.array([pe, pn, pu]), np.array([ve, vn, climb]), heading, sample.airspeed_m_s, rot
+    )
+
+
+def _reckon(
+    state: State,
+    t0_s: float,
+    airspeed_m_s: float,
+    t_s: float,
+    commands: Sequence[tuple[float, float]],
+    delay_s: float,
+) -> tuple[State, float]:
+    """:func:`dead_reckon`'s arithmetic on floats (0 < t_s - t0_s): the state at ``t_s``, its
+    heading wrapped to (-pi, pi], and the heading turned since ``t0_s``, unwrapped. In numpy's
+    order of operations: the same results as the arrays, a third of the cost (every step)."""
     cos, sin = math.cos, math.sin
-    th0 = th = sample.heading_rad
-    va = sample.airspeed_m_s
-    v0 = sample.vel_enu_m_s
-    p0 = sample.pos_enu_m
-    wind_e = float(v0[0]) - va * cos(th)
-    wind_n = float(v0[1]) - va * sin(th)
-    climb = float(v0[2])  # the climb rate is carried along as it is
-    pe, pn, pu = float(p0[0]) + wind_e * dt, float(p0[1]) + wind_n * dt, float(p0[2]) + climb * dt
-    t = sample.t_s
+    p0e, p0n, p0u, v0e, v0n, climb, th0 = state
+    dt = t_s - t0_s
+    th = th0
+    va = airspeed_m_s
+    wind_e = v0e - va * cos(th)
+    wind_n = v0n - va * sin(th)
+    pe, pn, pu = p0e + wind_e * dt, p0n + wind_n * dt, p0u + climb * dt  # the climb carried along
+    t = t0_s
 
     # The commands are ascending in time (a second of them at 50 Hz): bisected, not scanned;
     # their times in force, tc + delay_s, stay ascending (rounding is monotone).
@@ -76,13 +112,16 @@ def dead_reckon(
         th, t = th1, t_next
         if first + i < last:  # the command whose time this was (of several at one time, the
             w = commands[first + i][1]  # next ones follow as steps of length zero)
-    pos = np.array([pe, pn, pu])
-    vel = np.array([va * cos(th) + wind_e, va * sin(th) + wind_n, climb])
-    rot = sample.body_to_enu
-    if rot is not None:
-        c, sn = cos(th - th0), sin(th - th0)
-        rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]]) @ rot
-    return VehicleSample(t_s, pos, vel, math.atan2(math.sin(th), math.cos(th)), va, rot)
+    out = (
+        pe,
+        pn,
+        pu,
+        va * cos(th) + wind_e,
+        va * sin(th) + wind_n,
+        climb,
+        math.atan2(sin(th), cos(th)),
+    )
+    return out, th - th0
 
 
 def _dead_reckon_far(
@@ -97,6 +136,26 @@ def _dead_reckon_far(
     for k in range(1, steps + 1):
         sample = dead_reckon(sample, t0 + (t_s - t0) * k / steps, commands, delay_s)
     return sample
+
+
+def reckon_ahead(
+    sample: VehicleSample,
+    t_s: float,
+    commands: Sequence[tuple[float, float]],
+    delay_s: float = 0.0,
+) -> tuple[float, float, float, float]:
+    """:func:`_dead_reckon_far`'s (e, n, u) position and heading, bit for bit, as floats: what
+    the tracker reads of its forecasts a turn lag ahead (``turning_ahead``, ``delayed_ahead``),
+    every step, without a sample's arrays."""
+    t0 = sample.t_s
+    steps = max(1, math.ceil((t_s - t0) / (0.9 * MAX_DEAD_RECKON_S)))
+    state, t_prev, va = _state(sample), t0, sample.airspeed_m_s
+    for k in range(1, steps + 1):
+        t_k = t0 + (t_s - t0) * k / steps
+        if 0.0 < t_k - t_prev <= MAX_DEAD_RECKON_S:  # else dead_reckon keeps the sample
+            state, _ = _reckon(state, t_prev, va, t_k, commands, delay_s)
+            t_prev = t_k
+    return state[0], state[1], state[2], state[6]
 
 
 def delayed_ahead(
@@ -126,13 +185,23 @@ def turning_ahead(sample: VehicleSample, t_s: float, turn_rate_rad_s: float) -> 
     return _dead_reckon_far(sample, t_s, [(sample.t_s, turn_rate_rad_s)])
 
 
-def course_from_velocity(sample: VehicleSample, wind: Vec3) -> VehicleSample:
+def course_from_velocity(
+    sample: VehicleSample, wind_e_m_s: float = 0.0, wind_n_m_s: float = 0.0
+) -> VehicleSample:
     """The air-relative course from the sample's own velocity minus the wind estimate.
 
     The link pairs a position with the latest attitude, which may be from another instant;
     the velocity comes with the position (GLOBAL_POSITION_INT), so the two agree in time.
     Kept as it is when the air velocity is too small to give a direction."""
-    air = np.asarray(sample.vel_enu_m_s, dtype=np.float64)[:2] - wind[:2]
-    if math.hypot(air[0], air[1]) < 0.3 * sample.airspeed_m_s:
+    v = sample.vel_enu_m_s
+    air_e, air_n = float(v[0]) - wind_e_m_s, float(v[1]) - wind_n_m_s
+    if math.hypot(air_e, air_n) < 0.3 * sample.airspeed_m_s:
         return sample
-    return dataclasses.replace(sample, heading_rad=math.atan2(air[1], air[0]))
+    return VehicleSample(
+        sample.t_s,
+        sample.pos_enu_m,
+        sample.vel_enu_m_s,
+        math.atan2(air_n, air_e),
+        sample.airspeed_m_s,
+        sample.body_to_enu,
+    )

@@ -209,6 +209,27 @@ def test_dead_reckoning_bisects_the_commands_as_scanning_them_would() -> None:
         assert got.pos_enu_m[:2].tolist() == [pe, pn]
 
 
+def test_reckon_ahead_is_the_forecast_samples_position_and_heading_bit_for_bit() -> None:
+    """The tracker's float forecast a turn lag ahead against ``turning_ahead`` and
+    ``delayed_ahead`` (their samples' arrays): spans of one piece and of several, a span at
+    the sample's own time, with and without a delay."""
+    from companion.vehicle_forecast import delayed_ahead, reckon_ahead, turning_ahead
+
+    rng = np.random.default_rng(5)
+    for trial in range(200):
+        t0 = 50.0 + trial
+        times = np.sort(t0 + rng.uniform(-1.0, 1.5, rng.integers(0, 60)))
+        commands = [(float(tc), float(rng.uniform(-0.3, 0.3))) for tc in times]
+        s = VehicleSample(t0, np.array([5.0, -3.0, 90.0]), np.array([19.0, 4.0, 0.5]), 3.1, V, None)
+        t_s = t0 + float(rng.choice([0.0, rng.uniform(0.001, 0.4), rng.uniform(0.5, 1.4)]))
+        d = float(rng.uniform(0.0, 0.6))
+        for got, want in (
+            (reckon_ahead(s, t_s, commands, d), delayed_ahead(s, t_s, commands, d)),
+            (reckon_ahead(s, t_s, [(t0, 0.2)]), turning_ahead(s, t_s, 0.2)),
+        ):
+            assert got == (*want.pos_enu_m.tolist(), want.heading_rad)
+
+
 def test_the_2d_laws_take_the_course_from_the_velocity_not_a_stale_attitude() -> None:
     """The position and its velocity are one message; the attitude may be from another time."""
     th_true = 0.7
