@@ -60,6 +60,7 @@ from companion.vehicle_forecast import (
     course_from_velocity,
     dead_reckon,
     reckon_ahead,
+    reckon_now,
     turn_rate_from_bank,
 )
 
@@ -315,11 +316,15 @@ class Tracker:
         if g.law != "lyapunov3d":
             vehicle = course_from_velocity(vehicle, wind[0], wind[1])
         sample = vehicle
-        vehicle = dead_reckon(vehicle, t, self._commands)
-        now = _floats3(vehicle.pos_enu_m)
-        pos = now
-        heading = finite("vehicle.heading_rad", vehicle.heading_rad)
         attitude: NDArray[np.float64] | None = None  # lyapunov3d's alone
+        if g.law == "lyapunov3d":
+            vehicle = dead_reckon(vehicle, t, self._commands)  # its attitude turned too
+            now, heading_now = _floats3(vehicle.pos_enu_m), vehicle.heading_rad
+        else:
+            pe, pn, pu, heading_now = reckon_now(vehicle, t, self._commands)
+            now = (pe, pn, pu)
+        pos = now
+        heading = finite("vehicle.heading_rad", heading_now)
         if g.law == "lyapunov3d":
             attitude = vehicle.body_to_enu
             if attitude is None:
@@ -423,14 +428,14 @@ class Tracker:
                 hold_turn = self._circle_hold(
                     t,
                     _minus(*now, centre_now),
-                    vehicle.heading_rad,
+                    heading_now,
                     r,
                     v_c,
                     a_c,
                     slide_state,
                 )
                 if hold_turn is not None:
-                    pos, heading = now, vehicle.heading_rad
+                    pos, heading = now, heading_now
                     t_star, centre, converged, iterations = 0.0, centre_now, True, 0
                     kind = "circle-hold"
         self._prev_t_s = t

@@ -68,6 +68,19 @@ def dead_reckon(
     )
 
 
+def reckon_now(
+    sample: VehicleSample, t_s: float, commands: Sequence[tuple[float, float]]
+) -> tuple[float, float, float, float]:
+    """:func:`dead_reckon`'s (e, n, u) position and heading, bit for bit, as floats: what the
+    2D laws read of the vehicle at the step's time (its attitude is not turned)."""
+    dt = t_s - sample.t_s
+    if not 0.0 < dt <= MAX_DEAD_RECKON_S:
+        p = sample.pos_enu_m
+        return float(p[0]), float(p[1]), float(p[2]), sample.heading_rad
+    state, _ = _reckon(_state(sample), sample.t_s, sample.airspeed_m_s, t_s, commands, 0.0)
+    return state[0], state[1], state[2], state[6]
+
+
 def _reckon(
     state: State,
     t0_s: float,

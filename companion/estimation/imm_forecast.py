@@ -39,7 +39,10 @@ def forecast(track: ImmTrack, t_s: float) -> TargetPrediction:
         return _forecast_from_record(track, t_s, h, wl, mse)
     mean = _mixed_mean(track, h, wl)  # as forecast_mean has it
     ph, vel = _mixture_block(track, h, wl, mean)
-    floor = _floor_m2(track, track.mixed_covariance(), mean[2], mean[3], hq)
+    now = track.now_floats()
+    floor = _floor_m2(
+        track, now.pos_trace_m2, now.vel_trace_m2_s2, now.turn_var_rad2_s2, mean[2], mean[3], hq
+    )
     pee, pen, pnn = ph
     lam_min = 0.5 * (pee + pnn) - math.hypot(0.5 * (pee - pnn), pen)
     if lam_min < floor:
@@ -91,11 +94,15 @@ def _forecast_from_record(
     floor's walk."""
     e, n, ve, vn = _mixed_mean(track, h_s, wts)
     hq = max(h_s, 0.0)
-    now = track.mixed_covariance()
-    var = 0.5 * (mse_m2 + float(now[IE, IE] + now[IN, IN]))
-    var = max(var, _floor_m2(track, now, ve, vn, hq))
+    now = track.now_floats()
+    var = 0.5 * (mse_m2 + now.pos_trace_m2)
+    var = max(
+        var,
+        _floor_m2(track, now.pos_trace_m2, now.vel_trace_m2_s2, now.turn_var_rad2_s2, ve, vn, hq),
+    )
     grow = track.tun.q_speed * hq
-    pv = (float(now[IVE, IVE]) + grow, float(now[IVE, IVN]), float(now[IVN, IVN]) + grow)
+    vee, ven, vnn = now.vel_cov_m2_s2
+    pv = (vee + grow, ven, vnn + grow)
     return _prediction(track, t_s, (e, n, ve, vn), (var, 0.0, var), pv, h_s)
 
 
@@ -136,7 +143,15 @@ def _mixed_mean(track: ImmTrack, h_s: float, wts: list[float]) -> tuple[float, f
     return e / tot, n / tot, ve / tot, vn / tot
 
 
-def _floor_m2(track: ImmTrack, now: Array, ve: float, vn: float, h_s: float) -> float:
+def _floor_m2(
+    track: ImmTrack,
+    pos_trace_m2: float,
+    vel_trace_m2_s2: float,
+    turn_var_rad2_s2: float,
+    ve: float,
+    vn: float,
+    h_s: float,
+) -> float:
     """Per-axis variance floor: eq. 4.1's random walks from the estimate (the EKF's q_speed
     along the track, q_turn across it) and the mixture's turn-rate variance across it. A record
     is of a target that was seen; a target unseen for long must still be held
@@ -145,11 +160,11 @@ def _floor_m2(track: ImmTrack, now: Array, ve: float, vn: float, h_s: float) -> 
     consistent, NEES 3.13 of 3 on eq. 4.1's target), the random walks whole, as the floor that
     times HOLDING was tuned (a per-axis share would halve them)."""
     tun = track.tun
-    v_var = 0.5 * float(now[IVE, IVE] + now[IVN, IVN])
-    floor = 0.5 * float(now[IE, IE] + now[IN, IN]) + v_var * h_s * h_s
+    v_var = 0.5 * vel_trace_m2_s2
+    floor = 0.5 * pos_trace_m2 + v_var * h_s * h_s
     speed2 = ve * ve + vn * vn
     # the turn rate's own uncertainty (the models' spread in it included), across the track
-    floor += 0.5 * speed2 * float(now[IW, IW]) * h_s**4 / 4.0
+    floor += 0.5 * speed2 * turn_var_rad2_s2 * h_s**4 / 4.0
     return floor + tun.q_speed * h_s**3 / 3.0 + speed2 * tun.q_turn * h_s**5 / 20.0
 
 
@@ -157,8 +172,7 @@ def _vertical(track: ImmTrack, h_s: float) -> tuple[float, float, float, float]:
     """(up, climb, their variances) ``h_s`` ahead: the vertical filter's forecast, a climb rate
     within noise of zero shrunk towards level flight as the EKF does (``climb_shrink_sigma``),
     its squared bias joining the variance; no process noise backwards."""
-    u, c = float(track.z[0]), float(track.z[1])
-    puu, puc, pcc = float(track.pz[0, 0]), float(track.pz[0, 1]), float(track.pz[1, 1])
+    u, c, puu, puc, pcc = track.now_floats().vertical
     shrunk = shrink(c, pcc, track.tun.climb_shrink_sigma)
     pcc += (c - shrunk) ** 2
     hq = max(h_s, 0.0)
@@ -198,6 +212,6 @@ def _prediction(
         speed_m_s=speed,
         speed_std_m_s=speed_std,
         heading_rad=math.atan2(vn, ve),
-        turn_rate_rad_s=float(track.mu @ track.x[:, IW]),
+        turn_rate_rad_s=track.now_floats().turn_rate_rad_s,
         heading_known=speed > max(track.tun.speed_stop_m_s, 2.0 * speed_std),
     )

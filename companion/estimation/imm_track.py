@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -55,6 +56,20 @@ DRIFT_MIN_S = 5.0
 PROBABILITY_FLOOR = 1e-6  # no model is ever ruled out: it must be able to take over
 INIT_ACCEL_STD_M_S2 = 2.0
 INIT_TURN_ACCEL_STD_RAD_S2 = 0.01
+
+
+@dataclass(frozen=True, slots=True)
+class NowFloats:
+    """The mixed estimate's figures every forecast reads (``ImmTrack.now_floats``): the
+    horizontal position's and velocity's covariance traces, the velocity's (ee, en, nn), the
+    turn rate's variance and mean, the vertical filter's (up, climb, P_uu, P_uc, P_cc)."""
+
+    pos_trace_m2: float
+    vel_trace_m2_s2: float
+    vel_cov_m2_s2: tuple[float, float, float]
+    turn_var_rad2_s2: float
+    turn_rate_rad_s: float
+    vertical: tuple[float, float, float, float, float]
 
 
 class ImmTrack:
@@ -111,6 +126,7 @@ class ImmTrack:
         self._probs: Array | None = None
         self._x_list: list[list[float]] | None = None
         self._p_list: list[list[list[float]]] | None = None
+        self._now: NowFloats | None = None
         self._r2 = np.diag([tun.pos_var_m2, tun.pos_var_m2])
         self._r4 = np.diag([tun.pos_var_m2, tun.pos_var_m2, tun.vel_var_m2_s2, tun.vel_var_m2_s2])
 
@@ -181,7 +197,7 @@ class ImmTrack:
         self.pz = i_kz @ pzv @ i_kz.T + kz @ rz @ kz.T
         self.t_s = t_s
         self.n_used += 1
-        self._mixed_cov = self._probs = self._x_list = self._p_list = None
+        self._mixed_cov = self._probs = self._x_list = self._p_list = self._now = None
         mean = self.mean
         self.skill.score(t_s, mean[:2], mean[IVE : IVN + 1])
         if self.skill.due(t_s):
@@ -199,14 +215,15 @@ class ImmTrack:
 
     def _prepare_forecasts(self) -> None:
         """Make now what every forecast reads until the next sample: the skill's weights for
-        the new probabilities (a batched solve), the mixed covariance, the states (and, with no
-        record yet, the covariances) as floats. Else the first control step after a sample made
-        them, 0.17-0.22 ms of its time in a hot loop (bench_step_kinds.py). The vehicle sample's
-        path to its setpoint now holds them only when the target's datagram is read after the
-        vehicle's in the same wake."""
+        the new probabilities (a batched solve), the mixed covariance and its figures
+        (``now_floats``), the states (and, with no record yet, the covariances) as floats.
+        Else the first control step after a sample made them, 0.17-0.22 ms of its time in a hot
+        loop (bench_step_kinds.py). The vehicle sample's path to its setpoint now holds them
+        only when the target's datagram is read after the vehicle's in the same wake."""
         probs = self.probabilities()
         self.skill.weights_list(0.0, probs)
         self.mixed_covariance()
+        self.now_floats()
         self.x_list()
         if self.skill.expected_mse_m2(0.0, probs) is None:
             self.p_list()
@@ -220,6 +237,26 @@ class ImmTrack:
                 dtype=np.float64,
             )
         return self._mixed_cov
+
+    def now_floats(self) -> NowFloats:
+        """What every forecast reads of the estimate now, as floats (kept until an update)."""
+        if self._now is None:
+            c, z, pz = self.mixed_covariance(), self.z, self.pz
+            self._now = NowFloats(
+                pos_trace_m2=float(c[IE, IE] + c[IN, IN]),
+                vel_trace_m2_s2=float(c[IVE, IVE] + c[IVN, IVN]),
+                vel_cov_m2_s2=(float(c[IVE, IVE]), float(c[IVE, IVN]), float(c[IVN, IVN])),
+                turn_var_rad2_s2=float(c[IW, IW]),
+                turn_rate_rad_s=float(self.mu @ self.x[:, IW]),
+                vertical=(
+                    float(z[0]),
+                    float(z[1]),
+                    float(pz[0, 0]),
+                    float(pz[0, 1]),
+                    float(pz[1, 1]),
+                ),
+            )
+        return self._now
 
     def probabilities(self) -> Array:
         """The model probabilities, and 0 for the drift forecast (the IMM's own forecast)."""

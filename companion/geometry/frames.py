@@ -145,16 +145,21 @@ def euler_ned_to_body_to_enu(
 
 def euler_ned_to_quat(roll_rad: float, pitch_rad: float, yaw_rad: float) -> NDArray[np.float64]:
     """Aerospace ZYX Euler angles (FRD body in NED) -> quaternion (w, x, y, z)."""
+    return np.array(euler_ned_to_quat_floats(roll_rad, pitch_rad, yaw_rad))
+
+
+def euler_ned_to_quat_floats(
+    roll_rad: float, pitch_rad: float, yaw_rad: float
+) -> tuple[float, float, float, float]:
+    """:func:`euler_ned_to_quat` as floats (the ArduPlane roll setpoint, every step)."""
     cr, sr = math.cos(roll_rad / 2), math.sin(roll_rad / 2)
     cp, sp = math.cos(pitch_rad / 2), math.sin(pitch_rad / 2)
     cy, sy = math.cos(yaw_rad / 2), math.sin(yaw_rad / 2)
-    return np.array(
-        [
-            cr * cp * cy + sr * sp * sy,
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-        ]
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
     )
 
 

@@ -42,7 +42,7 @@ from companion.core_types import (
     VehicleSample,
     WaypointSetpoint,
 )
-from companion.geometry.frames import enu_to_ned, euler_ned_to_quat, flu_to_frd
+from companion.geometry.frames import enu_to_ned, euler_ned_to_quat_floats, flu_to_frd
 from companion.geometry.geodesy import LocalFrame
 
 GRAVITY_M_S2 = 9.80665
@@ -202,13 +202,13 @@ class SetpointEncoder:
             roll = max(-self.roll_limit_rad, min(self.roll_limit_rad, roll))
             # Pitch and yaw in q are not read under 0xC6; zero them so that no reading of the
             # mask could turn them into a pitch demand or a rudder deflection.
-            q = euler_ned_to_quat(roll, 0.0, 0.0)
+            q = euler_ned_to_quat_floats(roll, 0.0, 0.0)
             return mav2.MAVLink_set_attitude_target_message(
                 time_boot_ms,
                 self.target_system,
                 self.target_component,
                 ARDUPLANE_ROLL_ONLY,
-                [float(c) for c in q],
+                list(q),
                 0.0,
                 0.0,
                 0.0,

@@ -209,11 +209,11 @@ def test_dead_reckoning_bisects_the_commands_as_scanning_them_would() -> None:
         assert got.pos_enu_m[:2].tolist() == [pe, pn]
 
 
-def test_reckon_ahead_is_the_forecast_samples_position_and_heading_bit_for_bit() -> None:
-    """The tracker's float forecast a turn lag ahead against ``turning_ahead`` and
-    ``delayed_ahead`` (their samples' arrays): spans of one piece and of several, a span at
-    the sample's own time, with and without a delay."""
-    from companion.vehicle_forecast import delayed_ahead, reckon_ahead, turning_ahead
+def test_the_float_forecasts_are_the_samples_position_and_heading_bit_for_bit() -> None:
+    """The tracker's float forecasts against the samples' arrays: a turn lag ahead
+    (``turning_ahead``, ``delayed_ahead``) and at the step (``dead_reckon``); spans of one
+    piece and of several, none, one too long to reckon, with and without a delay."""
+    from companion.vehicle_forecast import delayed_ahead, reckon_ahead, reckon_now, turning_ahead
 
     rng = np.random.default_rng(5)
     for trial in range(200):
@@ -226,6 +226,7 @@ def test_reckon_ahead_is_the_forecast_samples_position_and_heading_bit_for_bit()
         for got, want in (
             (reckon_ahead(s, t_s, commands, d), delayed_ahead(s, t_s, commands, d)),
             (reckon_ahead(s, t_s, [(t0, 0.2)]), turning_ahead(s, t_s, 0.2)),
+            (reckon_now(s, t_s, commands), dead_reckon(s, t_s, commands)),
         ):
             assert got == (*want.pos_enu_m.tolist(), want.heading_rad)
 

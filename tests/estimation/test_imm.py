@@ -420,10 +420,8 @@ def test_the_forecast_floor_holds_the_turn_rate_uncertainty_as_arcs_spread() -> 
     track = est._track
     assert isinstance(track, ImmTrack)
     v, h, s = 10.0, 20.0, 0.003
-    now = np.zeros((DIM, DIM))
-    base = _floor_m2(track, now, v, 0.0, h)
-    now[IW, IW] = s * s
-    added = _floor_m2(track, now, v, 0.0, h) - base
+    base = _floor_m2(track, 0.0, 0.0, 0.0, v, 0.0, h)
+    added = _floor_m2(track, 0.0, 0.0, s * s, v, 0.0, h) - base
     w = np.random.default_rng(8).normal(0.0, s, 200_000)
     e, n = v * np.sin(w * h) / w, v * (1.0 - np.cos(w * h)) / w
     per_axis = 0.5 * (np.var(e) + np.var(n))
