@@ -15,7 +15,10 @@ target at 5 Hz, and measures
   encode, and ``recv_all`` of a step's two datagrams from a loopback socket.
 
     .venv/bin/python bench/bench_daemon.py [--seconds 20] [--rate-hz 50] [--law time-optimal]
-                                           [--target-model imm|ekf|cv]
+                                           [--target-model imm|ekf|cv] [--link udp|pty]
+
+``--link pty``: a serial link (``link.autopilot: /dev/pts/N,921600``, a pseudo-terminal pair,
+raw) instead of UDP, as a companion computer wired to the autopilot's UART meets it.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import argparse
 import gc
 import math
 import os
+import pty
 import re
 import select
 import signal
@@ -32,6 +36,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import tty
 from pathlib import Path
 
 import numpy as np
@@ -156,6 +161,46 @@ def receive_cost_us(n: int = 2000) -> float:
     return total_s / n * 1e6
 
 
+class _BenchLink:
+    """The bench's end of the autopilot link: a loopback UDP socket the daemon sends to
+    (``udpout``), or the master side of a raw pseudo-terminal whose slave the daemon opens
+    as a serial device."""
+
+    def __init__(self, kind: str) -> None:
+        self.kind = kind
+        if kind == "udp":
+            self.sock: socket.socket | None = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self.sock.bind(("127.0.0.1", 0))
+            self.sock.setblocking(False)
+            self.fd = self.sock.fileno()
+            self.connstr = f"udpout:127.0.0.1:{self.sock.getsockname()[1]}"
+        else:
+            self.sock = None
+            self.fd, self._slave = pty.openpty()
+            tty.setraw(self._slave)
+            os.set_blocking(self.fd, False)
+            self.connstr = f"{os.ttyname(self._slave)},921600"
+
+    def recv(self) -> tuple[bytes, object]:
+        """(bytes, the peer to answer: an address, or the pty)."""
+        if self.sock is not None:
+            return self.sock.recvfrom(65535)
+        return os.read(self.fd, 65535), "pty"
+
+    def send(self, buf: bytes, peer: object) -> None:
+        if self.sock is not None:
+            self.sock.sendto(buf, peer)
+        else:
+            os.write(self.fd, buf)
+
+    def close(self) -> None:
+        if self.sock is not None:
+            self.sock.close()
+        else:
+            os.close(self.fd)
+            os.close(self._slave)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="measured flight time (s)")
@@ -177,6 +222,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--profile", default=None, help="run the daemon under cProfile, writing stats here"
     )
+    ap.add_argument("--link", default="udp", choices=["udp", "pty"], help="the autopilot link")
     ap.add_argument(
         "--fifo",
         action="store_true",
@@ -186,13 +232,10 @@ def main(argv: list[str] | None = None) -> int:
 
     import pymap3d
 
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    sock.setblocking(False)
-    port = sock.getsockname()[1]
+    link = _BenchLink(args.link)
     tmp = Path(tempfile.mkdtemp(prefix="bench_daemon_"))
     cfg = {
-        "link": {"autopilot": f"udpout:127.0.0.1:{port}", "autopilot_sysid": 1},
+        "link": {"autopilot": link.connstr, "autopilot_sysid": 1},
         "vehicle": {"profile": "ardupilot", "airspeed_m_s": 20.0, "r_min_m": 80.0,
                     "roll_limit_deg": 45.0},
         "target": {"sysid": 2, **({"model": args.target_model} if args.target_model else {})},
@@ -218,9 +261,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         end = time.monotonic() + 15.0
         while peer is None and time.monotonic() < end:
-            r, _, _ = select.select([sock], [], [], 0.1)
+            r, _, _ = select.select([link.fd], [], [], 0.1)
             if r:
-                _, peer = sock.recvfrom(65535)
+                _, peer = link.recv()
         if peer is None:
             print("bench: the daemon never spoke", file=sys.stderr)
             return 1
@@ -293,10 +336,10 @@ def main(argv: list[str] | None = None) -> int:
                 round(math.degrees(yaw) * 100) % 36000,
             ).pack(enc)  # fmt: skip
             for buf in out:
-                sock.sendto(buf, peer)
+                link.send(buf, peer)
             if pending is not None:
                 misses += 1
-            sock.sendto(gpi, peer)
+            link.send(gpi, peer)
             pending = time.monotonic()
             # wait for the setpoint (or the next tick)
             deadline = t0 + (k + 1) * period
@@ -304,10 +347,10 @@ def main(argv: list[str] | None = None) -> int:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     break
-                r, _, _ = select.select([sock], [], [], left)
+                r, _, _ = select.select([link.fd], [], [], left)
                 if not r:
                     break
-                data, _ = sock.recvfrom(65535)
+                data, _ = link.recv()
                 arrived = time.monotonic()
                 for m in parser.parse_buffer(data) or []:
                     _take_stream_request(m, rates_hz)
@@ -326,7 +369,7 @@ def main(argv: list[str] | None = None) -> int:
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait(5)
-        sock.close()
+        link.close()
     assert cpu0 is not None and wall0 is not None
     lat_ms = np.array(latencies) * 1e3
     user_pct = 100.0 * (cpu1[0] - cpu0[0]) / (wall1 - wall0)
@@ -337,12 +380,12 @@ def main(argv: list[str] | None = None) -> int:
         r"latency p50 ([0-9.]+) ms p99 ([0-9.]+) ms \(CPU p50 ([0-9.]+) ms p99 ([0-9.]+) ms\)", log
     )
     print(
-        f"bench_daemon: {args.repo}, law {args.law}, {args.rate_hz:g} Hz, "
+        f"bench_daemon: {args.repo}, law {args.law}, {args.rate_hz:g} Hz, {args.link} link, "
         f"{args.seconds:g} s measured" + (", daemon and bench SCHED_FIFO 10" if args.fifo else "")
     )
     if len(lat_ms):
         print(
-            f"  latency GPI out -> SET_ATTITUDE_TARGET in (2 loopback hops): "
+            f"  latency GPI out -> SET_ATTITUDE_TARGET in (the round trip, 2 {args.link} hops): "
             f"p50 {np.percentile(lat_ms, 50):.3f} ms  p99 {np.percentile(lat_ms, 99):.3f} ms  "
             f"max {lat_ms.max():.3f} ms  ({len(lat_ms)} steps, {misses} vehicle messages "
             f"without a setpoint before the next)"
