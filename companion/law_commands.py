@@ -123,7 +123,7 @@ class LawCommands:
         """A 2D law ``law(theta_rel, w)`` steering the velocity relative to a centre moving at
         ``v_c``: the relative velocity V e(theta) - v_c has course theta_rel and speed w; the
         law's rate is mapped back to the heading rate by theta_rel' = V theta' (V - v_c .
-        e(theta)) / w^2 (constant v_c). With v_c = 0 this is the law unchanged.
+        e(theta)) / w^2 (constant v_c). With v_c None this is the law unchanged.
         """
         v = self._speed
         theta_rel, w = heading, v

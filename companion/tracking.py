@@ -349,11 +349,10 @@ class Tracker:
         # the slide law's straight pieces, once per lap, are forecast from the commands
         # (``delayed_ahead``: held from the measured rate it missed its own straight pieces
         # and oscillated +-4 m on real ArduPlane SITL; from the commands, 0.5-0.9 m).
+        # (Both as floats, ``reckon_ahead``: their positions and headings are all a step reads.)
         lead = self._plan_lead_s()
-        ae, an, au, heading_ahead = se, sn, su, heading_slid = (
-            *_floats3(sample.pos_enu_m),
-            sample.heading_rad,
-        )
+        ae, an, au = se, sn, su = _floats3(sample.pos_enu_m)
+        heading_ahead = heading_slid = sample.heading_rad
         if lead > 0.0:
             w_now = turn_rate_from_bank(sample, self._cfg.vehicle.turn_efficiency)
             if w_now is None:  # no attitude: the rate last commanded
@@ -867,10 +866,10 @@ class Tracker:
 
 
 def _floats3(v: Sequence[float] | NDArray[np.float64]) -> P3:
-    """(x, y, z) as floats (an array's in one ``tolist``)."""
+    """(x, y, z) of a 3-vector as floats (an array's through one ``tolist``)."""
     if isinstance(v, np.ndarray):
         x, y, z = v.tolist()
-        return x, y, z
+        return float(x), float(y), float(z)
     return float(v[0]), float(v[1]), float(v[2])
 
 

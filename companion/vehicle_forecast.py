@@ -8,16 +8,14 @@ through the air plus the wind), pure functions of the sample, the commands and t
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 from collections.abc import Sequence
 
 import numpy as np
-from numpy.typing import NDArray
 
 from companion.config import GRAVITY_M_S2
 from companion.core_types import VehicleSample
-
-Vec3 = NDArray[np.float64]
 
 MAX_DEAD_RECKON_S = 0.5  # older vehicle samples are used as they are (supervision judges age)
 
@@ -90,8 +88,9 @@ def _reckon(
     delay_s: float,
 ) -> tuple[State, float]:
     """:func:`dead_reckon`'s arithmetic on floats (0 < t_s - t0_s): the state at ``t_s``, its
-    heading wrapped to (-pi, pi], and the heading turned since ``t0_s``, unwrapped. In numpy's
-    order of operations: the same results as the arrays, a third of the cost (every step)."""
+    heading wrapped to (-pi, pi], and the heading turned since ``t0_s``, unwrapped. In the
+    order of operations of the numpy code it replaced (the same results, a third of the cost:
+    it runs every step)."""
     cos, sin = math.cos, math.sin
     p0e, p0n, p0u, v0e, v0n, climb, th0 = state
     dt = t_s - t0_s
@@ -175,7 +174,8 @@ def delayed_ahead(
     sample: VehicleSample, t_s: float, commands: Sequence[tuple[float, float]], delay_s: float
 ) -> VehicleSample:
     """The vehicle at ``t_s`` if each command takes effect ``delay_s`` after it was sent (a
-    pure delay: :func:`dead_reckon` over the commands shifted by it)."""
+    pure delay: :func:`dead_reckon` over the commands shifted by it). The tracker reads its
+    position and heading as floats (:func:`reckon_ahead`)."""
     return _dead_reckon_far(sample, t_s, commands, delay_s)
 
 
@@ -194,12 +194,13 @@ def turning_ahead(sample: VehicleSample, t_s: float, turn_rate_rad_s: float) -> 
     through the air, plus the sample's wind): where a roll loop with a lag of t_s - t_sample
     (ArduPlane ``AP_RollController``) takes it whatever is commanded now. Made from the
     measured rate, not from the commands, so a decision cannot feed back into its own forecast
-    (from the commands, the bang-bang plan flipped +-u_max every control period)."""
+    (from the commands, the bang-bang plan flipped +-u_max every control period). The tracker
+    reads its position and heading as floats (:func:`reckon_ahead`)."""
     return _dead_reckon_far(sample, t_s, [(sample.t_s, turn_rate_rad_s)])
 
 
 def course_from_velocity(
-    sample: VehicleSample, wind_e_m_s: float = 0.0, wind_n_m_s: float = 0.0
+    sample: VehicleSample, wind_e_m_s: float, wind_n_m_s: float
 ) -> VehicleSample:
     """The air-relative course from the sample's own velocity minus the wind estimate.
 
@@ -210,11 +211,4 @@ def course_from_velocity(
     air_e, air_n = float(v[0]) - wind_e_m_s, float(v[1]) - wind_n_m_s
     if math.hypot(air_e, air_n) < 0.3 * sample.airspeed_m_s:
         return sample
-    return VehicleSample(
-        sample.t_s,
-        sample.pos_enu_m,
-        sample.vel_enu_m_s,
-        math.atan2(air_n, air_e),
-        sample.airspeed_m_s,
-        sample.body_to_enu,
-    )
+    return dataclasses.replace(sample, heading_rad=math.atan2(air_n, air_e))

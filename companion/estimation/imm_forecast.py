@@ -172,7 +172,9 @@ def _vertical(track: ImmTrack, h_s: float) -> tuple[float, float, float, float]:
     """(up, climb, their variances) ``h_s`` ahead: the vertical filter's forecast, a climb rate
     within noise of zero shrunk towards level flight as the EKF does (``climb_shrink_sigma``),
     its squared bias joining the variance; no process noise backwards."""
-    u, c, puu, puc, pcc = track.now_floats().vertical
+    now = track.now_floats()
+    u, c = now.up_m, now.climb_m_s
+    puu, puc, pcc = now.up_var_m2, now.up_climb_cov_m2_s, now.climb_var_m2_s2
     shrunk = shrink(c, pcc, track.tun.climb_shrink_sigma)
     pcc += (c - shrunk) ** 2
     hq = max(h_s, 0.0)

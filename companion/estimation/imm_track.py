@@ -62,14 +62,18 @@ INIT_TURN_ACCEL_STD_RAD_S2 = 0.01
 class NowFloats:
     """The mixed estimate's figures every forecast reads (``ImmTrack.now_floats``): the
     horizontal position's and velocity's covariance traces, the velocity's (ee, en, nn), the
-    turn rate's variance and mean, the vertical filter's (up, climb, P_uu, P_uc, P_cc)."""
+    turn rate's variance and mean, the vertical filter's state and covariance."""
 
     pos_trace_m2: float
     vel_trace_m2_s2: float
     vel_cov_m2_s2: tuple[float, float, float]
     turn_var_rad2_s2: float
     turn_rate_rad_s: float
-    vertical: tuple[float, float, float, float, float]
+    up_m: float
+    climb_m_s: float
+    up_var_m2: float
+    up_climb_cov_m2_s: float
+    climb_var_m2_s2: float
 
 
 class ImmTrack:
@@ -248,13 +252,11 @@ class ImmTrack:
                 vel_cov_m2_s2=(float(c[IVE, IVE]), float(c[IVE, IVN]), float(c[IVN, IVN])),
                 turn_var_rad2_s2=float(c[IW, IW]),
                 turn_rate_rad_s=float(self.mu @ self.x[:, IW]),
-                vertical=(
-                    float(z[0]),
-                    float(z[1]),
-                    float(pz[0, 0]),
-                    float(pz[0, 1]),
-                    float(pz[1, 1]),
-                ),
+                up_m=float(z[0]),
+                climb_m_s=float(z[1]),
+                up_var_m2=float(pz[0, 0]),
+                up_climb_cov_m2_s=float(pz[0, 1]),
+                climb_var_m2_s2=float(pz[1, 1]),
             )
         return self._now
 

@@ -52,6 +52,20 @@ def test_t_star_and_prediction_are_a_fixed_point() -> None:
     assert res.centre_enu_m[2] == 100.0  # the 2D circle's altitude
 
 
+def test_the_wind_is_read_as_its_horizontal_components() -> None:
+    """The core hands the wind estimate as (east, north); a 3-vector's up is not read."""
+    predict = _moving((4.0, 1.0))
+    veh = _vehicle(500.0, 0.0, 1.0, wind=(3.0, -2.0))
+    results = [
+        Tracker(_cfg()).step(0.0, veh, predict, R_MIN, wind_enu_m_s=w)
+        for w in (np.array([3.0, -2.0, 0.0]), (3.0, -2.0), np.array([3.0, -2.0, 7.0]))
+    ]
+    for res in results[1:]:
+        assert res.t_star_s == results[0].t_star_s
+        assert res.centre_enu_m.tolist() == results[0].centre_enu_m.tolist()
+        assert res.turn_rate_rad_s == results[0].turn_rate_rad_s
+
+
 def test_iterations_are_bounded_and_the_last_iterate_is_used() -> None:
     predict = _moving((15.0, 0.0))  # 75 % of airspeed: a slow contraction
     cfg = _cfg(guidance={"tstar_iterations": 1})
@@ -212,7 +226,8 @@ def test_dead_reckoning_bisects_the_commands_as_scanning_them_would() -> None:
 def test_the_float_forecasts_are_the_samples_position_and_heading_bit_for_bit() -> None:
     """The tracker's float forecasts against the samples' arrays: a turn lag ahead
     (``turning_ahead``, ``delayed_ahead``) and at the step (``dead_reckon``); spans of one
-    piece and of several, none, one too long to reckon, with and without a delay."""
+    piece and of several, none, one too long to reckon, a step before the sample; with and
+    without a delay and an attitude."""
     from companion.vehicle_forecast import delayed_ahead, reckon_ahead, reckon_now, turning_ahead
 
     rng = np.random.default_rng(5)
@@ -220,8 +235,13 @@ def test_the_float_forecasts_are_the_samples_position_and_heading_bit_for_bit() 
         t0 = 50.0 + trial
         times = np.sort(t0 + rng.uniform(-1.0, 1.5, rng.integers(0, 60)))
         commands = [(float(tc), float(rng.uniform(-0.3, 0.3))) for tc in times]
-        s = VehicleSample(t0, np.array([5.0, -3.0, 90.0]), np.array([19.0, 4.0, 0.5]), 3.1, V, None)
-        t_s = t0 + float(rng.choice([0.0, rng.uniform(0.001, 0.4), rng.uniform(0.5, 1.4)]))
+        th = float(rng.uniform(-math.pi, math.pi))
+        c, sn = math.cos(th), math.sin(th)
+        rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]]) if trial % 2 else None
+        s = VehicleSample(t0, np.array([5.0, -3.0, 90.0]), np.array([19.0, 4.0, 0.5]), th, V, rot)
+        # the step's time: the sample's own, after it (one piece, several), or before it
+        span = [0.0, rng.uniform(0.001, 0.4), rng.uniform(0.5, 1.4), rng.uniform(-0.5, -0.001)]
+        t_s = t0 + float(rng.choice(span))
         d = float(rng.uniform(0.0, 0.6))
         for got, want in (
             (reckon_ahead(s, t_s, commands, d), delayed_ahead(s, t_s, commands, d)),

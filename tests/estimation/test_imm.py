@@ -513,3 +513,34 @@ def test_a_sample_leaves_the_forecasts_ready_and_the_same(monkeypatch: pytest.Mo
             compared += 1
     assert lazy_solves > 50  # the lazy track solved on demand once it had a record
     assert compared == 600
+
+
+def test_now_floats_are_the_estimate_s_figures_and_follow_each_update() -> None:
+    """The floats every forecast reads (``ImmTrack.now_floats``) are the mixed covariance's and
+    the vertical filter's entries, made again after each accepted sample, kept after a refused
+    one."""
+    est = TargetEstimator(pos_std_m=2.0)
+    rng = np.random.default_rng(4)
+    seen = []
+    for k in range(40):
+        t = 0.2 * k
+        est.update(t, [6.0 * t + rng.normal(0, 2.0), 40.0 * math.sin(0.1 * t), 2.0 + 0.1 * t])
+        track = est._track
+        assert isinstance(track, ImmTrack)
+        now, c = track.now_floats(), track.mixed_covariance()
+        assert now.pos_trace_m2 == float(c[IE, IE] + c[IN, IN])
+        assert now.vel_trace_m2_s2 == float(c[IVE, IVE] + c[IVN, IVN])
+        assert now.vel_cov_m2_s2 == (float(c[IVE, IVE]), float(c[IVE, IVN]), float(c[IVN, IVN]))
+        assert now.turn_var_rad2_s2 == float(c[IW, IW])
+        assert now.turn_rate_rad_s == float(track.mu @ track.x[:, IW])
+        assert (now.up_m, now.climb_m_s) == (float(track.z[0]), float(track.z[1]))
+        assert now.up_var_m2 == float(track.pz[0, 0])
+        assert now.up_climb_cov_m2_s == float(track.pz[0, 1])
+        assert now.climb_var_m2_s2 == float(track.pz[1, 1])
+        seen.append(now)
+    assert len({n.pos_trace_m2 for n in seen}) > 30  # made again, not kept from the first
+    track = est._track
+    assert isinstance(track, ImmTrack)
+    before = track.now_floats()
+    est.update(8.2, [1e6, 1e6, 0.0])  # a glitch the gate refuses: the estimate stays
+    assert est._track is track and track.now_floats() is before
