@@ -69,7 +69,7 @@ Vec3 = NDArray[np.float64]
 Predictor = Callable[[float], tuple[Vec3, Vec3]]
 # Inside a step, points and vectors are floats: each numpy operation on a 3-vector costs a few
 # microseconds after the daemon's wake between steps, where arithmetic on floats costs a tenth
-# of that (bench/bench_wake.py); arrays are made only for what a step returns.
+# of that (docs/benchmarks.md, bench_cold.py --variants); arrays only for what a step returns.
 P2 = tuple[float, float]
 P3 = tuple[float, float, float]
 
