@@ -1,7 +1,8 @@
 """What the core's step costs after a wake, and what each part of it adds (prints figures).
 
-bench_daemon.py's scenario in-process (bench_step_kinds.py's airframe, target and config), the
-core's ``on_autopilot_status + on_vehicle + step`` timed with ``time.thread_time_ns``:
+bench_daemon.py's scenario in-process (``_config``, ``_Flight``: its airframe, target and
+config; bench_step_kinds.py flies them too), the core's ``on_autopilot_status + on_vehicle +
+step`` timed with ``time.thread_time_ns``:
 
 - by sleep: the step's p50 with a sleep of S before each step (the daemon sleeps ~18 ms
   between steps at 50 Hz). What the step costs grows with the sleep: after one, the caches
@@ -73,7 +74,16 @@ class _Flight:
         self.pos, self.heading = np.array([0.0, 0.0, 100.0]), 0.0
         self.costs_us: dict[str, list[float]] = collections.defaultdict(list)
 
-    def step(self, k: int, sleep_s: float, *, spin: bool = False, warm: bool = False) -> None:
+    def step(
+        self,
+        k: int,
+        sleep_s: float,
+        *,
+        spin: bool = False,
+        warm: bool = False,
+        log_row: bool = False,
+    ) -> tuple[float, Any]:
+        """Step ``k`` after ``sleep_s``: (its cost in us, the core's output)."""
         t = k / RATE_HZ
         types, core = self.types, self.core
         if k % round(RATE_HZ / 5.0) == 0:
@@ -91,7 +101,7 @@ class _Flight:
         core.on_autopilot_status(types.AutopilotStatus(t, True, "GUIDED", True))
         vel = SPEED_M_S * np.array([math.cos(self.heading), math.sin(self.heading), 0.0])
         core.on_vehicle(types.VehicleSample(t, self.pos.copy(), vel, self.heading, SPEED_M_S))
-        out = core.step(t, log_row=False)
+        out = core.step(t, log_row=log_row)
         cost_us = (time.thread_time_ns() - c0) / 1e3
         if WINDOW_S[0] <= t < WINDOW_S[1]:
             self.costs_us["first 10.8 s" if t < RECORD_AGE_S else "after"].append(cost_us)
@@ -100,6 +110,7 @@ class _Flight:
         self.heading += max(-TURN_MAX_RAD_S, min(TURN_MAX_RAD_S, w)) / RATE_HZ
         step = SPEED_M_S / RATE_HZ
         self.pos = self.pos + step * np.array([math.cos(self.heading), math.sin(self.heading), 0])
+        return cost_us, out
 
 
 def _replay(part: tuple[str, str], a: Any, b: Any) -> None:

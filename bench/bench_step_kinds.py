@@ -2,11 +2,11 @@
 
 In-process, hot caches: a HALE airframe flying the core's turn rate (clamped to V / r_min)
 from (0, 0) towards a still target at (300, 250) m reported at 5 Hz, time-optimal rates,
-R min, 50 Hz, as bench_daemon.py flies it. Each step's ``on_autopilot_status + on_vehicle +
-step`` is timed with ``time.thread_time_ns`` and filed by: the track's age (here the IMM has no
-forecast record in the first ~10.8 s), whether a target sample came just before, whether t* was
-re-solved (``Tracker._solve_t_star`` counted by a wrapper), and the command's kind. Where a
-p99 comes from, which bench_daemon.py cannot say.
+R min, 50 Hz, as bench_daemon.py flies it (bench_cold.py's ``_config`` and ``_Flight``). Each
+step's ``on_autopilot_status + on_vehicle + step`` is timed with ``time.thread_time_ns`` and
+filed by: the track's age (here the IMM has no forecast record in the first ~10.8 s), whether a
+target sample came just before, whether t* was re-solved (``Tracker._solve_t_star`` counted by a
+wrapper), and the command's kind. Where a p99 comes from, which bench_daemon.py cannot say.
 
     .venv/bin/python bench/bench_step_kinds.py [--sleep-s 0.018] [--repo PATH]
 
@@ -19,14 +19,13 @@ from __future__ import annotations
 import argparse
 import collections
 import importlib
-import math
 import sys
-import time
 from pathlib import Path
 
+import bench_cold
 import numpy as np
 
-WINDOW_S = (5.0, 25.0)  # bench_daemon's default warm-up and measured window
+WINDOW_S = bench_cold.WINDOW_S  # bench_daemon's default warm-up and measured window
 RECORD_AGE_S = 11.0  # the IMM's forecast record exists from ~10.8 s of this track on
 
 
@@ -50,50 +49,20 @@ def main(argv: list[str] | None = None) -> int:
         return solve(self, *a, **k)
 
     tracking.Tracker._solve_t_star = counted
-    cfg = config.parse_config(
-        {
-            "vehicle": {
-                "profile": "ardupilot",
-                "airspeed_m_s": 20.0,
-                "r_min_m": 80.0,
-                "roll_limit_deg": 45.0,
-            },
-            "target": {"sysid": 2},
-            "guidance": {"law": "time-optimal", "radius": "min"},
-            "output": {"style": "rates", "rate_hz": 50.0},
-        }
-    )
-    core = core_mod.CompanionCore(cfg)
-    rate_hz, v, u_max = 50.0, 20.0, 0.25
-    dt = 1.0 / rate_hz
-    pos, heading = np.array([0.0, 0.0, 100.0]), 0.0
-    target = np.array([300.0, 250.0, 0.0])
+    flight = bench_cold._Flight(core_mod.CompanionCore(bench_cold._config(config)), types)
     steps: list[tuple[float, float, str]] = []
-    for k in range(round(WINDOW_S[1] * rate_hz)):
-        t = k * dt
-        fresh = k % round(rate_hz / 5.0) == 0
-        if fresh:
-            core.on_target(types.TargetSample(t, target.copy(), np.zeros(3)))
-        if args.sleep_s > 0.0:
-            time.sleep(args.sleep_s)
+    for k in range(round(WINDOW_S[1] * bench_cold.RATE_HZ)):
+        t = k / bench_cold.RATE_HZ
+        fresh = k % round(bench_cold.RATE_HZ / 5.0) == 0
         before = solves[0]
-        c0 = time.thread_time_ns()
-        core.on_autopilot_status(types.AutopilotStatus(t, True, "GUIDED", True))
-        vel = v * np.array([math.cos(heading), math.sin(heading), 0.0])
-        core.on_vehicle(types.VehicleSample(t, pos.copy(), vel, heading, v, None))
-        out = core.step(t)
-        cost_ms = (time.thread_time_ns() - c0) / 1e6
+        cost_us, out = flight.step(k, args.sleep_s, log_row=True)
         kind = str(out.log_row.get("cmd_kind", "")).split(":")[-1]
         label = (
             f"{'first 11 s' if t < RECORD_AGE_S else 'after':10s} "
             f"{'after a sample' if fresh else '-':14s} "
             f"{'re-solve' if solves[0] > before else '-':8s} {kind}"
         )
-        steps.append((t, cost_ms, label))
-        sp = out.setpoint
-        w = sp.turn_rate_rad_s if isinstance(sp, types.RateSetpoint) else 0.0
-        heading += max(-u_max, min(u_max, w)) * dt
-        pos = pos + v * dt * np.array([math.cos(heading), math.sin(heading), 0.0])
+        steps.append((t, cost_us / 1e3, label))
     sel = [(c, lab) for t, c, lab in steps if WINDOW_S[0] <= t < WINDOW_S[1]]
     costs = np.array([c for c, _ in sel])
     print(

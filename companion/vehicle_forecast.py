@@ -143,11 +143,16 @@ def _dead_reckon_far(
     delay_s: float = 0.0,
 ) -> VehicleSample:
     """:func:`dead_reckon` out to ``t_s`` in steps of at most MAX_DEAD_RECKON_S."""
-    t0 = sample.t_s
-    steps = max(1, math.ceil((t_s - t0) / (0.9 * MAX_DEAD_RECKON_S)))
-    for k in range(1, steps + 1):
-        sample = dead_reckon(sample, t0 + (t_s - t0) * k / steps, commands, delay_s)
+    for t_k in _piece_ends(sample.t_s, t_s):
+        sample = dead_reckon(sample, t_k, commands, delay_s)
     return sample
+
+
+def _piece_ends(t0_s: float, t_s: float) -> list[float]:
+    """Where a forecast from ``t0_s`` to ``t_s`` ends its pieces, each shorter than
+    MAX_DEAD_RECKON_S (9/10 of it: rounding cannot push one over)."""
+    steps = max(1, math.ceil((t_s - t0_s) / (0.9 * MAX_DEAD_RECKON_S)))
+    return [t0_s + (t_s - t0_s) * k / steps for k in range(1, steps + 1)]
 
 
 def reckon_ahead(
@@ -159,11 +164,8 @@ def reckon_ahead(
     """:func:`_dead_reckon_far`'s (e, n, u) position and heading, bit for bit, as floats: what
     the tracker reads of its forecasts a turn lag ahead (``turning_ahead``, ``delayed_ahead``),
     every step, without a sample's arrays."""
-    t0 = sample.t_s
-    steps = max(1, math.ceil((t_s - t0) / (0.9 * MAX_DEAD_RECKON_S)))
-    state, t_prev, va = _state(sample), t0, sample.airspeed_m_s
-    for k in range(1, steps + 1):
-        t_k = t0 + (t_s - t0) * k / steps
+    state, t_prev, va = _state(sample), sample.t_s, sample.airspeed_m_s
+    for t_k in _piece_ends(sample.t_s, t_s):
         if 0.0 < t_k - t_prev <= MAX_DEAD_RECKON_S:  # else dead_reckon keeps the sample
             state, _ = _reckon(state, t_prev, va, t_k, commands, delay_s)
             t_prev = t_k

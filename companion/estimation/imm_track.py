@@ -65,7 +65,6 @@ class NowFloats:
     turn rate's variance and mean, the vertical filter's state and covariance."""
 
     pos_trace_m2: float
-    vel_trace_m2_s2: float
     vel_cov_m2_s2: tuple[float, float, float]
     turn_var_rad2_s2: float
     turn_rate_rad_s: float
@@ -74,6 +73,10 @@ class NowFloats:
     up_var_m2: float
     up_climb_cov_m2_s: float
     climb_var_m2_s2: float
+
+    @property
+    def vel_trace_m2_s2(self) -> float:
+        return self.vel_cov_m2_s2[0] + self.vel_cov_m2_s2[2]
 
 
 class ImmTrack:
@@ -248,7 +251,6 @@ class ImmTrack:
             c, z, pz = self.mixed_covariance(), self.z, self.pz
             self._now = NowFloats(
                 pos_trace_m2=float(c[IE, IE] + c[IN, IN]),
-                vel_trace_m2_s2=float(c[IVE, IVE] + c[IVN, IVN]),
                 vel_cov_m2_s2=(float(c[IVE, IVE]), float(c[IVE, IVN]), float(c[IVN, IVN])),
                 turn_var_rad2_s2=float(c[IW, IW]),
                 turn_rate_rad_s=float(self.mu @ self.x[:, IW]),
