@@ -15,9 +15,10 @@ step`` timed with ``time.thread_time_ns``:
     .venv/bin/python bench/bench_cold.py [--sleeps-s 0,0.0005,0.002,0.005,0.018,0.05]
                                          [--sleep-s 0.018] [--repo PATH] [--variants]
 
-``--variants``: the step after ``--sleep-s`` spent spinning (is it the idle vCPU's halt?) and
+``--variants``: the step after ``--sleep-s`` spent spinning (is it the idle vCPU's halt?),
 after five numpy operations done untimed between the sleep and the step (what numpy's own
-first touches add: a step that used no numpy would not pay them).
+first touches add: a step that used no numpy would not pay them), and with no sleep but 64 MiB
+written first (our own hand evicting every cache level and the TLB: what that alone costs).
 
 The track's first ~10.8 s (no forecast record: ``imm_forecast``'s mixture) are reported apart
 from the rest of bench_daemon's 5-25 s window.
@@ -41,6 +42,7 @@ import numpy as np
 WINDOW_S = (5.0, 25.0)
 RECORD_AGE_S = 10.8
 RATE_HZ, SPEED_M_S, TURN_MAX_RAD_S = 50.0, 20.0, 0.25
+EVICT_BYTES = 64 * 2**20  # several times any last-level cache here, 16,384 pages
 PARTS = (
     ("estimator", "predict"),
     ("tracker", "step"),
@@ -73,6 +75,7 @@ class _Flight:
         self.core, self.types = core, types
         self.pos, self.heading = np.array([0.0, 0.0, 100.0]), 0.0
         self.costs_us: dict[str, list[float]] = collections.defaultdict(list)
+        self._evict: np.ndarray | None = None
 
     def step(
         self,
@@ -81,6 +84,7 @@ class _Flight:
         *,
         spin: bool = False,
         warm: bool = False,
+        evict: bool = False,
         log_row: bool = False,
     ) -> tuple[float, Any]:
         """Step ``k`` after ``sleep_s``: (its cost in us, the core's output)."""
@@ -94,6 +98,10 @@ class _Flight:
                 pass
         elif sleep_s > 0.0:
             time.sleep(sleep_s)
+        if evict:  # every cache level and the TLB refilled with other data, in a C loop
+            if self._evict is None:
+                self._evict = np.zeros(EVICT_BYTES, dtype=np.uint8)
+            self._evict += 1
         if warm:  # numpy's common paths touched first (array, arithmetic, indexing, matmul)
             a = self.pos + np.array([1.0, 2.0, 3.0])
             float((a[:2] * 2.0) @ a[:2])
@@ -153,15 +161,17 @@ def main(argv: list[str] | None = None) -> int:
         early, late = (statistics.median(flight.costs_us[p]) for p in ("first 10.8 s", "after"))
         print(f"    sleep {sleep_s * 1e3:5.1f} ms: {early:6.0f} / {late:6.0f}")
     if args.variants:
-        for label, spin, warm in (
-            ("spinning instead of sleeping", True, False),
-            ("after 5 numpy operations (untimed)", False, True),
+        ms = f"{args.sleep_s * 1e3:g} ms"
+        for label, sleep_s, spin, warm, evict in (
+            (f"{ms} spinning instead of sleeping", args.sleep_s, True, False, False),
+            (f"{ms} after 5 numpy operations (untimed)", args.sleep_s, False, True, False),
+            ("no sleep, 64 MiB written first (untimed)", 0.0, False, False, True),
         ):
             flight = _Flight(core_mod.CompanionCore(cfg), types)
             for k in range(n):
-                flight.step(k, args.sleep_s, spin=spin, warm=warm)
+                flight.step(k, sleep_s, spin=spin, warm=warm, evict=evict)
             early, late = (statistics.median(flight.costs_us[p]) for p in ("first 10.8 s", "after"))
-            print(f"    {args.sleep_s * 1e3:g} ms {label}: {early:6.0f} / {late:6.0f}")
+            print(f"    {label}: {early:6.0f} / {late:6.0f}")
     print(f"  what each part adds to a step after a {args.sleep_s * 1e3:g} ms sleep, p50 (us):")
     for part in PARTS:
         whole = _Flight(core_mod.CompanionCore(cfg), types)

@@ -16,6 +16,10 @@ target at 5 Hz, and measures
 
     .venv/bin/python bench/bench_daemon.py [--seconds 20] [--rate-hz 50] [--law time-optimal]
                                            [--target-model imm|ekf|cv] [--link udp|pty]
+                                           [--phases]
+
+``--phases``: where the daemon's CPU goes, each part of its loop and of the core's step in
+thread CPU time per step (``bench/phases/sitecustomize.py``; its wrappers add their own cost).
 
 ``--link pty``: a serial link (``link.autopilot: /dev/pts/N,921600``, a pseudo-terminal pair,
 raw) instead of UDP, as a companion computer wired to the autopilot's UART meets it.
@@ -223,6 +227,7 @@ def main(argv: list[str] | None = None) -> int:
         "--profile", default=None, help="run the daemon under cProfile, writing stats here"
     )
     ap.add_argument("--link", default="udp", choices=["udp", "pty"], help="the autopilot link")
+    ap.add_argument("--phases", action="store_true", help="print the daemon's CPU per step by part")
     ap.add_argument(
         "--fifo",
         action="store_true",
@@ -250,9 +255,16 @@ def main(argv: list[str] | None = None) -> int:
         prof = ["-m", "cProfile", "-o", str(Path(args.profile).resolve())] if args.profile else []
         fifo = ["chrt", "-f", "10"] if args.fifo else []
         cmd = [*fifo, sys.executable, *prof, "-m", "companion.app.cli", "run", "--config"]
+        env = dict(os.environ)
+        phases_path = tmp / "phases.txt"
+        if args.phases:
+            paths = [str(REPO / "bench" / "phases"), env.get("PYTHONPATH", "")]
+            env["PYTHONPATH"] = os.pathsep.join(p for p in paths if p)
+            env["COMPANION_PHASES_OUT"] = str(phases_path)
         proc = subprocess.Popen(
             [*cmd, str(tmp / "bench.yaml")],
             cwd=args.repo, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True,
+            env=env,
         )  # fmt: skip
     enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
     tenc = mav2.MAVLink(None, srcSystem=2, srcComponent=1)
@@ -417,6 +429,10 @@ def main(argv: list[str] | None = None) -> int:
         f"  streamed as the daemon asked: GLOBAL_POSITION_INT {args.rate_hz:g} Hz, "
         + ", ".join(f"{n} {hz:g} Hz" for n, hz in rates_hz.items())
     )
+    if args.phases:
+        text = phases_path.read_text() if phases_path.exists() else "(not written)\n"
+        print("  the daemon's CPU by part, whole run (--phases):")
+        print("".join(f"    {line}\n" for line in text.splitlines()), end="")
     print(f"  load average during the run: {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs)")
     print(f"  exit code {proc.returncode}; daemon log {err_path}")
     return 0
