@@ -18,7 +18,9 @@ step`` timed with ``time.thread_time_ns``:
 ``--variants``: the step after ``--sleep-s`` spent spinning (is it the idle vCPU's halt?),
 after five numpy operations done untimed between the sleep and the step (what numpy's own
 first touches add: a step that used no numpy would not pay them), and with no sleep but 64 MiB
-written first (our own hand evicting every cache level and the TLB: what that alone costs).
+written first (our own hand evicting every data cache level: what that alone costs; numpy
+puts the buffer on transparent huge pages, so the TLB is barely touched, and a write loop
+leaves the branch predictors alone).
 
 The track's first ~10.8 s (no forecast record: ``imm_forecast``'s mixture) are reported apart
 from the rest of bench_daemon's 5-25 s window.
@@ -42,7 +44,7 @@ import numpy as np
 WINDOW_S = (5.0, 25.0)
 RECORD_AGE_S = 10.8
 RATE_HZ, SPEED_M_S, TURN_MAX_RAD_S = 50.0, 20.0, 0.25
-EVICT_BYTES = 64 * 2**20  # several times any last-level cache here, 16,384 pages
+EVICT_BYTES = 64 * 2**20  # several times any last-level cache here
 PARTS = (
     ("estimator", "predict"),
     ("tracker", "step"),
@@ -98,7 +100,7 @@ class _Flight:
                 pass
         elif sleep_s > 0.0:
             time.sleep(sleep_s)
-        if evict:  # every cache level and the TLB refilled with other data, in a C loop
+        if evict:  # every data cache level refilled with other data, in a C loop
             if self._evict is None:
                 self._evict = np.zeros(EVICT_BYTES, dtype=np.uint8)
             self._evict += 1
@@ -143,7 +145,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--variants",
         action="store_true",
-        help="also the step after the sleep-s spent spinning, and after touching numpy first",
+        help="also the step after the sleep-s spent spinning, after touching numpy first, and "
+        "after 64 MiB written instead of the sleep",
     )
     args = ap.parse_args(argv)
     sys.path.insert(0, args.repo)

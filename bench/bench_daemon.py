@@ -410,6 +410,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"  CPU: {user_pct + sys_pct:.1f} % of one core per second of flight "
         f"(user {user_pct:.1f} %, system {sys_pct:.1f} %)"
+        + (", the --phases wrappers' cost included" if args.phases else "")
     )
     if len(late_ms):
         print(

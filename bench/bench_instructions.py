@@ -1,4 +1,4 @@
-"""Instructions per 50 Hz step of the core, counted by valgrind (prints figures, asserts nothing).
+"""Instructions per simulated 50 Hz step, counted by valgrind (prints figures, asserts nothing).
 
 bench_daemon.py's CPU figure moves 2-3x with the hour on a shared host: the daemon sleeps
 ~18 ms between steps, and what a step costs after that depends on what other tenants did to
@@ -9,13 +9,14 @@ compares trees in the code's own terms, a step's work, where bench_daemon cannot
 For each ``--repo`` the core flies bench_cold.py's scenario (bench_daemon's airframe, target
 and config) in-process under ``valgrind --tool=callgrind``, twice, for N1 and N2 steps; the
 difference of the two totals over N2 - N1 is the instructions of one step in that window (the
-start-up, identical in both, cancels). Windows: the track's young part (5-10.8 s: no forecast
+start-up, identical in both, cancels). A step is ``_Flight.step``: the harness's inputs,
+``on_autopilot_status``, ``on_vehicle``, every 10th step ``on_target`` (the estimator's update)
+and the core's step; not the link layer. Windows: the track's young part (5-10.8 s: no forecast
 record yet) and the steady part (15-25 s). The step is called as each tree's daemon calls it
 without a log directory (``log_row=False`` where the tree has it). ``PYTHONHASHSEED=0``, and
-``setarch -R`` (no address randomisation) where it exists: two runs of one count then differ by
-~0.1 %. Each tree is run once first, unmeasured, so that both counted runs load compiled
-bytecode (a fresh checkout's first run compiles it: ~2 x 10^7 instructions, which would come
-off the difference).
+``setarch -R`` (no address randomisation) where it exists; each tree is run once first,
+unmeasured, so that no counted run compiles bytecode. Two such measurements of one tree agreed
+within 0.6 % here.
 
     .venv/bin/python bench/bench_instructions.py [--repo PATH ...] [--valgrind valgrind]
 

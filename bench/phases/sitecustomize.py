@@ -3,9 +3,11 @@
 Put on the daemon's PYTHONPATH with ``COMPANION_PHASES_OUT`` set, Python imports it at start-up.
 When the daemon's loop starts (its ``gc.freeze()``), it wraps the loop's parts and the core's,
 and at exit writes each part's thread CPU time per step to ``COMPANION_PHASES_OUT``. Nested
-parts are indented under the part that calls them and are included in it. Each wrapper costs
-two ``thread_time`` calls (a system call each): the parts add up to more than the daemon's CPU
-without them. Wraps only what the tree has, so an older tree runs too.
+parts are indented under the part that calls them and are included in it. The figures are of
+the whole run, its warm-up and the young track included. Each wrapper costs two
+``thread_time`` calls (a system call each, ~0.7 us here), ~20 wrapped calls a step: the parts
+are upper bounds. Wraps only what the tree has, so an older tree runs too. It would hide
+another ``sitecustomize`` of the environment (this venv has none).
 """
 
 from __future__ import annotations
@@ -34,14 +36,15 @@ _PARTS = (
     ("companion.core", "CompanionCore", "on_target", "    core.on_target (estimator update)"),
     ("companion.app.daemon", "Daemon", "_step", "  step"),
     ("companion.core", "CompanionCore", "step", "    core.step"),
-    ("companion.estimation.estimator", "TargetEstimator", "predict", "      target forecast"),
-    ("companion.tracking", "Tracker", "step", "      tracker"),
+    ("companion.estimation.estimator", "TargetEstimator", "predict", "      target now (predict)"),
+    ("companion.tracking", "Tracker", "step", "      tracker (its forecasts ahead too)"),
     ("companion.radius", "RadiusPolicy", "update", "      radius and wind"),
     ("companion.envelope", "EnvelopeMonitor", "check", "      envelope"),
     ("companion.supervisor", "Supervisor", "step", "      supervisor"),
     ("companion.link.encode", "SetpointEncoder", "encode", "    encode"),
-    ("companion.link.connection", "MavConnection", "send", "    send (pack, write)"),
     ("companion.app.daemon", "Daemon", "_housekeeping", "  housekeeping"),
+    # called from the step (setpoints) and from housekeeping (heartbeats, stream requests)
+    ("companion.link.connection", "MavConnection", "send", "  send, wherever (pack, write)"),
 )
 
 
@@ -70,10 +73,14 @@ def _install() -> None:
 def _write() -> None:
     assert _OUT is not None
     steps = _calls["  step"]
+    if not steps:
+        with open(_OUT, "w", encoding="utf-8") as fh:
+            fh.write("no step was timed: this tree's loop has none of the parts wrapped here\n")
+        return
     lines = [f"steps {steps}, loop iterations {_calls['loop iteration']}"]
     for _, _, _, label in _PARTS:
         if _calls[label]:
-            per = 1e6 * _spent[label] / max(steps, 1)
+            per = 1e6 * _spent[label] / steps
             lines.append(f"{label:40s} {per:8.1f} us/step  ({_calls[label]} calls)")
     with open(_OUT, "w", encoding="utf-8") as fh:
         fh.write("\n".join(lines) + "\n")

@@ -4,9 +4,11 @@ hundreds of them.  Units r_min = 1, speed = 1; returns the shortest candidate as
 (length, ((sign, piece), (sign, piece), (sign, piece))).  The batch module is the reference; a
 test checks that both agree.
 
-The wrap of an angle, a candidate's total (``pieces_total``: 0.0 + the pieces, as ``sum`` adds
-them) and the best-so-far bookkeeping are written out inline: ~29 wraps and ~4 candidates per
-solve, a solve up to 8 times a step, and a Python call costs more than the arithmetic."""
+The wrap of an angle, a candidate's total and the best-so-far bookkeeping are written out
+inline: ~29 wraps and ~4 candidates per solve, a solve up to 8 times a step, and a Python call
+costs more than the arithmetic. A total is 0.0 + the pieces, left to right: what ``sum`` gave
+on CPython 3.11, bit for bit, and the same on every version (3.12's ``sum`` compensates its
+rounding, which could move a total by an ulp and tip a near-tie)."""
 
 from __future__ import annotations
 
@@ -25,10 +27,6 @@ _WRAP_MAX = TWO_PI - _SNAP
 
 Pieces = tuple[tuple[float, float], ...]
 Best = tuple[float, Pieces]
-
-
-def pieces_total(pieces: Pieces) -> float:
-    return sum(p for _, p in pieces)
 
 
 def shortest(x: float, y: float, theta: float, rho: float) -> Best:
