@@ -6,7 +6,9 @@ model's F comes as its four rows over that block, sparse ``(column, entry)`` pai
 closed forms of ``imm_models.transition`` (``cta``'s product of arcs is taken from it whole),
 and Q as its 4 x 4 block, in floats. A trade (docs/benchmarks.md, four target paths, seven
 models used): 1.2-1.3 x the numpy path's cost in a hot loop, 0.75-0.85 x as the daemon runs it,
-the first thing after an 18 ms sleep, where numpy's many small calls cost most.
+the first thing after an 18 ms sleep, where numpy's many small calls cost most. The forecast
+reads six entries of each block (``READ_ENTRIES``); ``block_covariance_read`` computes only
+those, the same floats: the young track's mixture in 0.45 x the time in a hot loop.
 """
 
 from __future__ import annotations
@@ -138,6 +140,32 @@ def block_forecast(model: ImmModel, x: Sequence[float], h_s: float) -> tuple[Mea
     if kind == "ca":
         return _ca(model, x, h_s)
     return _dense(model, x, h_s)
+
+
+# The (row, column) entries of the block a forecast reads: the position's ee, en, nn and the
+# velocity's ee, en, nn (never the position-velocity cross terms).
+READ_ENTRIES = ((0, 0), (0, 1), (1, 1), (2, 2), (2, 3), (3, 3))
+
+
+def block_covariance_read(
+    rows: Rows, p: Sequence[Sequence[float]], q: Block
+) -> tuple[float, float, float, float, float, float]:
+    """``block_covariance``'s ``READ_ENTRIES``, bit for bit, computing only those: each is
+    q[r][s] plus, over F's row s, f_sb (F P)[r][b], each (F P)[r][b] summed over F's row r from
+    0.0, in the orders ``block_covariance`` adds them. The cross terms, and the columns of F P no
+    read entry needs, are skipped: about half the products."""
+    out = []
+    for r, s in READ_ENTRIES:
+        row_r = rows[r]
+        acc_rs = q[r][s]
+        for b, fb in rows[s]:
+            fp_rb = 0.0
+            for a, fa in row_r:
+                fp_rb = fp_rb + fa * p[a][b]
+            acc_rs += fb * fp_rb
+        out.append(acc_rs)
+    ee, en, nn, vee, ven, vnn = out
+    return ee, en, nn, vee, ven, vnn
 
 
 def block_covariance(rows: Rows, p: Sequence[Sequence[float]], q: Block) -> Block:

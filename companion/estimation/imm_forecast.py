@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from companion.estimation.imm_blocks import block_covariance, block_forecast
+from companion.estimation.imm_blocks import block_covariance_read, block_forecast
 from companion.estimation.imm_models import DRIFT_MODEL, IE, IN, IVE, IVN, IW, mean_forecast
 from companion.estimation.imm_track import ImmTrack
 from companion.estimation.prediction import TargetPrediction, shrink
@@ -56,12 +56,11 @@ def _mixture_block(
 ) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     """The mixture's (ee, en, nn) position and velocity covariances ``h_s`` ahead: over the
     weights above 1e-4, sum_j |w_j| (P_j + d_j d_j^T) / sum_j |w_j|, each model's P_j its
-    forecast F P F^T + Q on the (e, n, ve, vn) block (``imm_blocks``) and d_j its mean's
-    offset from ``mean``, the mixed one."""
+    forecast F P F^T + Q on the (e, n, ve, vn) block (``imm_blocks``; only the entries read)
+    and d_j its mean's offset from ``mean``, the mixed one."""
     m = len(track.models)
     states = track.x_list()
-    acc = [[0.0] * 4 for _ in range(4)]
-    tot = 0.0
+    p_ee = p_en = p_nn = v_ee = v_en = v_nn = tot = 0.0
     for j, wj in enumerate(wts):
         if abs(wj) <= 1e-4:
             continue
@@ -74,15 +73,17 @@ def _mixture_block(
         else:
             fc, f_rows, q = block_forecast(track.models[j], states[j], h_s)
             p = track.p_list()[j]
-        pj = block_covariance(f_rows, p, q)
-        d = [fc[k] - mean[k] for k in range(4)]
+        ee, en, nn, vee, ven, vnn = block_covariance_read(f_rows, p, q)
+        de, dn, dve, dvn = fc[0] - mean[0], fc[1] - mean[1], fc[2] - mean[2], fc[3] - mean[3]
         aw = abs(wj)
-        for r in range(4):
-            for s in range(r, 4):
-                acc[r][s] += aw * (pj[r][s] + d[r] * d[s])
+        p_ee += aw * (ee + de * de)
+        p_en += aw * (en + de * dn)
+        p_nn += aw * (nn + dn * dn)
+        v_ee += aw * (vee + dve * dve)
+        v_en += aw * (ven + dve * dvn)
+        v_nn += aw * (vnn + dvn * dvn)
         tot += aw
-    ee, en, nn = acc[0][0] / tot, acc[0][1] / tot, acc[1][1] / tot
-    return (ee, en, nn), (acc[2][2] / tot, acc[2][3] / tot, acc[3][3] / tot)
+    return (p_ee / tot, p_en / tot, p_nn / tot), (v_ee / tot, v_en / tot, v_nn / tot)
 
 
 def _forecast_from_record(

@@ -10,7 +10,12 @@ import numpy as np
 import pytest
 
 from companion.estimation import TargetEstimator, imm_forecast
-from companion.estimation.imm_blocks import block_covariance, block_forecast
+from companion.estimation.imm_blocks import (
+    READ_ENTRIES,
+    block_covariance,
+    block_covariance_read,
+    block_forecast,
+)
 from companion.estimation.imm_models import (
     DEFAULT_MODELS,
     DIM,
@@ -81,6 +86,23 @@ def test_the_block_covariance_is_f_p_f_transposed_plus_q_on_the_block() -> None:
             want = (f @ p @ f.T + q)[:4, :4]
             got = np.array(block_covariance(rows, p.tolist(), qb))
             np.testing.assert_allclose(got, want, rtol=1e-11, atol=1e-11)
+
+
+def test_the_read_entries_are_the_full_blocks_bit_for_bit() -> None:
+    """What the forecast reads (ee, en, nn of position and velocity) is computed alone, in the
+    full block's order of sums: the same floats, not just close ones."""
+    rng = np.random.default_rng(11)
+    for model in MODELS:
+        for h in HORIZONS_S:
+            x = _random_state(model, rng)
+            a = rng.normal(size=(DIM, DIM))
+            p = (a @ a.T).tolist()
+            _, rows, qb = block_forecast(model, x.tolist(), h)
+            full = block_covariance(rows, p, qb)
+            read = block_covariance_read(rows, p, qb)
+            want = (full[0][0], full[0][1], full[1][1], full[2][2], full[2][3], full[3][3])
+            assert read == want
+    assert READ_ENTRIES == ((0, 0), (0, 1), (1, 1), (2, 2), (2, 3), (3, 3))
 
 
 def _dense_mixture(track: ImmTrack, h_s: float, wl: list[float]) -> tuple[np.ndarray, np.ndarray]:
