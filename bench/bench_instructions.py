@@ -15,8 +15,8 @@ and the core's step; not the link layer. Windows: the track's young part (5-10.8
 record yet) and the steady part (15-25 s). The step is called as each tree's daemon calls it
 without a log directory (``log_row=False`` where the tree has it). ``PYTHONHASHSEED=0``, and
 ``setarch -R`` (no address randomisation) where it exists; each tree is run once first,
-unmeasured, so that no counted run compiles bytecode. Two such measurements of one tree agreed
-within 0.6 % here.
+unmeasured, so that no counted run compiles bytecode. Counts still vary a little: one step code
+measured in different runs and from different checkout paths gave a 5 % spread here.
 
     .venv/bin/python bench/bench_instructions.py [--repo PATH ...] [--valgrind valgrind]
 
