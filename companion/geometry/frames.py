@@ -47,6 +47,21 @@ def yaw_ned_to_heading(yaw_ned_rad: float) -> float:
     return wrap_pi(math.pi / 2.0 - finite("yaw_ned_rad", yaw_ned_rad))
 
 
+def heading_rate_from_body_rates(
+    roll_rad: float, pitch_rad: float, pitch_rate_frd_rad_s: float, yaw_rate_frd_rad_s: float
+) -> float:
+    """Heading rate (rad/s, theta CCW from East) from FRD body rates: minus the ZYX Euler yaw
+    rate psi' = (q sin(phi) + r cos(phi)) / cos(theta). MAVLink ATTITUDE's rates are body rates
+    (ArduPilot ``GCS_MAVLINK::send_attitude``: ``ahrs.get_gyro()``; PX4
+    ``MavlinkStreamAttitude``: vehicle_angular_velocity). 0 at a vertical pitch (|cos| < 1e-3),
+    where the yaw is undefined."""
+    cp = math.cos(pitch_rad)
+    if abs(cp) < 1e-3:
+        return 0.0
+    sr, cr = math.sin(roll_rad), math.cos(roll_rad)
+    return -(pitch_rate_frd_rad_s * sr + yaw_rate_frd_rad_s * cr) / cp
+
+
 def heading_to_yaw_ned(heading_rad: float) -> float:
     """Heading theta from East, CCW (rad) -> yaw clockwise from North, in (-pi, pi]."""
     return wrap_pi(math.pi / 2.0 - finite("heading_rad", heading_rad))

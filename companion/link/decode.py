@@ -25,8 +25,11 @@ import numpy as np
 from companion.core_types import AutopilotStatus, TargetSample, VehicleSample
 from companion.geometry.frames import (
     euler_ned_to_body_to_enu,
+    heading_rate_from_body_rates,
     ned_to_enu,
     quat_ned_frd_to_body_to_enu,
+    quat_to_euler_ned,
+    wrap_pi,
     yaw_ned_to_heading,
 )
 from companion.geometry.geodesy import LocalFrame
@@ -125,6 +128,7 @@ class LinkDecoder:
         self._yaw_ned_rad: float | None = None
         self._body_to_enu: np.ndarray | None = None
         self._attitude_t_s = -math.inf
+        self._heading_rate_rad_s = 0.0  # the latest attitude's, from its body rates
         self._airspeed_m_s: float | None = None
         self.last_vehicle: VehicleSample | None = None
         self.last_time_boot_ms = 0
@@ -212,22 +216,30 @@ class LinkDecoder:
         return [LinkEvent("home", sysid, compid, self.home)]
 
     def _attitude_euler(self, msg: Any) -> None:
-        if not _finite(msg.roll, msg.pitch, msg.yaw):
+        if not _finite(msg.roll, msg.pitch, msg.yaw, msg.pitchspeed, msg.yawspeed):
             self.rejected["nonfinite_attitude"] += 1
             return
         self._body_to_enu = euler_ned_to_body_to_enu(msg.roll, msg.pitch, msg.yaw)
         self._yaw_ned_rad = float(msg.yaw)
+        self._heading_rate_rad_s = heading_rate_from_body_rates(
+            msg.roll, msg.pitch, msg.pitchspeed, msg.yawspeed
+        )
         self._attitude_t_s = self.clock.vehicle_time(msg.time_boot_ms)
 
     def _attitude_quaternion(self, msg: Any) -> None:
         q = (msg.q1, msg.q2, msg.q3, msg.q4)
-        if not _finite(*q) or math.sqrt(sum(c * c for c in q)) < 1e-6:
+        rates_ok = _finite(msg.pitchspeed, msg.yawspeed)
+        if not _finite(*q) or not rates_ok or math.sqrt(sum(c * c for c in q)) < 1e-6:
             self.rejected["nonfinite_attitude_quaternion"] += 1
             return
         r = quat_ned_frd_to_body_to_enu(q)
         self._body_to_enu = r
         # The FLU x axis in ENU gives the nose's heading directly.
         self._yaw_ned_rad = math.atan2(float(r[0, 0]), float(r[1, 0]))
+        roll, pitch, _yaw = quat_to_euler_ned(q)
+        self._heading_rate_rad_s = heading_rate_from_body_rates(
+            roll, pitch, msg.pitchspeed, msg.yawspeed
+        )
         self._attitude_t_s = self.clock.vehicle_time(msg.time_boot_ms)
 
     def _vehicle_position(self, msg: Any) -> list[Decoded]:
@@ -248,9 +260,18 @@ class LinkDecoder:
         pos = self.frame.to_enu(lat, lon, alt)
         # ned_to_enu without its checks: the fields were found finite above (50 Hz)
         vel = np.array([vel_ned[1], vel_ned[0], -vel_ned[2]])
-        fresh_att = t_s - self._attitude_t_s <= _ATTITUDE_MAX_AGE_S
+        age_att = t_s - self._attitude_t_s
+        fresh_att = abs(age_att) <= _ATTITUDE_MAX_AGE_S
+        body_to_enu = self._body_to_enu if fresh_att else None
         if fresh_att and self._yaw_ned_rad is not None:
-            heading = yaw_ned_to_heading(self._yaw_ned_rad)
+            # The attitude and the position are separate streams, each on its own schedule (in
+            # the stub too): carried on its body rates to the position's instant, or a turn at
+            # u would shift the turning centre by r u age (2 m at 0.25 rad/s, 0.1 s, 80 m).
+            turned = self._heading_rate_rad_s * age_att
+            heading = wrap_pi(yaw_ned_to_heading(self._yaw_ned_rad) + turned)
+            if body_to_enu is not None and turned != 0.0:
+                c, sn = math.cos(turned), math.sin(turned)
+                body_to_enu = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]]) @ body_to_enu
         elif msg.hdg != _UINT16_MAX:
             heading = yaw_ned_to_heading(math.radians(msg.hdg * 0.01))
         else:
@@ -264,7 +285,7 @@ class LinkDecoder:
             vel_enu_m_s=vel,
             heading_rad=heading,
             airspeed_m_s=airspeed,
-            body_to_enu=self._body_to_enu if fresh_att else None,
+            body_to_enu=body_to_enu,
         )
         self.last_vehicle = sample
         return [sample]

@@ -99,6 +99,19 @@ class RunResult:
         return [m for _, s, m in self.tlog if not s and (mtype is None or m.get_type() == mtype)]
 
 
+def believed_heading_error_rad(res: RunResult) -> np.ndarray:
+    """The daemon's heading at each TRACKING step (steps.csv) minus the true one then (the
+    truth's heading interpolated, unwrapped), in rad."""
+    with (res.dir / "logs" / "steps.csv").open(newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["state"] == "TRACKING"]
+    t = np.array([float(r["t_s"]) for r in rows])
+    believed = np.array([float(r["veh_heading_rad"]) for r in rows])
+    tr = res.truth
+    inside = (t >= tr.t_s[0]) & (t <= tr.t_s[-1])
+    true = np.interp(t[inside], tr.t_s, np.unwrap(tr["heading_rad"]))
+    return np.remainder(believed[inside] - true + math.pi, 2.0 * math.pi) - math.pi
+
+
 def read_tlog(path: Path, our_compid: int = 191) -> list[tuple[float, bool, Any]]:
     """Every record of the daemon's tlog: (unix time s, sent by the daemon, message)."""
     from pymavlink import mavutil

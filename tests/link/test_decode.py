@@ -9,6 +9,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from companion.core_types import AutopilotStatus, TargetSample, VehicleSample
+from companion.geometry import frames as F
 from companion.geometry.geodesy import LocalFrame
 from companion.link.clock import VehicleClock
 from companion.link.decode import LinkDecoder, LinkEvent
@@ -83,6 +84,46 @@ def test_vehicle_position_units_and_frames() -> None:
     assert s.airspeed_m_s == pytest.approx(21.5)
     assert s.t_s == pytest.approx(1.0)
     assert s.body_to_enu is not None and s.body_to_enu[2, 1] == pytest.approx(math.sin(0.2))
+
+
+@pytest.mark.parametrize("quaternion", [False, True])
+@pytest.mark.parametrize("gpi_ms", [1100, 1000, 930])
+def test_heading_is_carried_to_the_positions_instant(quaternion: bool, gpi_ms: int) -> None:
+    # ATTITUDE and GLOBAL_POSITION_INT are separate streams: an attitude 100 ms older than the
+    # position turned the stub's turning centre 2 m (CI, 2026-12-25). Banked right, turning
+    # right (FRD yaw rate > 0): the heading (CCW) falls at (q sin phi + r cos phi) / cos theta.
+    roll, pitch, yaw, q, r = 0.4, 0.05, 0.3, 0.02, 0.25
+    d = make_decoder()
+    if quaternion:
+        att = mav2.MAVLink_attitude_quaternion_message(
+            1000, *F.euler_ned_to_quat(roll, pitch, yaw), 0.0, q, r, [0.0] * 4
+        )
+    else:
+        att = mav2.MAVLink_attitude_message(1000, roll, pitch, yaw, 0.0, q, r)
+    d.handle(wire(att), 0.0)
+    (s,) = d.handle(wire(gpi((0, 0, 100), (20, 0, 0), gpi_ms)), 0.0)
+    assert isinstance(s, VehicleSample) and s.body_to_enu is not None
+    rate = -(q * math.sin(roll) + r * math.cos(roll)) / math.cos(pitch)
+    want = math.pi / 2 - yaw + rate * (gpi_ms - 1000) * 1e-3
+    assert s.heading_rad == pytest.approx(want, abs=1e-6)
+    # the attitude turns with it, about the vertical: its nose keeps the heading, its bank
+    nose = s.body_to_enu[:, 0]
+    assert math.atan2(nose[1], nose[0]) == pytest.approx(want, abs=1e-6)
+    assert s.body_to_enu[2, 1] == pytest.approx(math.sin(roll) * math.cos(pitch), abs=1e-6)
+
+
+def test_attitude_with_nonfinite_rates_rejected_and_counted() -> None:
+    d = make_decoder()
+    d.handle(wire(mav2.MAVLink_attitude_message(1000, 0.2, 0.0, 0.0, 0.0, 0.0, math.nan)), 0.0)
+    bad_q = mav2.MAVLink_attitude_quaternion_message(
+        1000, 1.0, 0.0, 0.0, 0.0, 0.0, math.inf, 0.0, [0.0] * 4
+    )
+    d.handle(wire(bad_q), 0.0)
+    assert d.rejected["nonfinite_attitude"] == 1
+    assert d.rejected["nonfinite_attitude_quaternion"] == 1
+    (s,) = d.handle(wire(gpi((0, 0, 100), (0, 20, 0), 1000)), 0.0)
+    assert isinstance(s, VehicleSample) and s.body_to_enu is None  # GPI's hdg, east
+    assert s.heading_rad == pytest.approx(0.0, abs=1e-12)
 
 
 def test_heading_falls_back_to_gpi_hdg_without_attitude() -> None:

@@ -45,6 +45,27 @@ def test_body_rates_flu_frd() -> None:
     assert np.allclose(F.frd_to_flu(F.flu_to_frd(w)), w)
 
 
+def test_heading_rate_is_the_euler_yaw_rate_of_the_body_rates() -> None:
+    # An attitude moving along random Euler angle rates: its body rates (R^T dR/dt, central
+    # differences) through the closed form give minus the yaw angle's own rate.
+    h = 1e-6
+    for _ in range(200):
+        a0 = RNG.uniform([-1.2, -1.3, -3.0], [1.2, 1.3, 3.0])
+        rates = RNG.normal(size=3)
+
+        def at(t: float, a0: np.ndarray = a0, rates: np.ndarray = rates) -> np.ndarray:
+            roll, pitch, yaw = a0 + rates * t
+            return F.quat_to_matrix(F.euler_ned_to_quat(roll, pitch, yaw))
+
+        omega = at(0.0).T @ (at(h) - at(-h)) / (2.0 * h)  # skew: [[0,-r,q],[r,0,-p],[-q,p,0]]
+        q, r = omega[0, 2], omega[1, 0]
+        got = F.heading_rate_from_body_rates(a0[0], a0[1], q, r)
+        assert got == pytest.approx(-rates[2], abs=1e-6 / math.cos(a0[1]))
+    # a coordinated level turn to the right: yaw rate r, heading falls at r
+    assert F.heading_rate_from_body_rates(0.0, 0.0, 0.0, 0.25) == -0.25
+    assert F.heading_rate_from_body_rates(0.3, math.pi / 2, 1.0, 1.0) == 0.0  # yaw undefined
+
+
 def _random_quat() -> np.ndarray:
     q = RNG.normal(size=4)
     q /= np.linalg.norm(q)
