@@ -9,7 +9,9 @@
   sender gives them;
 - vehicle faults in time windows (:class:`VehicleFaults`): a reversed or stuck roll, a thrust
   loss, another turn efficiency (the airframe, :class:`sitl_stub.vehicles.HaleVehicle`), an
-  autopilot that ignores the companion's setpoints, or sends nothing but HEARTBEAT.
+  autopilot that ignores the companion's setpoints, or sends nothing but HEARTBEAT, or whose
+  attitude setpoint is NaN (ATTITUDE_TARGET's q NaN, the bank held: PX4 v1.16 SITL's OFFBOARD
+  entry, 2026-12-25).
 
 Deterministic: the draws come from the runner's seeded Generator, one pair per frame.
 """
@@ -20,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from sitl_stub.mav import MAV
 from sitl_stub.scenario import FaultSpec, ModeChange, Reboot, VehicleFault
 
 # What "ignore_setpoints" drops: every way a companion steers (docs/design.md).
@@ -123,12 +126,26 @@ class VehicleFaults:
         return kept
 
     def outgoing(self, t_s: float, msgs: list[Any]) -> list[Any]:
-        """The messages that leave: HEARTBEAT alone while ``telemetry_stop``."""
-        if not self._faults or "telemetry_stop" not in self.active(t_s):
+        """The messages that leave: HEARTBEAT alone while ``telemetry_stop``; ATTITUDE_TARGET
+        with a NaN q while ``attitude_setpoint_nan`` (PX4 sends q_d as it is)."""
+        if not self._faults:
+            return msgs
+        active = self.active(t_s)
+        if "attitude_setpoint_nan" in active:
+            msgs = [_nan_q(m) if m.get_type() == "ATTITUDE_TARGET" else m for m in msgs]
+        if "telemetry_stop" not in active:
             return msgs
         kept = [m for m in msgs if m.get_type() == "HEARTBEAT"]
         self.dropped_telemetry += len(msgs) - len(kept)
         return kept
+
+
+def _nan_q(msg: Any) -> Any:
+    nan = float("nan")
+    return MAV.MAVLink_attitude_target_message(
+        msg.time_boot_ms, msg.type_mask, [nan] * 4, msg.body_roll_rate, msg.body_pitch_rate,
+        msg.body_yaw_rate, msg.thrust,
+    )  # fmt: skip
 
 
 def _is_setpoint(msg: Any) -> bool:

@@ -86,9 +86,14 @@ VEHICLE_FAULT_KINDS = (
     "thrust_loss",  # hale: full throttle gives `value` of its power (0: engine out)
     "turn_efficiency",  # hale: the airframe turns at `value` g tan(bank) / V
     "ignore_setpoints",  # the autopilot drops every companion setpoint, silently
+    # hale: the attitude setpoint is NaN (PX4 v1.16's OFFBOARD entry lock-up): the bank stays
+    # where it was, ATTITUDE_TARGET's q is NaN
+    "attitude_setpoint_nan",
     "telemetry_stop",  # the autopilot sends only HEARTBEAT
 )
-HALE_ONLY_FAULTS = frozenset({"roll_reversed", "roll_stuck", "thrust_loss", "turn_efficiency"})
+HALE_ONLY_FAULTS = frozenset(
+    {"roll_reversed", "roll_stuck", "thrust_loss", "turn_efficiency", "attitude_setpoint_nan"}
+)
 
 
 class VehicleFault(NamedTuple):

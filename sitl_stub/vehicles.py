@@ -256,11 +256,14 @@ class HaleVehicle:
         """Airframe faults in force (scenario ``faults.vehicle_faults``): ``roll_reversed`` (the
         bank flown is minus the demand), ``roll_stuck`` (the bank stays at ``value`` rad, or
         where it was when the fault began if NaN), ``thrust_loss`` (full throttle gives
-        ``value`` of its power), ``turn_efficiency`` (it turns at ``value`` g tan(bank) / V)."""
-        if "roll_stuck" in faults and self._stuck_bank is None:
-            stuck = faults["roll_stuck"]
+        ``value`` of its power), ``turn_efficiency`` (it turns at ``value`` g tan(bank) / V),
+        ``attitude_setpoint_nan`` (the attitude loop has no setpoint: the bank stays where it
+        was, as real PX4's kept its HOLD bank)."""
+        stuck_now = "roll_stuck" in faults or "attitude_setpoint_nan" in faults
+        if stuck_now and self._stuck_bank is None:
+            stuck = faults.get("roll_stuck", math.nan)
             self._stuck_bank = self._bank if math.isnan(stuck) else stuck
-        elif "roll_stuck" not in faults:
+        elif not stuck_now:
             self._stuck_bank = None
         self._eff = faults.get("turn_efficiency", self.spec.turn_efficiency)
         self._faults = faults
