@@ -20,6 +20,7 @@ from typing import TypeVar
 
 from companion.config import Config
 from companion.core_types import (
+    AttitudeTargetEcho,
     AutopilotStatus,
     CoreOutput,
     LoiterSetpoint,
@@ -103,6 +104,7 @@ class CompanionCore:
         self._prev_state = SupervisionState.DISENGAGED
         self._vehicle: VehicleSample | None = None
         self._status: AutopilotStatus | None = None
+        self._attitude_target: AttitudeTargetEcho | None = None
         self._link_up = True
         self._altitude_m: float | None = None  # 2D circle altitude latched at engagement
         self._hold_centre: Vec3 | None = None
@@ -136,6 +138,10 @@ class CompanionCore:
         """``_predict(t_s)``'s position and velocity (``estimator.predict_mean``: bit-equal,
         without the covariance), remembered the same way (callers copy)."""
         return _remembered(self._means, self._means_prev, t_s, self.estimator.predict_mean)
+
+    def on_attitude_target(self, s: AttitudeTargetEcho) -> None:
+        """The autopilot's report of its own attitude setpoint (the envelope's setpoint check)."""
+        self._attitude_target = s
 
     def on_autopilot_status(self, s: AutopilotStatus) -> None:
         self._status = s
@@ -186,7 +192,7 @@ class CompanionCore:
         veh = self._vehicle
         trip = None
         if self.supervisor.state in ENGAGED:
-            trip = self.envelope.check(t, veh, self._heartbeats_since_sample)
+            trip = self.envelope.check(t, veh, self._heartbeats_since_sample, self._attitude_target)
         decision = self.supervisor.step(self._inputs(t, pred, trip))
         if decision.state is SupervisionState.TRIPPED and trip is not None:
             self.last_trip = trip

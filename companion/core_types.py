@@ -30,6 +30,16 @@ class VehicleSample:
 
 
 @dataclass(frozen=True)
+class AttitudeTargetEcho:
+    """The autopilot's own attitude setpoint as it reports it (ATTITUDE_TARGET): is its
+    quaternion finite? ``t_s``: the arrival, in vehicle time (the message's stamp is the
+    setpoint's, frozen while none is published: PX4 streams/ATTITUDE_TARGET.hpp)."""
+
+    t_s: float
+    q_finite: bool
+
+
+@dataclass(frozen=True)
 class TargetSample:
     """One target report (GLOBAL_POSITION_INT from the target's sysid, or FOLLOW_TARGET).
 

@@ -14,6 +14,11 @@ Checks, first trip wins (keys: ``envelope.*``, docs/config.md; tuning: docs/oper
 
 - telemetry: no vehicle sample for ``stale_telemetry_s`` while :data:`STALE_HEARTBEATS`
   heartbeats arrived since the last one (samples stopped, the link did not);
+- setpoint: the autopilot reports its own attitude setpoint non-finite (ATTITUDE_TARGET's q,
+  received within ``stale_telemetry_s``): its attitude loop flies no command at all. PX4
+  v1.16 locked q_d at NaN on entering OFFBOARD in one flight of four (a zero-velocity path
+  normalised from its stale HOLD triplet poisons TECS's pitch integrator, TECS.cpp); the bank
+  of HOLD was kept and the turn check needed 6.6 s;
 - height: outside [min(h_engaged, h_cmd) - band, max(h_engaged, h_cmd) + band], h_cmd the
   circle's (or the hold's) height; h_engaged is forgotten once within the band of h_cmd;
 - airspeed: outside [floor, ceiling] for ``airspeed_time_s``; until the airspeed has once been
@@ -44,7 +49,7 @@ from collections import deque
 from dataclasses import dataclass
 
 from companion.config import SYNTHESIS_LAWS, EnvelopeConfig, VehicleConfig
-from companion.core_types import VehicleSample
+from companion.core_types import AttitudeTargetEcho, VehicleSample
 
 # Heartbeats counted since the last vehicle sample before stale telemetry is believed: one can
 # be in flight with the last sample when a link drops; two span a heartbeat period (1 Hz).
@@ -66,7 +71,7 @@ PREFIX = "envelope: "
 class Trip:
     """Why the monitor tripped: the check's name, the STATUSTEXT (<= 50 chars), the time."""
 
-    check: str  # telemetry / height / airspeed / response / progress / orbit
+    check: str  # telemetry / setpoint / height / airspeed / response / progress / orbit
     text: str
     t_s: float
 
@@ -184,9 +189,14 @@ class EnvelopeMonitor:
     # -- the checks ------------------------------------------------------------------------------
 
     def check(
-        self, t_s: float, vehicle: VehicleSample | None, heartbeats_since_sample: int
+        self,
+        t_s: float,
+        vehicle: VehicleSample | None,
+        heartbeats_since_sample: int,
+        attitude_target: AttitudeTargetEcho | None = None,
     ) -> Trip | None:
-        """Judge the step at ``t_s``; a :class:`Trip` or None. Disabled: always None."""
+        """Judge the step at ``t_s``; a :class:`Trip` or None. Disabled: always None.
+        ``attitude_target``: the autopilot's latest report of its own attitude setpoint."""
         if not self.cfg.enabled or vehicle is None:
             return None
         dt = 0.0 if self._last_t_s is None else max(0.0, t_s - self._last_t_s)
@@ -196,6 +206,12 @@ class EnvelopeMonitor:
             if heartbeats_since_sample >= STALE_HEARTBEATS:
                 return self._trip("telemetry", f"no vehicle state for {age:.1f} s", t_s)
             return None
+        if (
+            attitude_target is not None
+            and not attitude_target.q_finite
+            and t_s - attitude_target.t_s <= self.cfg.stale_telemetry_s
+        ):
+            return self._trip("setpoint", "autopilot attitude setpoint NaN", t_s)
         new_sample = self._last_sample_t_s is None or vehicle.t_s > self._last_sample_t_s
         if new_sample:
             self._last_sample_t_s = vehicle.t_s

@@ -29,6 +29,7 @@ from typing import Any, Protocol
 from companion.app.steplog import StepLog
 from companion.config import Config
 from companion.core_types import (
+    AttitudeTargetEcho,
     AutopilotStatus,
     CoreOutput,
     SupervisionState,
@@ -78,6 +79,7 @@ class Core(Protocol):
     def on_vehicle(self, s: VehicleSample) -> None: ...
     def on_target(self, s: TargetSample) -> None: ...
     def on_autopilot_status(self, s: AutopilotStatus) -> None: ...
+    def on_attitude_target(self, s: AttitudeTargetEcho) -> None: ...
     def on_link(self, connected: bool, t_s: float) -> None: ...
     def step(self, t_s: float, *, log_row: bool = True) -> CoreOutput: ...
 
@@ -402,6 +404,8 @@ class Daemon:
                 self._last_vehicle_mono = mono
             elif isinstance(ev, TargetSample):
                 self.core.on_target(ev)
+            elif isinstance(ev, AttitudeTargetEcho):
+                self.core.on_attitude_target(ev)
             elif isinstance(ev, AutopilotStatus):
                 if ev.mode != self._mode:
                     _log.info("autopilot mode %s (armed=%s)", ev.mode, ev.armed)

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.core_types import AutopilotStatus, TargetSample, VehicleSample
+from companion.core_types import AttitudeTargetEcho, AutopilotStatus, TargetSample, VehicleSample
 from companion.geometry.frames import (
     euler_ned_to_body_to_enu,
     heading_rate_from_body_rates,
@@ -73,7 +73,13 @@ CLOCK_SOURCES = frozenset(
 )
 # What a message of these types says would change a belief (vehicle state, clock, mode, home,
 # target) if its ids were believed: from any other ids each one is counted as foreign_<type>.
-BELIEF_TYPES = CLOCK_SOURCES | {"HEARTBEAT", "VFR_HUD", "HOME_POSITION", "FOLLOW_TARGET"}
+BELIEF_TYPES = CLOCK_SOURCES | {
+    "HEARTBEAT",
+    "VFR_HUD",
+    "HOME_POSITION",
+    "FOLLOW_TARGET",
+    "ATTITUDE_TARGET",
+}
 # Every type ``handle`` reads (the belief types are also counted from foreign ids): on UDP no
 # other is decoded (link/prefilter.py).
 READ_TYPES = BELIEF_TYPES
@@ -89,7 +95,7 @@ class LinkEvent:
     detail: Any = None
 
 
-Decoded = VehicleSample | TargetSample | AutopilotStatus | LinkEvent
+Decoded = VehicleSample | TargetSample | AutopilotStatus | AttitudeTargetEcho | LinkEvent
 
 
 def _finite(*values: float) -> bool:
@@ -178,6 +184,12 @@ class LinkDecoder:
                 self._airspeed_m_s = float(msg.airspeed)
         elif mtype == "HOME_POSITION":
             events.extend(self._home(msg, sysid, compid))
+        elif mtype == "ATTITUDE_TARGET" and self.clock.started:
+            # PX4 v1.16 can lock its attitude setpoint at NaN on entering OFFBOARD (TECS's pitch
+            # integrator, docs/design.md "The autopilot's own attitude setpoint"): it is sent
+            # as it is (streams/ATTITUDE_TARGET.hpp, 10 Hz on the onboard link).
+            q_finite = _finite(*msg.q)
+            events.append(AttitudeTargetEcho(self.clock.now(mono_s), q_finite))
         return events
 
     # -- autopilot ------------------------------------------------------------------------

@@ -12,6 +12,7 @@ import pytest
 from companion.config import ConfigError, config_warnings, parse_config
 from companion.core import CompanionCore
 from companion.core_types import (
+    AttitudeTargetEcho,
     AutopilotStatus,
     RateSetpoint,
     SupervisionState,
@@ -335,6 +336,18 @@ def test_stale_telemetry_needs_heartbeats_after_the_last_sample() -> None:
     assert trip.text == "envelope: no vehicle state for 1.2 s"
 
 
+def test_setpoint_trips_on_a_fresh_nonfinite_attitude_setpoint_only() -> None:
+    m = monitor(stale_telemetry_s=1.0)
+    s = sample(0.0)
+    assert m.check(0.0, s, 0, AttitudeTargetEcho(0.0, True)) is None
+    assert m.check(0.1, s, 0, None) is None  # none reported (ArduPlane does not stream it)
+    assert m.check(1.2, sample(1.2), 0, AttitudeTargetEcho(0.1, False)) is None  # 1.1 s old
+    trip = m.check(1.3, sample(1.3), 0, AttitudeTargetEcho(1.25, False))
+    assert trip is not None and trip.check == "setpoint"
+    assert trip.text == "envelope: autopilot attitude setpoint NaN"
+    assert monitor(enabled=False).check(0.0, s, 0, AttitudeTargetEcho(0.0, False)) is None
+
+
 def test_disabled_never_trips_and_reset_forgets() -> None:
     assert fly(monitor(enabled=False), 30.0, cmd=U_MAX, turn=-U_MAX, airspeed=5.0) is None
     m = monitor(progress_margin_s=20.0)
@@ -379,6 +392,16 @@ def _step(core: CompanionCore, t: float, *, mode: str = "GUIDED", h: float = 100
     )
     core.on_target(TargetSample(t, np.zeros(3), np.zeros(3)))
     return core.step(t)
+
+
+def test_core_trips_on_the_autopilots_nan_attitude_setpoint() -> None:
+    core = CompanionCore(parse_config({"vehicle": {"airspeed_m_s": V, "r_min_m": R_MIN}}))
+    core.on_attitude_target(AttitudeTargetEcho(0.0, True))
+    assert _step(core, 0.0).state is SupervisionState.TRACKING
+    core.on_attitude_target(AttitudeTargetEcho(0.05, False))
+    out = _step(core, 0.1)
+    assert out.state is SupervisionState.TRIPPED and out.setpoint is None
+    assert [t.text for t in out.status_texts] == ["envelope: autopilot attitude setpoint NaN"]
 
 
 def test_core_trip_stops_at_once_says_why_and_latches_until_reentry() -> None:

@@ -60,6 +60,11 @@ AP_BLOCKS = (
     Block("thrust loss", 194.0, 210.0, "airspeed", 15.0),
 )
 PX4_BLOCKS = (Block("roll stuck level", 70.0, 88.0, "turn", 7.5),)
+# The setpoint check: the next ATTITUDE_TARGET (10 Hz) once engaged (the HEARTBEAT's OFFBOARD,
+# 1 Hz, then the engaging step).
+PX4_NAN_BLOCKS = (
+    Block("attitude setpoint NaN from OFFBOARD on", 30.0, 40.0, "autopilot attitude setpoint", 1.5),
+)
 # After capture: a reversed roll turns the aircraft out (response, 6.7 s measured; when the
 # plan's command chatters, progress from leaving 0.5 R: 14 s). Eight runs of 2026-12-24: the
 # response 9.8-13.6 s, progress 15.0-16.0 s (one over the 16 s this block allowed then).
@@ -162,6 +167,11 @@ def test_ardupilot_envelope_trips_in_each_fault(tmp_path: Path) -> None:
 
 def test_px4_envelope_trips_in_each_fault(tmp_path: Path) -> None:
     _fly_blocks(tmp_path, "px4_envelope_faults.yaml", "px4_hale_path.yaml", PX4_BLOCKS, OFFBOARD)
+
+
+def test_px4_envelope_trips_on_a_nan_attitude_setpoint(tmp_path: Path) -> None:
+    _fly_blocks(tmp_path, "px4_envelope_nan_setpoint.yaml", "px4_hale_path.yaml", PX4_NAN_BLOCKS,
+                OFFBOARD)  # fmt: skip
 
 
 def test_ardupilot_envelope_orbit_and_height_trip(tmp_path: Path) -> None:

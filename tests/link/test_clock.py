@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from companion.core_types import TargetSample, VehicleSample
+from companion.core_types import AttitudeTargetEcho, TargetSample, VehicleSample
 from companion.geometry.geodesy import LocalFrame
 from companion.link.clock import Stamp, VehicleClock
 from companion.link.decode import CLOCK_SOURCES, LinkDecoder, LinkEvent
@@ -96,7 +96,9 @@ def test_setpoint_echoes_and_unlisted_messages_never_touch_the_clock() -> None:
     ]
     for i in range(300):  # 3 types of echo, all agreeing with each other: still ignored
         for msg in junk:
-            assert d.handle(msg, 10.0 + 0.001 * i) == []
+            # ATTITUDE_TARGET is read for its q alone (the envelope's setpoint check)
+            events = d.handle(msg, 10.0 + 0.001 * i)
+            assert all(isinstance(e, AttitudeTargetEcho) for e in events)
     assert not d.clock.candidate_pending
     assert d.clock.now(10.3) == pytest.approx(before + 0.3)
     assert d.last_time_boot_ms == 60_104

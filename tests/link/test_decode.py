@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from companion.core_types import AutopilotStatus, TargetSample, VehicleSample
+from companion.core_types import AttitudeTargetEcho, AutopilotStatus, TargetSample, VehicleSample
 from companion.geometry import frames as F
 from companion.geometry.geodesy import LocalFrame
 from companion.link.clock import VehicleClock
@@ -110,6 +110,22 @@ def test_heading_is_carried_to_the_positions_instant(quaternion: bool, gpi_ms: i
     nose = s.body_to_enu[:, 0]
     assert math.atan2(nose[1], nose[0]) == pytest.approx(want, abs=1e-6)
     assert s.body_to_enu[2, 1] == pytest.approx(math.sin(roll) * math.cos(pitch), abs=1e-6)
+
+
+def test_attitude_target_echo_says_whether_the_autopilots_q_is_finite() -> None:
+    def att_target(q: list[float], t_ms: int = 5000) -> object:
+        return mav2.MAVLink_attitude_target_message(t_ms, 0, q, 0.0, 0.0, 0.0, 0.5)
+
+    d = make_decoder(profile="px4", style="path")
+    assert d.handle(wire(att_target([1.0, 0.0, 0.0, 0.0])), 0.0) == []  # no vehicle time yet
+    d.handle(wire(gpi((0, 0, 100), (0, 20, 0), 1000)), 0.0)
+    # the arrival in vehicle time, not the stamp (PX4's: the setpoint's, maybe frozen)
+    (e,) = d.handle(wire(att_target([1.0, 0.0, 0.0, 0.0], t_ms=200)), 0.5)
+    assert e == AttitudeTargetEcho(1.5, True)
+    (e,) = d.handle(wire(att_target([math.nan] * 4)), 0.6)
+    assert isinstance(e, AttitudeTargetEcho) and not e.q_finite
+    assert d.handle(wire(att_target([math.nan] * 4), sysid=9), 0.7) == []  # not the autopilot's
+    assert d.rejected["foreign_attitude_target"] == 1
 
 
 def test_attitude_with_nonfinite_rates_rejected_and_counted() -> None:
