@@ -106,19 +106,21 @@ class ArduPlane(Autopilot):
     # GCS_MAVLINK::handle_set_mode acks with the message id (11), "extraordinarily improper"
     # as its own comment says, not with MAV_CMD_DO_SET_MODE.
     set_mode_ack_command: ClassVar[int] = MAV.MAVLINK_MSG_ID_SET_MODE
-    # Stub defaults (ArduPilot's SRx_ defaults are per port); every one is settable.
+    # Stub defaults (ArduPilot's SRx_ defaults are per port); every one is settable. In
+    # ap_message order (ap_message.h), the order a bucket sends them in.
     default_rates_hz: ClassVar[dict[str, float]] = {
         "HEARTBEAT": 1.0,
-        "SYS_STATUS": 1.0,
-        "GLOBAL_POSITION_INT": 10.0,
-        "ATTITUDE": 10.0,
         "AHRS2": 10.0,
-        "LOCAL_POSITION_NED": 10.0,
+        "ATTITUDE": 10.0,
+        "GLOBAL_POSITION_INT": 10.0,  # MSG_LOCATION
         "VFR_HUD": 4.0,
+        "SYS_STATUS": 1.0,
         "SYSTEM_TIME": 1.0,
         "WIND": 1.0,
+        "LOCAL_POSITION_NED": 10.0,
         "HOME_POSITION": 0.2,
     }
+    stream_buckets: ClassVar[bool] = True
 
     def on_reboot(self) -> None:
         # SET_ATTITUDE_TARGET inputs, axis -> (value, time set); ArduPlane times each apart:

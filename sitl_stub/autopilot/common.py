@@ -65,6 +65,7 @@ class Autopilot:
     autopilot_id: ClassVar[int]
     profile: ClassVar[str]
     default_rates_hz: ClassVar[dict[str, float]]
+    stream_buckets: ClassVar[bool] = False  # Streams(buckets=...): ArduPilot's
     modes: ClassVar[tuple[str, ...]]
     # The ``command`` of the COMMAND_ACK that answers a SET_MODE message.
     set_mode_ack_command: ClassVar[int] = MAV.MAV_CMD_DO_SET_MODE
@@ -74,7 +75,7 @@ class Autopilot:
         self.sysid = spec.sysid
         self.frame = frame
         self.roll_limit_rad = math.radians(spec.roll_limit_deg)
-        self.streams = Streams(self.default_rates_hz, physics_rate_hz)
+        self.streams = Streams(self.default_rates_hz, physics_rate_hz, buckets=self.stream_buckets)
         self.outbox: list[Any] = []
         self.counters: dict[str, int] = {
             "not_for_us": 0,

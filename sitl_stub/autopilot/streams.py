@@ -21,10 +21,20 @@ STREAM_GROUPS: Mapping[int, tuple[str, ...]] = {
 
 
 class Streams:
-    """Which message is due when; ``max_rate_hz`` caps every stream (the physics rate)."""
+    """Which message is due when; ``max_rate_hz`` caps every stream (the physics rate).
 
-    def __init__(self, defaults_hz: Mapping[str, float], max_rate_hz: float) -> None:
+    ``buckets`` (ArduPilot): streams of one interval share a schedule and leave together, in
+    the order of ``defaults_hz`` (``GCS_MAVLINK::set_ap_message_interval`` puts a message in
+    the bucket of its interval; a bucket sends its ids in ap_message order, so ArduPlane SITL's
+    ATTITUDE went out just before GLOBAL_POSITION_INT, with the same time_boot_ms). Without
+    (PX4): each stream runs from the time its interval was set."""
+
+    def __init__(
+        self, defaults_hz: Mapping[str, float], max_rate_hz: float, *, buckets: bool = False
+    ) -> None:
         self._defaults = dict(defaults_hz)
+        self._rank = {name: i for i, name in enumerate(self._defaults)}
+        self._buckets = buckets
         self._max_rate_hz = max_rate_hz
         self._interval_s: dict[str, float | None] = {}
         self._next_s: dict[str, float] = {}
@@ -46,7 +56,14 @@ class Streams:
             self._next_s.pop(name, None)
             return
         hz = min(hz, self._max_rate_hz)
-        self._interval_s[name] = 1.0 / hz
+        period = 1.0 / hz
+        self._interval_s[name] = period
+        if self._buckets:
+            self._next_s.pop(name, None)
+            for other, next_s in self._next_s.items():
+                if self._interval_s[other] == period:
+                    self._next_s[name] = next_s  # joins that bucket
+                    return
         self._next_s[name] = t_s
 
     def set_interval_us(self, name: str, interval_us: float, t_s: float) -> None:
@@ -78,4 +95,6 @@ class Streams:
                 assert period is not None
                 nxt = next_s + period
                 self._next_s[name] = nxt if nxt > t_s else t_s + period
+        if self._buckets:
+            out.sort(key=lambda n: self._rank.get(n, len(self._rank)))
         return out

@@ -45,6 +45,33 @@ def test_set_message_interval_sets_stops_and_restores_a_stream(profile: str) -> 
     assert h.acks(MAV.MAV_CMD_SET_MESSAGE_INTERVAL) == [MAV.MAV_RESULT_ACCEPTED] * 3
 
 
+@pytest.mark.parametrize("profile", ["ardupilot", "px4"])
+def test_attitude_and_position_leave_together_on_ardupilot_only(profile: str) -> None:
+    # ArduPilot's buckets (GCS_MAVLINK::set_ap_message_interval): one interval, one schedule,
+    # ATTITUDE before GLOBAL_POSITION_INT with the same stamp, as real ArduPlane SITL sent them
+    # (2026-12-25). PX4 runs each stream from its own request: 20-80 ms apart here.
+    h = Harness(scenario_dict(hale_vehicle(profile)))
+    h.run(1.0)
+    h.send(h.command_long(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, 33, 50000))  # GPI at 20 Hz
+    h.run(0.02)
+    h.send(h.command_long(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, 30, 50000))  # ATTITUDE, a tick later
+    h.run(0.04)
+    t0 = h.t_s
+    out = [m for _, m in h.run(3.0) if m.get_type() in ("ATTITUDE", "GLOBAL_POSITION_INT")]
+    ages = []
+    last_att_ms = None
+    for m in out:
+        if m.get_type() == "ATTITUDE":
+            last_att_ms = m.time_boot_ms
+        elif last_att_ms is not None:
+            ages.append(m.time_boot_ms - last_att_ms)
+    assert len(ages) >= 55 and t0 > 1.0
+    if profile == "ardupilot":
+        assert set(ages) == {0}
+    else:
+        assert min(ages) > 0
+
+
 def test_every_command_gets_an_ack_unknown_ones_unsupported() -> None:
     h = Harness(scenario_dict(hale_vehicle("ardupilot")))
     h.run(0.5)
