@@ -276,9 +276,10 @@ class LinkDecoder:
         fresh_att = abs(age_att) <= _ATTITUDE_MAX_AGE_S
         body_to_enu = self._body_to_enu if fresh_att else None
         if fresh_att and self._yaw_ned_rad is not None:
-            # The attitude and the position are separate streams, each on its own schedule (in
-            # the stub too): carried on its body rates to the position's instant, or a turn at
-            # u would shift the turning centre by r u age (2 m at 0.25 rad/s, 0.1 s, 80 m).
+            # The attitude and the position are separate streams (PX4: each on its own
+            # schedule; ArduPilot: one bucket when their intervals match): carried on its body
+            # rates to the position's instant, or a turn at u would shift the turning centre by
+            # r u age (2 m at 0.25 rad/s, 0.1 s, 80 m).
             turned = self._heading_rate_rad_s * age_att
             heading = wrap_pi(yaw_ned_to_heading(self._yaw_ned_rad) + turned)
             if body_to_enu is not None and turned != 0.0:

@@ -179,9 +179,10 @@ def test_stationary_time_optimal_rates_capture_and_hold(
         assert 0.95 * t_opt <= t_cap <= t_opt / 0.875
     else:
         assert abs(t_cap - t_opt) <= 0.05 * t_opt
-    # The heading is the position report's instant's: the stub's attitude stream runs up to
-    # 100 ms behind its position stream, and read as it came (-26 mrad in the turn) it left the
-    # slide law a 2 m dead zone (CI, 2026-12-25: held 1.9 m off the circle for 85 s).
+    # The heading is the position report's instant's. The stub's PX4 sends its attitude up to
+    # 100 ms before the position it is joined to (real PX4 SIH: 20-32 ms; the stub's ArduPlane,
+    # as ArduPlane, in one bucket). Read as it came (-26 mrad in the turn), it left the slide
+    # law a 2 m dead zone (CI, 2026-12-25: held 1.9 m off the circle for 85 s).
     heading_err = believed_heading_error_rad(res)
     assert abs(float(np.median(heading_err))) <= 0.005, np.median(heading_err)
     setpoint = "SET_ATTITUDE_TARGET" if profile == "ardupilot" else "SET_POSITION_TARGET_GLOBAL_INT"
