@@ -556,7 +556,8 @@ class EnvelopeConfig:
         default=1.0,
         metadata=_meta(
             "trip when no vehicle state arrived for this long while autopilot heartbeats "
-            "still arrive (keep below link.heartbeat_timeout_s)",
+            "still arrive (keep below link.heartbeat_timeout_s); also how recent a NaN "
+            "attitude setpoint report must be to trip",
             unit="s",
             lo=0.2,
             hi=60.0,

@@ -32,11 +32,13 @@ class VehicleSample:
 @dataclass(frozen=True)
 class AttitudeTargetEcho:
     """The autopilot's own attitude setpoint as it reports it (ATTITUDE_TARGET): is its
-    quaternion finite? ``t_s``: the arrival, in vehicle time (the message's stamp is the
-    setpoint's, frozen while none is published: PX4 streams/ATTITUDE_TARGET.hpp)."""
+    quaternion finite? ``t_s``: the arrival, in vehicle time. ``setpoint_t_s``: the message's
+    stamp, the setpoint's own time: PX4 re-sends the last one published, frozen, while none is
+    (streams/ATTITUDE_TARGET.hpp; body-rate OFFBOARD publishes none)."""
 
     t_s: float
     q_finite: bool
+    setpoint_t_s: float
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,8 @@ Checks, first trip wins (keys: ``envelope.*``, docs/config.md; tuning: docs/oper
 - telemetry: no vehicle sample for ``stale_telemetry_s`` while :data:`STALE_HEARTBEATS`
   heartbeats arrived since the last one (samples stopped, the link did not);
 - setpoint: the autopilot reports its own attitude setpoint non-finite (ATTITUDE_TARGET's q,
-  received within ``stale_telemetry_s``): its attitude loop flies no command at all. PX4
+  received and stamped within ``stale_telemetry_s``: PX4 re-sends an old setpoint, frozen,
+  while none is published): its attitude loop flies no command at all. PX4
   v1.16 locked q_d at NaN on entering OFFBOARD in one flight of four (a zero-velocity path
   normalised from its stale HOLD triplet poisons TECS's pitch integrator, TECS.cpp); the bank
   of HOLD was kept and the turn check needed 6.6 s;
@@ -201,17 +202,18 @@ class EnvelopeMonitor:
             return None
         dt = 0.0 if self._last_t_s is None else max(0.0, t_s - self._last_t_s)
         self._last_t_s = t_s
+        if (
+            attitude_target is not None
+            and not attitude_target.q_finite
+            and t_s - attitude_target.t_s <= self.cfg.stale_telemetry_s
+            and abs(t_s - attitude_target.setpoint_t_s) <= self.cfg.stale_telemetry_s
+        ):
+            return self._trip("setpoint", "autopilot attitude setpoint NaN", t_s)
         age = t_s - vehicle.t_s
         if age > self.cfg.stale_telemetry_s:
             if heartbeats_since_sample >= STALE_HEARTBEATS:
                 return self._trip("telemetry", f"no vehicle state for {age:.1f} s", t_s)
             return None
-        if (
-            attitude_target is not None
-            and not attitude_target.q_finite
-            and t_s - attitude_target.t_s <= self.cfg.stale_telemetry_s
-        ):
-            return self._trip("setpoint", "autopilot attitude setpoint NaN", t_s)
         new_sample = self._last_sample_t_s is None or vehicle.t_s > self._last_sample_t_s
         if new_sample:
             self._last_sample_t_s = vehicle.t_s

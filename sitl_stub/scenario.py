@@ -252,6 +252,9 @@ def _faults(
         if kind in HALE_ONLY_FAULTS and vehicles[sysid].model != "hale":
             raise m.fail("kind", kind, "a fault of a model male vehicle: ignore_setpoints, "
                          "telemetry_stop")  # fmt: skip
+        if kind == "attitude_setpoint_nan" and vehicles[sysid].profile != "px4":
+            raise m.fail("kind", kind, f"for a px4 vehicle only (PX4's ATTITUDE_TARGET "
+                         f"carries it); vehicle {sysid} is {vehicles[sysid].profile}")  # fmt: skip
         start_s = m.number("start_s", lo=0.0, hi=duration_s)
         end_s = m.number("end_s", duration_s, lo=0.0, hi=duration_s)
         if end_s <= start_s:

@@ -86,8 +86,8 @@ VEHICLE_FAULT_KINDS = (
     "thrust_loss",  # hale: full throttle gives `value` of its power (0: engine out)
     "turn_efficiency",  # hale: the airframe turns at `value` g tan(bank) / V
     "ignore_setpoints",  # the autopilot drops every companion setpoint, silently
-    # hale: the attitude setpoint is NaN (PX4 v1.16's OFFBOARD entry lock-up): the bank stays
-    # where it was, ATTITUDE_TARGET's q is NaN
+    # px4, hale: the attitude setpoint is NaN (PX4 v1.16's OFFBOARD entry lock-up): the bank
+    # stays where it was, ATTITUDE_TARGET's q is NaN
     "attitude_setpoint_nan",
     "telemetry_stop",  # the autopilot sends only HEARTBEAT
 )

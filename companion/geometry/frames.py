@@ -52,14 +52,16 @@ def heading_rate_from_body_rates(
 ) -> float:
     """Heading rate (rad/s, theta CCW from East) from FRD body rates: minus the ZYX Euler yaw
     rate psi' = (q sin(phi) + r cos(phi)) / cos(theta). MAVLink ATTITUDE's rates are body rates
-    (ArduPilot ``GCS_MAVLINK::send_attitude``: ``ahrs.get_gyro()``; PX4
-    ``MavlinkStreamAttitude``: vehicle_angular_velocity). 0 at a vertical pitch (|cos| < 1e-3),
-    where the yaw is undefined."""
-    cp = math.cos(pitch_rad)
-    if abs(cp) < 1e-3:
+    (ArduPlane ``GCS_MAVLINK_Plane::send_attitude``: ``ahrs.get_gyro()``; PX4
+    ``MavlinkStreamAttitude``: vehicle_angular_velocity). 0 beyond 84 deg of pitch
+    (|cos| < 0.1), where the yaw is ill-defined and 1 / cos would blow the rate up."""
+    cp = math.cos(finite("pitch_rad", pitch_rad))
+    q = finite("pitch_rate_frd_rad_s", pitch_rate_frd_rad_s)
+    r = finite("yaw_rate_frd_rad_s", yaw_rate_frd_rad_s)
+    if abs(cp) < 0.1:
         return 0.0
-    sr, cr = math.sin(roll_rad), math.cos(roll_rad)
-    return -(pitch_rate_frd_rad_s * sr + yaw_rate_frd_rad_s * cr) / cp
+    phi = finite("roll_rad", roll_rad)
+    return -(q * math.sin(phi) + r * math.cos(phi)) / cp
 
 
 def heading_to_yaw_ned(heading_rad: float) -> float:

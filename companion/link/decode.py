@@ -28,7 +28,6 @@ from companion.geometry.frames import (
     heading_rate_from_body_rates,
     ned_to_enu,
     quat_ned_frd_to_body_to_enu,
-    quat_to_euler_ned,
     wrap_pi,
     yaw_ned_to_heading,
 )
@@ -184,12 +183,17 @@ class LinkDecoder:
                 self._airspeed_m_s = float(msg.airspeed)
         elif mtype == "HOME_POSITION":
             events.extend(self._home(msg, sysid, compid))
-        elif mtype == "ATTITUDE_TARGET" and self.clock.started:
+        elif mtype == "ATTITUDE_TARGET":
             # PX4 v1.16 can lock its attitude setpoint at NaN on entering OFFBOARD (TECS's pitch
             # integrator, docs/design.md "The autopilot's own attitude setpoint"): it is sent
-            # as it is (streams/ATTITUDE_TARGET.hpp, 10 Hz on the onboard link).
-            q_finite = _finite(*msg.q)
-            events.append(AttitudeTargetEcho(self.clock.now(mono_s), q_finite))
+            # as it is (streams/ATTITUDE_TARGET.hpp, 10 Hz on the onboard link). Its stamp is
+            # the setpoint's (never the clock's), mapped onto the current time base.
+            if not self.clock.started:
+                self.rejected["attitude_target_before_vehicle_time"] += 1
+            else:
+                q_finite = _finite(*msg.q)
+                setpoint_t_s = self.clock.vehicle_time(int(msg.time_boot_ms))
+                events.append(AttitudeTargetEcho(self.clock.now(mono_s), q_finite, setpoint_t_s))
         return events
 
     # -- autopilot ------------------------------------------------------------------------
@@ -246,9 +250,11 @@ class LinkDecoder:
             return
         r = quat_ned_frd_to_body_to_enu(q)
         self._body_to_enu = r
-        # The FLU x axis in ENU gives the nose's heading directly.
+        # The FLU x axis in ENU gives the nose's heading directly; the FLU y (left) axis's up
+        # component is sin(roll) cos(pitch) (FRD roll right-wing-down), x's up sin(pitch).
         self._yaw_ned_rad = math.atan2(float(r[0, 0]), float(r[1, 0]))
-        roll, pitch, _yaw = quat_to_euler_ned(q)
+        pitch = math.asin(max(-1.0, min(1.0, float(r[2, 0]))))
+        roll = math.atan2(float(r[2, 1]), float(r[2, 2]))
         self._heading_rate_rad_s = heading_rate_from_body_rates(
             roll, pitch, msg.pitchspeed, msg.yawspeed
         )
@@ -272,18 +278,18 @@ class LinkDecoder:
         pos = self.frame.to_enu(lat, lon, alt)
         # ned_to_enu without its checks: the fields were found finite above (50 Hz)
         vel = np.array([vel_ned[1], vel_ned[0], -vel_ned[2]])
-        age_att = t_s - self._attitude_t_s
-        fresh_att = abs(age_att) <= _ATTITUDE_MAX_AGE_S
+        age_att_s = t_s - self._attitude_t_s
+        fresh_att = abs(age_att_s) <= _ATTITUDE_MAX_AGE_S
         body_to_enu = self._body_to_enu if fresh_att else None
         if fresh_att and self._yaw_ned_rad is not None:
             # The attitude and the position are separate streams (PX4: each on its own
             # schedule; ArduPilot: one bucket when their intervals match): carried on its body
             # rates to the position's instant, or a turn at u would shift the turning centre by
             # r u age (2 m at 0.25 rad/s, 0.1 s, 80 m).
-            turned = self._heading_rate_rad_s * age_att
-            heading = wrap_pi(yaw_ned_to_heading(self._yaw_ned_rad) + turned)
-            if body_to_enu is not None and turned != 0.0:
-                c, sn = math.cos(turned), math.sin(turned)
+            turned_rad = self._heading_rate_rad_s * age_att_s
+            heading = wrap_pi(yaw_ned_to_heading(self._yaw_ned_rad) + turned_rad)
+            if body_to_enu is not None and turned_rad != 0.0:
+                c, sn = math.cos(turned_rad), math.sin(turned_rad)
                 body_to_enu = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]]) @ body_to_enu
         elif msg.hdg != _UINT16_MAX:
             heading = yaw_ned_to_heading(math.radians(msg.hdg * 0.01))

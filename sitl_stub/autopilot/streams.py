@@ -23,11 +23,12 @@ STREAM_GROUPS: Mapping[int, tuple[str, ...]] = {
 class Streams:
     """Which message is due when; ``max_rate_hz`` caps every stream (the physics rate).
 
-    ``buckets`` (ArduPilot): streams of one interval share a schedule and leave together, in
-    the order of ``defaults_hz`` (``GCS_MAVLINK::set_ap_message_interval`` puts a message in
-    the bucket of its interval; a bucket sends its ids in ap_message order, so ArduPlane SITL's
-    ATTITUDE went out just before GLOBAL_POSITION_INT, with the same time_boot_ms). Without
-    (PX4): each stream runs from the time its interval was set."""
+    ``buckets`` (ArduPilot): streams of one interval (whole ms) share a schedule and leave
+    together, in the order of ``defaults_hz`` (``GCS_MAVLINK::set_ap_message_interval`` puts a
+    message in the bucket of its interval, and leaves one already there alone; a bucket sends
+    its ids in ap_message order, so ArduPlane SITL's ATTITUDE went out just before
+    GLOBAL_POSITION_INT, with the same time_boot_ms). Without (PX4): each stream runs from the
+    time its interval was set."""
 
     def __init__(
         self, defaults_hz: Mapping[str, float], max_rate_hz: float, *, buckets: bool = False
@@ -57,13 +58,17 @@ class Streams:
             return
         hz = min(hz, self._max_rate_hz)
         period = 1.0 / hz
-        self._interval_s[name] = period
         if self._buckets:
+            period = max(1, round(1000.0 * period)) / 1000.0  # ArduPilot's uint16 interval_ms
+            if name in self._next_s and self._interval_s.get(name) == period:
+                return  # "don't need to move it"
+            self._interval_s[name] = period
             self._next_s.pop(name, None)
             for other, next_s in self._next_s.items():
                 if self._interval_s[other] == period:
                     self._next_s[name] = next_s  # joins that bucket
                     return
+        self._interval_s[name] = period
         self._next_s[name] = t_s
 
     def set_interval_us(self, name: str, interval_us: float, t_s: float) -> None:

@@ -339,13 +339,19 @@ def test_stale_telemetry_needs_heartbeats_after_the_last_sample() -> None:
 def test_setpoint_trips_on_a_fresh_nonfinite_attitude_setpoint_only() -> None:
     m = monitor(stale_telemetry_s=1.0)
     s = sample(0.0)
-    assert m.check(0.0, s, 0, AttitudeTargetEcho(0.0, True)) is None
-    assert m.check(0.1, s, 0, None) is None  # none reported (ArduPlane does not stream it)
-    assert m.check(1.2, sample(1.2), 0, AttitudeTargetEcho(0.1, False)) is None  # 1.1 s old
-    trip = m.check(1.3, sample(1.3), 0, AttitudeTargetEcho(1.25, False))
+    assert m.check(0.0, s, 0, AttitudeTargetEcho(0.0, True, 0.0)) is None
+    assert m.check(0.1, s, 0, None) is None  # none reported (ArduPlane's plane does not send it)
+    assert m.check(1.2, sample(1.2), 0, AttitudeTargetEcho(0.1, False, 0.1)) is None  # 1.1 s old
+    # PX4 re-sends its last setpoint, frozen, while none is published (body-rate OFFBOARD): a
+    # NaN one from a lock-up seconds ago is not this moment's
+    assert m.check(1.3, sample(1.3), 0, AttitudeTargetEcho(1.25, False, -3.0)) is None
+    trip = m.check(1.4, sample(1.4), 0, AttitudeTargetEcho(1.35, False, 1.33))
     assert trip is not None and trip.check == "setpoint"
     assert trip.text == "envelope: autopilot attitude setpoint NaN"
-    assert monitor(enabled=False).check(0.0, s, 0, AttitudeTargetEcho(0.0, False)) is None
+    # judged while the vehicle's own state is late too (the telemetry check waits for beats)
+    trip = monitor().check(5.0, sample(3.9), 1, AttitudeTargetEcho(4.95, False, 4.95))
+    assert trip is not None and trip.check == "setpoint"
+    assert monitor(enabled=False).check(0.0, s, 0, AttitudeTargetEcho(0.0, False, 0.0)) is None
 
 
 def test_disabled_never_trips_and_reset_forgets() -> None:
@@ -396,9 +402,9 @@ def _step(core: CompanionCore, t: float, *, mode: str = "GUIDED", h: float = 100
 
 def test_core_trips_on_the_autopilots_nan_attitude_setpoint() -> None:
     core = CompanionCore(parse_config({"vehicle": {"airspeed_m_s": V, "r_min_m": R_MIN}}))
-    core.on_attitude_target(AttitudeTargetEcho(0.0, True))
+    core.on_attitude_target(AttitudeTargetEcho(0.0, True, 0.0))
     assert _step(core, 0.0).state is SupervisionState.TRACKING
-    core.on_attitude_target(AttitudeTargetEcho(0.05, False))
+    core.on_attitude_target(AttitudeTargetEcho(0.05, False, 0.04))
     out = _step(core, 0.1)
     assert out.state is SupervisionState.TRIPPED and out.setpoint is None
     assert [t.text for t in out.status_texts] == ["envelope: autopilot attitude setpoint NaN"]

@@ -98,7 +98,10 @@ def test_setpoint_echoes_and_unlisted_messages_never_touch_the_clock() -> None:
         for msg in junk:
             # ATTITUDE_TARGET is read for its q alone (the envelope's setpoint check)
             events = d.handle(msg, 10.0 + 0.001 * i)
-            assert all(isinstance(e, AttitudeTargetEcho) for e in events)
+            if msg.get_type() == "ATTITUDE_TARGET":
+                assert len(events) == 1 and isinstance(events[0], AttitudeTargetEcho)
+            else:
+                assert events == []
     assert not d.clock.candidate_pending
     assert d.clock.now(10.3) == pytest.approx(before + 0.3)
     assert d.last_time_boot_ms == 60_104

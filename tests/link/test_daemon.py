@@ -50,6 +50,8 @@ class ScriptedCore:
     def on_autopilot_status(self, s: AutopilotStatus) -> None:
         self.status = s
 
+    def on_attitude_target(self, s: object) -> None: ...
+
     def on_link(self, connected: bool, t_s: float) -> None:
         self.links.append(connected)
 

@@ -118,10 +118,12 @@ def test_attitude_target_echo_says_whether_the_autopilots_q_is_finite() -> None:
 
     d = make_decoder(profile="px4", style="path")
     assert d.handle(wire(att_target([1.0, 0.0, 0.0, 0.0])), 0.0) == []  # no vehicle time yet
+    assert d.rejected["attitude_target_before_vehicle_time"] == 1
     d.handle(wire(gpi((0, 0, 100), (0, 20, 0), 1000)), 0.0)
-    # the arrival in vehicle time, not the stamp (PX4's: the setpoint's, maybe frozen)
+    # the arrival in vehicle time, and the stamp (PX4's: the setpoint's, maybe frozen)
     (e,) = d.handle(wire(att_target([1.0, 0.0, 0.0, 0.0], t_ms=200)), 0.5)
-    assert e == AttitudeTargetEcho(1.5, True)
+    assert e == AttitudeTargetEcho(1.5, True, 0.2)
+    assert d.clock.now(0.5) == 1.5  # the stamp did not move the clock
     (e,) = d.handle(wire(att_target([math.nan] * 4)), 0.6)
     assert isinstance(e, AttitudeTargetEcho) and not e.q_finite
     assert d.handle(wire(att_target([math.nan] * 4), sysid=9), 0.7) == []  # not the autopilot's

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from sitl_stub import mav
+from sitl_stub.autopilot.streams import Streams
 from sitl_stub.autopilot.wgs84 import LocalFrame
 from sitl_stub.geo import Origin, enu_to_geodetic, geodetic_to_enu
 from sitl_stub.mav import Link, open_endpoint
@@ -459,3 +460,19 @@ def test_a_new_tcp_client_never_inherits_a_dropped_clients_partial_frame() -> No
                 assert [m.get_type() for m in got] == ["HEARTBEAT"]  # type: ignore[attr-defined]
     finally:
         link.close()
+
+
+def test_ardupilot_buckets_are_whole_ms_and_a_same_interval_request_moves_nothing() -> None:
+    s = Streams({"ATTITUDE": 3.0, "GLOBAL_POSITION_INT": 1.0}, 50.0, buckets=True)
+    s.set_interval_us("GLOBAL_POSITION_INT", 333_333, 0.1)  # 1 / 3 Hz and 333,333 us: 333 ms
+    assert s.interval_us("GLOBAL_POSITION_INT") == s.interval_us("ATTITUDE") == 333_000
+    assert s.due(0.0) == ["ATTITUDE", "GLOBAL_POSITION_INT"]  # the bucket's schedule: t = 0
+    s.set_interval_us("ATTITUDE", 333_000, 0.2)  # already in that bucket: left alone
+    assert s.due(0.34) == ["ATTITUDE", "GLOBAL_POSITION_INT"]
+    s.set_interval_us("ATTITUDE", 100_000, 0.5)  # leaves for a bucket of its own, from now
+    assert s.due(0.5) == s.due(0.6) == ["ATTITUDE"] and s.due(0.67) == ["GLOBAL_POSITION_INT"]
+    s.reset(1.0)
+    assert s.due(1.0) == ["ATTITUDE", "GLOBAL_POSITION_INT"]
+    px4 = Streams({"ATTITUDE": 3.0, "GLOBAL_POSITION_INT": 3.0}, 50.0)
+    px4.set_interval_us("ATTITUDE", 333_333, 0.1)  # PX4: its own schedule, from the request
+    assert px4.due(0.0) == ["GLOBAL_POSITION_INT"] and px4.due(0.1) == ["ATTITUDE"]

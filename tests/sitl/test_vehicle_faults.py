@@ -16,9 +16,9 @@ from sitl_stub.vehicles import HaleVehicle
 V = 20.0
 
 
-def _scenario(*faults: dict[str, Any], model: str = "hale") -> Any:
+def _scenario(*faults: dict[str, Any], model: str = "hale", profile: str = "ardupilot") -> Any:
     return parse_scenario(
-        {"duration_s": 100, "vehicles": [{"profile": "ardupilot", "model": model}],
+        {"duration_s": 100, "vehicles": [{"profile": profile, "model": model}],
          "faults": {"vehicle_faults": list(faults)}}
     )  # fmt: skip
 
@@ -45,6 +45,8 @@ def test_parsing_defaults_ranges_and_refusals() -> None:
             _scenario(item)
     with pytest.raises(ScenarioError, match="model male"):
         _scenario({"kind": "roll_reversed", "sysid": 1, "start_s": 1}, model="male")
+    with pytest.raises(ScenarioError, match=r"px4 vehicle only.*vehicle 1 is ardupilot"):
+        _scenario({"kind": "attitude_setpoint_nan", "sysid": 1, "start_s": 1})
 
 
 def _fly(v: HaleVehicle, seconds: float, bank: float, faults: dict[str, float]) -> None:
@@ -72,6 +74,24 @@ def test_roll_faults_and_turn_efficiency() -> None:
     _fly(v, 1.0, bank, {"turn_efficiency": 0.4})
     w = v.truth().turn_rate_rad_s
     assert w == pytest.approx(-0.4 * 9.80665 * math.tan(bank) / V)
+
+
+def test_attitude_setpoint_nan_holds_the_bank_and_sends_a_nan_q() -> None:
+    bank = math.radians(20.0)
+    v = _hale()
+    _fly(v, 2.0, bank, {})
+    _fly(v, 2.0, -bank, {"attitude_setpoint_nan": 0.0})  # PX4 kept its HOLD bank
+    assert v.truth().roll_rad == pytest.approx(bank)
+    _fly(v, 2.0, -bank, {})
+    assert v.truth().roll_rad == pytest.approx(-bank)
+    s = _scenario({"kind": "attitude_setpoint_nan", "sysid": 1, "start_s": 10}, profile="px4")
+    f = VehicleFaults(s.faults, 1)
+    att_sp = MAV.MAVLink_attitude_target_message(1234, 0, [1, 0, 0, 0], 0.1, 0.2, 0.3, 0.5)
+    att = MAV.MAVLink_attitude_message(0, 0, 0, 0, 0, 0, 0)
+    assert f.outgoing(5.0, [att_sp, att]) == [att_sp, att]
+    nan_sp, kept = f.outgoing(15.0, [att_sp, att])
+    assert kept is att and all(math.isnan(c) for c in nan_sp.q)
+    assert (nan_sp.time_boot_ms, nan_sp.body_yaw_rate, nan_sp.thrust) == (1234, 0.3, 0.5)
 
 
 def test_thrust_loss_trades_airspeed_and_height() -> None:
