@@ -158,12 +158,13 @@ class CompanionCore:
     # -- step --------------------------------------------------------------------------------
 
     def _inputs(
-        self, t_s: float, pred: TargetPrediction | None, trip: Trip | None
+        self, t_s: float, fresh: bool, pred: TargetPrediction | None, trip: Trip | None
     ) -> SupervisorInputs:
+        """``pred``: the target's full prediction, None where no condition reads it (a fresh
+        target: ``condition_of`` judges ``prediction_ok`` only for a stale one)."""
         cfg = self.config
         st = self._status
         veh = self._vehicle
-        last = self.estimator.last_update_t_s
         prediction_ok = False
         if pred is not None:
             # largest eigenvalue of the symmetric horizontal block, in closed form
@@ -177,7 +178,7 @@ class CompanionCore:
             in_engage_mode=st is not None and st.in_engage_mode,
             vehicle_fresh=veh is not None and t_s - veh.t_s <= cfg.link.heartbeat_timeout_s,
             target_known=self.estimator.initialised,
-            target_fresh=last is not None and t_s - last <= cfg.target.lost_after_s,
+            target_fresh=fresh,
             prediction_ok=prediction_ok,
             envelope_trip=trip.text if trip is not None else None,
         )
@@ -188,27 +189,38 @@ class CompanionCore:
         t = finite("t_s", t_s)
         self._preds_prev, self._preds = self._preds, {}
         self._means_prev, self._means = self._means, {}
-        pred = self._predict(t) if self.estimator.initialised else None
+        known = self.estimator.initialised
+        last = self.estimator.last_update_t_s
+        fresh = last is not None and t - last <= self.config.target.lost_after_s
+        # The target now. Tracking reads its mean alone; the covariance is computed only where
+        # it is read, a stale target's judgement and the log row (the young IMM track's mixture
+        # of full covariances, 7 models, is most of a step's forecast).
+        pred = self._predict(t) if known and (log_row or not fresh) else None
+        now: tuple[Vec3, Vec3] | None = None
+        if pred is not None:
+            now = pred.pos_enu_m, pred.vel_enu_m_s
+        elif known:
+            now = self._predict_mean(t)
         veh = self._vehicle
         trip = None
         if self.supervisor.state in ENGAGED:
             trip = self.envelope.check(t, veh, self._heartbeats_since_sample, self._attitude_target)
-        decision = self.supervisor.step(self._inputs(t, pred, trip))
+        decision = self.supervisor.step(self._inputs(t, fresh, pred, trip))
         if decision.state is SupervisionState.TRIPPED and trip is not None:
             self.last_trip = trip
         else:
             trip = None
         setpoint: Setpoint | None = None
         result: TrackResult | None = None
-        if decision.action is Action.NONE or veh is None or pred is None:
+        if decision.action is Action.NONE or veh is None or now is None:
             self._disengage()
         elif decision.action is Action.HOLD:
-            setpoint = self._hold(t, pred, veh)
+            setpoint = self._hold(t, now[1], veh)
             assert self._hold_centre is not None
             self.envelope.note_hold(float(veh.pos_enu_m[2]), float(self._hold_centre[2]))
         else:
             self._hold_centre = None
-            result = self._track(t, pred, veh)
+            result = self._track(t, now, veh)
             setpoint = result.setpoint
             self.envelope.note_track(
                 t,
@@ -250,24 +262,22 @@ class CompanionCore:
             self._altitude_m = float(veh.pos_enu_m[2])
         return self._altitude_m
 
-    def _radius(self, t: float, pred: TargetPrediction, veh: VehicleSample) -> float:
+    def _radius(self, t: float, target_vel_enu_m_s: Vec3, veh: VehicleSample) -> float:
         return self.radius_policy.update(
-            t, pred.vel_enu_m_s, veh.vel_enu_m_s, veh.heading_rad, veh.airspeed_m_s
+            t, target_vel_enu_m_s, veh.vel_enu_m_s, veh.heading_rad, veh.airspeed_m_s
         )
 
-    def _track(self, t: float, pred: TargetPrediction, veh: VehicleSample) -> TrackResult:
-        radius = self._radius(t, pred, veh)
+    def _track(self, t: float, now: tuple[Vec3, Vec3], veh: VehicleSample) -> TrackResult:
+        radius = self._radius(t, now[1], veh)
         alt = None if self.config.guidance.law == "lyapunov3d" else self._circle_altitude(veh)
         wind = self.radius_policy.wind_enu_m_s
 
         def predict(tt: float) -> tuple[Vec3, Vec3]:
-            if tt == t:
-                return pred.pos_enu_m, pred.vel_enu_m_s
-            return self._predict_mean(tt)
+            return now if tt == t else self._predict_mean(tt)
 
         return self.tracker.step(t, veh, predict, radius, altitude_m=alt, wind_enu_m_s=wind)
 
-    def _hold(self, t: float, pred: TargetPrediction, veh: VehicleSample) -> LoiterSetpoint:
+    def _hold(self, t: float, target_vel_enu_m_s: Vec3, veh: VehicleSample) -> LoiterSetpoint:
         """Loiter at the last good estimate: the filtered position at the last accepted sample."""
         if self._hold_centre is None:
             last = self.estimator.last_update_t_s
@@ -278,7 +288,7 @@ class CompanionCore:
             else:
                 c[2] = self._circle_altitude(veh)
             self._hold_centre = c
-            self._hold_radius_m = self._radius(t, pred, veh)
+            self._hold_radius_m = self._radius(t, target_vel_enu_m_s, veh)
         assert self._hold_radius_m is not None
         return LoiterSetpoint(
             self._hold_centre.copy(), self._hold_radius_m, self.config.guidance.direction == "ccw"

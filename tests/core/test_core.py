@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import re
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from companion.config import parse_config
 from companion.core import STEPS_CSV_COLUMNS, CompanionCore
@@ -63,6 +66,22 @@ def test_log_row_has_exactly_the_architecture_columns() -> None:
     assert out.log_row["state"] == "TRACKING" and out.log_row["cmd_kind"].startswith("rates")
 
 
+def _same_setpoint(a: object, b: object) -> bool:
+    """Field by field, arrays element by element, floats exactly (NaN nowhere expected)."""
+    if type(a) is not type(b):
+        return False
+    if a is None or not dataclasses.is_dataclass(a):
+        return a == b
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            if not np.array_equal(x, y):
+                return False
+        elif x != y:
+            return False
+    return True
+
+
 def test_without_a_row_the_step_decides_the_same() -> None:
     """``log_row=False`` (the daemon without a log directory) leaves out the row, nothing else."""
     with_row, without = _core(), _core()
@@ -74,10 +93,47 @@ def test_without_a_row_the_step_decides_the_same() -> None:
         assert b.log_row == {} and a.log_row["t_s"] == t
         assert (a.state, a.status_texts) == (b.state, b.status_texts)
         assert a.named_values == b.named_values
-        assert type(a.setpoint) is type(b.setpoint)
-        if isinstance(a.setpoint, RateSetpoint) and isinstance(b.setpoint, RateSetpoint):
-            assert a.setpoint.turn_rate_rad_s == b.setpoint.turn_rate_rad_s
+        assert _same_setpoint(a.setpoint, b.setpoint)
     assert a.state is S.TRACKING
+
+
+@pytest.mark.parametrize("model", ["imm", "ekf", "cv"])
+@pytest.mark.parametrize("law", ["time-optimal", "smooth"])
+def test_a_step_without_the_covariance_sends_what_a_step_with_it_sends(
+    model: str, law: str
+) -> None:
+    """Without a row the step skips the target's covariance unless a stale target is judged
+    (``_inputs``): the same states, texts and setpoints as a step that reads it, bit for bit,
+    through a turning target's young track (no forecast record: the IMM's mixture), its
+    record, a silence (PREDICTING, then HOLDING once the covariance outgrows
+    max_predict_std_m) and the reacquisition."""
+    g = {"law": law, "radius": "auto"}
+    cores = [_core(target={"model": model}, guidance=g) for _ in range(2)]
+    states = set()
+    pos, heading = np.array([600.0, -300.0, 100.0]), 2.0
+    for k in range(10 * 60):
+        t = 0.1 * k
+        w = 0.05 * math.sin(0.2 * t)  # the target's turn rate, rad/s
+        tgt = np.array([8.0 * t - 30.0 * math.cos(0.3 * t), 40.0 * math.sin(0.3 * t), 0.0])
+        heard = k % 5 == 0 and not 25.0 <= t < 45.0
+        for core in cores:
+            core.on_autopilot_status(AutopilotStatus(t, True, "GUIDED", True))
+            vel = 20.0 * np.array([math.cos(heading), math.sin(heading), 0.0])
+            core.on_vehicle(VehicleSample(t, pos.copy(), vel, heading, 20.0))
+            if heard:
+                core.on_target(TargetSample(t, tgt, np.zeros(3)))
+        a, b = cores[0].step(t), cores[1].step(t, log_row=False)
+        assert (a.state, a.status_texts, a.named_values) == (
+            b.state,
+            b.status_texts,
+            b.named_values,
+        )
+        assert _same_setpoint(a.setpoint, b.setpoint), (t, a.setpoint, b.setpoint)
+        states.add(a.state)
+        turn = a.setpoint.turn_rate_rad_s if isinstance(a.setpoint, RateSetpoint) else w
+        heading += max(-0.25, min(0.25, turn)) * 0.1
+        pos = pos + 2.0 * np.array([math.cos(heading), math.sin(heading), 0.0])
+    assert {S.TRACKING, S.PREDICTING, S.HOLDING} <= states
 
 
 def test_nothing_is_sent_before_engagement_and_engaging_says_so() -> None:
