@@ -19,6 +19,8 @@ from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
 
 import yaml
 
+from companion import connection_strings, yaml_strict
+
 Profile = Literal["ardupilot", "px4"]
 Model = Literal["hale", "male"]
 TargetSource = Literal["global_position_int", "follow_target"]
@@ -41,6 +43,9 @@ GRAVITY_M_S2 = 9.80665
 ARDUPLANE_WP_LOITER_RAD_M = 60.0
 # Waypoint-style carrots must lie well beyond that circle (docs/design.md "How the autopilots ...").
 ARDUPLANE_MIN_CARROT_M = 2.0 * ARDUPLANE_WP_LOITER_RAD_M
+# ArduPlane's fastest stream at its default SCHED_LOOP_RATE (50 Hz): 0.8 x the loop rate
+# (GCS_MAVLINK::cap_message_interval).
+ARDUPLANE_MAX_STREAM_HZ = 40.0
 
 
 class ConfigError(ValueError):
@@ -77,7 +82,12 @@ class LinkConfig:
         ),
     )
     autopilot_compid: int = field(
-        default=1, metadata=_meta("autopilot component id to pin", lo=1, hi=255)
+        default=1,
+        metadata=_meta(
+            "autopilot component id to pin, with link.autopilot_sysid (latched: the heard one)",
+            lo=1,
+            hi=255,
+        ),
     )
     source_compid: int = field(
         default=191,
@@ -109,7 +119,7 @@ class LinkConfig:
         metadata=_meta(
             "MAVLink 2 signing key file (32 raw bytes or 64 hex characters); "
             "credential:NAME = $CREDENTIALS_DIRECTORY/NAME (systemd LoadCredential=); null = no "
-            "signing. Signed: every frame sent; only verified frames (and RADIO_STATUS) are "
+            "signing. Signed: every frame sent; only verified frames (and RADIO_STATUS, RADIO) are "
             "read, from the autopilot link and the target link"
         ),
     )
@@ -509,8 +519,8 @@ class EnvelopeConfig:
         default=0.5,
         metadata=_meta(
             "captured once the radial error is within this fraction of R; after capture, "
-            "beyond it: the time-optimal law judged by progress_margin_s, the other laws trip "
-            "when it stays beyond for orbit_error_time_s",
+            "beyond it: the time-optimal and smooth laws judged by progress_margin_s, the "
+            "Lyapunov laws trip when it stays beyond for orbit_error_time_s",
             lo=0.05,
             hi=10.0,
         ),
@@ -518,8 +528,8 @@ class EnvelopeConfig:
     orbit_error_time_s: float = field(
         default=30.0,
         metadata=_meta(
-            "after capture, laws other than time-optimal: how long the radial error may stay "
-            "beyond its bound",
+            "after capture, the Lyapunov laws (lyapunov2d, lyapunov3d): how long the radial "
+            "error may stay beyond its bound",
             unit="s",
             lo=1.0,
             hi=3600.0,
@@ -617,6 +627,8 @@ class Config:
     log: LogConfig = field(default_factory=LogConfig)
     envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)
 
+
+ORIGIN_REQUIRED = ("lat_deg", "lon_deg")
 
 SECTIONS: dict[str, type] = {
     "link": LinkConfig,
@@ -884,6 +896,38 @@ def _cross_checks(cfg: Config) -> None:
             f"link.source_compid = {cfg.link.source_compid!r} equals link.autopilot_compid: "
             f"allowed any other value in [1, 255] (191 = onboard computer)"
         )
+    _check_links(cfg)
+
+
+def _check_links(cfg: Config) -> None:
+    """The connection strings open, the two links do not collide, and the target's ids are
+    not the autopilot's (the decoder reads the target's first: the vehicle would get none)."""
+    lk, tg = cfg.link, cfg.target
+    ends = {}
+    for key, value in (("link.autopilot", lk.autopilot), ("target.link", tg.link)):
+        if value is None:
+            continue
+        try:
+            ends[key] = connection_strings.parse(value)
+        except ValueError as exc:
+            raise ConfigError(
+                f"{key} = {value!r} {exc}: allowed {connection_strings.FORMS}"
+            ) from None
+    if len(ends) == 2:
+        why = connection_strings.conflict(ends["link.autopilot"], ends["target.link"])
+        if why is not None:
+            raise ConfigError(
+                f"target.link = {tg.link!r} and link.autopilot = {lk.autopilot!r}: {why}; give "
+                f"the target its own port or device, or remove target.link to read the target "
+                f"on the autopilot link"
+            )
+    if lk.autopilot_sysid == tg.sysid and tg.compid in (None, lk.autopilot_compid):
+        raise ConfigError(
+            f"target.sysid = {tg.sysid!r} is the autopilot's (link.autopilot_sysid, "
+            f"link.autopilot_compid = {lk.autopilot_compid!r}, target.compid = {tg.compid!r}): "
+            f"the autopilot's positions would be read as the target's; allowed another sysid "
+            f"in [1, 255], or a target.compid other than the autopilot's"
+        )
 
 
 # docs/design.md "How the autopilots take commands": what each firmware really flies.
@@ -920,6 +964,21 @@ def config_warnings(cfg: Config) -> list[str]:
             f"link.heartbeat_timeout_s = {cfg.link.heartbeat_timeout_s!r}: vehicle state that "
             f"stops while heartbeats continue disengages (NO_VEHICLE) before the envelope "
             f"latches"
+        )
+    if v.profile == "ardupilot" and o.rate_hz > ARDUPLANE_MAX_STREAM_HZ:
+        out.append(
+            f"output.rate_hz = {o.rate_hz!r} is above {ARDUPLANE_MAX_STREAM_HZ:g} Hz: ArduPlane "
+            f"refuses a stream interval under 1.25 loop periods (GCS_MAVLINK::"
+            f"set_message_interval, DENIED at its default SCHED_LOOP_RATE 50), so position and "
+            f"attitude would stay at their old rates; raise SCHED_LOOP_RATE or lower the rate"
+        )
+    if v.profile == "px4" and o.style == "autopilot-loiter":
+        out.append(
+            "output.style = 'autopilot-loiter' with vehicle.profile = 'px4': each orbit update "
+            "is a DO_ORBIT, which on a fixed-wing PX4 is also a switch to HOLD "
+            "(Commander::handle_command); one sent in the second after a pilot's mode change, "
+            "before its heartbeat shows it, puts the aircraft back in HOLD, and a geofence "
+            "breach's HOLD (GF_ACTION 2) engages the daemon; prefer output.style = 'path'"
         )
     if cfg.link.signing_key_file is not None and v.profile == "px4":
         out.append(
@@ -960,7 +1019,20 @@ def parse_config(data: Mapping[str, Any] | None, source: str = "<dict>") -> Conf
             f"{source}: unknown key {unknown[0]} (value {data[unknown[0]]!r}); "
             f"allowed sections: {', '.join(SECTIONS)}"
         )
-    kwargs = {name: _parse_section(name, SECTIONS[name], value) for name, value in data.items()}
+    kwargs = {
+        name: _parse_section(name, SECTIONS[name], value)
+        for name, value in data.items()
+        if not (name == "origin" and value is None)  # null: absent, HOME_POSITION's
+    }
+    origin = data.get("origin")
+    if isinstance(origin, Mapping):
+        missing = [k for k in ORIGIN_REQUIRED if k not in origin]
+        if missing:
+            raise ConfigError(
+                f"{source}: origin.{missing[0]} is missing (origin = {dict(origin)!r}): an "
+                f"origin needs {' and '.join(ORIGIN_REQUIRED)} (alt_m defaults to 0); remove "
+                f"the section to take the autopilot's HOME_POSITION"
+            )
     try:
         cfg = Config(**kwargs)
         _cross_checks(cfg)
@@ -970,14 +1042,17 @@ def parse_config(data: Mapping[str, Any] | None, source: str = "<dict>") -> Conf
 
 
 def load_config(path: str | Path) -> Config:
-    """Read a YAML file (``yaml.safe_load``) and validate it with :func:`parse_config`."""
+    """Read a YAML file (``yaml_strict``: no duplicate keys, UTF-8) and validate it with
+    :func:`parse_config`."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = yaml_strict.read_text(p)
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read the config file: {exc.strerror}") from None
+    except ValueError as exc:
+        raise ConfigError(f"{p}: {exc}") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml_strict.load_yaml_text(text)
     except yaml.YAMLError as exc:
         where = str(exc).replace('"<unicode string>"', f'"{p}"')
         raise ConfigError(f"{p}: not valid YAML: {where}") from None
@@ -1006,9 +1081,12 @@ def reference_markdown() -> str:
         "# Configuration reference",
         "",
         "Generated from `companion/config.py` (`python -m companion.config > docs/config.md`).",
-        "One YAML file with the sections below; every key is optional and takes its default.",
-        "Unknown keys and out-of-range values are refused at start-up (`companion check-config`).",
-        "The `origin` section is optional: without it the autopilot's HOME_POSITION is used.",
+        "One YAML file with the sections below; a key left out takes its default (where the",
+        "default breaks a cross-key rule below, e.g. `vehicle.profile: px4` with the default",
+        "`output.style: rates`, the key must be given). Unknown keys, a key given twice, values",
+        "out of range and an empty file are refused at start-up (`companion check-config`).",
+        "The `origin` section is optional (null or absent: the autopilot's HOME_POSITION); given,",
+        "it needs `lat_deg` and `lon_deg`.",
         "",
         "Cross-key rules: `vehicle.r_min_m` >= V^2 / (eta g tan `vehicle.roll_limit_deg`),",
         "eta = `vehicle.turn_efficiency`;",
@@ -1017,19 +1095,33 @@ def reference_markdown() -> str:
         "V^2 / `vehicle.r_min_m`;",
         "`lyapunov3d` needs `vehicle.model: male` and `guidance.direction: ccw`;",
         "`link.source_compid` != `link.autopilot_compid`;",
+        "`link.autopilot` and `target.link` are connection strings pymavlink opens (udpin:,",
+        "udpout:, udpbcast:, tcp:, tcpin: HOST:PORT; a serial /dev/DEVICE[,BAUD] or COMn) and",
+        "may not open one device, one address or one listening port twice;",
+        "`target.sysid` is not `link.autopilot_sysid` (unless `target.compid` names another",
+        "component);",
+        "`output.style` is one the profile flies (ArduPlane: rates, waypoints, autopilot-loiter;",
+        "PX4: path, autopilot-loiter);",
+        "`guidance.law: smooth` needs `guidance.radius: auto` or a number >= 1.1 r_min;",
+        "`envelope.airspeed_min_m_s` < V < `envelope.airspeed_max_m_s`;",
         "the other `link.signing_*` keys need `link.signing_key_file` (docs/operations.md",
         '"MAVLink 2 signing"), and `link.signing_unsigned_target_link` a `target.link`;',
-        "for ArduPlane waypoints (`vehicle.profile: ardupilot`, `output.style: waypoints`) the",
-        "carrot (`output.lookahead_m`, else `output.lookahead_s` x V) must exceed WP_LOITER_RAD:",
-        "ArduPlane circles a guided point at WP_LOITER_RAD (default 60 m) instead of flying",
-        "through it, so a carrot inside that circle is orbited and the plane drifts away from",
-        "the target. Use a carrot of at least 2 x 60 m = 120 m (6 s at 20 m/s), or twice the",
-        "autopilot's WP_LOITER_RAD if it is larger; `config_warnings` flags shorter ones.",
+        "a numeric `guidance.radius` is at most 100000 m.",
+        "",
+        "Warned of, not refused (`companion check-config` prints them; the daemon logs them):",
+        "`envelope.stale_telemetry_s` not below `link.heartbeat_timeout_s`; signing with PX4;",
+        "ArduPlane with `output.rate_hz` above 40 (it DENIES faster streams at its default",
+        "SCHED_LOOP_RATE); PX4 `autopilot-loiter` (each DO_ORBIT is also a switch to HOLD);",
+        "ArduPlane waypoints sent as MISSION_ITEM_INT (`output.ardupilot_waypoint_message`) with",
+        "a carrot (`output.lookahead_m`, else `output.lookahead_s` x V) under 2 x WP_LOITER_RAD:",
+        "a MISSION_ITEM_INT guided point takes WP_LOITER_RAD (default 60 m) and one inside that",
+        "circle is orbited. The default DO_REPOSITION carries a 2 m radius and is homed on.",
         "",
         "`vehicle.turn_efficiency` (eta) is for airframes that turn at eta g tan(bank) / V",
-        "instead of g tan(bank) / V (ArduPlane SITL's plane model: about 0.75). It changes the",
-        "ArduPlane rate encoding (bank = atan(V w / (eta g)), clipped to the roll limit) and the",
-        "r_min check above; PX4 takes body rates and is unaffected.",
+        "instead of g tan(bank) / V (ArduPlane SITL's plane model: 0.70). It changes the",
+        "ArduPlane rate encoding (bank = atan(V w / (eta g)), clipped to the roll limit), the",
+        "r_min check above and the forecast a turn lag ahead (`vehicle.turn_lag_s`); PX4 flies",
+        "paths, where the autopilot's own loops choose the bank.",
         "",
         "| key | type | unit | default | min | max | meaning |",
         "|---|---|---|---|---|---|---|",

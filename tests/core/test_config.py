@@ -292,7 +292,24 @@ def test_ardupilot_waypoint_carrot_inside_loiter_radius_is_warned() -> None:
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
 def test_shipped_configs_raise_no_warning(path: Path) -> None:
-    assert cfgmod.config_warnings(load_config(path)) == []
+    """Except the PX4 DO_ORBIT baseline's: its orbit updates are mode switches to HOLD."""
+    warnings = cfgmod.config_warnings(load_config(path))
+    if path.name == "px4_hale_autopilot_loiter.yaml":
+        assert len(warnings) == 1 and "Commander::handle_command" in warnings[0]
+        assert "DO_ORBIT" in path.read_text()
+    else:
+        assert warnings == []
+
+
+@pytest.mark.parametrize(("rate_hz", "warned"), [(40.0, False), (40.5, True), (50.0, True)])
+def test_an_arduplane_stream_rate_it_refuses_is_warned_of(rate_hz: float, warned: bool) -> None:
+    cfg = parse_config({"output": {"rate_hz": rate_hz}})
+    found = [w for w in cfgmod.config_warnings(cfg) if "SCHED_LOOP_RATE" in w]
+    assert bool(found) is warned
+    if warned:
+        assert f"output.rate_hz = {rate_hz!r}" in found[0]
+    px4 = {"vehicle": {"profile": "px4"}, "output": {"style": "path", "rate_hz": rate_hz}}
+    assert not [w for w in cfgmod.config_warnings(parse_config(px4)) if "SCHED" in w]
 
 
 def test_the_target_models_are_the_estimator_s() -> None:

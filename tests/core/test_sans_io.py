@@ -92,7 +92,7 @@ def test_pure_module_imports_no_io(module: str) -> None:
 def test_only_config_may_import_yaml() -> None:
     for module in PURE:
         for m, names in _closure(module).items():
-            if m != "companion.config":
+            if m not in ("companion.config", "companion.yaml_strict"):
                 assert "yaml" not in names, m
 
 
