@@ -51,10 +51,10 @@ from companion.link.signing import (
     SignatureGuard,
     SigningError,
     TimestampStore,
+    checked_state_path,
     clock_timestamp,
     load_key,
     start_timestamp,
-    state_path,
 )
 
 _log = logging.getLogger("companion.daemon")
@@ -68,6 +68,7 @@ _MAX_WAIT_S = 0.05
 _INTERVAL_WINDOW = 15
 # Messages parsed between two step checks (~3 ms of pymavlink), and chunks per poll.
 POLL_CHUNK = 100
+EXIT_REFUSED = 2  # a refused start, as a refused config (cli.EXIT_USAGE)
 LATENCY_SAMPLES = 200_000  # the exit summary's percentiles: the last this many steps
 POLL_CHUNKS = 20
 SIGNING_STATS_PERIOD_S = 60.0  # the signing counters are logged this often when they changed
@@ -183,17 +184,29 @@ class Daemon:
         self._stop.set()
 
     def open(self) -> None:
-        """Open the logs and the connections."""
+        """Open the logs and the connections. The signing key first: a refused one leaves
+        no log file behind. A start that cannot be is a :class:`StartupError` naming what."""
+        ap_guard, target_guard = self._setup_signing()
         if self.log_dir is not None:
             from companion.app.tlog import TlogWriter
 
-            self.log_dir.mkdir(parents=True, exist_ok=True)
-            self._tlog = TlogWriter(self.log_dir / "companion.tlog")
-            self._steplog = StepLog(self.log_dir / "steps.csv")
+            try:
+                self.log_dir.mkdir(parents=True, exist_ok=True)
+                self._tlog = TlogWriter(self.log_dir / "companion.tlog")
+                self._steplog = StepLog(self.log_dir / "steps.csv")
+                if self._steplog.set_aside is not None:
+                    _log.warning(
+                        "steps.csv had another header: kept as %s, a new steps.csv started",
+                        self._steplog.set_aside,
+                    )
+            except OSError as exc:
+                raise StartupError(
+                    f"log directory {str(self.log_dir)!r} (log.dir or --log-dir): cannot write "
+                    f"there: {exc.strerror or exc}"
+                ) from None
         sysid = self.config.link.autopilot_sysid or 1
         # Without a tlog, no packet's bytes are copied out for it.
         hook = self._on_packet if self._tlog is not None else None
-        ap_guard, target_guard = self._setup_signing()
         # what the decoder reads, and the radio's unsigned status the signing guard passes
         read_ids = message_ids(READ_TYPES) | UNSIGNED_ALLOWED_IDS
         self.autopilot = MavConnection(
@@ -237,7 +250,7 @@ class Daemon:
         if lk.signing_key_file is None:
             return None, None
         key = load_key(lk.signing_key_file)
-        store = TimestampStore(state_path(lk.signing_state_file))
+        store = TimestampStore(checked_state_path(lk.signing_state_file))
         ts0 = start_timestamp(store.load(), clock_timestamp(self._wall()))
         link_id = lk.signing_link_id or 1
         ap = SignatureGuard(key, link_id, ts0, wall_clock=self._wall)
@@ -679,6 +692,10 @@ def _counts_text(counts: dict[str, int]) -> str:
     return ", ".join(f"{k} {v}" for k, v in counts.items()) or "no frames"
 
 
+class StartupError(RuntimeError):
+    """A start refused before the loop: the text names the key or path and why."""
+
+
 class LatencyRing:
     """The last ``n`` step latencies in a buffer allocated (and touched) at start: a deque of
     floats grew the resident set by ~13 MB over a 6 h soak before it filled (issue 11)."""
@@ -722,7 +739,8 @@ def run(
     notifier: Notifier | None = None,
     core_factory: Callable[[Config], Core] = _default_core,
 ) -> int:
-    """Run the daemon until SIGTERM / SIGINT / ``stop_event``; 0 on a clean stop, 1 on failure."""
+    """Run the daemon until SIGTERM / SIGINT / ``stop_event``; 0 on a clean stop, 1 on failure,
+    :data:`EXIT_REFUSED` when the start is refused (the signing key, the log directory)."""
     daemon = Daemon(config, log_dir=log_dir, notifier=notifier, core_factory=core_factory)
     previous: dict[signal.Signals, Any] = {}
     if threading.current_thread() is threading.main_thread():
@@ -735,9 +753,9 @@ def run(
             previous[sig] = signal.signal(sig, _on_signal)
     try:
         return daemon.run(stop_event)
-    except SigningError as exc:  # names the key and the path, never the key's bytes
+    except (SigningError, StartupError) as exc:  # names the key and the path, never a key's bytes
         _log.error("%s", exc)
-        return 1
+        return EXIT_REFUSED
     except Exception:
         _log.exception("daemon failed")
         return 1

@@ -1,7 +1,8 @@
 """steps.csv: the daemon's own view, one row per step (docs/architecture.md "Log directory").
 
 Columns are the contract's, in its order; keys the core adds beyond them (seen in the first row)
-are appended. Missing values are written empty, never as a made-up number.
+are appended. Missing values are written empty, never as a made-up number. A restart appends to
+its own file; a file whose header is not the contract's is renamed ``steps.csv.N``, kept whole.
 """
 
 from __future__ import annotations
@@ -23,9 +24,15 @@ class StepLog:
         self._new = not self.path.exists() or self.path.stat().st_size == 0
         # Appending to an earlier run's file: keep its columns, whatever this run's keys are.
         self._existing: list[str] | None = None
+        self.set_aside: Path | None = None  # a file we could not append to, renamed
         if not self._new:
-            with self.path.open(newline="", encoding="utf-8") as f:
-                self._existing = next(csv.reader(f), None)
+            self._existing = _header(self.path)
+            if self._existing is None or not _ours(self._existing):
+                # Not a steps.csv of these columns (another program's, an older version's,
+                # not text): appending would write rows under a header they do not fit.
+                self.set_aside = _free_name(self.path)
+                self.path.rename(self.set_aside)
+                self._new, self._existing = True, None
         self._file: TextIO | None = open(self.path, "a", newline="", encoding="utf-8")  # noqa: SIM115
         self._writer: csv.DictWriter[str] | None = None
         self._flush_interval_s = flush_interval_s
@@ -56,3 +63,25 @@ class StepLog:
         if self._file is not None:
             self._file.close()
             self._file = None
+
+
+def _header(path: Path) -> list[str] | None:
+    """The first row of ``path``, or None when it is not UTF-8 CSV."""
+    try:
+        with path.open(newline="", encoding="utf-8") as f:
+            return next(csv.reader(f), None)
+    except (UnicodeDecodeError, csv.Error):
+        return None
+
+
+def _ours(header: list[str]) -> bool:
+    """The contract's columns first, in order (extra keys may follow)."""
+    return header[: len(STEPS_CSV_COLUMNS)] == list(STEPS_CSV_COLUMNS)
+
+
+def _free_name(path: Path) -> Path:
+    """``steps.csv.1``, ``.2``, ...: the first that does not exist."""
+    n = 1
+    while path.with_name(f"{path.name}.{n}").exists():
+        n += 1
+    return path.with_name(f"{path.name}.{n}")

@@ -71,6 +71,7 @@ def clock_timestamp(wall_s: float) -> int:
 def _expand(value: str, key: str, env: Mapping[str, str]) -> Path:
     """``credential:NAME`` and a leading ``$CREDENTIALS_DIRECTORY`` / ``$STATE_DIRECTORY`` (the
     directories systemd hands a service for LoadCredential= and StateDirectory=)."""
+    given = value  # what the config says, for the messages
     if value.startswith(CREDENTIAL_PREFIX):
         name = value[len(CREDENTIAL_PREFIX) :]
         if not name or "/" in name:
@@ -82,7 +83,7 @@ def _expand(value: str, key: str, env: Mapping[str, str]) -> Path:
                 base = env.get(var)
                 if not base:
                     raise SigningError(
-                        f"{key} = {value!r} needs ${var}, which is not set (systemd sets it "
+                        f"{key} = {given!r} needs ${var}, which is not set (systemd sets it "
                         f"for {'LoadCredential=' if var.startswith('CRED') else 'StateDirectory='})"
                     )
                 return Path(base) / value[len(form) :].lstrip("/")
@@ -154,6 +155,18 @@ def state_path(value: str | None, env: Mapping[str, str] | None = None) -> Path:
         )
     # StateDirectory= with several entries sets a colon-separated list: the first is ours.
     return Path(base.split(":")[0]) / STATE_FILE_NAME
+
+
+def checked_state_path(value: str | None, env: Mapping[str, str] | None = None) -> Path:
+    """:func:`state_path`, refused when it names a directory: the timestamp could never be
+    saved there, and a restart would reuse timestamps (replays)."""
+    path = state_path(value, env)
+    if path.is_dir():
+        raise SigningError(
+            f"link.signing_state_file = {value!r}: {path} is a directory; give the timestamp "
+            f"file's path (e.g. {path / STATE_FILE_NAME})"
+        )
+    return path
 
 
 class TimestampStore:

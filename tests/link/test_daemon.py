@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from companion.app.daemon import Daemon
 from companion.config import parse_config
@@ -191,7 +192,6 @@ def test_loop_engages_streams_stops_on_mode_change_and_survives_link_loss(tmp_pa
 def test_latching_target_link_and_reboot(tmp_path: Path) -> None:
     """sysid null: latch the only autopilot heard; target from a second endpoint; a reboot
     (time_boot_ms going backwards) re-requests the streams and keeps core time monotonic."""
-    from pymavlink.dialects.v20 import ardupilotmega as mav2
 
     from .fake_autopilot import FakeAutopilot as Fake
 
@@ -270,3 +270,18 @@ def test_latency_ring_keeps_the_last_n_in_a_buffer_allocated_at_start() -> None:
     assert len(ring) == 5 and sorted(ring.values()) == pytest.approx([4e-3, 5e-3, 6e-3, 7e-3, 8e-3])
     p50, p99 = _percentiles_ms(ring)
     assert p50 == pytest.approx(6.0) and p99 == pytest.approx(8.0)
+
+
+def test_a_log_directory_that_cannot_be_made_refuses_the_start(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A regular file where the directory should be: named, exit 2, no traceback, nothing made."""
+    from companion.app.daemon import run
+
+    (tmp_path / "file").write_text("not a directory\n")
+    where = tmp_path / "file" / "sub"
+    with caplog.at_level("DEBUG"):
+        assert run(_config(9), log_dir=where, core_factory=ScriptedCore) == 2
+    assert f"log directory {str(where)!r} (log.dir or --log-dir): cannot write there" in caplog.text
+    assert "Traceback" not in caplog.text and "daemon failed" not in caplog.text
+    assert (tmp_path / "file").read_text() == "not a directory\n"

@@ -575,7 +575,31 @@ def test_daemon_refuses_a_bad_key_file_naming_the_key_not_its_content(
     bad = tmp_path / "key"
     bad.write_text(KEY.hex()[:40])
     cfg = _signed_config(tmp_path, 9, signing_key_file=str(bad))
+    logs = tmp_path / "logs"
     with caplog.at_level(logging.DEBUG):
-        assert run(cfg, core_factory=ScriptedCore) == 1
+        assert run(cfg, log_dir=logs, core_factory=ScriptedCore) == 2  # refused, as a config
+    assert not logs.exists()  # the key is read before any log file is made
     assert "link.signing_key_file" in caplog.text and str(bad) in caplog.text
     assert KEY.hex()[:40] not in caplog.text and KEY.hex()[:8] not in caplog.text
+
+
+def test_daemon_refuses_a_state_file_that_is_a_directory(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Its timestamp could never be saved: a restart would reuse timestamps (replays)."""
+    from companion.app.daemon import run
+
+    (tmp_path / "state").mkdir()
+    cfg = _signed_config(tmp_path, 9, signing_state_file=str(tmp_path / "state"))
+    with caplog.at_level(logging.DEBUG):
+        assert run(cfg, core_factory=ScriptedCore) == 2
+    assert f"link.signing_state_file = {str(tmp_path / 'state')!r}" in caplog.text
+    assert "is a directory" in caplog.text and not list((tmp_path / "state").iterdir())
+
+
+def test_a_credential_without_its_directory_is_named_as_written() -> None:
+    with pytest.raises(SigningError) as err:
+        load_key("credential:signing-key", env={})
+    assert "link.signing_key_file = 'credential:signing-key' needs $CREDENTIALS_DIRECTORY" in str(
+        err.value
+    )

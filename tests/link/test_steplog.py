@@ -28,3 +28,27 @@ def test_columns_blanks_and_append(tmp_path: Path) -> None:
     assert rows[2]["extra"] == "9.0" and "other_extra" not in rows[2]
     with pytest.raises(ValueError, match="closed"):
         again.write({"t_s": 3.0})
+
+
+@pytest.mark.parametrize(
+    "content",
+    [b"hello\n1\n", b"t_s,state,veh_e_m\n1,TRACKING,3\n", b"\xff\xfe not text\n"],
+    ids=["another program's", "an older header", "not UTF-8"],
+)
+def test_a_file_of_other_columns_is_kept_aside_not_appended_to(
+    tmp_path: Path, content: bytes
+) -> None:
+    """Rows under a header they do not fit would be lost (DictWriter drops unknown keys)."""
+    path = tmp_path / "steps.csv"
+    path.write_bytes(content)
+    (tmp_path / "steps.csv.1").write_bytes(b"taken\n")
+    log = StepLog(path)
+    log.write({"t_s": 1.0, "state": "TRACKING"})
+    log.close()
+    assert log.set_aside == tmp_path / "steps.csv.2"
+    assert (tmp_path / "steps.csv.2").read_bytes() == content
+    assert (tmp_path / "steps.csv.1").read_bytes() == b"taken\n"
+    rows = list(csv.DictReader(path.open()))
+    assert [r["state"] for r in rows] == ["TRACKING"]
+    assert path.read_text().splitlines()[0].split(",") == list(STEPS_CSV_COLUMNS)
+    assert StepLog(path).set_aside is None  # our own file is appended to
