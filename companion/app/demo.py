@@ -29,6 +29,8 @@ from typing import Any, TextIO
 
 import yaml
 
+from companion import yaml_strict
+
 DEFAULT_SCENARIO = "configs/scenarios/demo_convoy.yaml"
 DEFAULT_CONFIG = "configs/demo.yaml"
 DEFAULT_SPEED = 4.0
@@ -74,10 +76,25 @@ def udp_port_in_use(port: int) -> bool:
 
 
 def _load_yaml(path: Path) -> dict[str, Any]:
-    data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    try:
+        data = yaml_strict.load_yaml_text(yaml_strict.read_text(path))
+    except ValueError as exc:  # not UTF-8
+        raise DemoError(f"{path}: {exc}") from None
+    except yaml.YAMLError as exc:
+        raise DemoError(f"{path}: not valid YAML: {exc}") from None
     if not isinstance(data, dict):
         raise DemoError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
     return data
+
+
+def _section(data: dict[str, Any], key: str, src: Path) -> dict[str, Any]:
+    """``data[key]``, a mapping the demo adds keys to (absent or null: a new one)."""
+    value = data.get(key)
+    if value is None:
+        value = data[key] = {}
+    if not isinstance(value, dict):
+        raise DemoError(f"{src}: {key} must be a mapping of keys, got {value!r}")
+    return value
 
 
 @dataclass(frozen=True)
@@ -110,7 +127,10 @@ def prepare(
     if not isinstance(vehicles, list) or not vehicles or not isinstance(vehicles[0], dict):
         raise DemoError(f"{scenario_src}: vehicles must be a non-empty list of mappings")
     vehicle = vehicles[0]
-    sysid = int(vehicle.get("sysid", 1))
+    sysid_value = vehicle.get("sysid", 1)
+    if isinstance(sysid_value, bool) or not isinstance(sysid_value, int):
+        raise DemoError(f"{scenario_src}: vehicles[0].sysid = {sysid_value!r} is not an integer")
+    sysid = sysid_value
     profile = str(vehicle.get("profile", "ardupilot"))
     vehicle["endpoint"] = f"udpout:127.0.0.1:{port}"
     scenario["duration_s"] = float(duration_s)
@@ -118,15 +138,17 @@ def prepare(
     if mode is None:
         raise DemoError(f"{scenario_src}: vehicles[0].profile {profile!r} is not ardupilot or px4")
     if vehicle.get("mode") != mode and engage_at_s < duration_s:
-        faults = scenario.setdefault("faults", {})
-        changes = list(faults.get("mode_changes", []))
+        faults = _section(scenario, "faults", scenario_src)
+        changes = list(faults.get("mode_changes") or [])
         changes.append({"t_s": float(engage_at_s), "sysid": sysid, "mode": mode})
         faults["mode_changes"] = changes
     config = _load_yaml(config_src)
-    config.setdefault("link", {})["autopilot"] = f"udpin:127.0.0.1:{port}"
-    config["link"]["autopilot_sysid"] = sysid
-    rate_max = float(config["link"].get("time_rate_max", 20.0))
-    config["link"]["time_rate_max"] = max(rate_max, 2.0 * speed)
+    link = _section(config, "link", config_src)
+    link["autopilot"] = f"udpin:127.0.0.1:{port}"
+    link["autopilot_sysid"] = sysid
+    rate_max = link.get("time_rate_max", 20.0)
+    if isinstance(rate_max, (int, float)) and not isinstance(rate_max, bool):
+        link["time_rate_max"] = max(float(rate_max), 2.0 * speed)  # else the config refuses it
     origin = {
         k_out: scenario[k_in]
         for k_in, k_out in (
@@ -137,8 +159,8 @@ def prepare(
         if k_in in scenario
     }
     if origin:
-        config["origin"] = {**config.get("origin", {}), **origin}
-    config.setdefault("log", {})["dir"] = str(out_dir)
+        _section(config, "origin", config_src).update(origin)
+    _section(config, "log", config_src)["dir"] = str(out_dir)
     scenario_out, config_out = out_dir / "scenario.yaml", out_dir / "companion.yaml"
     header = "# Written by `companion demo` from {src}; what this run flew.\n"
     scenario_out.write_text(

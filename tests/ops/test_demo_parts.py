@@ -42,6 +42,33 @@ def test_prepare_refuses_a_bad_config(tmp_path: Path) -> None:
         demo.prepare(tmp_path, demo.find_file(demo.DEFAULT_SCENARIO), bad, 60.0, 40000)
 
 
+@pytest.mark.parametrize(
+    ("which", "content", "wanted"),
+    [
+        ("config", b"origin: [1]\n", "origin must be a mapping of keys, got [1]"),
+        ("config", b"link: 3\n", "link must be a mapping of keys, got 3"),
+        ("config", b"vehicle: {airspeed_m_s: \xff}\n", "not UTF-8 text: byte 0xff"),
+        ("config", b"log: {}\nlog: {}\n", "duplicate key 'log'"),
+        ("scenario", b"vehicles: [{sysid: abc}]\n", "vehicles[0].sysid = 'abc' is not an int"),
+        ("scenario", b"vehicles: [{}]\nfaults: 5\n", "faults must be a mapping of keys, got 5"),
+    ],
+)
+def test_prepare_names_what_is_wrong_in_its_inputs(
+    tmp_path: Path, which: str, content: bytes, wanted: str
+) -> None:
+    """Each is refused as a DemoError naming the file and the key (demo.main: exit 2)."""
+    bad = tmp_path / "bad.yaml"
+    bad.write_bytes(content)
+    scenario, config = demo.find_file(demo.DEFAULT_SCENARIO), demo.find_file(demo.DEFAULT_CONFIG)
+    if which == "config":
+        config = bad
+    else:
+        scenario = bad
+    with pytest.raises(demo.DemoError) as exc:
+        demo.prepare(tmp_path / "out", scenario, config, 60.0, 40000)
+    assert wanted in str(exc.value) and "bad.yaml" in str(exc.value)
+
+
 def test_step_tail_returns_only_complete_new_rows(tmp_path: Path) -> None:
     path = tmp_path / "steps.csv"
     tail = demo.StepTail(path)
