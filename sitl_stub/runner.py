@@ -146,9 +146,15 @@ class Simulation:
         self._next_target_hb_s = 0.0
         self.bad_fields = BadFields(scenario.faults)
         self._wind_next: np.ndarray | None = None  # wind at the end of the last step
-        self._truth_log = TruthLog(truth_path, origin) if truth_path is not None else None
+        self._truth_log: TruthLog | None = None
+        if truth_path is not None:
+            self.open_truth(truth_path)
         self._truth_every = max(1, round(scenario.physics_rate_hz / truth_rate_hz))
         self.targets_sent = 0
+
+    def open_truth(self, path: str | Path) -> None:
+        """Start the truth CSV at ``path`` (replacing a file there)."""
+        self._truth_log = TruthLog(path, self.scenario.origin)
 
     @property
     def t_s(self) -> float:
@@ -318,7 +324,7 @@ class Runner:
             raise ValueError(
                 f"masters: {len(masters)} endpoints given for {len(scenario.vehicles)} vehicle(s)"
             )
-        self.sim = Simulation(scenario, truth_path, truth_rate_hz)
+        self.sim = Simulation(scenario, None, truth_rate_hz)
         self.speed = speed
         self.slips = 0
         self._stop = False
@@ -328,6 +334,9 @@ class Runner:
                 run.link.endpoints.append(open_endpoint(master, "master"))
                 for out in outs:
                     run.link.endpoints.append(open_endpoint(out, "out"))
+            # Last: a run refused above leaves an earlier truth file as it was.
+            if truth_path is not None:
+                self.sim.open_truth(truth_path)
         except Exception:
             self.close()
             raise

@@ -176,6 +176,12 @@ def test_bad_scenario_and_bad_arguments_exit_2_naming_the_problem(tmp_path: Path
     assert done.returncode == 2 and "--speed" in done.stderr
     done = _run(["--scenario", str(SCENARIOS / "px4_hale_straight.yaml"), "--master", "serial:x:1"])
     assert done.returncode == 2 and "serial" in done.stderr
+    # a refused run leaves an earlier truth file as it was
+    old_truth = tmp_path / "truth.csv"
+    old_truth.write_text("t_s\n1.0\n")
+    scenario = str(SCENARIOS / "px4_hale_straight.yaml")
+    done = _run(["--scenario", scenario, "--truth", str(old_truth), "--master", "garbage"])
+    assert done.returncode == 2 and old_truth.read_text() == "t_s\n1.0\n"
 
 
 def test_console_script_is_installed() -> None:

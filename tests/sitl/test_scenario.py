@@ -300,3 +300,11 @@ def test_file_errors(tmp_path: Path) -> None:
     top.write_text("- 1\n")
     with pytest.raises(ScenarioError, match="mapping"):
         load_scenario(top)
+    listed = tmp_path / "listkey.yaml"
+    listed.write_text("? [a, b]\n: 1\nvehicles: [{profile: px4}]\n")
+    with pytest.raises(ScenarioError, match=r"listkey\.yaml.*a key must be a name or a number"):
+        load_scenario(listed)
+    binary = tmp_path / "binary.yaml"
+    binary.write_bytes(b"seed: \xff\n")
+    with pytest.raises(ScenarioError, match=r"binary\.yaml: not UTF-8 text: byte 0xff at offset 6"):
+        load_scenario(binary)
