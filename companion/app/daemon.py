@@ -43,7 +43,11 @@ from companion.link.decode import READ_TYPES, LinkDecoder, LinkEvent
 from companion.link.encode import SetpointEncoder, named_value_message, statustext_messages
 from companion.link.identity import AutopilotPin, TargetFilter
 from companion.link.prefilter import message_ids
-from companion.link.requests import heartbeat_message, stream_requests
+from companion.link.requests import (
+    MAV_CMD_SET_MESSAGE_INTERVAL,
+    heartbeat_message,
+    stream_requests,
+)
 from companion.link.signing import (
     RESTORE_MARGIN,
     SAVE_PERIOD_S,
@@ -69,6 +73,7 @@ _INTERVAL_WINDOW = 15
 # Messages parsed between two step checks (~3 ms of pymavlink), and chunks per poll.
 POLL_CHUNK = 100
 EXIT_REFUSED = 2  # a refused start, as a refused config (cli.EXIT_USAGE)
+_RESULT_NAMES = {1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED"}
 LATENCY_SAMPLES = 200_000  # the exit summary's percentiles: the last this many steps
 POLL_CHUNKS = 20
 SIGNING_STATS_PERIOD_S = 60.0  # the signing counters are logged this often when they changed
@@ -146,6 +151,7 @@ class Daemon:
         self.period_s = 1.0 / config.output.rate_hz
         self.state: SupervisionState | None = None
         self.steps = 0
+        self.refusals = 0  # COMMAND_ACKs refusing our commands
         self.latency_s = LatencyRing(LATENCY_SAMPLES)  # wall: arrival -> sent
         self.latency_cpu_s = LatencyRing(LATENCY_SAMPLES)  # this thread's CPU in between
         self._stop = threading.Event()
@@ -464,8 +470,27 @@ class Daemon:
         elif ev.kind == "reboot":
             _log.warning("autopilot reboot detected (time_boot_ms went backwards)")
             self._request_streams(mono)
+        elif ev.kind == "refused":
+            self._refused(*ev.detail)
         elif ev.kind == "home" and self.decoder.frame is None:
             self._set_origin(*ev.detail, source="HOME_POSITION")
+
+    def _refused(self, command: int, result: int, to_compid: int) -> None:
+        """A COMMAND_ACK refusing one of ours (another component's are not ours to report)."""
+        if to_compid not in (0, self.config.link.source_compid):
+            return
+        self.refusals += 1
+        what = _RESULT_NAMES.get(result, str(result))
+        if command == MAV_CMD_SET_MESSAGE_INTERVAL:
+            _log.warning(
+                "autopilot refused a stream rate (SET_MESSAGE_INTERVAL: %s): a stream is not at "
+                "output.rate_hz = %g Hz; ArduPlane allows at most 0.8 x SCHED_LOOP_RATE "
+                "(GCS_MAVLINK::set_message_interval: 40 Hz at its default 50)",
+                what,
+                self.config.output.rate_hz,
+            )
+        else:
+            _log.warning("autopilot refused command %d: %s", command, what)
 
     def _set_origin(self, lat: float, lon: float, alt: float, *, source: str) -> None:
         self.decoder.frame = LocalFrame(lat, lon, alt)

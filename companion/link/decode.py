@@ -80,13 +80,17 @@ BELIEF_TYPES = CLOCK_SOURCES | {
     "ATTITUDE_TARGET",
 }
 # Every type ``handle`` reads (the belief types are also counted from foreign ids): on UDP no
-# other is decoded (link/prefilter.py).
-READ_TYPES = BELIEF_TYPES
+# other is decoded (link/prefilter.py). COMMAND_ACK changes no belief: a refusal is reported.
+READ_TYPES = BELIEF_TYPES | {"COMMAND_ACK"}
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_IN_PROGRESS = 5
 
 
 @dataclass(frozen=True)
 class LinkEvent:
-    """Something the daemon loop must act on: "heartbeat", "reboot", "latched", "home"."""
+    """Something the daemon loop must act on: "heartbeat", "reboot", "latched", "home", or
+    "refused" (detail: command, MAV_RESULT and target component of a COMMAND_ACK that did not
+    accept a command)."""
 
     kind: str
     sysid: int = 0
@@ -158,6 +162,11 @@ class LinkDecoder:
             if mtype in BELIEF_TYPES:
                 self.rejected["foreign_" + mtype.lower()] += 1
             return []
+        if mtype == "COMMAND_ACK":
+            if msg.result in (MAV_RESULT_ACCEPTED, MAV_RESULT_IN_PROGRESS):
+                return []
+            to = int(getattr(msg, "target_component", 0) or 0)  # 0: a MAVLink 1 ACK, unaddressed
+            return [LinkEvent("refused", sysid, compid, (int(msg.command), int(msg.result), to))]
         events: list[Decoded] = []
         if mtype in CLOCK_SOURCES:
             t_boot = int(msg.time_boot_ms)

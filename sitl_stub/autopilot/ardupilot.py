@@ -20,6 +20,8 @@ Mirrors ArduPlane's GCS_MAVLink_Plane / mode_guided behaviour:
   CHANGE_MODE flag, which switches to GUIDED as the firmware does.
 - loiter: the L1 law of :class:`sitl_stub.nav.L1Loiter` (no integral term), so the flown circle
   is larger than the commanded one when the airframe turns less than asked.
+- SET_MESSAGE_INTERVAL faster than 40 Hz (under 1.25 loop periods at SCHED_LOOP_RATE 50) is
+  DENIED with a STATUSTEXT, the stream left as it was (GCS_MAVLINK::set_message_interval).
 """
 
 from __future__ import annotations
@@ -41,6 +43,10 @@ from sitl_stub.autopilot.telemetry import isa_density_ratio
 from sitl_stub.mav import MAV
 from sitl_stub.nav import L1Loiter
 from sitl_stub.vehicles import HaleInputs, VehicleTruth
+
+# SCHED_LOOP_RATE's default for a plane (50 Hz, AP_Scheduler): the shortest stream interval
+# set_message_interval allows is 1.25 of it.
+LOOP_PERIOD_US = 20_000
 
 # ArduPlane Mode::Number for the modes the stub flies.
 MODE_NUMBERS: dict[str, int] = {
@@ -133,6 +139,19 @@ class ArduPlane(Autopilot):
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.on_reboot()
+
+    def _set_interval(self, cmd: Any, t_s: float) -> int:
+        """GCS_MAVLINK::set_message_interval: an interval (whole ms) under 1.25 loop periods
+        is DENIED with a STATUSTEXT (cap_message_interval; 40 Hz at SCHED_LOOP_RATE 50)."""
+        us = cmd.p2
+        if not finite(cmd.p1, us):
+            return super()._set_interval(cmd, t_s)  # counted and DENIED there
+        ms = 1 if us < 1000.0 else min(int(us // 1000), 60_000)
+        if us > 0.0 and ms * 800 < LOOP_PERIOD_US:
+            text = f"Requested rate for message ID {int(cmd.p1)} too fast. Increase SCHED_LOOP_RATE"
+            self.queue(MAV.MAVLink_statustext_message(MAV.MAV_SEVERITY_INFO, text.encode(), 0, 0))
+            return DENIED
+        return super()._set_interval(cmd, t_s)
 
     def make_loiter(self, centre_en_m: tuple[float, float], radius_m: float, ccw: bool) -> L1Loiter:
         return L1Loiter(centre_en_m, radius_m, ccw, NAVL1_PERIOD_S, NAVL1_DAMPING)

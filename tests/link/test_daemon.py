@@ -285,3 +285,34 @@ def test_a_log_directory_that_cannot_be_made_refuses_the_start(
     assert f"log directory {str(where)!r} (log.dir or --log-dir): cannot write there" in caplog.text
     assert "Traceback" not in caplog.text and "daemon failed" not in caplog.text
     assert (tmp_path / "file").read_text() == "not a directory\n"
+
+
+def test_a_refused_stream_rate_is_logged_naming_the_rate_and_the_cause(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """ArduPlane DENIES an interval under 1.25 loop periods (sitl_stub models it): the daemon
+    says so, for its own requests only (another component's refusal is not reported)."""
+    fake = FakeAutopilot(custom_mode=15)
+    daemon = Daemon(_config(fake.port), core_factory=ScriptedCore)
+    stop = threading.Event()
+    th = threading.Thread(target=lambda: daemon.run(stop), daemon=True)
+    with caplog.at_level("WARNING", logger="companion"):
+        th.start()
+        try:
+            fake.wait_for_peer()
+            fake.fly(0.5)
+            fake.send(mav2.MAVLink_command_ack_message(511, 4, 0, 0, 1, 190))  # not ours
+            fake.send(mav2.MAVLink_command_ack_message(511, 0, 0, 0, 1, 191))  # accepted
+            fake.send(mav2.MAVLink_command_ack_message(511, 2, 0, 0, 1, 191))  # ours, DENIED
+            fake.fly(0.5)
+        finally:
+            stop.set()
+            th.join(10)
+            fake.close()
+    refusals = [r.getMessage() for r in caplog.records if "refused" in r.getMessage()]
+    assert refusals == [
+        "autopilot refused a stream rate (SET_MESSAGE_INTERVAL: DENIED): a stream is not at "
+        "output.rate_hz = 20 Hz; ArduPlane allows at most 0.8 x SCHED_LOOP_RATE "
+        "(GCS_MAVLINK::set_message_interval: 40 Hz at its default 50)"
+    ]
+    assert daemon.refusals == 1

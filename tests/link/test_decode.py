@@ -313,3 +313,16 @@ def test_duplicated_and_reordered_target_packets_are_refused_by_their_own_stamps
     assert len(target(2.0, 3_600_000, 10.9)) == 1
     assert len(target(3.0, 800, 11.0)) == 1
     assert d.rejected["target_duplicate"] == 1 and d.rejected["target_reordered"] == 1
+
+
+def test_a_refused_command_of_the_pinned_autopilot_is_reported_and_nothing_else() -> None:
+    d = make_decoder(sysid=1)
+    denied = mav2.MAVLink_command_ack_message(511, 2, 0, 0, 1, 191)
+    (ev,) = d.handle(wire(denied), 0.0)
+    assert ev == LinkEvent("refused", 1, 1, (511, 2, 191))
+    for result in (0, 5):  # ACCEPTED, IN_PROGRESS
+        assert (
+            d.handle(wire(mav2.MAVLink_command_ack_message(511, result, 0, 0, 1, 191)), 0.0) == []
+        )
+    assert d.handle(wire(denied, sysid=7), 0.0) == []  # another system's refusal is not ours
+    assert d.last_vehicle is None and d.clock.started is False

@@ -22,7 +22,7 @@ def test_airspeed_rate_is_capped_not_raised() -> None:
 def test_the_autopilot_streams_what_the_daemon_asks_for_and_no_more(profile: str) -> None:
     h = Harness(scenario_dict(hale_vehicle(profile)))
     h.run(1.0)
-    msgs = stream_requests((1, 1), 50.0)
+    msgs = stream_requests((1, 1), 40.0)  # ArduPlane's fastest at SCHED_LOOP_RATE 50
     assert {m.get_type() for m in msgs} == {"COMMAND_LONG"}
     for m in msgs:
         h.send(m)
@@ -35,8 +35,8 @@ def test_the_autopilot_streams_what_the_daemon_asks_for_and_no_more(profile: str
     # ArduPilot's group neighbours of ours (POSITION: LOCAL_POSITION_NED; EXTRA1: AHRS2) stay
     # at their defaults (PX4 sends no AHRS2)
     assert count == {
-        "GLOBAL_POSITION_INT": 500,
-        "ATTITUDE": 500,
+        "GLOBAL_POSITION_INT": 400,
+        "ATTITUDE": 400,
         "VFR_HUD": 100,
         "LOCAL_POSITION_NED": pytest.approx(10 * defaults.get("LOCAL_POSITION_NED", 0.0), abs=1),
         "AHRS2": pytest.approx(10 * defaults.get("AHRS2", 0.0), abs=1),

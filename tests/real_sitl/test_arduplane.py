@@ -277,3 +277,41 @@ def test_link_loss_lets_guided_timeout_take_over(tmp_path: Path) -> None:
     )
     assert mode == GUIDED  # still GUIDED: loitering at the guided point, not a fly-away
     assert max(heights) - min(heights) < 15.0
+
+
+def test_a_stream_rate_arduplane_refuses_is_named_in_the_log(tmp_path: Path) -> None:
+    """At its default SCHED_LOOP_RATE 50 ArduPlane DENIES a 50 Hz stream
+    (GCS_MAVLINK::set_message_interval): the daemon logs the refusal, and the position
+    stream stays below the rate asked (what sitl_stub's ArduPlane now does too)."""
+    from pymavlink import mavutil
+
+    port, tport = free_udp_port(), free_udp_port()
+    cfg = flight.daemon_config(
+        "ardupilot_hale_time_optimal_rates.yaml",
+        f"udpin:127.0.0.1:{port}",
+        tport,
+        vehicle=VEHICLE,
+        output={"rate_hz": 50.0},
+    )
+    with (
+        arduplane(tmp_path / "sitl", port, SPEEDUP) as (_proc, pilot),
+        flight.daemon(tmp_path, cfg) as d,
+    ):
+        t0 = pilot.time_boot_s() or 0.0
+        pilot.wait("20 s of flight time", lambda: (pilot.time_boot_s() or 0) > t0 + 20, 120.0)
+        assert d.poll() is None
+    log = (tmp_path / "daemon.log").read_text()
+    refusals = log.count("autopilot refused a stream rate (SET_MESSAGE_INTERVAL: DENIED)")
+    stamps = []
+    tlog = mavutil.mavlink_connection(str(tmp_path / "log" / "companion.tlog"))
+    while (m := tlog.recv_match(type="GLOBAL_POSITION_INT")) is not None:
+        if m.get_srcSystem() == 1:
+            stamps.append(m.time_boot_ms / 1000.0)
+    span = stamps[-1] - stamps[0]
+    rate = (len(stamps) - 1) / span
+    flight.report(
+        "arduplane 50 Hz asked",
+        f"{refusals} refusals logged; GLOBAL_POSITION_INT at {rate:.1f} Hz over {span:.0f} s",
+    )
+    assert refusals >= 2  # position and attitude, at least
+    assert span > 10.0 and rate < 45.0

@@ -490,6 +490,27 @@ def test_request_data_stream_sets_group_rates() -> None:
     assert h.messages("GLOBAL_POSITION_INT", since_s=t1 + 1e-6) == []
 
 
+@pytest.mark.parametrize(
+    ("rate_hz", "accepted"), [(40.0, True), (20.0, True), (41.0, False), (50.0, False)]
+)
+def test_a_stream_faster_than_its_loop_allows_is_denied_and_left_as_it_was(
+    rate_hz: float, accepted: bool
+) -> None:
+    """GCS_MAVLINK::set_message_interval at SCHED_LOOP_RATE 50: an interval whose whole ms
+    are under 25 is DENIED, with a STATUSTEXT, and the stream keeps its rate."""
+    h = guided()
+    h.send(MAV.MAVLink_command_long_message(1, 1, 511, 0, 33, 1e6 / rate_hz, 0, 0, 0, 0, 0))
+    h.run(0.02)
+    (ack,) = [m for m in h.messages("COMMAND_ACK") if m.command == 511]
+    assert ack.result == (MAV.MAV_RESULT_ACCEPTED if accepted else MAV.MAV_RESULT_DENIED)
+    texts = [m.text for m in h.messages("STATUSTEXT")]
+    assert any("ID 33 too fast. Increas" in t for t in texts) is not accepted  # 50 chars
+    t0 = h.t_s
+    h.run(2.0)
+    got = len(h.messages("GLOBAL_POSITION_INT", since_s=t0 + 1e-6))
+    assert got == (round(2.0 * rate_hz) if accepted else 20)  # else the default 10 Hz
+
+
 def test_wind_message_reports_where_the_wind_comes_from() -> None:
     h = Harness(scenario_dict(hale_vehicle("ardupilot"), wind={"east_m_s": 3.0, "north_m_s": 0.0}))
     h.run(2.0)

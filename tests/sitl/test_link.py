@@ -25,11 +25,11 @@ pytestmark = pytest.mark.timeout(60)
 def test_set_message_interval_sets_stops_and_restores_a_stream(profile: str) -> None:
     h = Harness(scenario_dict(hale_vehicle(profile)))
     h.run(1.0)
-    h.send(h.command_long(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, 30, 20000))  # ATTITUDE at 50 Hz
+    h.send(h.command_long(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, 30, 25000))  # ATTITUDE at 40 Hz
     h.run(0.02)
     t0 = h.t_s
     h.run(10.0)
-    assert len(h.messages("ATTITUDE", since_s=t0 + 1e-6)) == 500
+    assert len(h.messages("ATTITUDE", since_s=t0 + 1e-6)) == 400
     h.send(h.command_long(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, 30, -1))
     h.run(0.02)
     t1 = h.t_s
