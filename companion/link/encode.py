@@ -425,12 +425,26 @@ class SetpointEncoder:
 
 
 def statustext_messages(st: StatusText) -> list[Any]:
-    """STATUSTEXT, split into 50-byte chunks (MAVLink 2 ``id`` / ``chunk_seq``) when longer."""
+    """STATUSTEXT; longer than 49 bytes, in 50-byte chunks (MAVLink 2 ``id`` / ``chunk_seq``)
+    whose last one holds a terminating zero: an empty chunk when the text fills the last one.
+
+    PX4 zero-terminates a lone text at its 50th byte (``MavlinkStatustextHandler::
+    should_publish_current``: a 50-byte one loses its last character) and publishes a chunked
+    one only at a chunk with a zero in it (held, then shown as "[ missing ... ]", after one
+    of 100 bytes). Chunks are cut between UTF-8 characters."""
     raw = st.text.encode("utf-8", errors="replace")
-    if len(raw) <= STATUSTEXT_LEN:
+    if len(raw) < STATUSTEXT_LEN:
         return [mav2.MAVLink_statustext_message(st.severity, raw, 0, 0)]
     chunk_id = (hash(st.text) & 0xFFFE) + 1
-    chunks = [raw[i : i + STATUSTEXT_LEN] for i in range(0, len(raw), STATUSTEXT_LEN)]
+    chunks: list[bytes] = []
+    while raw:
+        cut = min(STATUSTEXT_LEN, len(raw))
+        while cut < len(raw) and raw[cut] & 0xC0 == 0x80:  # inside a character: back off
+            cut -= 1
+        chunks.append(raw[:cut])
+        raw = raw[cut:]
+    if len(chunks[-1]) == STATUSTEXT_LEN:
+        chunks.append(b"")
     return [
         mav2.MAVLink_statustext_message(st.severity, c, chunk_id, seq)
         for seq, c in enumerate(chunks)

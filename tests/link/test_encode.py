@@ -19,6 +19,7 @@ from companion.geometry.frames import quat_to_euler_ned
 from companion.geometry.geodesy import LocalFrame
 from companion.link.encode import (
     GRAVITY_M_S2,
+    STATUSTEXT_LEN,
     SetpointEncoder,
     named_value_message,
     statustext_messages,
@@ -334,6 +335,40 @@ def test_statustext_and_named_value() -> None:
     assert m.severity == 4 and m.text == "target lost"
     long = statustext_messages(StatusText(6, "x" * 120))
     assert len(long) == 3 and len({wire(c).id for c in long}) == 1
+
+
+def _shown(chunks: list[object]) -> str | None:
+    """What a receiver that zero-terminates at the 50th byte of a lone text, and publishes a
+    chunked one at its first chunk holding a zero (PX4's MavlinkStatustextHandler), shows."""
+    texts = [wire(c).text.encode() for c in chunks]  # pymavlink strips at the first zero
+    if wire(chunks[0]).id == 0:
+        return texts[0][: STATUSTEXT_LEN - 1].decode()
+    shown = b""
+    for t in texts:
+        shown += t
+        if len(t) < STATUSTEXT_LEN:  # a zero on the wire: published
+            return shown.decode()
+    return None  # held: nothing terminated it
+
+
+@pytest.mark.parametrize("n", [1, 48, 49, 50, 51, 99, 100, 101, 150])
+def test_statustext_arrives_whole_at_every_length(n: int) -> None:
+    text = "".join(chr(ord("a") + i % 26) for i in range(n))
+    chunks = statustext_messages(StatusText(4, text))
+    assert _shown(chunks) == text
+    assert len(chunks) == (1 if n < STATUSTEXT_LEN else n // STATUSTEXT_LEN + 1)
+    assert [wire(c).chunk_seq for c in chunks] == list(range(len(chunks)))
+
+
+def test_statustext_chunks_are_cut_between_utf8_characters() -> None:
+    text = "a" * 49 + "\u00e9" + "b" * 10  # the 2-byte character would straddle byte 50
+    chunks = statustext_messages(StatusText(4, text))
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    mav = mav2.MAVLink(None)
+    # the text field's bytes as sent: MAVLink 2 header (10 bytes), severity, text[50]
+    parts = [c.pack(mav)[11:61].split(b"\0", 1)[0] for c in chunks]
+    assert parts[0] == b"a" * 49 and b"".join(parts).decode("utf-8") == text
     nv = wire(named_value_message("radial_err", 3.25, 1234))
     assert nv.name == "radial_err" and nv.value == pytest.approx(3.25) and nv.time_boot_ms == 1234
     with pytest.raises(ValueError, match="name"):
