@@ -13,8 +13,8 @@ vehicle:
   airspeed_m_s: 20.0
   r_min_m: 80.0
   roll_limit_deg: 45.0
-  # the scenario's airframe turns at 0.75 g tan(bank) / V, as ArduPlane SITL's plane does
-  # (docs/design.md): the bank sent for a turn rate w is atan(V w / (0.75 g)).
+  # the scenario's airframe turns at 0.75 g tan(bank) / V, near ArduPlane SITL's plane (0.70
+  # measured, docs/design.md): the bank sent for a turn rate w is atan(V w / (0.75 g)).
   turn_efficiency: 0.75
 target:
   source: global_position_int
