@@ -913,6 +913,11 @@ def _check_links(cfg: Config) -> None:
             raise ConfigError(
                 f"{key} = {value!r} {exc}: allowed {connection_strings.FORMS}"
             ) from None
+        if ends[key].scheme == "serial" and Path(ends[key].device).is_file():
+            raise ConfigError(
+                f"{key} = {value!r} is a regular file, which pymavlink would replay (or run), "
+                f"not a serial device: allowed {connection_strings.FORMS}"
+            )
     if len(ends) == 2:
         why = connection_strings.conflict(ends["link.autopilot"], ends["target.link"])
         if why is not None:

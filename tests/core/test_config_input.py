@@ -41,9 +41,14 @@ def test_an_exponent_without_a_point_is_a_number(tmp_path: Path) -> None:
     cfg = _load(tmp_path, "guidance:\n  tstar_tol_s: 1e-3\n  radius: 2E+2\n")
     assert cfg.guidance.tstar_tol_s == 0.001  # type: ignore[attr-defined]
     assert cfg.guidance.radius == 200.0  # type: ignore[attr-defined]
-    # a merge key still works, and may override what it merges
-    cfg = _load(tmp_path, "vehicle: &v {airspeed_m_s: 21}\nenvelope:\n  enabled: false\n")
-    assert cfg.vehicle.airspeed_m_s == 21.0  # type: ignore[attr-defined]
+
+
+def test_a_merge_key_merges_and_may_be_overridden_once(tmp_path: Path) -> None:
+    base = "link:\n  <<: {autopilot_compid: 5, heartbeat_timeout_s: 4}\n  autopilot_compid: 6\n"
+    cfg = _load(tmp_path, base)
+    assert (cfg.link.autopilot_compid, cfg.link.heartbeat_timeout_s) == (6, 4.0)  # type: ignore[attr-defined]
+    with pytest.raises(ConfigError, match="duplicate key 'autopilot_compid'"):
+        _load(tmp_path, base + "  autopilot_compid: 7\n")
 
 
 def test_a_file_that_is_not_utf8_is_refused_with_the_byte(tmp_path: Path) -> None:
@@ -72,13 +77,22 @@ GOOD = [
     "/dev/ttyAMA0,921600",
     "/dev/serial/by-id/usb-ArduPilot_fmuv3-if00",
     "COM3,57600",
+    "com4",
+    "udpin::14550",  # every interface
+    "127.0.0.1:14551",  # a bare HOST:PORT: pymavlink listens on it
+    "mcast:",
+    "uds:/run/autopilot.sock",
 ]
 BAD = [
     ("udpin:127.0.0.1:99999", "port '99999' is not a number in [1, 65535]"),
     ("udpin:127.0.0.1:abc", "port 'abc'"),
     ("udpin:127.0.0.1:-1", "port '-1'"),
-    ("udpin:127.0.0.1", "has no HOST:PORT"),
-    ("udpin::14550", "has no HOST:PORT"),
+    ("udpin:127.0.0.1", "is not udpin:HOST:PORT"),
+    ("udpin:[::1]:14550", "no IPv6"),
+    ("udpin:127.0.0.1:14550:1", "is not udpin:HOST:PORT"),
+    ("/dev/serial/by-path/pci-0000:00:14.0-usb-0:2:1.0-port0", "opens as UDP"),
+    ("/var/log/flight.tlog", "names a log file"),
+    ("uds:", "has no socket path"),
     ("garbage", "is neither a network address nor a serial device"),
     ("/dev/ttyAMA0,fast", "baud 'fast'"),
     ("/dev/ttyAMA0,0", "baud '0'"),
@@ -107,8 +121,10 @@ def test_a_connection_string_that_can_never_open_is_refused(value: str, wanted: 
         ("udpin:127.0.0.1:14620", "udpin:127.0.0.1:14620", "the same address"),
         ("udpin:127.0.0.1:14620", "udp:0.0.0.0:14620", "both listen on udp port 14620"),
         ("tcpin:0.0.0.0:5760", "tcpin:127.0.0.1:5760", "both listen on tcp port 5760"),
-        ("/dev/ttyS0,57600", "/dev/ttyS0,921600", "the same serial device"),
+        ("/dev/ttyS0,57600", "/dev/ttyS0,921600", "the same device or socket"),
         ("udpout:10.0.0.2:14550", "udpout:10.0.0.2:14550", "the same address"),
+        ("udpin:127.0.0.1:14620", "udpout:127.0.0.1:14620", "sends to the other's own listening"),
+        ("udpin::14620", "udpout:localhost:14620", "sends to the other's own listening"),
     ],
 )
 def test_two_links_that_collide_are_refused(autopilot: str, target: str, why: str) -> None:
@@ -123,13 +139,21 @@ def test_two_links_that_collide_are_refused(autopilot: str, target: str, why: st
         ("udpin:127.0.0.1:14620", "udpin:127.0.0.1:14621"),
         ("udpin:127.0.0.1:14620", "tcpin:127.0.0.1:14620"),  # udp and tcp ports differ
         ("udpin:127.0.0.1:14620", "udpin:127.0.0.2:14620"),
-        ("udpin:127.0.0.1:14620", "udpout:127.0.0.1:14620"),  # one listens, one sends
+        ("udpin:127.0.0.1:14620", "udpout:10.0.0.7:14620"),  # one listens, one sends away
         ("/dev/ttyS0,57600", "/dev/ttyS1,57600"),
     ],
 )
 def test_two_links_that_do_not_collide_are_accepted(autopilot: str, target: str) -> None:
     cfg = parse_config({"link": {"autopilot": autopilot}, "target": {"link": target}})
     assert (cfg.link.autopilot, cfg.target.link) == (autopilot, target)
+
+
+def test_a_regular_file_is_not_a_serial_device(tmp_path: Path) -> None:
+    """pymavlink replays a file (runs one under /bin/): never a link."""
+    f = tmp_path / "not_a_tty"
+    f.write_text("x")
+    with pytest.raises(ConfigError, match="is a regular file, which pymavlink would replay"):
+        parse_config({"link": {"autopilot": f"{f},57600"}})
 
 
 def test_the_target_may_not_claim_the_autopilot_s_ids() -> None:
