@@ -20,14 +20,14 @@ import statistics
 import threading
 import time
 from array import array
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
 from typing import Any, Protocol
 
 from companion.app.steplog import StepLog
-from companion.config import Config
+from companion.config import ARDUPLANE_MAX_STREAM_HZ, Config
 from companion.core_types import (
     AttitudeTargetEcho,
     AutopilotStatus,
@@ -39,7 +39,7 @@ from companion.core_types import (
 from companion.geometry.geodesy import LocalFrame
 from companion.link.clock import VehicleClock
 from companion.link.connection import MavConnection
-from companion.link.decode import READ_TYPES, LinkDecoder, LinkEvent
+from companion.link.decode import READ_TYPES, LinkDecoder, LinkEvent, Refusal
 from companion.link.encode import SetpointEncoder, named_value_message, statustext_messages
 from companion.link.identity import AutopilotPin, TargetFilter
 from companion.link.prefilter import message_ids
@@ -73,7 +73,6 @@ _INTERVAL_WINDOW = 15
 # Messages parsed between two step checks (~3 ms of pymavlink), and chunks per poll.
 POLL_CHUNK = 100
 EXIT_REFUSED = 2  # a refused start, as a refused config (cli.EXIT_USAGE)
-_RESULT_NAMES = {1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED"}
 LATENCY_SAMPLES = 200_000  # the exit summary's percentiles: the last this many steps
 POLL_CHUNKS = 20
 SIGNING_STATS_PERIOD_S = 60.0  # the signing counters are logged this often when they changed
@@ -151,7 +150,7 @@ class Daemon:
         self.period_s = 1.0 / config.output.rate_hz
         self.state: SupervisionState | None = None
         self.steps = 0
-        self.refusals = 0  # COMMAND_ACKs refusing our commands
+        self.refusals: Counter[tuple[int, int]] = Counter()  # (command, result) refused
         self.latency_s = LatencyRing(LATENCY_SAMPLES)  # wall: arrival -> sent
         self.latency_cpu_s = LatencyRing(LATENCY_SAMPLES)  # this thread's CPU in between
         self._stop = threading.Event()
@@ -471,26 +470,42 @@ class Daemon:
             _log.warning("autopilot reboot detected (time_boot_ms went backwards)")
             self._request_streams(mono)
         elif ev.kind == "refused":
-            self._refused(*ev.detail)
+            self._refused(ev.detail)
         elif ev.kind == "home" and self.decoder.frame is None:
             self._set_origin(*ev.detail, source="HOME_POSITION")
 
-    def _refused(self, command: int, result: int, to_compid: int) -> None:
-        """A COMMAND_ACK refusing one of ours (another component's are not ours to report)."""
-        if to_compid not in (0, self.config.link.source_compid):
+    def _refused(self, r: Refusal) -> None:
+        """A COMMAND_ACK refusing one of ours, logged the 1st, 10th, 100th ... time for each
+        (command, result): a refusal repeated each step must not flood the journal. ACKs to
+        other systems or components (a ground station's, a router's) are not ours."""
+        assert self.autopilot is not None
+        ours = (self.autopilot.source_system, self.config.link.source_compid)
+        if (r.target_system, r.target_component) not in (ours, (0, 0)):
             return
-        self.refusals += 1
-        what = _RESULT_NAMES.get(result, str(result))
-        if command == MAV_CMD_SET_MESSAGE_INTERVAL:
+        key = (r.command, r.result)
+        self.refusals[key] += 1
+        n = self.refusals[key]
+        if n != 10 ** round(math.log10(n)):
+            return
+        times = "" if n == 1 else f" ({n} times so far)"
+        cfg = self.config
+        if r.command == MAV_CMD_SET_MESSAGE_INTERVAL:
+            why = "a stream is not at the rate asked"
+            if cfg.vehicle.profile == "ardupilot" and cfg.output.rate_hz > ARDUPLANE_MAX_STREAM_HZ:
+                why = (
+                    f"output.rate_hz = {cfg.output.rate_hz:g} Hz is above ArduPlane's 0.8 x "
+                    f"SCHED_LOOP_RATE (GCS_MAVLINK::set_message_interval: 40 Hz at its default "
+                    f"50); its streams stay at their old rates"
+                )
             _log.warning(
-                "autopilot refused a stream rate (SET_MESSAGE_INTERVAL: %s): a stream is not at "
-                "output.rate_hz = %g Hz; ArduPlane allows at most 0.8 x SCHED_LOOP_RATE "
-                "(GCS_MAVLINK::set_message_interval: 40 Hz at its default 50)",
-                what,
-                self.config.output.rate_hz,
+                "autopilot refused a stream rate (%s: %s)%s: %s",
+                r.command_name,
+                r.result_name,
+                times,
+                why,
             )
         else:
-            _log.warning("autopilot refused command %d: %s", command, what)
+            _log.warning("autopilot refused %s: %s%s", r.command_name, r.result_name, times)
 
     def _set_origin(self, lat: float, lon: float, alt: float, *, source: str) -> None:
         self.decoder.frame = LocalFrame(lat, lon, alt)

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from companion.core_types import AttitudeTargetEcho, AutopilotStatus, TargetSample, VehicleSample
 from companion.geometry.frames import (
@@ -89,13 +90,32 @@ MAV_RESULT_IN_PROGRESS = 5
 @dataclass(frozen=True)
 class LinkEvent:
     """Something the daemon loop must act on: "heartbeat", "reboot", "latched", "home", or
-    "refused" (detail: command, MAV_RESULT and target component of a COMMAND_ACK that did not
-    accept a command)."""
+    "refused" (detail: a :class:`Refusal`)."""
 
     kind: str
     sysid: int = 0
     compid: int = 0
     detail: Any = None
+
+
+@dataclass(frozen=True)
+class Refusal:
+    """A COMMAND_ACK that did not accept a command, and whom it answers."""
+
+    command: int
+    result: int
+    target_system: int
+    target_component: int
+
+    @property
+    def command_name(self) -> str:
+        entry = mav2.enums["MAV_CMD"].get(self.command)
+        return entry.name if entry is not None else f"command {self.command}"
+
+    @property
+    def result_name(self) -> str:
+        entry = mav2.enums["MAV_RESULT"].get(self.result)
+        return entry.name if entry is not None else f"MAV_RESULT {self.result}"
 
 
 Decoded = VehicleSample | TargetSample | AutopilotStatus | AttitudeTargetEcho | LinkEvent
@@ -165,8 +185,10 @@ class LinkDecoder:
         if mtype == "COMMAND_ACK":
             if msg.result in (MAV_RESULT_ACCEPTED, MAV_RESULT_IN_PROGRESS):
                 return []
-            to = int(getattr(msg, "target_component", 0) or 0)  # 0: a MAVLink 1 ACK, unaddressed
-            return [LinkEvent("refused", sysid, compid, (int(msg.command), int(msg.result), to))]
+            # the addressee: 0, 0 in a MAVLink 1 ACK (no such fields)
+            to = (int(getattr(msg, "target_system", 0)), int(getattr(msg, "target_component", 0)))
+            refusal = Refusal(int(msg.command), int(msg.result), *to)
+            return [LinkEvent("refused", sysid, compid, refusal)]
         events: list[Decoded] = []
         if mtype in CLOCK_SOURCES:
             t_boot = int(msg.time_boot_ms)

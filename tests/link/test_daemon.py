@@ -93,24 +93,26 @@ class RecordingNotifier:
         self.events.append("STATUS " + text)
 
 
+def _config_dict(port: int) -> dict[str, dict[str, object]]:
+    return {
+        "link": {
+            "autopilot": f"udpout:127.0.0.1:{port}",
+            "autopilot_sysid": 1,
+            "heartbeat_timeout_s": 0.5,
+        },
+        "vehicle": {"profile": "ardupilot", "airspeed_m_s": 20.0, "r_min_m": 60.0},
+        "target": {"sysid": 2},
+        "output": {"style": "rates", "rate_hz": 20.0},
+        "origin": {
+            "lat_deg": ORIGIN.origin_lat_deg,
+            "lon_deg": ORIGIN.origin_lon_deg,
+            "alt_m": ORIGIN.origin_alt_m,
+        },
+    }
+
+
 def _config(port: int) -> object:
-    return parse_config(
-        {
-            "link": {
-                "autopilot": f"udpout:127.0.0.1:{port}",
-                "autopilot_sysid": 1,
-                "heartbeat_timeout_s": 0.5,
-            },
-            "vehicle": {"profile": "ardupilot", "airspeed_m_s": 20.0, "r_min_m": 60.0},
-            "target": {"sysid": 2},
-            "output": {"style": "rates", "rate_hz": 20.0},
-            "origin": {
-                "lat_deg": ORIGIN.origin_lat_deg,
-                "lon_deg": ORIGIN.origin_lon_deg,
-                "alt_m": ORIGIN.origin_alt_m,
-            },
-        }
-    )
+    return parse_config(_config_dict(port))
 
 
 def _read_tlog(path: Path) -> list[tuple[bool, object]]:
@@ -302,17 +304,34 @@ def test_a_refused_stream_rate_is_logged_naming_the_rate_and_the_cause(
             fake.wait_for_peer()
             fake.fly(0.5)
             fake.send(mav2.MAVLink_command_ack_message(511, 4, 0, 0, 1, 190))  # not ours
+            fake.send(mav2.MAVLink_command_ack_message(511, 4, 0, 0, 255, 0))  # a GCS's
             fake.send(mav2.MAVLink_command_ack_message(511, 0, 0, 0, 1, 191))  # accepted
-            fake.send(mav2.MAVLink_command_ack_message(511, 2, 0, 0, 1, 191))  # ours, DENIED
+            for _ in range(12):  # ours, DENIED: logged the 1st and the 10th time
+                fake.send(mav2.MAVLink_command_ack_message(511, 2, 0, 0, 1, 191))
+            fake.send(mav2.MAVLink_command_ack_message(400, 4, 0, 0, 1, 191))  # another command
             fake.fly(0.5)
         finally:
             stop.set()
             th.join(10)
             fake.close()
     refusals = [r.getMessage() for r in caplog.records if "refused" in r.getMessage()]
+    stream = "autopilot refused a stream rate (MAV_CMD_SET_MESSAGE_INTERVAL: MAV_RESULT_DENIED)"
     assert refusals == [
-        "autopilot refused a stream rate (SET_MESSAGE_INTERVAL: DENIED): a stream is not at "
-        "output.rate_hz = 20 Hz; ArduPlane allows at most 0.8 x SCHED_LOOP_RATE "
-        "(GCS_MAVLINK::set_message_interval: 40 Hz at its default 50)"
+        stream + ": a stream is not at the rate asked",
+        stream + " (10 times so far): a stream is not at the rate asked",
+        "autopilot refused MAV_CMD_COMPONENT_ARM_DISARM: MAV_RESULT_FAILED",
     ]
-    assert daemon.refusals == 1
+    assert daemon.refusals == {(511, 2): 12, (400, 4): 1}
+
+
+def test_a_stream_rate_above_arduplane_s_cap_is_named_as_the_cause(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    from companion.link.decode import Refusal
+
+    cfg = parse_config({**_config_dict(9), "output": {"style": "rates", "rate_hz": 50.0}})
+    daemon = Daemon(cfg, core_factory=ScriptedCore)
+    daemon.autopilot = type("Conn", (), {"source_system": 1})()  # type: ignore[assignment]
+    with caplog.at_level("WARNING", logger="companion"):
+        daemon._refused(Refusal(511, 2, 1, 191))
+    assert "output.rate_hz = 50 Hz is above ArduPlane's 0.8 x SCHED_LOOP_RATE" in caplog.text

@@ -12,7 +12,7 @@ from companion.core_types import AttitudeTargetEcho, AutopilotStatus, TargetSamp
 from companion.geometry import frames as F
 from companion.geometry.geodesy import LocalFrame
 from companion.link.clock import VehicleClock
-from companion.link.decode import LinkDecoder, LinkEvent
+from companion.link.decode import LinkDecoder, LinkEvent, Refusal
 from companion.link.identity import AutopilotPin, TargetFilter
 from companion.link.modes import ARDUPLANE_NUMBERS, mode_name, px4_custom_mode
 
@@ -319,7 +319,11 @@ def test_a_refused_command_of_the_pinned_autopilot_is_reported_and_nothing_else(
     d = make_decoder(sysid=1)
     denied = mav2.MAVLink_command_ack_message(511, 2, 0, 0, 1, 191)
     (ev,) = d.handle(wire(denied), 0.0)
-    assert ev == LinkEvent("refused", 1, 1, (511, 2, 191))
+    assert ev == LinkEvent("refused", 1, 1, Refusal(511, 2, 1, 191))
+    assert (ev.detail.command_name, ev.detail.result_name) == (
+        "MAV_CMD_SET_MESSAGE_INTERVAL",
+        "MAV_RESULT_DENIED",
+    )
     for result in (0, 5):  # ACCEPTED, IN_PROGRESS
         assert (
             d.handle(wire(mav2.MAVLink_command_ack_message(511, result, 0, 0, 1, 191)), 0.0) == []
