@@ -431,18 +431,14 @@ def statustext_messages(st: StatusText) -> list[Any]:
     PX4 zero-terminates a lone text at its 50th byte (``MavlinkStatustextHandler::
     should_publish_current``: a 50-byte one loses its last character) and publishes a chunked
     one only at a chunk with a zero in it (held, then shown as "[ missing ... ]", after one
-    of 100 bytes). Chunks are cut between UTF-8 characters."""
+    of 100 bytes); it keeps 126 bytes of it (LogMessage's text). A zero ends a text (the MAVLink
+    spec), so every chunk but the last is a full 50 bytes: receivers join the bytes, and a
+    UTF-8 character cut between two chunks is whole again."""
     raw = st.text.encode("utf-8", errors="replace")
     if len(raw) < STATUSTEXT_LEN:
         return [mav2.MAVLink_statustext_message(st.severity, raw, 0, 0)]
     chunk_id = (hash(st.text) & 0xFFFE) + 1
-    chunks: list[bytes] = []
-    while raw:
-        cut = min(STATUSTEXT_LEN, len(raw))
-        while cut < len(raw) and raw[cut] & 0xC0 == 0x80:  # inside a character: back off
-            cut -= 1
-        chunks.append(raw[:cut])
-        raw = raw[cut:]
+    chunks = [raw[i : i + STATUSTEXT_LEN] for i in range(0, len(raw), STATUSTEXT_LEN)]
     if len(chunks[-1]) == STATUSTEXT_LEN:
         chunks.append(b"")
     return [

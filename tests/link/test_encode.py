@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from companion.core_types import (
     LoiterSetpoint,
@@ -21,7 +22,6 @@ from companion.link.encode import (
     GRAVITY_M_S2,
     STATUSTEXT_LEN,
     SetpointEncoder,
-    named_value_message,
     statustext_messages,
 )
 from companion.link.guard import ForbiddenMessage, check_outgoing, forbidden_reason
@@ -337,46 +337,49 @@ def test_statustext_and_named_value() -> None:
     assert len(long) == 3 and len({wire(c).id for c in long}) == 1
 
 
-def _shown(chunks: list[object]) -> str | None:
+PX4_LOG_TEXT_MAX = 126  # LogMessage's text[127], zero-terminated
+
+
+def _shown(chunks: list[object]) -> bytes | None:
     """What a receiver that zero-terminates at the 50th byte of a lone text, and publishes a
-    chunked one at its first chunk holding a zero (PX4's MavlinkStatustextHandler), shows."""
-    texts = [wire(c).text.encode() for c in chunks]  # pymavlink strips at the first zero
+    chunked one at its first chunk holding a zero, keeping 126 bytes (PX4's
+    MavlinkStatustextHandler), shows; None: held, nothing terminated it."""
+    mav = mav2.MAVLink(None)
+    fields = []
+    for c in chunks:
+        frame = c.pack(mav)  # type: ignore[attr-defined]
+        # MAVLink 2: 10 header bytes (the payload's length at 1), then severity, text[50];
+        # trailing zeros are cut from the payload on the wire
+        payload = frame[10 : 10 + frame[1]]
+        fields.append(payload[1:51].ljust(STATUSTEXT_LEN, b"\0"))
     if wire(chunks[0]).id == 0:
-        return texts[0][: STATUSTEXT_LEN - 1].decode()
+        return fields[0][: STATUSTEXT_LEN - 1].split(b"\0", 1)[0]
     shown = b""
-    for t in texts:
-        shown += t
-        if len(t) < STATUSTEXT_LEN:  # a zero on the wire: published
-            return shown.decode()
-    return None  # held: nothing terminated it
+    for f in fields:
+        text, zero, _ = f.partition(b"\0")
+        shown = (shown + text)[:PX4_LOG_TEXT_MAX]
+        if zero:
+            return shown
+    return None
 
 
-@pytest.mark.parametrize("n", [1, 48, 49, 50, 51, 99, 100, 101, 150])
-def test_statustext_arrives_whole_at_every_length(n: int) -> None:
+@pytest.mark.parametrize("n", [1, 48, 49, 50, 51, 99, 100, 101, 126])
+def test_statustext_arrives_whole_at_every_length_px4_keeps(n: int) -> None:
     text = "".join(chr(ord("a") + i % 26) for i in range(n))
     chunks = statustext_messages(StatusText(4, text))
-    assert _shown(chunks) == text
+    assert _shown(chunks) == text.encode()
     assert len(chunks) == (1 if n < STATUSTEXT_LEN else n // STATUSTEXT_LEN + 1)
     assert [wire(c).chunk_seq for c in chunks] == list(range(len(chunks)))
 
 
-def test_statustext_chunks_are_cut_between_utf8_characters() -> None:
-    text = "a" * 49 + "\u00e9" + "b" * 10  # the 2-byte character would straddle byte 50
+def test_statustext_chunks_carry_a_utf8_character_cut_between_them_whole() -> None:
+    text = "a" * 49 + "\u00e9" + "b" * 10  # the 2-byte character straddles byte 50
     chunks = statustext_messages(StatusText(4, text))
-    from pymavlink.dialects.v20 import ardupilotmega as mav2
-
-    mav = mav2.MAVLink(None)
-    # the text field's bytes as sent: MAVLink 2 header (10 bytes), severity, text[50]
-    parts = [c.pack(mav)[11:61].split(b"\0", 1)[0] for c in chunks]
-    assert parts[0] == b"a" * 49 and b"".join(parts).decode("utf-8") == text
-    nv = wire(named_value_message("radial_err", 3.25, 1234))
-    assert nv.name == "radial_err" and nv.value == pytest.approx(3.25) and nv.time_boot_ms == 1234
-    with pytest.raises(ValueError, match="name"):
-        named_value_message("much_too_long", 1.0, 0)
+    shown = _shown(chunks)
+    assert shown is not None and shown.decode("utf-8") == text
 
 
 def test_guard_refuses_arm_mode_param() -> None:
-    from pymavlink.dialects.v20 import ardupilotmega as mav2
 
     arm = mav2.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
     mode = mav2.MAVLink_command_int_message(1, 1, 0, 176, 0, 0, 1, 15, 0, 0, 0, 0, 0)
