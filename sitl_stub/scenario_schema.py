@@ -7,6 +7,7 @@ allowed (``vehicles[0].airspeed_m_s = 2: allowed a finite number in [5, 100]``).
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -153,25 +154,38 @@ def _start(
 
 
 class _StrictLoader(yaml.SafeLoader):
-    """SafeLoader that refuses a key given twice in one mapping (PyYAML keeps the last)."""
+    """SafeLoader that refuses a key given twice in one mapping (PyYAML keeps the last) or a
+    key that is not a name or a number, and reads ``1e-3`` (YAML 1.1: a string) as a float.
+    The daemon's config loader (companion/yaml_strict.py) reads YAML the same way; sitl_stub
+    does not import companion, so this is its own (tests/sitl/test_scenario.py compares)."""
 
 
 def _no_duplicates(loader: _StrictLoader, node: yaml.MappingNode) -> dict[Any, Any]:
-    seen: set[Any] = set()
+    seen: dict[Any, int] = {}  # key -> its line (0-based)
     for key_node, _ in node.value:
+        if key_node.tag == "tag:yaml.org,2002:merge":  # ``<<: *base``: may be overridden
+            continue
         key = loader.construct_object(key_node, deep=True)
         try:
-            hash(key)
+            first = seen.get(key)
         except TypeError:
             raise yaml.constructor.ConstructorError(
                 None, None, f"a key must be a name or a number, got {key!r}", key_node.start_mark
             ) from None
-        if key in seen:
+        if first is not None:
             raise yaml.constructor.ConstructorError(
-                None, None, f"duplicate key {key!r}", key_node.start_mark
+                None,
+                None,
+                f"duplicate key {key!r} (first given on line {first + 1})",
+                key_node.start_mark,
             )
-        seen.add(key)
-    return loader.construct_mapping(node)
+        seen[key] = key_node.start_mark.line
+    return loader.construct_mapping(node, deep=True)
 
 
 _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _no_duplicates)
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)

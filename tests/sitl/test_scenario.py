@@ -308,3 +308,32 @@ def test_file_errors(tmp_path: Path) -> None:
     binary.write_bytes(b"seed: \xff\n")
     with pytest.raises(ScenarioError, match=r"binary\.yaml: not UTF-8 text: byte 0xff at offset 6"):
         load_scenario(binary)
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "a: 1e-3\nb: 2E+2\nc: 1.5e3\nd: '1e-3'\ne: 1_000\n",
+        "base: &b {x: 1, y: 2}\nuse:\n  <<: *b\n  y: 3\n",
+        "a: 1\na: 2\n",
+        "base: {<<: {x: 1}, x: 2, x: 3}\n",
+        "? [a, b]\n: 1\n",
+    ],
+)
+def test_the_stub_reads_yaml_as_the_daemon_s_config_does(text: str) -> None:
+    """sitl_stub may not import companion, so it has its own strict loader: the same values,
+    the same refusals (a scenario `companion demo` accepts, sitl-stub must too)."""
+    import yaml
+
+    from companion import yaml_strict
+    from sitl_stub.scenario_schema import _StrictLoader
+
+    def load(f: object) -> object:
+        try:
+            return f()  # type: ignore[operator]
+        except yaml.YAMLError as exc:
+            return type(exc).__name__, str(exc).splitlines()[0]
+
+    ours = load(lambda: yaml_strict.load_yaml_text(text))
+    stubs = load(lambda: yaml.load(text, Loader=_StrictLoader))
+    assert ours == stubs
