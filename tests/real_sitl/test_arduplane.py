@@ -301,7 +301,10 @@ def test_a_stream_rate_arduplane_refuses_is_named_in_the_log(tmp_path: Path) -> 
         pilot.wait("20 s of flight time", lambda: (pilot.time_boot_s() or 0) > t0 + 20, 120.0)
         assert d.poll() is None
     log = (tmp_path / "daemon.log").read_text()
-    refusals = log.count("autopilot refused a stream rate (SET_MESSAGE_INTERVAL: DENIED)")
+    refusals = log.count(
+        "autopilot refused a stream rate (MAV_CMD_SET_MESSAGE_INTERVAL: MAV_RESULT_DENIED): "
+        "output.rate_hz = 50 Hz is above ArduPlane's 0.8 x SCHED_LOOP_RATE"
+    )
     stamps = []
     tlog = mavutil.mavlink_connection(str(tmp_path / "log" / "companion.tlog"))
     while (m := tlog.recv_match(type="GLOBAL_POSITION_INT")) is not None:
@@ -313,5 +316,5 @@ def test_a_stream_rate_arduplane_refuses_is_named_in_the_log(tmp_path: Path) -> 
         "arduplane 50 Hz asked",
         f"{refusals} refusals logged; GLOBAL_POSITION_INT at {rate:.1f} Hz over {span:.0f} s",
     )
-    assert refusals >= 2  # position and attitude, at least
+    assert refusals == 1  # position and attitude refused alike: one line for both
     assert span > 10.0 and rate < 45.0
