@@ -199,7 +199,8 @@ class VehicleConfig:
         metadata=_meta(
             "how long the airframe's turn rate lags a commanded step (its roll response; "
             "ArduPlane SITL's plane: 0.5): the time-optimal plan's switches and the R = r_min "
-            "slide law's straight pieces come this much early (rates style)",
+            "slide law's straight pieces come this much early, and the plan's corrections "
+            "shorter than twice it are spread over twice it (rates style)",
             unit="s",
             lo=0.0,
             hi=3.0,

@@ -25,6 +25,11 @@ from companion.guidance.lyapunov3d import DAMPED_BANK_LIMIT_RAD, body_rates
 # a_rad_s invalid, so it is capped at this fraction of V/R.
 A_CAP_FRACTION = 0.8
 RELATIVE_3D_MIN_SPEED = 0.1  # lyapunov3d: k3 from the relative-motion law above this fraction of V
+# time-optimal, rates: corrections are spread over this many turn lags. The plan is made from
+# the state a lag ahead, and an airframe faster than its configured lag then sees each
+# correction overshoot by lag / horizon of itself: 1 (a horizon of one lag) never decays
+# (266 reversals in 30 s, tests/core); 1/2 does.
+CORRECTION_HORIZON_LAGS = 2.0
 
 
 class LawCommands:
@@ -35,6 +40,13 @@ class LawCommands:
         self._speed = config.vehicle.airspeed_m_s
         self._r_min = config.vehicle.r_min_m
         self._dir = config.guidance.direction
+        # Rates are flown through the airframe's roll loop: a correction shorter than about
+        # twice its lag is spread over that horizon (time_optimal.feedback_turn_rates).
+        self._horizon_s = (
+            CORRECTION_HORIZON_LAGS * config.vehicle.turn_lag_s
+            if config.output.style == "rates"
+            else 0.0
+        )
 
     def a_rad_s(self, radius_m: float) -> float:
         """The Lyapunov laws' a, capped at ``A_CAP_FRACTION`` V/R."""
@@ -89,6 +101,7 @@ class LawCommands:
                     radius_m,
                     previous_turn_rate_rad_s=prev,
                     control_period_s=1.0 / self._cfg.output.rate_hz,
+                    correction_horizon_s=self._horizon_s,
                 )
             )
         return self.lyapunov_relative(x, y, heading, radius_m, v_c)

@@ -273,6 +273,7 @@ def feedback_turn_rates(
     circle_radius_m: float | None = None,
     previous_turn_rate_rad_s: ArrayLike | None = None,
     control_period_s: float = 0.02,
+    correction_horizon_s: float = 0.0,
 ) -> NDArray[np.float64]:
     """Batch closed-loop feedback (§3 synthesis used as a feedback, robust per Remark 3.12).
 
@@ -287,11 +288,19 @@ def feedback_turn_rates(
     within ``LOOKAHEAD_TIE`` dt going to the previous command (hysteresis: on the cut locus K1
     and other ties the nominal value can flip with rounding from one period to the next), then
     to the nominal value.  This keeps the vehicle on the good side of the jumps of T.  After
-    arrival within the period the rate is C's, V/R; within ``CAPTURE_TOL`` of C: V/R."""
+    arrival within the period the rate is C's, V/R; within ``CAPTURE_TOL`` of C: V/R.
+
+    ``correction_horizon_s`` H > dt (beyond the paper; the daemon's rates style: 2 x
+    ``vehicle.turn_lag_s``): a plan whose first piece is a turn shorter than H, with C farther
+    than V H, is flown as the plan's mean rate over H, without the look-ahead. A real roll loop
+    cannot fly a bang shorter than its own response: on ArduPlane SITL the capture's straight
+    leg was flown as full left and right bank alternating every 0.5-0.9 s (docs/design.md,
+    "Corrections shorter than the roll's response")."""
     x, y, th, rho, t_unit, sign = _normalised(
         x_m, y_m, theta_rad, radius_m, speed_m_s, direction, circle_radius_m
     )
     dt = validation.positive("control_period_s", control_period_s) / t_unit
+    horizon = _horizon(correction_horizon_s, t_unit)
     n = x.shape[0]
     shape = np.shape(np.broadcast(x_m, y_m, theta_rad))
     if previous_turn_rate_rad_s is None:
@@ -331,8 +340,24 @@ def feedback_turn_rates(
         np.where(near, 0.0, 4.0) + np.where(is_prev, 0.0, 2.0) + np.where(is_mean, 0.0, 1.0), axis=1
     )
     u = trial[idx, pick]
+    if horizon > dt:
+        within = np.clip(
+            np.minimum(starts[:, 1:], horizon) - np.minimum(starts[:, :-1], horizon), 0.0, None
+        )
+        spread = np.sum(signs * within, axis=1) / horizon
+        far = np.abs(np.hypot(x, y) - rho) > horizon + 2.0 * CAPTURE_TOL
+        short_turn = (signs[:, 0] != 0.0) & (pieces[:, 0] < horizon)
+        u = np.where(far & short_turn, spread, u)
     u = np.where(_on_circle(x, y, th, rho, CAPTURE_TOL), 1.0 / rho, u)
     return np.reshape(sign * u / t_unit, shape)
+
+
+def _horizon(correction_horizon_s: float, t_unit: float) -> float:
+    """``correction_horizon_s`` checked (>= 0, finite), in units of r / V."""
+    h = validation.finite("correction_horizon_s", correction_horizon_s)
+    if h < 0.0:
+        raise ValueError(f"correction_horizon_s must be >= 0, got {correction_horizon_s!r}")
+    return h / t_unit
 
 
 def feedback_turn_rate(
@@ -345,6 +370,7 @@ def feedback_turn_rate(
     circle_radius_m: float | None = None,
     previous_turn_rate_rad_s: float | None = None,
     control_period_s: float = 0.02,
+    correction_horizon_s: float = 0.0,
 ) -> float:
     """Turn rate (rad/s) to hold for the next control period; see :func:`feedback_turn_rates`.
     Pure: its only memory is ``previous_turn_rate_rad_s``, the last command."""
@@ -357,12 +383,13 @@ def feedback_turn_rate(
     sign = validation.direction_sign(direction)
     t_unit = r / v
     dt = validation.positive("control_period_s", control_period_s) / t_unit
+    horizon = _horizon(correction_horizon_s, t_unit)
     prev = (
         math.nan
         if previous_turn_rate_rad_s is None
         else validation.finite("previous_turn_rate_rad_s", previous_turn_rate_rad_s) * sign * t_unit
     )
-    u = _feedback_scalar(x / r, sign * y / r, sign * th, rho, dt, prev)
+    u = _feedback_scalar(x / r, sign * y / r, sign * th, rho, dt, prev, horizon)
     return sign * u / t_unit
 
 
@@ -378,7 +405,9 @@ def _near(x: float, y: float, th: float, rho: float, tol: float) -> bool:
     return pos_err <= tol and abs(math.remainder(th - math.atan2(x, -y), 2.0 * math.pi)) <= tol
 
 
-def _feedback_scalar(x: float, y: float, th: float, rho: float, dt: float, prev: float) -> float:
+def _feedback_scalar(
+    x: float, y: float, th: float, rho: float, dt: float, prev: float, horizon: float = 0.0
+) -> float:
     """:func:`feedback_turn_rates` for one state, normalised units, on the scalar fast path."""
     if _near(x, y, th, rho, CAPTURE_TOL):
         return 1.0 / rho
@@ -386,14 +415,26 @@ def _feedback_scalar(x: float, y: float, th: float, rho: float, dt: float, prev:
     padded = list(pieces) + [(0.0, 0.0)] * (3 - len(pieces))
     if padded[0][1] < 0.01 * dt:
         padded[0] = (padded[1][0], padded[0][1])
-    start, total = 0.0, 0.0
-    for s_k, piece in padded:
-        total += s_k * max(min(start + piece, dt) - min(start, dt), 0.0)
-        start += piece
-    mean = (total + max(dt - start, 0.0) / rho) / dt
+    if (
+        horizon > dt
+        and padded[0][0] != 0.0
+        and padded[0][1] < horizon
+        and abs(math.hypot(x, y) - rho) > horizon + 2.0 * CAPTURE_TOL
+    ):
+        return _mean_over(padded, horizon)  # C is farther than the horizon: no arrival in it
+    mean = _mean_over(padded, dt, rho)
     trial = [min(max(mean + o, -1.0), 1.0) for o in _OFFSETS] + [1.0, 0.0, -1.0]
     fast = _lookahead_fast(x, y, th, rho, dt, prev, trial, t_x)
     return fast if fast is not None else _lookahead(x, y, th, rho, dt, prev, trial)
+
+
+def _mean_over(padded: list[Segment], window: float, rho: float = math.inf) -> float:
+    """The plan's mean turn rate over its first ``window`` (then C's, 1 / rho, if it ends)."""
+    start, total = 0.0, 0.0
+    for s_k, piece in padded:
+        total += s_k * max(min(start + piece, window) - min(start, window), 0.0)
+        start += piece
+    return (total + max(window - start, 0.0) / rho) / window
 
 
 def _lookahead_fast(

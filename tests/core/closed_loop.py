@@ -2,8 +2,10 @@
 
 The vehicle flies the core's RateSetpoint with a zero-order hold over each control period:
 2D, the turn rate clamped to V / r_min (and, with ``turn_lag_s``, reached through a first-order
-lag, as a real roll loop reaches its bank; ``turn_gain`` times the command, as an airframe whose
-turn efficiency is not the configured one) and integrated as an exact circular arc (eq. 2.1);
+lag, as a real roll loop reaches its bank; with ``roll_rate_max_rad_s`` too, the bank itself
+lags and slews at most that fast, as ArduPlane's roll loop: RLL2SRV_TCONST, RLL2SRV_RMAX;
+``turn_gain`` times the command, as an airframe whose turn efficiency is not the configured
+one) and integrated as an exact circular arc (eq. 2.1);
 3D, the body rates clamped to their limits and integrated by the exponential map (eq. 2.5).
 The target reports its position (seeded Gaussian noise) and velocity at ``target_rate_hz``.
 """
@@ -47,6 +49,28 @@ def arc_step(
     )
 
 
+def _roll_limited(
+    x: float,
+    y: float,
+    th: float,
+    bank: float,
+    w: float,
+    v: float,
+    dt: float,
+    lag_s: float,
+    rate_max: float,
+) -> tuple[float, float, float, float]:
+    """One period of a roll loop (bank toward atan(V w / g), time constant ``lag_s``, at most
+    ``rate_max`` rad/s) and the arcs it flies, in 10 substeps; returns (x, y, th, bank)."""
+    target = math.atan(v * w / 9.80665)
+    h = dt / 10.0
+    for _ in range(10):
+        step = (target - bank) * h / lag_s if lag_s > 0.0 else target - bank
+        bank += max(-rate_max * h, min(rate_max * h, step))
+        x, y, th = arc_step(x, y, th, 9.80665 * math.tan(bank) / v, v, h)
+    return x, y, th, bank
+
+
 @dataclass
 class Log:
     t_s: list[float] = field(default_factory=list)
@@ -75,6 +99,7 @@ def fly(
     status: Callable[[float], AutopilotStatus] | None = None,
     turn_lag_s: float = 0.0,
     turn_gain: float = 1.0,
+    roll_rate_max_rad_s: float | None = None,
 ) -> Log:
     """Run the core against the ideal vehicle; the autopilot is armed in its engage mode."""
     rng = np.random.default_rng(seed)
@@ -90,7 +115,7 @@ def fly(
     )
     three_d = config.guidance.law == "lyapunov3d"
     log = Log()
-    w_flown = 0.0
+    w_flown = bank = 0.0
     lag = 1.0 - math.exp(-dt / turn_lag_s) if turn_lag_s > 0.0 else 1.0
     next_target_t = 0.0
     n = round(duration_s / dt)
@@ -125,8 +150,15 @@ def fly(
         else:
             w = sp.turn_rate_rad_s if isinstance(sp, RateSetpoint) else 0.0
             w = min(max(w, -u_max), u_max) * turn_gain  # an airframe turning tighter or wider
-            w_flown += lag * (w - w_flown)
-            x, y, th = arc_step(float(pos[0]), float(pos[1]), heading, w_flown, v, dt)
+            if roll_rate_max_rad_s is not None:
+                x, y, th, bank = _roll_limited(
+                    float(pos[0]), float(pos[1]), heading, bank, w, v, dt, turn_lag_s,
+                    roll_rate_max_rad_s,
+                )  # fmt: skip
+                w_flown = 9.80665 * math.tan(bank) / v
+            else:
+                w_flown += lag * (w - w_flown)
+                x, y, th = arc_step(float(pos[0]), float(pos[1]), heading, w_flown, v, dt)
             pos = np.array([x, y, pos[2]])
             rot = np.array(
                 [[math.cos(th), -math.sin(th), 0.0], [math.sin(th), math.cos(th), 0.0], [0, 0, 1.0]]

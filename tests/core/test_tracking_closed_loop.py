@@ -14,6 +14,7 @@ import pytest
 
 from companion.config import Config, load_config, parse_config
 from companion.core import CompanionCore
+from companion.core_types import RateSetpoint
 from companion.estimation import TargetEstimator
 from companion.guidance.time_optimal import plan_to_circle
 from companion.radius import flyable_radius_m
@@ -250,6 +251,54 @@ def test_a_turn_lag_led_by_the_slide_law_holds_r_min() -> None:
     print(f"\nR = r_min, last 40 s RMS: no lead {held[0.0]:.2f} m, led {held[0.5]:.2f} m")
     assert held[0.5] <= 0.01 * 85.0
     assert held[0.0] > 0.05 * 85.0
+
+
+def _reversals(log_turn: list[float], u_max: float) -> int:
+    """Commanded turn rate swinging from beyond +u_max / 2 to beyond -u_max / 2 or back."""
+    count, last = 0, 0
+    for w in log_turn:
+        side = 1 if w > 0.5 * u_max else (-1 if w < -0.5 * u_max else 0)
+        if side and last and side != last:
+            count += 1
+        last = side or last
+    return count
+
+
+@pytest.mark.parametrize("start", [(900.0, 200.0, 3.0), (-700.0, 500.0, 0.5)])
+def test_a_roll_loop_with_a_rate_limit_flies_the_capture_without_chatter(
+    start: tuple[float, float, float], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """ArduPlane's roll loop (RLL2SRV_TCONST 0.25 s, RMAX 90 deg/s; the config's turn lag 0.5)
+    cannot fly a correction shorter than its response: without the correction horizon the
+    capture's straight leg was flown as full left and right bank alternating (real ArduPlane
+    SITL: 23 reversals in 20 s; here 50-55 in 35 s). With it, only the plan's own switches
+    remain, and the capture keeps the minimum time."""
+    from companion import law_commands
+
+    radius = 150.0
+    cfg = _lagged_cfg(radius, 0.5)
+    u_max = cfg.vehicle.turn_rate_max_rad_s
+    t_min = plan_to_circle(*start, 85.0, 23.5, "ccw", radius).time_s
+    runs = {}
+    for lags in (law_commands.CORRECTION_HORIZON_LAGS, 0.0):
+        monkeypatch.setattr(law_commands, "CORRECTION_HORIZON_LAGS", lags)
+        log = fly(
+            cfg, duration_s=t_min + 40.0, start=start, turn_lag_s=0.25,
+            roll_rate_max_rad_s=math.radians(90.0),
+        )  # fmt: skip
+        t, err = np.array(log.t_s), log.radial_error_m(radius)
+        cap = _kept_capture_s(t, err, 0.03 * radius)
+        turns = [
+            o.setpoint.turn_rate_rad_s for o in log.outputs if isinstance(o.setpoint, RateSetpoint)
+        ]
+        runs[lags] = (cap, _reversals(turns[: int(cap * cfg.output.rate_hz)], u_max))
+        assert err[t >= cap + 20.0].max() <= 0.01 * radius
+    (cap, rev), (cap_old, rev_old) = runs.values()
+    print(f"\n{start}: minimum {t_min:.1f} s; capture {cap:.1f} s with {rev} reversals, "
+          f"without the horizon {cap_old:.1f} s with {rev_old}")  # fmt: skip
+    assert rev <= 4
+    assert rev_old >= 20  # the model does chatter without it
+    assert cap <= 1.1 * t_min
 
 
 def test_the_hold_integrates_away_an_airframe_that_turns_tighter_than_modelled() -> None:
