@@ -110,13 +110,15 @@ def _vehicle(data: Any, path: str, source: str, origin: Origin, index: int) -> V
     if model == "hale":
         bank_lag = r.number("bank_lag_s", 0.0, 0.0, 10.0)
         bank_delay = r.number("bank_delay_s", 0.0, 0.0, 2.0)
+        bank_rate = r.number("bank_rate_max_deg_s", 0.0, 0.0, 1000.0)
         eff = r.number("turn_efficiency", 1.0, 0.1, 1.0)
         r.refuse("body_rate_limits_rad_s", "model male only")
     else:
         r.refuse("bank_lag_s", "model hale only")
         r.refuse("bank_delay_s", "model hale only")
+        r.refuse("bank_rate_max_deg_s", "model hale only")
         r.refuse("turn_efficiency", "model hale only")
-        bank_lag, bank_delay, eff = 0.0, 0.0, 1.0
+        bank_lag, bank_delay, bank_rate, eff = 0.0, 0.0, 0.0, 1.0
     # The tightest turn the bank limit allows: r = V^2 / (eff g tan(phi_max)).
     r_bank = airspeed**2 / (eff * G_M_S2 * math.tan(math.radians(roll_limit)))
     r_min = r.number("r_min_m", r_bank, 1.0, 100000.0)
@@ -173,6 +175,7 @@ def _vehicle(data: Any, path: str, source: str, origin: Origin, index: int) -> V
         r_min_m=r_min,
         bank_lag_s=bank_lag,
         bank_delay_s=bank_delay,
+        bank_rate_max_deg_s=bank_rate,
         turn_efficiency=eff,
         body_rate_limits_rad_s=limits,
         mode=mode,

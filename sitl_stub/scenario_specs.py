@@ -123,6 +123,7 @@ class VehicleSpec:
     r_min_m: float = _DEFAULT_R_MIN_M
     bank_lag_s: float = 0.0
     bank_delay_s: float = 0.0  # a dead time before the lag (the roll loop, the EKF, the stream)
+    bank_rate_max_deg_s: float = 0.0  # the lag's roll-rate limit (ArduPlane RLL2SRV_RMAX); 0: none
     turn_efficiency: float = 1.0
     body_rate_limits_rad_s: tuple[float, float, float] = (_DEFAULT_U_MAX,) * 3
     mode: str = "LOITER"

@@ -168,15 +168,35 @@ def _check_step(dt_s: float, wind_enu_m_s: FloatArray) -> FloatArray:
     return wind
 
 
+def bank_response(b0: float, cmd: float, t_s: float, tau_s: float, rate_max: float) -> float:
+    """The bank ``t_s`` after ``b0`` under a held command ``cmd``: a first-order lag (time
+    constant ``tau_s``) whose rate is at most ``rate_max`` rad/s (inf: none), exactly.
+
+    ArduPlane's roll loop (AP_RollController): the bank error over RLL2SRV_TCONST is the
+    demanded roll rate, limited to RLL2SRV_RMAX. Far from the command it slews at the limit,
+    within rate_max tau of it the lag takes over."""
+    err = cmd - b0
+    sign = 1.0 if err >= 0.0 else -1.0
+    if tau_s <= 0.0:
+        return b0 + sign * min(abs(err), rate_max * t_s)
+    slew_s = (abs(err) - rate_max * tau_s) / rate_max if math.isfinite(rate_max) else 0.0
+    if slew_s > 0.0:
+        if t_s <= slew_s:
+            return b0 + sign * rate_max * t_s
+        return cmd - sign * rate_max * tau_s * math.exp(-(t_s - slew_s) / tau_s)
+    return cmd - err * math.exp(-t_s / tau_s)
+
+
 class HaleVehicle:
     """Dubins vehicle, eq. 2.1, with a longitudinal state (height h, airspeed V) and a rudder.
 
     Horizontal (eq. 2.1): bank command (rad, > 0 right wing down, clipped to roll_limit_deg) ->
     a dead time of bank_delay_s (whole physics steps) -> first-order lag (time constant
-    bank_lag_s, exact) -> turn rate -(eff g tan(bank) + a_r delta (V / V_t)^2) / V clipped
-    to +-V / r_min -> exact circular arc of the horizontal air path (speed V cos(gamma)), plus
-    wind * dt. While the bank is still settling the step's arc uses the Simpson mean of the
-    turn rate over the step (exact once settled, and without lag).
+    bank_lag_s) slewing at most bank_rate_max_deg_s (``bank_response``, exact) -> turn rate
+    -(eff g tan(bank) + a_r delta (V / V_t)^2) / V clipped to +-V / r_min -> exact circular
+    arc of the horizontal air path (speed V cos(gamma)), plus wind * dt. While the bank is
+    still settling the step's arc uses the Simpson mean of the turn rate over the step (exact
+    once settled, and without lag).
     With nothing longitudinal moving (h at TECS's demand, V = V_t the trim airspeed, rudder 0,
     pitch not forced) this is the constant-speed level model, arcs exact.
 
@@ -238,6 +258,8 @@ class HaleVehicle:
         self._turn_rate = 0.0
         self._wind = np.zeros(3)
         self._roll_limit = math.radians(spec.roll_limit_deg)
+        rate_deg_s = spec.bank_rate_max_deg_s
+        self._bank_rate_max = math.radians(rate_deg_s) if rate_deg_s > 0.0 else math.inf
         self._airspeed = float(spec.airspeed_m_s)
         self._climb = 0.0  # mean vertical speed over the last step
         self._altitude_target = float(spec.start_enu_m[2])  # TECS's last height demand
@@ -344,12 +366,10 @@ class HaleVehicle:
                 self._bank_cmds.popleft()
         b0 = self._bank
         tau = self.spec.bank_lag_s
-        if tau > 0.0:
-            # phi(t) = cmd + (phi0 - cmd) exp(-t / tau): exact first-order response.
-            def bank_at(t: float) -> float:
-                return cmd + (b0 - cmd) * math.exp(-t / tau)
-
-            b_mid, b1 = bank_at(0.5 * dt_s), bank_at(dt_s)
+        lagged = tau > 0.0 or self.spec.bank_rate_max_deg_s > 0.0
+        if lagged:
+            b_mid = bank_response(b0, cmd, 0.5 * dt_s, tau, self._bank_rate_max)
+            b1 = bank_response(b0, cmd, dt_s, tau, self._bank_rate_max)
         else:
             b_mid = b1 = cmd
         # Longitudinal: midpoint rule (a fixed point stays exactly where it is).
@@ -362,7 +382,7 @@ class HaleVehicle:
         v1 = max(MIN_AIRSPEED_FRACTION * self.spec.airspeed_m_s, v0 + dt_s * k2v)
         v_mid = 0.5 * (v0 + v1)
         delta = inputs.rudder
-        if tau > 0.0:
+        if lagged:
             # Mean turn rate over the step (Simpson on the exact bank history).
             w = (
                 self.turn_rate_for_bank(b0, v_mid, delta)

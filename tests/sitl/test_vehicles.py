@@ -16,6 +16,7 @@ from sitl_stub.vehicles import (
     HaleVehicle,
     MaleVehicle,
     attitude_matrix,
+    bank_response,
     euler_from_matrix,
     expm_so3,
     hat,
@@ -122,6 +123,32 @@ def test_bank_delay_is_a_dead_time_before_the_lag() -> None:
     for _ in range(n_dead):
         veh.step(dt, ZERO, bank_cmd_rad=-cmd)
     assert veh.truth().roll_rad >= peak
+
+
+def test_bank_rate_limit_slews_then_the_lag_takes_over() -> None:
+    """bank_rate_max_deg_s (ArduPlane RLL2SRV_RMAX): a bank reversal far from the command
+    slews at the limit, then settles as the first-order lag, with a continuous rate; the
+    stepped response agrees with an Euler integration of phi' = clip((cmd - phi) / tau, +-R)."""
+    tau, rate_deg_s, dt = 0.25, 90.0, 0.02
+    veh = HaleVehicle(
+        hale_spec(bank_lag_s=tau, bank_rate_max_deg_s=rate_deg_s, roll_limit_deg=60.0)
+    )
+    rate = math.radians(rate_deg_s)
+    cmd = math.radians(-45.0)
+    phi, h = 0.0, 1e-5
+    for k in range(1, 101):
+        veh.step(dt, ZERO, bank_cmd_rad=cmd)
+        for _ in range(round(dt / h)):
+            phi += max(-rate * h, min(rate * h, (cmd - phi) / tau * h))
+        assert veh.truth().roll_rad == pytest.approx(phi, abs=1e-5)
+        if k * dt < (math.radians(45.0) - rate * tau) / rate:
+            assert veh.truth().roll_rad == pytest.approx(-rate * k * dt, abs=1e-12)
+    assert veh.truth().roll_rad == pytest.approx(cmd, abs=1e-3)  # 7 lags after the slew
+    # within R tau of the command it is the plain lag
+    assert bank_response(0.0, 0.1, 0.3, tau, rate) == pytest.approx(0.1 * (1 - math.exp(-1.2)))
+    # no lag: a pure slew, stopping at the command
+    assert bank_response(0.0, 0.5, 0.2, 0.0, rate) == pytest.approx(rate * 0.2)
+    assert bank_response(0.0, 0.1, 0.2, 0.0, rate) == 0.1
 
 
 def test_bank_lag_step_response_matches_first_order_closed_form() -> None:
