@@ -155,9 +155,11 @@ def test_rates(tmp_path: Path, name: str, target: flight.Polyline, radius: float
     jitter = flight.hold_roll_jitter_deg(
         log, rec.engaged_t_s + s.capture_s + 30.0, AIRSPEED_M_S, TURN_EFFICIENCY
     )
+    reversals, approach_s = flight.approach_reversals(log, AIRSPEED_M_S / R_MIN_M)
     flight.report(
         f"arduplane rates, {name}",
-        f"R {r:.1f} m, planned {t_plan:.1f} s, {s.line()}, hold roll jitter {jitter:.1f} deg",
+        f"R {r:.1f} m, planned {t_plan:.1f} s, {s.line()}, hold roll jitter {jitter:.1f} deg, "
+        f"{reversals} bank reversals in the {approach_s:.1f} s approach",
     )
     # smooth: its minimum time falls at >= 1 - delta/4 of real time (smoothed_synthesis)
     slack = 1.0 / descent_rate_bound(DELTA_DEFAULT) if law == "smooth" else 1.0
@@ -165,6 +167,9 @@ def test_rates(tmp_path: Path, name: str, target: flight.Polyline, radius: float
     # the hold does not limit-cycle against the roll loop (14-18 deg at 0.8 Hz with the course
     # gain of 2 /s; 1.4-4.6 deg with 1 /s and the lead)
     assert not jitter > 6.0
+    # the approach is the plan's turn-straight-turn, not alternating full bank (the correction
+    # horizon, docs/design.md; 23 reversals in 20 s without it)
+    assert reversals <= 4
     assert s.steady_rms_m <= 0.01 * r and s.steady_max_m <= 0.03 * r
     assert h0 - 5.0 <= s.height_min_m and s.height_max_m <= h0 + 5.0
     own = rec.own_airspeed_m_s  # VFR_HUD's airspeed in TAKEOFF's loiter: the trim

@@ -185,6 +185,8 @@ def test_signed_daemon_flies_and_every_frame_is_signed(
     med_err, lag_s, c_deg, m_deg = min(fits, key=lambda f: f[0])
     err = np.abs(m_deg - c_deg)
     corr = float(np.corrcoef(c_deg, m_deg)[0, 1])
+    u_max = VEHICLE["airspeed_m_s"] / VEHICLE["r_min_m"]
+    reversals, approach_s = flight.approach_reversals(work / "log", u_max)
     flight.report(
         "arduplane signing, right key",
         f"sent {len(sent)} frames ({sent_ok} signed with the key), {len(cmd)} setpoints; read "
@@ -192,7 +194,8 @@ def test_signed_daemon_flies_and_every_frame_is_signed(
         f"counters {counts}; roll "
         f"commanded {c_deg.min():.1f}..{c_deg.max():.1f} deg (std {c_deg.std():.1f}), "
         f"ArduPlane's roll {lag_s:.2f} s later off by median {med_err:.1f} deg "
-        f"(p90 {np.percentile(err, 90):.1f}), correlation {corr:.2f}",
+        f"(p90 {np.percentile(err, 90):.1f}), correlation {corr:.2f}, {reversals} bank "
+        f"reversals in the {approach_s:.1f} s approach",
     )
     assert sent and sent_ok == len(sent)
     assert from_ap and ap_ok == len(from_ap)
@@ -201,11 +204,10 @@ def test_signed_daemon_flies_and_every_frame_is_signed(
     assert c_deg.max() - c_deg.min() > 10.0  # the commands varied: the comparison means something
     assert med_err < 5.0 and lag_s <= 0.8
     assert (work / "state" / "mavlink-signing-timestamp").read_text().strip().isdigit()
-    if corr <= 0.8:
-        # Not signing's doing: the time-optimal capture's straight leg is flown as full left
-        # and right bank alternating every ~0.5 s on this airframe (23 reversals in 20 s,
-        # 2026-12-25, docs/real_sitl.md), which the roll loop cannot follow. Known, open.
-        pytest.xfail(f"roll correlation {corr:.2f}: the capture's straight leg chatters")
+    # 0.78-0.79 while the capture's straight leg was flown as alternating full bank, which the
+    # roll loop cannot follow (23 reversals in 20 s); the correction horizon ended it
+    # (docs/design.md, docs/real_sitl.md)
+    assert corr > 0.8
 
 
 def _inject(pilot: Pilot, inj: Any, key: bytes, stamp: int, duration_s: float) -> list[float]:
