@@ -158,6 +158,10 @@ REAL: dict[str, dict[str, Any]] = {
         "flown_radius_m": 199.9,
         "height_range_m": 0.6,  # 98.7 .. 99.3 m
         "hold_roll_jitter_deg": 1.4,
+        # the commanded bank's reversals before the circle hold (flight.approach_reversals):
+        # 2026-12-25 on ArduPilot 90700977c5 at a7e6261 (the correction horizon); without it
+        # the signing flight's approach had 23 in 20 s
+        "approach_reversals": 2,
         "engaged": {"enu_m": (71.1, 301.9, 99.2), "heading_deg": -89.7, "ground_speed_m_s": 23.6},
     },
     "ap_loiter_u_turn": {
@@ -192,6 +196,7 @@ ASSERTED = (
     "height_range_m",
     "rms_last_120s_m",
     "hold_roll_jitter_deg",
+    "approach_reversals",
 )
 SHOWN = ("steady_max_m",)  # in the table, not asserted
 
@@ -337,7 +342,10 @@ def fly(name: str, workdir: Path) -> dict[str, float]:
         float(case.vehicle["airspeed_m_s"]),
         float(case.vehicle.get("turn_efficiency", 1.0)),
     )
+    v = float(case.vehicle["airspeed_m_s"])
+    reversals, _ = flight.approach_reversals(workdir / "logs", v / float(case.vehicle["r_min_m"]))
     return {
+        "approach_reversals": float(reversals),
         "hold_roll_jitter_deg": jitter,
         "capture_s": s.capture_s,
         "steady_rms_m": s.steady_rms_m,
@@ -381,9 +389,9 @@ def flown(name: str, root: Path) -> dict[str, float]:
 
 
 def tolerance(metric: str, real: float) -> float:
-    """max(30 % of the real figure, 2 m or 2 deg); 1 s for times. The flown radius is compared
-    as its offset from the commanded radius (30 % of 60 m would pass a stub flying a 42 m
-    circle)."""
+    """max(30 % of the real figure, 2 m, 2 deg or 2 reversals); 1 s for times. The flown
+    radius is compared as its offset from the commanded radius (30 % of 60 m would pass a stub
+    flying a 42 m circle)."""
     return max(0.3 * abs(real), 1.0 if metric.endswith("_s") else 2.0)
 
 
@@ -446,7 +454,7 @@ def test_stub_matches_the_firmware(name: str, metric: str, fidelity_dir: Path) -
     if not ok:
         raise Mismatch(
             f"{name} {metric}: stub {stub:.2f}, real {real:.2f} ({REAL[name]['firmware']}): "
-            f"outside max(30 %, {'1 s' if metric.endswith('_s') else '2 m'})"
+            f"outside max(30 %, {'1 s' if metric.endswith('_s') else '2 (m, deg, reversals)'})"
         )
 
 

@@ -26,6 +26,7 @@ vehicles:
     turn_efficiency: 0.70     # measured on --model plane (docs/real_sitl.md)
     bank_lag_s: 0.25          # plane.parm RLL2SRV_TCONST: the roll loop's time constant
     bank_delay_s: 0.4         # and the dead time before it (roll loop, EKF, stream): the hold limit-cycled without its lead
+    bank_rate_max_deg_s: 90   # plane.parm RLL2SRV_RMAX: the bang-bang corrections could not be flown through it
     mode: FBWA
 target:
   sysid: 2
