@@ -28,7 +28,7 @@ RELATIVE_3D_MIN_SPEED = 0.1  # lyapunov3d: k3 from the relative-motion law above
 # time-optimal, rates: corrections are spread over this many turn lags. The plan is made from
 # the state a lag ahead, and an airframe faster than its configured lag then sees each
 # correction overshoot by lag / horizon of itself: 1 (a horizon of one lag) never decays
-# (266 reversals in 30 s, tests/core); 1/2 does.
+# (266 reversals in 30 s, in-process: docs/design.md); 1/2 does.
 CORRECTION_HORIZON_LAGS = 2.0
 
 

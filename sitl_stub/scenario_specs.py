@@ -142,6 +142,7 @@ class VehicleSpec:
             "roll_limit_deg": 0.0 < self.roll_limit_deg < 90.0,
             "bank_lag_s": self.bank_lag_s >= 0.0,
             "bank_delay_s": self.bank_delay_s >= 0.0,
+            "bank_rate_max_deg_s": self.bank_rate_max_deg_s >= 0.0,
             "turn_efficiency": self.turn_efficiency > 0.0,
             "body_rate_limits_rad_s": len(self.body_rate_limits_rad_s) == 3
             and all(x > 0.0 for x in self.body_rate_limits_rad_s),
@@ -151,8 +152,8 @@ class VehicleSpec:
         for name, ok in checks.items():
             if not ok:
                 raise ValueError(f"VehicleSpec.{name} is invalid: {getattr(self, name)!r}")
-        for name in ("airspeed_m_s", "r_min_m", "bank_lag_s", "bank_delay_s", "turn_efficiency",
-                     "heading_deg"):  # fmt: skip
+        for name in ("airspeed_m_s", "r_min_m", "bank_lag_s", "bank_delay_s",
+                     "bank_rate_max_deg_s", "turn_efficiency", "heading_deg"):  # fmt: skip
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"VehicleSpec.{name} must be finite, got {getattr(self, name)!r}")
 

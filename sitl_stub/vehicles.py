@@ -174,9 +174,13 @@ def bank_response(b0: float, cmd: float, t_s: float, tau_s: float, rate_max: flo
 
     ArduPlane's roll loop (AP_RollController): the bank error over RLL2SRV_TCONST is the
     demanded roll rate, limited to RLL2SRV_RMAX. Far from the command it slews at the limit,
-    within rate_max tau of it the lag takes over."""
+    within rate_max tau of it the lag takes over. ``rate_max`` > 0."""
+    if not rate_max > 0.0:
+        raise ValueError(f"rate_max must be > 0 (inf: no limit), got {rate_max!r}")
     err = cmd - b0
     sign = 1.0 if err >= 0.0 else -1.0
+    if t_s <= 0.0:
+        return b0
     if tau_s <= 0.0:
         return b0 + sign * min(abs(err), rate_max * t_s)
     slew_s = (abs(err) - rate_max * tau_s) / rate_max if math.isfinite(rate_max) else 0.0

@@ -344,9 +344,11 @@ def feedback_turn_rates(
         within = np.clip(
             np.minimum(starts[:, 1:], horizon) - np.minimum(starts[:, :-1], horizon), 0.0, None
         )
-        spread = np.sum(signs * within, axis=1) / horizon
+        spread = np.clip(np.sum(signs * within, axis=1) / horizon, -1.0, 1.0)
         far = np.abs(np.hypot(x, y) - rho) > horizon + 2.0 * CAPTURE_TOL
-        short_turn = (signs[:, 0] != 0.0) & (pieces[:, 0] < horizon)
+        # a sliver flown as the next piece: the turn is the two together
+        first = np.where(tiny, pieces[:, 0] + pieces[:, 1], pieces[:, 0])
+        short_turn = (signs[:, 0] != 0.0) & (first < horizon)
         u = np.where(far & short_turn, spread, u)
     u = np.where(_on_circle(x, y, th, rho, CAPTURE_TOL), 1.0 / rho, u)
     return np.reshape(sign * u / t_unit, shape)
@@ -413,15 +415,18 @@ def _feedback_scalar(
         return 1.0 / rho
     t_x, pieces = time_optimal_scalar.shortest(x, y, th, rho)
     padded = list(pieces) + [(0.0, 0.0)] * (3 - len(pieces))
-    if padded[0][1] < 0.01 * dt:
-        padded[0] = (padded[1][0], padded[0][1])
+    first = padded[0][1]
+    if first < 0.01 * dt:
+        padded[0] = (padded[1][0], first)
+        first += padded[1][1]  # a sliver flown as the next piece: the turn is the two together
     if (
         horizon > dt
         and padded[0][0] != 0.0
-        and padded[0][1] < horizon
+        and first < horizon
         and abs(math.hypot(x, y) - rho) > horizon + 2.0 * CAPTURE_TOL
     ):
-        return _mean_over(padded, horizon)  # C is farther than the horizon: no arrival in it
+        # C is farther than the horizon: no arrival in it
+        return min(max(_mean_over(padded, horizon), -1.0), 1.0)
     mean = _mean_over(padded, dt, rho)
     trial = [min(max(mean + o, -1.0), 1.0) for o in _OFFSETS] + [1.0, 0.0, -1.0]
     fast = _lookahead_fast(x, y, th, rho, dt, prev, trial, t_x)

@@ -102,15 +102,58 @@ def test_elsewhere_the_feedback_is_the_same(direction: str) -> None:
     assert kept >= 250
 
 
-def test_the_batch_feedback_agrees_with_the_scalar_one_with_a_horizon() -> None:
+@pytest.mark.parametrize("direction", ["ccw", "cw"])
+def test_the_batch_feedback_agrees_with_the_scalar_one_with_a_horizon(direction: str) -> None:
+    """Wherever the horizon decides, the two forms give the same command (to rounding); where
+    the look-ahead decides, they may differ only on its ties, as without a horizon."""
     x, y, th = _states(11, 400)
-    batch = feedback_turn_rates(x, y, th, R_MIN_M, V_M_S, "ccw", RADIUS_M, None, DT_S, H_S)
+    batch = feedback_turn_rates(x, y, th, R_MIN_M, V_M_S, direction, RADIUS_M, None, DT_S, H_S)
+    spread = 0
+    for i, (a, b, c) in enumerate(zip(x, y, th, strict=True)):
+        u = feedback_turn_rate(a, b, c, R_MIN_M, V_M_S, direction, RADIUS_M, None, DT_S, H_S)
+        first_u, first_d = _first_turn_s(a, b, c, direction)
+        if first_u != 0.0 and first_d < H_S and _far(a, b):
+            assert batch[i] == pytest.approx(u, rel=1e-12, abs=1e-14)
+            spread += 1
+    assert spread >= 20
     scalar = [
-        feedback_turn_rate(a, b, c, R_MIN_M, V_M_S, "ccw", RADIUS_M, None, DT_S, H_S)
+        feedback_turn_rate(a, b, c, R_MIN_M, V_M_S, direction, RADIUS_M, None, DT_S, H_S)
         for a, b, c in zip(x, y, th, strict=True)
     ]
     differ = np.flatnonzero(~np.isclose(batch, scalar, rtol=1e-9, atol=1e-12))
-    assert differ.size <= 0.02 * x.size  # only the look-ahead's ties, as without a horizon
+    assert differ.size <= 0.02 * x.size
+
+
+def test_a_sliver_before_a_long_turn_is_not_a_short_correction(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A first piece under dt / 100 is flown as the next one: a straight sliver before a long
+    turn is that turn, which lasts the horizon, so the look-ahead decides as without one; a
+    sliver before a short turn is a short correction of the two together."""
+    from companion.guidance import time_optimal, time_optimal_scalar
+
+    dt, h = 0.02, 0.3  # normalised units
+    x, y, th, rho = 8.0, 0.0, 1.0, 1.0
+    for plan, spread in (
+        (((0.0, 1e-6), (1.0, 2.0), (0.0, 5.0)), None),
+        (((0.0, 1e-6), (-1.0, 0.1), (0.0, 5.0)), -(0.1 + 1e-6) / h),
+    ):
+        monkeypatch.setattr(time_optimal_scalar, "shortest", lambda *a, p=plan: (7.0, list(p)))
+        got = time_optimal._feedback_scalar(x, y, th, rho, dt, 0.0, h)
+        if spread is None:
+            assert got == time_optimal._feedback_scalar(x, y, th, rho, dt, 0.0, 0.0)
+        else:
+            assert got == pytest.approx(spread, rel=1e-12)
+
+
+def test_the_spread_never_exceeds_u_max(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two same-sign pieces whose sum rounds above the horizon cannot give |u| > 1."""
+    from companion.guidance import time_optimal, time_optimal_scalar
+
+    h = 0.3
+    plan = [(1.0, 0.1), (1.0, 0.2 * (1.0 + 4e-16)), (0.0, 5.0)]
+    monkeypatch.setattr(time_optimal_scalar, "shortest", lambda *a: (7.0, plan))
+    assert abs(time_optimal._feedback_scalar(8.0, 0.0, 1.0, 1.0, 0.02, 0.0, h)) <= 1.0
 
 
 def test_a_bad_horizon_names_it() -> None:

@@ -149,6 +149,13 @@ def test_bank_rate_limit_slews_then_the_lag_takes_over() -> None:
     # no lag: a pure slew, stopping at the command
     assert bank_response(0.0, 0.5, 0.2, 0.0, rate) == pytest.approx(rate * 0.2)
     assert bank_response(0.0, 0.1, 0.2, 0.0, rate) == 0.1
+    assert bank_response(0.2, 0.1, 0.0, 0.0, math.inf) == 0.2  # no time, no change
+    assert bank_response(0.2, 0.1, 0.1, 0.0, math.inf) == 0.1  # no lag, no limit: at once
+    with pytest.raises(ValueError, match="rate_max"):
+        bank_response(0.0, 0.1, 0.2, 0.25, 0.0)
+    for bad in (-1.0, math.nan):
+        with pytest.raises(ValueError, match="bank_rate_max_deg_s"):
+            hale_spec(bank_rate_max_deg_s=bad)
 
 
 def test_bank_lag_step_response_matches_first_order_closed_form() -> None:
