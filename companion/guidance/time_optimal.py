@@ -319,7 +319,7 @@ def feedback_turn_rates(
     tiny = pieces[:, 0] < 0.01 * dt
     signs[:, 0] = np.where(tiny, signs[:, 1], signs[:, 0])
     starts = np.concatenate([np.zeros((n, 1)), np.cumsum(pieces, axis=1)], axis=1)
-    overlap = np.clip(np.minimum(starts[:, 1:], dt) - np.minimum(starts[:, :-1], dt), 0.0, None)
+    overlap = _overlaps(starts, dt)
     after = np.maximum(dt - starts[:, 3], 0.0)
     mean = (np.sum(signs * overlap, axis=1) + after / rho) / dt
     # look-ahead set: the mean rate, small offsets of it, the three bangs
@@ -341,10 +341,7 @@ def feedback_turn_rates(
     )
     u = trial[idx, pick]
     if horizon > dt:
-        within = np.clip(
-            np.minimum(starts[:, 1:], horizon) - np.minimum(starts[:, :-1], horizon), 0.0, None
-        )
-        spread = np.clip(np.sum(signs * within, axis=1) / horizon, -1.0, 1.0)
+        spread = np.clip(np.sum(signs * _overlaps(starts, horizon), axis=1) / horizon, -1.0, 1.0)
         far = np.abs(np.hypot(x, y) - rho) > horizon + 2.0 * CAPTURE_TOL
         # a sliver flown as the next piece: the turn is the two together
         first = np.where(tiny, pieces[:, 0] + pieces[:, 1], pieces[:, 0])
@@ -352,6 +349,13 @@ def feedback_turn_rates(
         u = np.where(far & short_turn, spread, u)
     u = np.where(_on_circle(x, y, th, rho, CAPTURE_TOL), 1.0 / rho, u)
     return np.reshape(sign * u / t_unit, shape)
+
+
+def _overlaps(starts: NDArray[np.float64], window: float) -> NDArray[np.float64]:
+    """How long each piece (its start and end in ``starts``, per row) lies in [0, window]."""
+    return np.clip(
+        np.minimum(starts[:, 1:], window) - np.minimum(starts[:, :-1], window), 0.0, None
+    )
 
 
 def _horizon(correction_horizon_s: float, t_unit: float) -> float:

@@ -18,6 +18,7 @@ from companion.core_types import RateSetpoint
 from companion.estimation import TargetEstimator
 from companion.guidance.time_optimal import plan_to_circle
 from companion.radius import flyable_radius_m
+from tests.real_sitl.flight import bank_reversals
 
 from .closed_loop import ROOT_CONFIGS, fly
 
@@ -253,17 +254,6 @@ def test_a_turn_lag_led_by_the_slide_law_holds_r_min() -> None:
     assert held[0.0] > 0.05 * 85.0
 
 
-def _reversals(log_turn: list[float], u_max: float) -> int:
-    """Commanded turn rate swinging from beyond +u_max / 2 to beyond -u_max / 2 or back."""
-    count, last = 0, 0
-    for w in log_turn:
-        side = 1 if w > 0.5 * u_max else (-1 if w < -0.5 * u_max else 0)
-        if side and last and side != last:
-            count += 1
-        last = side or last
-    return count
-
-
 @pytest.mark.parametrize("start", [(900.0, 200.0, 3.0), (-700.0, 500.0, 0.5)])
 def test_a_roll_loop_with_a_rate_limit_flies_the_capture_without_chatter(
     start: tuple[float, float, float], monkeypatch: pytest.MonkeyPatch
@@ -291,7 +281,7 @@ def test_a_roll_loop_with_a_rate_limit_flies_the_capture_without_chatter(
         turns = [
             o.setpoint.turn_rate_rad_s for o in log.outputs if isinstance(o.setpoint, RateSetpoint)
         ]
-        runs[lags] = (cap, _reversals(turns[: int(cap * cfg.output.rate_hz)], u_max))
+        runs[lags] = (cap, bank_reversals(turns[: int(cap * cfg.output.rate_hz)], u_max))
         assert err[t >= cap + 20.0].max() <= 0.01 * radius
     (cap, rev), (cap_old, rev_old) = runs.values()
     print(f"\n{start}: minimum {t_min:.1f} s; capture {cap:.1f} s with {rev} reversals, "

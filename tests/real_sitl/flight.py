@@ -378,27 +378,32 @@ def hold_roll_jitter_deg(
     return float(np.std(roll[inner] - mean[inner]))
 
 
-def approach_reversals(log_dir: Path, turn_rate_max_rad_s: float) -> tuple[int, float]:
-    """(reversals, seconds) of the daemon's commanded turn rate on its approach (steps.csv:
-    the TRACKING steps before its first circle-hold): swings from beyond +u_max / 2 to beyond
-    -u_max / 2 or back. The time-optimal plan has at most 2 (turn, straight, turn); the
-    capture's straight leg flown as alternating full bank had 23 in 20 s (real ArduPlane SITL,
-    2026-12-25)."""
-    import csv
-
-    with (log_dir / "steps.csv").open(newline="") as f:
-        rows = [r for r in csv.DictReader(f) if r["state"] == "TRACKING"]
-    count, last, t = 0, 0, []
-    for r in rows:
-        if r["cmd_kind"].endswith("circle-hold"):
-            break
-        w = float(r["cmd_turn_rate_rad_s"])
-        t.append(float(r["t_s"]))
-        side = 1 if w > 0.5 * turn_rate_max_rad_s else (-1 if w < -0.5 * turn_rate_max_rad_s else 0)
+def bank_reversals(turn_rates_rad_s: list[float], turn_rate_max_rad_s: float) -> int:
+    """Swings of a commanded turn rate from beyond +u_max / 2 to beyond -u_max / 2 or back."""
+    count, last = 0, 0
+    half = 0.5 * turn_rate_max_rad_s
+    for w in turn_rates_rad_s:
+        side = 1 if w > half else (-1 if w < -half else 0)
         if side and last and side != last:
             count += 1
         last = side or last
-    return count, (t[-1] - t[0] if t else 0.0)
+    return count
+
+
+def approach_reversals(log_dir: Path, turn_rate_max_rad_s: float) -> tuple[int, float]:
+    """(reversals, seconds) of the daemon's commanded turn rate on its approach (steps.csv:
+    the TRACKING steps before its first circle-hold; ``bank_reversals``). The time-optimal
+    plan has at most 2 (turn, straight, turn); the capture's straight leg flown as
+    alternating full bank had 23 in 20 s (real ArduPlane SITL, 2026-12-25)."""
+    with (log_dir / "steps.csv").open(newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["state"] == "TRACKING"]
+    t, w = [], []
+    for r in rows:
+        if r["cmd_kind"].endswith("circle-hold"):
+            break
+        t.append(float(r["t_s"]))
+        w.append(float(r["cmd_turn_rate_rad_s"]))
+    return bank_reversals(w, turn_rate_max_rad_s), (t[-1] - t[0] if t else 0.0)
 
 
 def report(name: str, text: str) -> None:
