@@ -60,6 +60,7 @@ from companion.link.signing import (
     load_key,
     start_timestamp,
 )
+from companion.link.stream_rate import StreamRate
 
 _log = logging.getLogger("companion.daemon")
 
@@ -151,6 +152,8 @@ class Daemon:
         self.state: SupervisionState | None = None
         self.steps = 0
         self.refusals: Counter[tuple[int, int]] = Counter()  # (command, result) refused
+        self.stream_rate = StreamRate(config.output.rate_hz)  # lowered after a refusal
+        self._stream_exhausted_logged = False
         self.latency_s = LatencyRing(LATENCY_SAMPLES)  # wall: arrival -> sent
         self.latency_cpu_s = LatencyRing(LATENCY_SAMPLES)  # this thread's CPU in between
         self._stop = threading.Event()
@@ -413,6 +416,7 @@ class Daemon:
         for ev in events:
             if isinstance(ev, VehicleSample):
                 self.core.on_vehicle(ev)
+                self.stream_rate.position()
                 self._fresh_arrival = time.perf_counter()
                 self._fresh_arrival_cpu = time.thread_time()
                 if self._last_sample_t is not None and ev.t_s > self._last_sample_t:
@@ -482,6 +486,8 @@ class Daemon:
         ours = (self.autopilot.source_system, self.config.link.source_compid)
         if (r.target_system, r.target_component) not in (ours, (0, 0)):
             return
+        if r.command == MAV_CMD_SET_MESSAGE_INTERVAL:
+            self.stream_rate.refused()
         key = (r.command, r.result)
         self.refusals[key] += 1
         n = self.refusals[key]
@@ -495,7 +501,7 @@ class Daemon:
                 why = (
                     f"output.rate_hz = {cfg.output.rate_hz:g} Hz is above ArduPlane's 0.8 x "
                     f"SCHED_LOOP_RATE (GCS_MAVLINK::set_message_interval: 40 Hz at its default "
-                    f"50); its streams stay at their old rates"
+                    f"50); a lower rate is asked if the positions stay slow"
                 )
             _log.warning(
                 "autopilot refused a stream rate (%s: %s)%s: %s",
@@ -659,6 +665,7 @@ class Daemon:
             and mono - self._last_stream_req_mono > STREAM_RETRY_S
         ):
             self._request_streams(mono)
+        self._lower_stream_rate(mono)
         if (
             self.decoder.frame is None
             and self.decoder.first_fix is not None
@@ -682,13 +689,37 @@ class Daemon:
                 _log.warning("target track reset (%s): %d so far", reason, n)
                 self._track_resets[reason] = n
 
-    def _request_streams(self, mono: float) -> None:
+    def _request_streams(self, mono: float, *, home: bool = True) -> None:
         pinned = self.decoder.pin.pinned
         if pinned is None:
             return
-        for m in stream_requests(pinned, self.config.output.rate_hz):
+        for m in stream_requests(pinned, self.stream_rate.asked_hz, home=home):
             self._send(m)
         self._last_stream_req_mono = mono
+        self.stream_rate.requested(mono)
+
+    def _lower_stream_rate(self, mono: float) -> None:
+        """After a refused stream interval with the positions slow, ask the next lower rate
+        (link/stream_rate.py); without HOME_POSITION's requests, so that a refusal of those
+        cannot walk the rate down."""
+        was_hz = self.stream_rate.asked_hz
+        lower_hz = self.stream_rate.fall_back(mono)
+        measured_hz = self.stream_rate.measured_hz
+        if lower_hz is not None:
+            _log.warning(
+                "positions at %.1f Hz after a refused stream rate of %g Hz: asking %g Hz",
+                measured_hz,
+                was_hz,
+                lower_hz,
+            )
+            self._request_streams(mono, home=False)
+        elif self.stream_rate.exhausted and not self._stream_exhausted_logged:
+            self._stream_exhausted_logged = True
+            _log.error(
+                "the autopilot refused every stream rate down to %g Hz: positions at %.1f Hz",
+                was_hz,
+                measured_hz,
+            )
 
     def _send(self, msg: Any) -> None:
         assert self.autopilot is not None

@@ -53,9 +53,9 @@ def airspeed_rate_hz(rate_hz: float) -> float:
     return min(rate_hz, AIRSPEED_RATE_HZ)
 
 
-def stream_requests(target: tuple[int, int], rate_hz: float) -> list[Any]:
+def stream_requests(target: tuple[int, int], rate_hz: float, *, home: bool = True) -> list[Any]:
     """Ask for position and attitude at ``rate_hz``, airspeed (VFR_HUD) at
-    ``airspeed_rate_hz(rate_hz)`` and HOME_POSITION at 0.5 Hz."""
+    ``airspeed_rate_hz(rate_hz)`` and (``home``) HOME_POSITION at 0.5 Hz and once now."""
     if not rate_hz > 0.0:
         raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
     rates = (
@@ -67,6 +67,9 @@ def stream_requests(target: tuple[int, int], rate_hz: float) -> list[Any]:
         _command_long(target, MAV_CMD_SET_MESSAGE_INTERVAL, float(mid), float(round(1e6 / hz)))
         for mid, hz in rates
     ]
-    msgs.append(_command_long(target, MAV_CMD_SET_MESSAGE_INTERVAL, float(MSG_HOME_POSITION), 2e6))
-    msgs.append(_command_long(target, MAV_CMD_REQUEST_MESSAGE, float(MSG_HOME_POSITION)))
+    if home:
+        msgs.append(
+            _command_long(target, MAV_CMD_SET_MESSAGE_INTERVAL, float(MSG_HOME_POSITION), 2e6)
+        )
+        msgs.append(_command_long(target, MAV_CMD_REQUEST_MESSAGE, float(MSG_HOME_POSITION)))
     return msgs

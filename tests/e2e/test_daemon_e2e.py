@@ -399,3 +399,39 @@ def test_tcp_link(tmp_path: Path) -> None:
     assert tr.t_s[i0] < 30.0
     first = res.sent()[0]
     assert first.get_srcComponent() == 191
+
+
+# --------------------------------------------------------------------------------------------
+# Streams: a rate ArduPlane refuses is lowered to the fastest it takes.
+
+
+def test_a_refused_50_hz_stream_is_flown_at_arduplane_s_40_hz(tmp_path: Path) -> None:
+    """sitl_stub's ArduPlane DENIES intervals under 25 ms (GCS_MAVLINK::set_message_interval at
+    SCHED_LOOP_RATE 50) and keeps its default 10 Hz position stream: asked 50 Hz, the daemon
+    asks 40 Hz after the refusal and flies on 40 Hz positions. Real time (speed 1): the rates
+    are the simulator's vehicle time."""
+    res = fly(
+        tmp_path, "ap_stationary.yaml", "ardupilot_hale_time_optimal_rates.yaml", 12.0,
+        speed=1.0, output={"rate_hz": 50.0},
+    )  # fmt: skip
+    asked = [
+        (t, int(m.param1), m.param2)
+        for t, sent, m in res.tlog
+        if sent and m.get_type() == "COMMAND_LONG" and m.command == 511
+    ]
+    position = [(t, us) for t, mid, us in asked if mid == 33]
+    assert position[0][1] == 20_000 and {us for _, us in position} == {20_000.0, 25_000.0}
+    t_lowered = next(t for t, us in position if us == 25_000.0)
+    stamps_s = np.array([
+        m.time_boot_ms / 1000.0
+        for t, sent, m in res.tlog
+        if not sent and m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == 1
+        and t > t_lowered + 1.0
+    ])  # fmt: skip
+    rate_hz = (len(stamps_s) - 1) / (stamps_s[-1] - stamps_s[0])
+    report(
+        "refused 50 Hz stream", lowered_after_s=t_lowered - position[0][0], position_rate_hz=rate_hz
+    )
+    assert 36.0 <= rate_hz <= 41.0
+    assert "after a refused stream rate of 50 Hz: asking 40 Hz" in res.daemon_log
+    assert len(res.sent("SET_ATTITUDE_TARGET")) > 0

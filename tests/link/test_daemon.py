@@ -335,3 +335,49 @@ def test_a_stream_rate_above_arduplane_s_cap_is_named_as_the_cause(
     with caplog.at_level("WARNING", logger="companion"):
         daemon._refused(Refusal(511, 2, 1, 191))
     assert "output.rate_hz = 50 Hz is above ArduPlane's 0.8 x SCHED_LOOP_RATE" in caplog.text
+
+
+def test_a_refused_stream_rate_is_lowered_while_the_positions_stay_slow(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """The fake refuses intervals under 25 ms as ArduPlane does at SCHED_LOOP_RATE 50 and keeps
+    streaming at 5 Hz: the daemon asks 40 Hz about JUDGE_AFTER_S later, position and attitude
+    only (HOME_POSITION's requests are not repeated), and then stops lowering."""
+    fake = FakeAutopilot(custom_mode=15)
+    cfg = parse_config({**_config_dict(fake.port), "output": {"style": "rates", "rate_hz": 50.0}})
+    daemon = Daemon(cfg, core_factory=ScriptedCore)
+    stop = threading.Event()
+    th = threading.Thread(target=lambda: daemon.run(stop), daemon=True)
+    answered = 0
+    with caplog.at_level("INFO", logger="companion"):
+        th.start()
+        try:
+            fake.wait_for_peer()
+            end = time.monotonic() + 4.0
+            while time.monotonic() < end:
+                fake.fly(0.2, rate_hz=5.0, heartbeat_every=1)
+                asks = [m for m in fake.received if m.get_type() == "COMMAND_LONG"]
+                for m in asks[answered:]:
+                    result = 2 if m.command == 511 and 0 < m.param2 < 25_000 else 0
+                    fake.send(mav2.MAVLink_command_ack_message(m.command, result, 0, 0, 1, 191))
+                answered = len(asks)
+        finally:
+            stop.set()
+            th.join(10)
+            fake.close()
+    intervals = [
+        (int(m.param1), m.param2)
+        for m in fake.received
+        if m.get_type() == "COMMAND_LONG" and m.command == 511
+    ]
+    position_us = [us for mid, us in intervals if mid == 33]
+    assert position_us[0] == 20_000 and position_us[-1] == 25_000
+    assert set(position_us) == {20_000.0, 25_000.0}  # lowered once, to ArduPlane's fastest
+    first_lowered = intervals.index((33, 25_000.0))
+    assert (242, 2e6) not in intervals[first_lowered:]  # HOME_POSITION's are not asked again
+    assert (30, 25_000.0) in intervals[first_lowered:]  # attitude with the position
+    lowered = [r.getMessage() for r in caplog.records if "asking" in r.getMessage()]
+    assert len(lowered) == 1
+    assert lowered[0].startswith("positions at ")
+    assert lowered[0].endswith("Hz after a refused stream rate of 50 Hz: asking 40 Hz")
+    assert daemon.stream_rate.asked_hz == 40.0 and not daemon.stream_rate.exhausted

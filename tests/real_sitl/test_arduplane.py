@@ -284,10 +284,11 @@ def test_link_loss_lets_guided_timeout_take_over(tmp_path: Path) -> None:
     assert max(heights) - min(heights) < 15.0
 
 
-def test_a_stream_rate_arduplane_refuses_is_named_in_the_log(tmp_path: Path) -> None:
+def test_a_stream_rate_arduplane_refuses_is_lowered_to_its_fastest(tmp_path: Path) -> None:
     """At its default SCHED_LOOP_RATE 50 ArduPlane DENIES a 50 Hz stream
-    (GCS_MAVLINK::set_message_interval): the daemon logs the refusal, and the position
-    stream stays below the rate asked (what sitl_stub's ArduPlane now does too)."""
+    (GCS_MAVLINK::set_message_interval) and keeps the old rate (1 Hz): the daemon logs the
+    refusal, asks 40 Hz (link/stream_rate.py), and the positions then come at 40 Hz (what
+    sitl_stub's ArduPlane now does too)."""
     from pymavlink import mavutil
 
     port, tport = free_udp_port(), free_udp_port()
@@ -303,23 +304,35 @@ def test_a_stream_rate_arduplane_refuses_is_named_in_the_log(tmp_path: Path) -> 
         flight.daemon(tmp_path, cfg) as d,
     ):
         t0 = pilot.time_boot_s() or 0.0
-        pilot.wait("20 s of flight time", lambda: (pilot.time_boot_s() or 0) > t0 + 20, 120.0)
+        pilot.wait("30 s of flight time", lambda: (pilot.time_boot_s() or 0) > t0 + 30, 120.0)
         assert d.poll() is None
     log = (tmp_path / "daemon.log").read_text()
     refusals = log.count(
         "autopilot refused a stream rate (MAV_CMD_SET_MESSAGE_INTERVAL: MAV_RESULT_DENIED): "
         "output.rate_hz = 50 Hz is above ArduPlane's 0.8 x SCHED_LOOP_RATE"
     )
-    stamps = []
+    lowered = log.count("after a refused stream rate of 50 Hz: asking 40 Hz")
+    asked: list[tuple[float, float]] = []  # (wall s, GLOBAL_POSITION_INT interval us asked)
+    stamps: list[tuple[float, float]] = []  # (wall s, time_boot_ms / 1000)
     tlog = mavutil.mavlink_connection(str(tmp_path / "log" / "companion.tlog"))
-    while (m := tlog.recv_match(type="GLOBAL_POSITION_INT")) is not None:
-        if m.get_srcSystem() == 1:
-            stamps.append(m.time_boot_ms / 1000.0)
-    span = stamps[-1] - stamps[0]
-    rate = (len(stamps) - 1) / span
+    while (m := tlog.recv_match()) is not None:
+        t = m._timestamp  # the tlog's own stamp: when the daemon read or sent it
+        if m.get_type() == "COMMAND_LONG" and m.command == 511 and int(m.param1) == 33:
+            asked.append((t, m.param2))
+        elif m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == 1:
+            stamps.append((t, m.time_boot_ms / 1000.0))
+    t_lowered = next(t for t, us in asked if us == 25_000.0)
+    before = [s for t, s in stamps if asked[0][0] < t < t_lowered]
+    after = [s for t, s in stamps if t > t_lowered + 1.0]
+    rate_before = (len(before) - 1) / (before[-1] - before[0]) if len(before) > 2 else 0.0
+    span = after[-1] - after[0]
+    rate = (len(after) - 1) / span
     flight.report(
         "arduplane 50 Hz asked",
-        f"{refusals} refusals logged; GLOBAL_POSITION_INT at {rate:.1f} Hz over {span:.0f} s",
+        f"{refusals} refusals logged; 40 Hz asked {t_lowered - asked[0][0]:.1f} s (wall) after "
+        f"the first request; GLOBAL_POSITION_INT at {rate_before:.1f} Hz before, {rate:.1f} Hz "
+        f"over the {span:.0f} s after",
     )
     assert refusals == 1  # position and attitude refused alike: one line for both
-    assert span > 10.0 and rate < 45.0
+    assert lowered == 1 and [us for _, us in asked][:1] == [20_000.0]
+    assert span > 10.0 and 36.0 <= rate <= 41.0
