@@ -977,7 +977,7 @@ def config_warnings(cfg: Config) -> list[str]:
             f"refuses a stream interval under 1.25 loop periods (GCS_MAVLINK::"
             f"set_message_interval, DENIED at its default SCHED_LOOP_RATE 50), so position and "
             f"attitude stay at their old rates until the daemon asks a lower one (40 Hz at "
-            f"SCHED_LOOP_RATE 50, about 2 s later); raise SCHED_LOOP_RATE or lower the rate"
+            f"SCHED_LOOP_RATE 50, a few seconds later); raise SCHED_LOOP_RATE or lower the rate"
         )
     if v.profile == "px4" and o.style == "autopilot-loiter":
         out.append(
@@ -1118,8 +1118,9 @@ def reference_markdown() -> str:
         "Warned of, not refused (`companion check-config` prints them; the daemon logs them):",
         "`envelope.stale_telemetry_s` not below `link.heartbeat_timeout_s`; signing with PX4;",
         "ArduPlane with `output.rate_hz` above 40 (it DENIES faster streams at its default",
-        "SCHED_LOOP_RATE; the daemon then asks the next lower of 250, 200, 143, 77, 40, 20, 10",
-        "and 5 Hz, link/stream_rate.py); PX4 `autopilot-loiter` (each DO_ORBIT is also a switch to HOLD);",
+        "SCHED_LOOP_RATE; the daemon then asks the next lower of 333, 250, 167, 83, 40, 20, 10",
+        "and 5 Hz, link/stream_rate.py); PX4 `autopilot-loiter` (each DO_ORBIT is also a switch",
+        "to HOLD);",
         "ArduPlane waypoints sent as MISSION_ITEM_INT (`output.ardupilot_waypoint_message`) with",
         "a carrot (`output.lookahead_m`, else `output.lookahead_s` x V) under 2 x WP_LOITER_RAD:",
         "a MISSION_ITEM_INT guided point takes WP_LOITER_RAD (default 60 m) and one inside that",

@@ -416,7 +416,7 @@ class Daemon:
         for ev in events:
             if isinstance(ev, VehicleSample):
                 self.core.on_vehicle(ev)
-                self.stream_rate.position()
+                self.stream_rate.position(ev.t_s)
                 self._fresh_arrival = time.perf_counter()
                 self._fresh_arrival_cpu = time.thread_time()
                 if self._last_sample_t is not None and ev.t_s > self._last_sample_t:
@@ -472,6 +472,8 @@ class Daemon:
                     self.notifier.status("autopilot link regained")
         elif ev.kind == "reboot":
             _log.warning("autopilot reboot detected (time_boot_ms went backwards)")
+            # its streams are back at their defaults, maybe under another SCHED_LOOP_RATE
+            self._set_stream_rate(self.config.output.rate_hz)
             self._request_streams(mono)
         elif ev.kind == "refused":
             self._refused(ev.detail)
@@ -696,29 +698,36 @@ class Daemon:
         for m in stream_requests(pinned, self.stream_rate.asked_hz, home=home):
             self._send(m)
         self._last_stream_req_mono = mono
-        self.stream_rate.requested(mono)
+        self.stream_rate.requested()
+
+    def _set_stream_rate(self, rate_hz: float) -> None:
+        """Ask the streams at ``rate_hz`` from now on, and step on their samples at it."""
+        self.stream_rate = StreamRate(rate_hz)
+        self._stream_exhausted_logged = False
+        self.period_s = 1.0 / rate_hz
 
     def _lower_stream_rate(self, mono: float) -> None:
         """After a refused stream interval with the positions slow, ask the next lower rate
-        (link/stream_rate.py); without HOME_POSITION's requests, so that a refusal of those
-        cannot walk the rate down."""
+        (link/stream_rate.py) and step at it; without HOME_POSITION's requests, so that a
+        refusal of those cannot walk the rate down."""
         was_hz = self.stream_rate.asked_hz
-        lower_hz = self.stream_rate.fall_back(mono)
-        measured_hz = self.stream_rate.measured_hz
-        if lower_hz is not None:
+        lowered = self.stream_rate.fall_back()
+        if lowered is not None:
+            measured_hz, lower_hz = lowered
             _log.warning(
                 "positions at %.1f Hz after a refused stream rate of %g Hz: asking %g Hz",
                 measured_hz,
                 was_hz,
                 lower_hz,
             )
+            self.period_s = 1.0 / lower_hz
             self._request_streams(mono, home=False)
         elif self.stream_rate.exhausted and not self._stream_exhausted_logged:
             self._stream_exhausted_logged = True
             _log.error(
                 "the autopilot refused every stream rate down to %g Hz: positions at %.1f Hz",
                 was_hz,
-                measured_hz,
+                self.stream_rate.measured_hz,
             )
 
     def _send(self, msg: Any) -> None:

@@ -141,13 +141,15 @@ class ArduPlane(Autopilot):
         self.on_reboot()
 
     def _set_interval(self, cmd: Any, t_s: float) -> int:
-        """GCS_MAVLINK::set_message_interval: an interval (whole ms) under 1.25 loop periods
-        is DENIED with a STATUSTEXT (cap_message_interval; 40 Hz at SCHED_LOOP_RATE 50)."""
+        """GCS_MAVLINK::set_message_interval: an interval (whole ms) that cap_message_interval
+        would lengthen (under the loop period in us / 800, cut to whole ms) is DENIED with a
+        STATUSTEXT: 40 Hz is the fastest at SCHED_LOOP_RATE 50."""
         us = cmd.p2
         if not finite(cmd.p1, us):
             return super()._set_interval(cmd, t_s)  # counted and DENIED there
         ms = 1 if us < 1000.0 else min(int(us // 1000), 60_000)
-        if us > 0.0 and ms * 800 < LOOP_PERIOD_US:
+        capped_ms = int(LOOP_PERIOD_US / 800.0) if ms * 800 < LOOP_PERIOD_US else ms
+        if us > 0.0 and capped_ms > ms:
             text = f"Requested rate for message ID {int(cmd.p1)} too fast. Increase SCHED_LOOP_RATE"
             self.queue(MAV.MAVLink_statustext_message(MAV.MAV_SEVERITY_INFO, text.encode(), 0, 0))
             return DENIED

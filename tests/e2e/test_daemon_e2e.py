@@ -421,7 +421,7 @@ def test_a_refused_50_hz_stream_is_flown_at_arduplane_s_40_hz(tmp_path: Path) ->
     ]
     position = [(t, us) for t, mid, us in asked if mid == 33]
     assert position[0][1] == 20_000 and {us for _, us in position} == {20_000.0, 25_000.0}
-    t_lowered = next(t for t, us in position if us == 25_000.0)
+    t_lowered = min(t for t, us in position if us == 25_000.0)
     stamps_s = np.array([
         m.time_boot_ms / 1000.0
         for t, sent, m in res.tlog

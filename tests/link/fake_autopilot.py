@@ -56,12 +56,24 @@ class FakeAutopilot:
         if self.peer is not None:
             self.sock.sendto(msg.pack(enc or self.enc), self.peer)
 
-    def fly(self, duration_s: float, rate_hz: float = 50.0, heartbeat_every: int = 25) -> None:
-        """Stream position/attitude (and heartbeats, target) for ``duration_s`` of real time."""
+    def fly(
+        self,
+        duration_s: float,
+        rate_hz: float = 50.0,
+        heartbeat_every: int = 25,
+        *,
+        steady: bool = False,
+    ) -> None:
+        """Stream position/attitude (and heartbeats, target) for ``duration_s`` of real time;
+        a tick every 1 / ``rate_hz`` at most, sooner when the daemon sends, unless ``steady``
+        (then at ``rate_hz``, as an autopilot's stream)."""
         end = time.monotonic() + duration_s
         k = 0
         while time.monotonic() < end:
-            select.select([self.sock], [], [], 1.0 / rate_hz)
+            if steady:
+                time.sleep(1.0 / rate_hz)
+            else:
+                select.select([self.sock], [], [], 1.0 / rate_hz)
             self.pump_in()
             t_ms = self.time_boot_ms()
             if self.heartbeats_on and k % heartbeat_every == 0:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 import socket
 import threading
 import time
@@ -355,7 +356,7 @@ def test_a_refused_stream_rate_is_lowered_while_the_positions_stay_slow(
             fake.wait_for_peer()
             end = time.monotonic() + 4.0
             while time.monotonic() < end:
-                fake.fly(0.2, rate_hz=5.0, heartbeat_every=1)
+                fake.fly(0.2, rate_hz=5.0, heartbeat_every=1, steady=True)
                 asks = [m for m in fake.received if m.get_type() == "COMMAND_LONG"]
                 for m in asks[answered:]:
                     result = 2 if m.command == 511 and 0 < m.param2 < 25_000 else 0
@@ -377,7 +378,12 @@ def test_a_refused_stream_rate_is_lowered_while_the_positions_stay_slow(
     assert (242, 2e6) not in intervals[first_lowered:]  # HOME_POSITION's are not asked again
     assert (30, 25_000.0) in intervals[first_lowered:]  # attitude with the position
     lowered = [r.getMessage() for r in caplog.records if "asking" in r.getMessage()]
-    assert len(lowered) == 1
-    assert lowered[0].startswith("positions at ")
-    assert lowered[0].endswith("Hz after a refused stream rate of 50 Hz: asking 40 Hz")
+    assert len(lowered) == 1, lowered
+    found = re.fullmatch(
+        r"positions at ([0-9.]+) Hz after a refused stream rate of 50 Hz: asking 40 Hz",
+        lowered[0],
+    )
+    assert found is not None, lowered[0]
+    assert 4.0 <= float(found.group(1)) <= 5.1  # the fake's 5 Hz, judged on their stamps
     assert daemon.stream_rate.asked_hz == 40.0 and not daemon.stream_rate.exhausted
+    assert daemon.period_s == pytest.approx(1 / 40.0)  # steps on the 40 Hz samples

@@ -321,7 +321,9 @@ def test_a_stream_rate_arduplane_refuses_is_lowered_to_its_fastest(tmp_path: Pat
             asked.append((t, m.param2))
         elif m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == 1:
             stamps.append((t, m.time_boot_ms / 1000.0))
-    t_lowered = next(t for t, us in asked if us == 25_000.0)
+    lowered_at = [t for t, us in asked if us == 25_000.0]
+    assert lowered_at, f"40 Hz never asked; GLOBAL_POSITION_INT intervals asked: {asked}"
+    t_lowered = lowered_at[0]
     before = [s for t, s in stamps if asked[0][0] < t < t_lowered]
     after = [s for t, s in stamps if t > t_lowered + 1.0]
     rate_before = (len(before) - 1) / (before[-1] - before[0]) if len(before) > 2 else 0.0
@@ -335,4 +337,5 @@ def test_a_stream_rate_arduplane_refuses_is_lowered_to_its_fastest(tmp_path: Pat
     )
     assert refusals == 1  # position and attitude refused alike: one line for both
     assert lowered == 1 and [us for _, us in asked][:1] == [20_000.0]
+    assert rate_before < 36.0  # it was refused: the old rate stayed until 40 Hz was asked
     assert span > 10.0 and 36.0 <= rate <= 41.0
