@@ -14,11 +14,11 @@ vehicle:
   r_min_m: 80.0
   roll_limit_deg: 45.0
   # the roll loop's lag: the plan's switches come this much early, and its corrections shorter
-  # than twice it are spread over twice it. Measure it on your airframe (ArduPlane SITL's plane,
-  # RLL2SRV_TCONST 0.25 s and RMAX 90 deg/s: 0.5 s, docs/real_sitl.md). 0 suits the bundled
-  # simulator, whose roll follows at once; on a real roll loop 0 flies the capture's small
-  # corrections as full-bank bangs, which it cannot follow (docs/design.md).
-  turn_lag_s: 0.0
+  # than twice it are spread over twice it. Measure it on your airframe; 0.5 s is ArduPlane
+  # SITL's plane (RLL2SRV_TCONST 0.25 s, RMAX 90 deg/s, docs/real_sitl.md). Flown there with 0,
+  # the hold's roll swung 11.8 deg (1.7 with 0.5) and the approach reversed its bank 10 times
+  # (2): the capture's small corrections went out as full-bank bangs (docs/design.md).
+  turn_lag_s: 0.5
 target:
   source: global_position_int
   sysid: 2

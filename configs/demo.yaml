@@ -16,6 +16,10 @@ vehicle:
   # the scenario's airframe turns at 0.75 g tan(bank) / V, near ArduPlane SITL's plane (0.70
   # measured, docs/design.md): the bank sent for a turn rate w is atan(V w / (0.75 g)).
   turn_efficiency: 0.75
+  # the scenario's airframe turns 0.5 s behind the bank asked (its bank_lag_s, ArduPlane SITL's
+  # plane too): the plan leads it by that much. With 0 here the roll moved 2.3 x as much
+  # (395 against 174 deg/min over the last 120 s) for 0.2 m less RMS.
+  turn_lag_s: 0.5
 target:
   source: global_position_int
   sysid: 2

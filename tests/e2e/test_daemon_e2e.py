@@ -177,6 +177,11 @@ def test_stationary_time_optimal_rates_capture_and_hold(
     if law == "smooth":
         # smoothed_synthesis: the minimum time T falls at >= 1 - delta/4 (0.875) of real time
         assert 0.95 * t_opt <= t_cap <= t_opt / 0.875
+    elif profile == "ardupilot":
+        # The scenario's roll loop (ArduPlane SITL's: 0.5 s behind, 90 deg/s) takes 1 s from one
+        # bank limit to the other; the Dubins plan's turn rate switches at once (18.2 s for
+        # 17.2 s measured; 0.97 x with a roll that followed at once).
+        assert abs(t_cap - t_opt) <= 0.05 * t_opt + 1.0
     else:
         assert abs(t_cap - t_opt) <= 0.05 * t_opt
     # The heading is the position report's instant's. The stub's PX4 sends its attitude up to

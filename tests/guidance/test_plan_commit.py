@@ -68,8 +68,10 @@ def _capture(
     # The knife-edge starts were found with the EKF's centre estimates: a centre a few cm off
     # (another target model) puts a start on the other side of the edge (the IMM's, at d108:
     # captured at 22.8 s, then a 13 s re-plan lap 7 m outside C: docs/benchmarks.md).
+    # The plant below turns at once (closed_loop.fly's turn_lag_s 0): no lag to lead.
     cfg = dataclasses.replace(
         cfg,
+        vehicle=dataclasses.replace(cfg.vehicle, turn_lag_s=0.0),
         output=dataclasses.replace(cfg.output, rate_hz=10.0),
         target=dataclasses.replace(cfg.target, model="ekf"),
     )

@@ -9,6 +9,8 @@ vehicles:
     heading_deg: 0
     airspeed_m_s: 20
     roll_limit_deg: 45
+    bank_lag_s: 0.5          # ArduPlane SITL's plane turns 0.5 s behind the bank asked
+    bank_rate_max_deg_s: 90  # and rolls at most this fast (plane.parm RLL2SRV_RMAX)
     r_min_m: 80
     mode: GUIDED
 target:

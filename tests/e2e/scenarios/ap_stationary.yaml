@@ -1,4 +1,4 @@
-# e2e: ideal ArduPlane-like HALE (eff 1, no bank lag), stationary target ~390 m away, still air.
+# e2e: ArduPlane-like HALE (eff 1, a 0.5 s roll loop), stationary target ~390 m away, still air.
 # Starts in GUIDED, armed: the daemon engages as soon as it knows vehicle and target.
 name: e2e_ap_stationary
 duration_s: 120
@@ -10,6 +10,8 @@ vehicles:
     heading_deg: 0
     airspeed_m_s: 20
     roll_limit_deg: 45
+    bank_lag_s: 0.5          # ArduPlane SITL's plane turns 0.5 s behind the bank asked
+    bank_rate_max_deg_s: 90  # and rolls at most this fast (plane.parm RLL2SRV_RMAX)
     r_min_m: 80
     mode: GUIDED
 target:
