@@ -13,7 +13,7 @@ they come at the rate asked (another message's interval) changes nothing. Their 
 median spacing of their own stamps (vehicle time: SITL's speed-up does not count) since the
 request, judged over at least ``JUDGE_SPAN_S`` and ``JUDGE_POSITIONS`` of them: a stream that
 starts late (no origin yet, no fix yet), or at the old rate for a moment after an accepted
-request, is not read as a slow one. Pure: every call carries its time.
+request, is not read as a slow one. Pure: no clock is read; the positions bring their stamps.
 """
 
 from __future__ import annotations
