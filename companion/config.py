@@ -979,6 +979,18 @@ def config_warnings(cfg: Config) -> list[str]:
             f"attitude stay at their old rates until the daemon asks a lower one (40 Hz at "
             f"SCHED_LOOP_RATE 50, a few seconds later); raise SCHED_LOOP_RATE or lower the rate"
         )
+    if (
+        v.profile == "ardupilot"
+        and o.style == "rates"
+        and cfg.guidance.law == "time-optimal"
+        and v.turn_lag_s == 0.0
+    ):
+        out.append(
+            "vehicle.turn_lag_s = 0.0 with ArduPlane rates and the time-optimal law: the plan "
+            "takes no lead on the roll loop and sends its short corrections as full-bank bangs "
+            "(flown so on ArduPlane SITL's plane, whose lag is 0.5 s, the hold's roll swung "
+            "11.8 deg against 1.7); set your airframe's lag (docs/config.md)"
+        )
     if v.profile == "px4" and o.style == "autopilot-loiter":
         out.append(
             "output.style = 'autopilot-loiter' with vehicle.profile = 'px4': each orbit update "
@@ -1117,6 +1129,8 @@ def reference_markdown() -> str:
         "",
         "Warned of, not refused (`companion check-config` prints them; the daemon logs them):",
         "`envelope.stale_telemetry_s` not below `link.heartbeat_timeout_s`; signing with PX4;",
+        "ArduPlane rates with the time-optimal law and `vehicle.turn_lag_s` 0 (no lead on the",
+        "roll loop: the hold's roll swung 11.8 deg on ArduPlane SITL's plane, 1.7 with 0.5);",
         "ArduPlane with `output.rate_hz` above 40 (it DENIES faster streams at its default",
         "SCHED_LOOP_RATE; the daemon then asks the next lower of 333, 250, 167, 83, 40, 20, 10",
         "and 5 Hz, link/stream_rate.py); PX4 `autopilot-loiter` (each DO_ORBIT is also a switch",

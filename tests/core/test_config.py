@@ -284,7 +284,8 @@ def test_ardupilot_waypoint_carrot_inside_loiter_radius_is_warned() -> None:
     assert len(w) == 1 and "output.lookahead_s" in w[0] and "WP_LOITER_RAD" in w[0]
     assert "output.lookahead_m = 100.0" in warn({"lookahead_m": 100.0})[0]
     assert warn({"lookahead_s": 6.0}) == []  # 120 m = 2 x 60 m
-    assert cfgmod.config_warnings(parse_config({"output": {"style": "rates"}})) == []
+    rates = {"vehicle": {"turn_lag_s": 0.5}, "output": {"style": "rates"}}
+    assert cfgmod.config_warnings(parse_config(rates)) == []
     # DO_REPOSITION carrots carry a 2 m loiter radius: homed on, whatever the lookahead
     short = {"style": "waypoints", "lookahead_s": 1.0}
     assert cfgmod.config_warnings(parse_config({"output": short})) == []
@@ -310,6 +311,25 @@ def test_an_arduplane_stream_rate_it_refuses_is_warned_of(rate_hz: float, warned
         assert f"output.rate_hz = {rate_hz!r}" in found[0]
     px4 = {"vehicle": {"profile": "px4"}, "output": {"style": "path", "rate_hz": rate_hz}}
     assert not [w for w in cfgmod.config_warnings(parse_config(px4)) if "SCHED" in w]
+
+
+@pytest.mark.parametrize(
+    ("over", "warned"),
+    [
+        ({}, True),  # the schema's default: ArduPlane rates, time-optimal, lag 0
+        ({"vehicle": {"turn_lag_s": 0.25}}, False),
+        ({"guidance": {"law": "smooth", "radius": 100.0}}, False),  # takes no lead
+        ({"output": {"style": "waypoints", "lookahead_s": 6.0}}, False),
+        ({"vehicle": {"profile": "px4"}, "output": {"style": "path"}}, False),
+    ],
+)
+def test_arduplane_rates_without_a_roll_lag_are_warned_of(
+    over: dict[str, dict[str, object]], warned: bool
+) -> None:
+    found = [w for w in cfgmod.config_warnings(parse_config(over)) if "turn_lag_s" in w]
+    assert bool(found) is warned
+    if warned:
+        assert found[0].startswith("vehicle.turn_lag_s = 0.0 with ArduPlane rates")
 
 
 def test_the_target_models_are_the_estimator_s() -> None:
