@@ -148,12 +148,10 @@ class Daemon:
         self.encoder: SetpointEncoder | None = None
         self.autopilot: MavConnection | None = None
         self.target_link: MavConnection | None = None
-        self.period_s = 1.0 / config.output.rate_hz
         self.state: SupervisionState | None = None
         self.steps = 0
         self.refusals: Counter[tuple[int, int]] = Counter()  # (command, result) refused
-        self.stream_rate = StreamRate(config.output.rate_hz)  # lowered after a refusal
-        self._stream_exhausted_logged = False
+        self._set_stream_rate(config.output.rate_hz)  # stream_rate, period_s: lowered on refusal
         self.latency_s = LatencyRing(LATENCY_SAMPLES)  # wall: arrival -> sent
         self.latency_cpu_s = LatencyRing(LATENCY_SAMPLES)  # this thread's CPU in between
         self._stop = threading.Event()
@@ -702,7 +700,7 @@ class Daemon:
 
     def _set_stream_rate(self, rate_hz: float) -> None:
         """Ask the streams at ``rate_hz`` from now on, and step on their samples at it."""
-        self.stream_rate = StreamRate(rate_hz)
+        self.stream_rate: StreamRate = StreamRate(rate_hz)
         self._stream_exhausted_logged = False
         self.period_s = 1.0 / rate_hz
 

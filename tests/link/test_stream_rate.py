@@ -25,6 +25,14 @@ def _ardupilot_accepts(interval_us: float, loop_hz: float) -> bool:
     return not capped > ms
 
 
+def _refused(rate_hz: float = 50.0) -> StreamRate:
+    """Asked at ``rate_hz`` and refused, no position heard yet."""
+    s = StreamRate(rate_hz)
+    s.requested()
+    s.refused()
+    return s
+
+
 def _positions(s: StreamRate, t0_s: float, rate_hz: float, n: int) -> float:
     for k in range(n):
         s.position(t0_s + k / rate_hz)
@@ -44,9 +52,7 @@ def test_each_rung_is_the_fastest_arduplane_accepts_at_its_loop_rate() -> None:
 
 
 def test_a_refusal_with_slow_positions_lowers_the_rate_once_judged() -> None:
-    s = StreamRate(50.0)
-    s.requested()
-    s.refused()
+    s = _refused()
     _positions(s, 100.0, 1.0, 2)  # the old rate, 1 Hz: two are too few to tell
     assert s.fall_back() is None
     s.position(102.0)
@@ -62,9 +68,7 @@ def test_a_refusal_with_slow_positions_lowers_the_rate_once_judged() -> None:
 
 
 def test_a_refusal_while_positions_come_at_the_rate_is_another_message_s() -> None:
-    s = StreamRate(50.0)
-    s.requested()
-    s.refused()  # e.g. HOME_POSITION's interval on a firmware without it
+    s = _refused()  # e.g. HOME_POSITION's interval on a firmware without it
     _positions(s, 0.0, (RATE_OK_FRACTION + 0.05) * 50.0, 60)
     assert s.fall_back() is None
     assert s.asked_hz == 50.0 and not s.exhausted
@@ -72,9 +76,7 @@ def test_a_refusal_while_positions_come_at_the_rate_is_another_message_s() -> No
 
 def test_fast_positions_over_too_short_a_span_are_not_judged() -> None:
     """The first positions after an accepted request can straddle the old rate and the new."""
-    s = StreamRate(50.0)
-    s.requested()
-    s.refused()
+    s = _refused()
     _positions(s, 0.0, 10.0, 5)  # 0.4 s of 10 Hz
     assert s.fall_back() is None
     _positions(s, 0.4 + 1 / 50, 50.0, 50)  # then the rate asked
@@ -84,18 +86,14 @@ def test_fast_positions_over_too_short_a_span_are_not_judged() -> None:
 def test_positions_that_start_late_are_judged_from_the_first_one() -> None:
     """No position before the origin is known (or PX4's fix): a late stream at the rate asked
     is not a slow one, however long after the request it starts."""
-    s = StreamRate(40.0)
-    s.requested()
-    s.refused()
+    s = _refused(40.0)
     _positions(s, 500.0, 40.0, math.ceil(JUDGE_SPAN_S * 40.0) + 1)
     assert s.fall_back() is None and s.asked_hz == 40.0
 
 
 def test_rates_are_judged_on_the_positions_stamps_not_on_arrival() -> None:
     """SITL at 10 x: 4 Hz of vehicle time arrives 40 times a wall second; the stamps say 4."""
-    s = StreamRate(50.0)
-    s.requested()
-    s.refused()
+    s = _refused()
     _positions(s, 0.0, 4.0, 9)
     assert s.fall_back() == (pytest.approx(4.0), 40.0)
 
@@ -108,9 +106,7 @@ def test_no_refusal_no_fall_back_however_slow() -> None:
 
 
 def test_a_new_request_forgets_the_refusal_and_the_positions_before_it() -> None:
-    s = StreamRate(50.0)
-    s.requested()
-    s.refused()
+    s = _refused()
     _positions(s, 0.0, 1.0, 2)
     s.requested()  # the link came back: asked again
     _positions(s, 10.0, 1.0, 5)
