@@ -153,7 +153,13 @@ def test_stationary_time_optimal_rates_capture_and_hold(
 ) -> None:
     radius = 1.5 * R_MIN_M if law == "smooth" else R_MIN_M
     guidance: dict[str, Any] = {"law": law, "radius": radius if law == "smooth" else "min"}
-    res = fly(tmp_path, scenario, config, 110.0, guidance=guidance)
+    # PX4's path setpoints at 10 Hz, flown at 8 x under CI's load: a 40 ms stall of the daemon's
+    # process is 0.3 s of flight, over which PX4 flies on from a stale path point, turns less,
+    # and leaves the turning centre 1.5 m out; at R = r_min only the slide brings it back,
+    # over ~10 s (CI 2026-12-25: 2.21 m in the last lap, steps 0.26-0.36 s apart in its
+    # steps.csv, for 0.73 m in 4 runs without the stalls). At 4 x a stall is half that flight.
+    speed = SPEED if profile == "ardupilot" else SPEED / 2.0
+    res = fly(tmp_path, scenario, config, 110.0, speed=speed, guidance=guidance)
     tr = res.truth
     err = tr.radial_error_m(radius)
     i0 = engage_index(tr)
