@@ -112,18 +112,20 @@ class ArduPlane(Autopilot):
     # GCS_MAVLINK::handle_set_mode acks with the message id (11), "extraordinarily improper"
     # as its own comment says, not with MAV_CMD_DO_SET_MODE.
     set_mode_ack_command: ClassVar[int] = MAV.MAVLINK_MSG_ID_SET_MODE
-    # Stub defaults (ArduPilot's SRx_ defaults are per port); every one is settable. In
-    # ap_message order (ap_message.h), the order a bucket sends them in.
+    # ArduPlane's SRx_ defaults (GCS_MAVLink_Parameters.cpp, AP_MAV_DEFAULT_STREAM_RATE_* for
+    # APM_BUILD_ArduPlane): every stream group at 1 Hz on every port, so a companion that does
+    # not ask gets positions at 1 Hz (measured on real SITL's SERIAL1). HOME_POSITION is the
+    # stub's own slow beacon. In ap_message order (ap_message.h), the order a bucket sends them.
     default_rates_hz: ClassVar[dict[str, float]] = {
         "HEARTBEAT": 1.0,
-        "AHRS2": 10.0,
-        "ATTITUDE": 10.0,
-        "GLOBAL_POSITION_INT": 10.0,  # MSG_LOCATION
-        "VFR_HUD": 4.0,
-        "SYS_STATUS": 1.0,
-        "SYSTEM_TIME": 1.0,
-        "WIND": 1.0,
-        "LOCAL_POSITION_NED": 10.0,
+        "AHRS2": 1.0,  # STREAM_EXTRA1
+        "ATTITUDE": 1.0,  # STREAM_EXTRA1
+        "GLOBAL_POSITION_INT": 1.0,  # MSG_LOCATION, STREAM_POSITION
+        "VFR_HUD": 1.0,  # STREAM_EXTRA2
+        "SYS_STATUS": 1.0,  # STREAM_EXTENDED_STATUS
+        "SYSTEM_TIME": 1.0,  # STREAM_EXTRA3
+        "WIND": 1.0,  # STREAM_EXTRA3
+        "LOCAL_POSITION_NED": 1.0,  # MSG_LOCAL_POSITION, STREAM_POSITION
         "HOME_POSITION": 0.2,
     }
     stream_buckets: ClassVar[bool] = True

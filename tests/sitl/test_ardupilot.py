@@ -371,8 +371,10 @@ def test_forced_throttle_alone_leaves_the_pitch_to_tecs_and_moves_the_energy() -
 def _fly_attitude_targets(
     mask: int, roll_deg: float, yaw_of: Callable[[Harness], float], seconds: float
 ) -> tuple[Harness, np.ndarray]:
-    """Send SET_ATTITUDE_TARGET at 10 Hz as the daemon does; (t, up, airspeed, heading) rows."""
+    """Send SET_ATTITUDE_TARGET at 10 Hz as the daemon does, ATTITUDE asked at 10 Hz as it asks
+    (ArduPlane streams it at 1 Hz unasked); (t, up, airspeed, heading) rows."""
     h = guided(heading_deg=90.0)
+    h.send(h.command_long(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_ATTITUDE, 1e5))
     roll = math.radians(roll_deg)
     rows = []
     for _ in range(round(seconds * 10)):
@@ -508,7 +510,7 @@ def test_a_stream_faster_than_its_loop_allows_is_denied_and_left_as_it_was(
     t0 = h.t_s
     h.run(2.0)
     got = len(h.messages("GLOBAL_POSITION_INT", since_s=t0 + 1e-6))
-    assert got == (round(2.0 * rate_hz) if accepted else 20)  # else the default 10 Hz
+    assert got == (round(2.0 * rate_hz) if accepted else 2)  # else its default 1 Hz
 
 
 def test_wind_message_reports_where_the_wind_comes_from() -> None:
