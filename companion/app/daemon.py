@@ -41,13 +41,10 @@ from companion.link.clock import VehicleClock
 from companion.link.connection import MavConnection
 from companion.link.decode import READ_TYPES, LinkDecoder, LinkEvent, Refusal
 from companion.link.encode import SetpointEncoder, named_value_message, statustext_messages
+from companion.link.guard import MAV_CMD_SET_MESSAGE_INTERVAL
 from companion.link.identity import AutopilotPin, TargetFilter
 from companion.link.prefilter import message_ids
-from companion.link.requests import (
-    MAV_CMD_SET_MESSAGE_INTERVAL,
-    heartbeat_message,
-    stream_requests,
-)
+from companion.link.requests import heartbeat_message, stream_requests
 from companion.link.signing import (
     RESTORE_MARGIN,
     SAVE_PERIOD_S,
