@@ -155,6 +155,11 @@ class CompanionCore:
         if not connected:
             self._status = None
 
+    def set_control_period(self, period_s: float) -> None:
+        """The daemon steps every ``period_s`` of vehicle time: 1 / output.rate_hz (the
+        default), or the period of a stream rate lowered after a refusal (link/stream_rate.py)."""
+        self.tracker.set_control_period(period_s)
+
     # -- step --------------------------------------------------------------------------------
 
     def _inputs(

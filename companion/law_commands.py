@@ -40,6 +40,9 @@ class LawCommands:
         self._speed = config.vehicle.airspeed_m_s
         self._r_min = config.vehicle.r_min_m
         self._dir = config.guidance.direction
+        # The time a command is flown for: 1 / output.rate_hz until the daemon steps at a
+        # lowered stream rate (CompanionCore.set_control_period).
+        self.control_period_s = 1.0 / config.output.rate_hz
         # Rates are flown through the airframe's roll loop: a correction shorter than about
         # twice its lag is spread over that horizon (time_optimal.feedback_turn_rates).
         self._horizon_s = (
@@ -86,7 +89,7 @@ class LawCommands:
                 radius_m,
                 g.boundary_layer,
                 previous_turn_rate_rad_s=prev,
-                control_period_s=1.0 / self._cfg.output.rate_hz,
+                control_period_s=self.control_period_s,
                 slew_s=g.turn_slew_s,
             )
         if g.law == "time-optimal":
@@ -100,7 +103,7 @@ class LawCommands:
                     self._dir,
                     radius_m,
                     previous_turn_rate_rad_s=prev,
-                    control_period_s=1.0 / self._cfg.output.rate_hz,
+                    control_period_s=self.control_period_s,
                     correction_horizon_s=self._horizon_s,
                 )
             )

@@ -206,6 +206,11 @@ class Tracker:
         q = euler_ned_to_quat(self._law_roll_rad, pitch, heading_to_yaw_ned(heading))
         return quat_ned_frd_to_body_to_enu(q)
 
+    def set_control_period(self, period_s: float) -> None:
+        """The time each command is flown for, the daemon's step period: a plan's pieces are
+        flown as their mean turn rate over it (plan_commit.turn_rate), the slide splits it."""
+        self._laws.control_period_s = positive("period_s", period_s)
+
     def reset(self) -> None:
         """Forget the warm start and the previous command (call on (re)engagement)."""
         self._prev_t_s = None
@@ -446,7 +451,7 @@ class Tracker:
             turn, body = hold_turn, None
         elif self._committed and self._commit is not None:
             turn, body = (
-                plan_commit.turn_rate(self._commit, t + lead, 1.0 / self._cfg.output.rate_hz),
+                plan_commit.turn_rate(self._commit, t + lead, self._laws.control_period_s),
                 None,
             )
         else:
@@ -731,7 +736,7 @@ class Tracker:
         Flown as the mean turn rate over the control period (turn, then straight)."""
         sg = self._sign
         u_max = self._speed / self._r_min
-        dt = 1.0 / self._cfg.output.rate_hz
+        dt = self._laws.control_period_s
         dist = math.hypot(offset[0], offset[1])
         if dist < SLIDE_DEADBAND_M:
             return sg * u_max

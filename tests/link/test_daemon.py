@@ -41,6 +41,7 @@ class ScriptedCore:
         self.status: AutopilotStatus | None = None
         self.links: list[bool] = []
         self.step_times: list[float] = []
+        self.control_periods_s: list[float] = []
         self._engaged = False
 
     def on_vehicle(self, s: VehicleSample) -> None:
@@ -56,6 +57,9 @@ class ScriptedCore:
 
     def on_link(self, connected: bool, t_s: float) -> None:
         self.links.append(connected)
+
+    def set_control_period(self, period_s: float) -> None:
+        self.control_periods_s.append(period_s)
 
     def step(self, t_s: float, *, log_row: bool = True) -> CoreOutput:
         self.step_times.append(t_s)
@@ -387,3 +391,6 @@ def test_a_refused_stream_rate_is_lowered_while_the_positions_stay_slow(
     assert 4.0 <= float(found.group(1)) <= 5.1  # the fake's 5 Hz, judged on their stamps
     assert daemon.stream_rate.asked_hz == 40.0 and not daemon.stream_rate.exhausted
     assert daemon.period_s == pytest.approx(1 / 40.0)  # steps on the 40 Hz samples
+    core = daemon.core
+    assert isinstance(core, ScriptedCore)
+    assert core.control_periods_s == [1 / 50.0, 1 / 40.0]  # and flies each command for 25 ms
