@@ -418,9 +418,9 @@ def test_tcp_link(tmp_path: Path) -> None:
 
 def test_a_refused_50_hz_stream_is_flown_at_arduplane_s_40_hz(tmp_path: Path) -> None:
     """sitl_stub's ArduPlane DENIES intervals under 25 ms (GCS_MAVLINK::set_message_interval at
-    SCHED_LOOP_RATE 50) and keeps its default 10 Hz position stream: asked 50 Hz, the daemon
-    asks 40 Hz after the refusal and flies on 40 Hz positions. Real time (speed 1): the rates
-    are the simulator's vehicle time."""
+    SCHED_LOOP_RATE 50) and keeps its default 1 Hz position stream (SRx_POSITION): asked 50 Hz,
+    the daemon asks 40 Hz after the refusal and flies on 40 Hz positions. Real time (speed 1):
+    the rates are the simulator's vehicle time."""
     res = fly(
         tmp_path, "ap_stationary.yaml", "ardupilot_hale_time_optimal_rates.yaml", 12.0,
         speed=1.0, output={"rate_hz": 50.0},
