@@ -62,6 +62,7 @@ def _config(config: Any) -> Any:
                 "airspeed_m_s": SPEED_M_S,
                 "r_min_m": 80.0,
                 "roll_limit_deg": 45.0,
+                "turn_lag_s": 0.0,  # bench_daemon's airframe, which banks at once
             },
             "target": {"sysid": 2},
             "guidance": {"law": "time-optimal", "radius": "min"},

@@ -44,6 +44,7 @@ def run(
                 "model": "male" if male else "hale",
                 "airspeed_m_s": 20.0,
                 "r_min_m": 80.0,
+                "turn_lag_s": 0.0,  # the in-process vehicle turns at once
                 "roll_rate_max_rad_s": 0.3,
                 "pitch_rate_max_rad_s": 0.3,
             },

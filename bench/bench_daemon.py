@@ -241,8 +241,9 @@ def main(argv: list[str] | None = None) -> int:
     tmp = Path(tempfile.mkdtemp(prefix="bench_daemon_"))
     cfg = {
         "link": {"autopilot": link.connstr, "autopilot_sysid": 1},
+        # the bench's airframe banks at once, as commanded: no roll lag to lead
         "vehicle": {"profile": "ardupilot", "airspeed_m_s": 20.0, "r_min_m": 80.0,
-                    "roll_limit_deg": 45.0},
+                    "roll_limit_deg": 45.0, "turn_lag_s": 0.0},
         "target": {"sysid": 2, **({"model": args.target_model} if args.target_model else {})},
         "guidance": {"law": args.law, "radius": "min"},
         "output": {"style": "rates", "rate_hz": args.rate_hz},

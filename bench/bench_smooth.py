@@ -119,7 +119,8 @@ def convoy_table() -> None:
     for law in ("time-optimal", "smooth"):
         cfg = parse_config(
             {
-                "vehicle": {"airspeed_m_s": V_M_S, "r_min_m": R_MIN_M},
+                # the in-process vehicle turns at once
+                "vehicle": {"airspeed_m_s": V_M_S, "r_min_m": R_MIN_M, "turn_lag_s": 0.0},
                 "guidance": {"law": law, "radius": "auto"},
                 "output": {"rate_hz": 20},
             }

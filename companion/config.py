@@ -195,12 +195,14 @@ class VehicleConfig:
         ),
     )
     turn_lag_s: float = field(
-        default=0.0,
+        default=0.5,
         metadata=_meta(
-            "how long the airframe's turn rate lags a commanded step (its roll response; "
-            "ArduPlane SITL's plane: 0.5): the time-optimal plan's switches and the R = r_min "
-            "slide law's straight pieces come this much early, and the plan's corrections "
-            "shorter than twice it are spread over twice it (rates style)",
+            "how long the airframe's turn rate lags a commanded step (its roll response; 0.5 is "
+            "ArduPlane's RLL2SRV_TCONST default, 'from demanded to achieved roll angle', and "
+            "the lag measured on SITL's plane; 0 only for a roll that follows at once): the "
+            "time-optimal plan's switches and the R = r_min slide law's straight pieces come "
+            "this much early, and the plan's corrections shorter than twice it are spread over "
+            "twice it (rates style)",
             unit="s",
             lo=0.0,
             hi=3.0,
@@ -1129,8 +1131,9 @@ def reference_markdown() -> str:
         "",
         "Warned of, not refused (`companion check-config` prints them; the daemon logs them):",
         "`envelope.stale_telemetry_s` not below `link.heartbeat_timeout_s`; signing with PX4;",
-        "ArduPlane rates with the time-optimal law and `vehicle.turn_lag_s` 0 (no lead on the",
-        "roll loop: the hold's roll swung 11.8 deg on ArduPlane SITL's plane, 1.7 with 0.5);",
+        "ArduPlane rates with the time-optimal law and `vehicle.turn_lag_s` set to 0 (no lead",
+        "on the roll loop: the hold's roll swung 11.8 deg on ArduPlane SITL's plane, 1.7 with",
+        "the default 0.5);",
         "ArduPlane with `output.rate_hz` above 40 (it DENIES faster streams at its default",
         "SCHED_LOOP_RATE; the daemon then asks the next lower of 333, 250, 167, 83, 40, 20, 10",
         "and 5 Hz, link/stream_rate.py); PX4 `autopilot-loiter` (each DO_ORBIT is also a switch",

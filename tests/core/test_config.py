@@ -316,11 +316,16 @@ def test_an_arduplane_stream_rate_it_refuses_is_warned_of(rate_hz: float, warned
 @pytest.mark.parametrize(
     ("over", "warned"),
     [
-        ({}, True),  # the schema's default: ArduPlane rates, time-optimal, lag 0
+        ({}, False),  # the schema's default: ArduPlane rates, time-optimal, lag 0.5
+        ({"vehicle": {"turn_lag_s": 0.0}}, True),
         ({"vehicle": {"turn_lag_s": 0.25}}, False),
-        ({"guidance": {"law": "smooth", "radius": 100.0}}, False),  # takes no lead
-        ({"output": {"style": "waypoints", "lookahead_s": 6.0}}, False),
-        ({"vehicle": {"profile": "px4"}, "output": {"style": "path"}}, False),
+        # at 0 too: these take no lead, or fly another roll loop
+        ({"vehicle": {"turn_lag_s": 0.0}, "guidance": {"law": "smooth", "radius": 100.0}}, False),
+        (
+            {"vehicle": {"turn_lag_s": 0.0}, "output": {"style": "waypoints", "lookahead_s": 6.0}},
+            False,
+        ),
+        ({"vehicle": {"profile": "px4", "turn_lag_s": 0.0}, "output": {"style": "path"}}, False),
     ],
 )
 def test_arduplane_rates_without_a_roll_lag_are_warned_of(

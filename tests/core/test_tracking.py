@@ -19,7 +19,8 @@ V, R_MIN = 20.0, 80.0
 
 def _cfg(**over: dict[str, object]) -> Config:
     data: dict[str, dict[str, object]] = {
-        "vehicle": {"airspeed_m_s": V, "r_min_m": R_MIN},
+        # the closed forms below are of the plan from the state now: no roll lag to lead
+        "vehicle": {"airspeed_m_s": V, "r_min_m": R_MIN, "turn_lag_s": 0.0},
         "guidance": {"law": "time-optimal", "tstar_iterations": 20, "tstar_tol_s": 1e-3},
         "output": {"rate_hz": 20},
     }

@@ -29,7 +29,8 @@ R_MIN = 80.0
 def _cfg(law: str, radius: str | float = "min", **guidance: object) -> Config:
     return parse_config(
         {
-            "vehicle": {"airspeed_m_s": V, "r_min_m": R_MIN},
+            # closed_loop.fly's vehicle turns at once unless a test gives it a lag
+            "vehicle": {"airspeed_m_s": V, "r_min_m": R_MIN, "turn_lag_s": 0.0},
             "guidance": {"law": law, "radius": radius, **guidance},
             "output": {"rate_hz": 20},
         }
