@@ -29,6 +29,7 @@ from .harness import (
     assert_sent_only_allowed,
     believed_heading_error_rad,
     free_udp_port,
+    largest_step_gap_s,
     run_case,
 )
 
@@ -179,6 +180,7 @@ def test_stationary_time_optimal_rates_capture_and_hold(
         after_1_lap_rms_m=rms, after_1_lap_max_m=worst, last_lap_rms_m=last_rms,
         last_lap_max_m=last_worst,
         within_2pct_after_s=(settled[-1] - tr.t_s[j]) if settled else 0.0,
+        largest_step_gap_s=largest_step_gap_s(res),
     )  # fmt: skip
     if law == "smooth":
         # smoothed_synthesis: the minimum time T falls at >= 1 - delta/4 (0.875) of real time
@@ -201,7 +203,10 @@ def test_stationary_time_optimal_rates_capture_and_hold(
     assert res.sent("NAMED_VALUE_FLOAT") and res.sent("STATUSTEXT")
     # Held within 2 % of r over the whole last lap (the core's circle hold slides the
     # vehicle's turning centre onto the circle's centre, so an arrival offset is corrected).
-    assert last_worst <= 0.02 * R_MIN_M, f"last lap max radial error {last_worst:.2f} m"
+    assert last_worst <= 0.02 * R_MIN_M, (
+        f"last lap max radial error {last_worst:.2f} m; the daemon's steps up to "
+        f"{largest_step_gap_s(res):.2f} s of flight apart (a stall under load: see the speed)"
+    )
 
 
 @pytest.mark.parametrize(
