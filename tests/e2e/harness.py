@@ -112,11 +112,13 @@ def believed_heading_error_rad(res: RunResult) -> np.ndarray:
     return np.remainder(believed[inside] - true + math.pi, 2.0 * math.pi) - math.pi
 
 
-def largest_step_gap_s(res: RunResult) -> float:
-    """The longest time of flight between two of the daemon's steps (steps.csv): under a loaded
-    machine a stall of the daemon's process is this much flight at the run's speed-up."""
+def largest_step_gap_s(res: RunResult, after_t_s: float = -math.inf) -> float:
+    """The longest time of flight between two of the daemon's steps from ``after_t_s`` on
+    (steps.csv): on a loaded machine a stall of the daemon's process is this much flight at the
+    run's speed-up."""
     with (res.dir / "logs" / "steps.csv").open(newline="") as f:
         t = np.array([float(r["t_s"]) for r in csv.DictReader(f)])
+    t = t[t >= after_t_s]
     return float(np.max(np.diff(t))) if t.size > 1 else 0.0
 
 

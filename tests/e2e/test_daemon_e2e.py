@@ -204,8 +204,9 @@ def test_stationary_time_optimal_rates_capture_and_hold(
     # Held within 2 % of r over the whole last lap (the core's circle hold slides the
     # vehicle's turning centre onto the circle's centre, so an arrival offset is corrected).
     assert last_worst <= 0.02 * R_MIN_M, (
-        f"last lap max radial error {last_worst:.2f} m; the daemon's steps up to "
-        f"{largest_step_gap_s(res):.2f} s of flight apart (a stall under load: see the speed)"
+        f"last lap max radial error {last_worst:.2f} m; the daemon's steps in the last lap up "
+        f"to {largest_step_gap_s(res, tr.t_s[-1] - LAP_S):.2f} s of flight apart (a stall "
+        "under load: see the speed)"
     )
 
 

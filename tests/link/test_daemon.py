@@ -255,6 +255,8 @@ def test_latching_target_link_and_reboot(tmp_path: Path) -> None:
     assert asked_after > asked_before
     assert daemon.decoder.clock.reboots == 1
     assert core.step_times == sorted(core.step_times) and core.step_times[-1] > t_before
+    # the reboot starts the streams again from output.rate_hz, and tells the core its period
+    assert core.control_periods_s == [1.0 / cfg.output.rate_hz] * 2
 
 
 def free_port() -> int:
