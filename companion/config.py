@@ -197,12 +197,13 @@ class VehicleConfig:
     turn_lag_s: float = field(
         default=0.5,
         metadata=_meta(
-            "how long the airframe's turn rate lags a commanded step (its roll response; 0.5 is "
-            "ArduPlane's RLL2SRV_TCONST default, 'from demanded to achieved roll angle', and "
-            "the lag measured on SITL's plane; 0 only for a roll that follows at once): the "
-            "time-optimal plan's switches and the R = r_min slide law's straight pieces come "
-            "this much early, and the plan's corrections shorter than twice it are spread over "
-            "twice it (rates style)",
+            "how long the airframe's turn rate lags a commanded step (its roll response; 0.5 "
+            "was measured on ArduPlane SITL's plane, RLL2SRV_TCONST 0.25 plus its loop's "
+            "delays; the firmware's TCONST default is 0.5, so a stock airframe may lag more: "
+            "measure yours; 0 only for a roll that follows at once): the time-optimal and "
+            "smooth laws' decisions and the R = r_min slide law's straight pieces come this "
+            "much early, and the time-optimal plan's corrections shorter than twice it are "
+            "spread over twice it (rates style)",
             unit="s",
             lo=0.0,
             hi=3.0,

@@ -207,8 +207,10 @@ class Tracker:
         return quat_ned_frd_to_body_to_enu(q)
 
     def set_control_period(self, period_s: float) -> None:
-        """The time each command is flown for, the daemon's step period: a plan's pieces are
-        flown as their mean turn rate over it (plan_commit.turn_rate), the slide splits it."""
+        """The time each command is flown for, the daemon's step period: a committed plan is
+        flown as its mean turn rate over it (plan_commit.turn_rate), the slide splits it, the
+        time-optimal feedback's mean over it and sliver threshold and the smooth law's slew
+        step read it (LawCommands.control_period_s)."""
         self._laws.control_period_s = positive("period_s", period_s)
 
     def reset(self) -> None:
@@ -501,7 +503,8 @@ class Tracker:
         return self._accel
 
     def _plan_lead_s(self) -> float:
-        """vehicle.turn_lag_s for the time-optimal plan flown as rates, else 0."""
+        """vehicle.turn_lag_s for the synthesis laws (time-optimal, smooth) flown as rates, else
+        0."""
         cfg = self._cfg
         if cfg.guidance.law in SYNTHESIS_LAWS and cfg.output.style == "rates":
             return cfg.vehicle.turn_lag_s

@@ -1,7 +1,8 @@
 """The daemon loop (issue 6 "The loop"): sockets, clock and signals around the pure core.
 
 One iteration: wait for a packet or the next step; decode what arrived into the core; every
-``1 / output.rate_hz`` of *vehicle* time call ``core.step`` and send what it decided; then the
+``period_s`` of *vehicle* time (``1 / output.rate_hz``, or a lowered stream rate's period after
+a refusal) call ``core.step`` and send what it decided; then the
 housekeeping (our HEARTBEAT at 1 Hz, systemd's watchdog, stream requests, link-loss checks).
 Vehicle samples streamed at about the step rate are each answered as they arrive (a setpoint
 leaves right after the state it answers); faster streams are decimated to the rate. The
@@ -558,7 +559,7 @@ class Daemon:
         return 1.5 * self.period_s if self._samples_drive() else self.period_s
 
     def _maybe_step(self, mono: float) -> None:
-        """Step at ``output.rate_hz`` of vehicle time, aligned on vehicle-sample arrivals.
+        """Step every ``period_s`` of vehicle time, aligned on vehicle-sample arrivals.
 
         Samples at about the rate (median spacing 3/4 to 1.1 periods) are each answered at
         once, a late one and the on-time one after it alike; faster ones are decimated: a fresh

@@ -319,7 +319,8 @@ def test_an_arduplane_stream_rate_it_refuses_is_warned_of(rate_hz: float, warned
         ({}, False),  # the schema's default: ArduPlane rates, time-optimal, lag 0.5
         ({"vehicle": {"turn_lag_s": 0.0}}, True),
         ({"vehicle": {"turn_lag_s": 0.25}}, False),
-        # at 0 too: these take no lead, or fly another roll loop
+        # at 0 too: smooth takes the lead but was not flown at 0 (the 11.8 deg were the
+        # time-optimal law's); waypoints take none; PX4 flies its own roll loop
         ({"vehicle": {"turn_lag_s": 0.0}, "guidance": {"law": "smooth", "radius": 100.0}}, False),
         (
             {"vehicle": {"turn_lag_s": 0.0}, "output": {"style": "waypoints", "lookahead_s": 6.0}},
