@@ -701,12 +701,12 @@ class Daemon:
         """Ask the streams at ``rate_hz`` from now on, and step on their samples at it."""
         self.stream_rate: StreamRate = StreamRate(rate_hz)
         self._stream_exhausted_logged = False
-        self._set_period(1.0 / rate_hz)
+        self._set_period()
 
-    def _set_period(self, period_s: float) -> None:
-        """Step every ``period_s``, and tell the core that each command is flown for it."""
-        self.period_s = period_s
-        self.core.set_control_period(period_s)
+    def _set_period(self) -> None:
+        """Step at the stream rate asked, and tell the core that each command is flown for it."""
+        self.period_s = 1.0 / self.stream_rate.asked_hz
+        self.core.set_control_period(self.period_s)
 
     def _lower_stream_rate(self, mono: float) -> None:
         """After a refused stream interval with the positions slow, ask the next lower rate
@@ -722,7 +722,7 @@ class Daemon:
                 was_hz,
                 lower_hz,
             )
-            self._set_period(1.0 / lower_hz)
+            self._set_period()
             self._request_streams(mono, home=False)
         elif self.stream_rate.exhausted and not self._stream_exhausted_logged:
             self._stream_exhausted_logged = True

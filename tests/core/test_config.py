@@ -284,8 +284,7 @@ def test_ardupilot_waypoint_carrot_inside_loiter_radius_is_warned() -> None:
     assert len(w) == 1 and "output.lookahead_s" in w[0] and "WP_LOITER_RAD" in w[0]
     assert "output.lookahead_m = 100.0" in warn({"lookahead_m": 100.0})[0]
     assert warn({"lookahead_s": 6.0}) == []  # 120 m = 2 x 60 m
-    rates = {"vehicle": {"turn_lag_s": 0.5}, "output": {"style": "rates"}}
-    assert cfgmod.config_warnings(parse_config(rates)) == []
+    assert cfgmod.config_warnings(parse_config({"output": {"style": "rates"}})) == []
     # DO_REPOSITION carrots carry a 2 m loiter radius: homed on, whatever the lookahead
     short = {"style": "waypoints", "lookahead_s": 1.0}
     assert cfgmod.config_warnings(parse_config({"output": short})) == []

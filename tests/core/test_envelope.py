@@ -385,7 +385,7 @@ def test_config_refuses_bad_envelope_keys(key: str, value: object, needle: str) 
 def test_config_warns_when_stale_telemetry_is_not_below_the_heartbeat_timeout() -> None:
     cfg = parse_config({"link": {"heartbeat_timeout_s": 1.0}, "envelope": {}})
     assert any("envelope.stale_telemetry_s" in w for w in config_warnings(cfg))
-    assert not config_warnings(parse_config({"vehicle": {"turn_lag_s": 0.5}}))
+    assert not config_warnings(parse_config({}))
 
 
 # -- through the core: the trip stops the setpoint that step and latches --------------------
