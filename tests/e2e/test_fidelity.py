@@ -249,12 +249,32 @@ def daemon_config(case: Case, port: int) -> dict[str, Any]:
     return cfg
 
 
-def first_tracking_s(log_dir: Path) -> float:
+def engagement_s(log_dir: Path, switch_s: float) -> float:
+    """The daemon's first TRACKING step (steps.csv), checked to be the engagement on the pilot's
+    switch: the daemon stepped before the switch (it had started) and took no disengaged step
+    from the next HEARTBEAT on (the stub's 1 Hz HEARTBEAT at ENGAGE_S carries the switch). A
+    stall of the loaded host delays the engagement without failing this: a stalled daemon takes
+    no step at all, and a stalled stub's HEARTBEAT arrives late, but before the next one."""
     with (log_dir / "steps.csv").open(newline="") as f:
-        for row in csv.DictReader(f):
-            if row["state"] == "TRACKING":
-                return float(row["t_s"])
-    raise FlightError("the daemon never engaged (no TRACKING step in steps.csv)")
+        steps = [(float(r["t_s"]), r["state"]) for r in csv.DictReader(f)]
+    tracking = next((t for t, state in steps if state == "TRACKING"), None)
+    if tracking is None:
+        raise FlightError("the daemon never engaged (no TRACKING step in steps.csv)")
+    before = [t for t, _ in steps if t < tracking]
+    if not before or before[0] >= switch_s or tracking <= switch_s:
+        raise FlightError(
+            f"the daemon's first step at {steps[0][0]:.2f} s, its first TRACKING step at "
+            f"{tracking:.2f} s: not stepping before the pilot switched at {switch_s:g} s "
+            "(still starting? SPEED too high for this machine?)"
+        )
+    next_heartbeat_s = ENGAGE_S + 1.0
+    if before[-1] >= next_heartbeat_s:
+        raise FlightError(
+            f"the pilot switched at {switch_s:g} s (the HEARTBEAT at {ENGAGE_S:g} s); the daemon "
+            f"still stepped disengaged at {before[-1]:.2f} s and engaged at {tracking:.2f} s: "
+            f"it missed the switch"
+        )
+    return tracking
 
 
 def record_from_truth(tr: Truth, engaged_t_s: float) -> flight.Record:
@@ -320,13 +340,11 @@ def fly(name: str, workdir: Path) -> dict[str, float]:
     assert_never_fought_the_pilot(res)
     assert_no_envelope_trip(res)  # issue 13: the real flights' cases raise no false alarm
     tr = res.truth
-    tracking = first_tracking_s(workdir / "logs")
     switch = float(scenario["faults"]["mode_changes"][0]["t_s"])
-    if not switch < tracking <= switch + 0.5:
-        raise FlightError(
-            f"{name}: the pilot switched at {switch:g} s, the daemon engaged at {tracking:.2f} s "
-            "(expected within 0.5 s: was it still starting? SPEED too high for this machine?)"
-        )
+    try:
+        tracking = engagement_s(workdir / "logs", switch)
+    except FlightError as exc:
+        raise FlightError(f"{name}: {exc}") from exc
     check_the_scenario_is_the_real_flight(name, tr)
     engaged = tracking if case.target_start_s is None else case.target_start_s
     rec = record_from_truth(tr, engaged)
@@ -466,3 +484,40 @@ def test_every_case_has_its_real_figures_and_firmware() -> None:
         assert (SCENARIOS / CASES[name].scenario).is_file(), name
     for name, metric in KNOWN:
         assert metric in REAL[name], (name, metric)
+
+
+def _steps_csv(tmp_path: Path, steps: list[tuple[float, str]]) -> Path:
+    with (tmp_path / "steps.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t_s", "state"])
+        w.writerows(steps)
+    return tmp_path
+
+
+def _stepping(t0_s: float, t1_s: float, state: str) -> list[tuple[float, str]]:
+    return [(float(t), state) for t in np.arange(t0_s, t1_s, 0.04)]
+
+
+def test_engagement_on_the_switch_heartbeat_passes_also_after_a_host_stall(
+    tmp_path: Path,
+) -> None:
+    switch = ENGAGE_S - 0.05
+    on_time = _stepping(30.0, ENGAGE_S, "DISENGAGED") + _stepping(ENGAGE_S + 0.02, 60.0, "TRACKING")
+    assert engagement_s(_steps_csv(tmp_path, on_time), switch) == pytest.approx(ENGAGE_S + 0.02)
+    # The CI failure's shape: no step at all from 39.96 to 40.68 s, then TRACKING.
+    stalled = _stepping(30.0, ENGAGE_S, "DISENGAGED") + _stepping(ENGAGE_S + 0.68, 60.0, "TRACKING")
+    assert engagement_s(_steps_csv(tmp_path, stalled), switch) == pytest.approx(ENGAGE_S + 0.68)
+
+
+def test_engagement_check_fails_a_missed_switch_and_a_late_start(tmp_path: Path) -> None:
+    switch = ENGAGE_S - 0.05
+    missed = _stepping(30.0, ENGAGE_S + 1.2, "DISENGAGED") + _stepping(
+        ENGAGE_S + 1.2, 60, "TRACKING"
+    )
+    with pytest.raises(FlightError, match="missed the switch"):
+        engagement_s(_steps_csv(tmp_path, missed), switch)
+    late_start = _stepping(ENGAGE_S + 0.3, 60.0, "TRACKING")
+    with pytest.raises(FlightError, match="still starting"):
+        engagement_s(_steps_csv(tmp_path, late_start), switch)
+    with pytest.raises(FlightError, match="never engaged"):
+        engagement_s(_steps_csv(tmp_path, _stepping(30.0, 60.0, "DISENGAGED")), switch)
