@@ -355,7 +355,10 @@ class Tracker:
         # the plan fed back on itself and flipped +-u_max every period on its straight arcs);
         # the slide law's straight pieces, once per lap, are forecast from the commands
         # (``delayed_ahead``: held from the measured rate it missed its own straight pieces
-        # and oscillated +-4 m on real ArduPlane SITL; from the commands, 0.5-0.9 m).
+        # and oscillated +-4 m on real ArduPlane SITL; from the commands, 0.5-0.9 m). Before
+        # the first remembered command takes effect it turns at the measured rate: after a
+        # re-engagement the empty history had it fly straight, 10 m off its turning circle,
+        # and replan a 13 s swing out of an orbit it was holding (e2e gauntlet, link 1 s).
         # (Both as floats, ``reckon_ahead``: their positions and headings are all a step reads.)
         lead = self._plan_lead_s()
         ae, an, au = se, sn, su = _floats3(sample.pos_enu_m)
@@ -365,7 +368,9 @@ class Tracker:
             if w_now is None:  # no attitude: the rate last commanded
                 w_now = self._prev_turn_rate if self._prev_turn_rate is not None else 0.0
             ae, an, au, heading_ahead = reckon_ahead(sample, t + lead, [(sample.t_s, w_now)])
-            se, sn, su, heading_slid = reckon_ahead(sample, t + lead, self._commands, lead)
+            se, sn, su, heading_slid = reckon_ahead(
+                sample, t + lead, self._commands, lead, rate_before_rad_s=w_now
+            )
         centre_now = self._centre(t, 0.0, predict, wind, altitude_m)
         # The state a turn lag ahead is held against the centre then (it moves meanwhile).
         centre_lead = (

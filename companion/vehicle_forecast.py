@@ -86,11 +86,12 @@ def _reckon(
     t_s: float,
     commands: Sequence[tuple[float, float]],
     delay_s: float,
+    rate_before_rad_s: float = 0.0,
 ) -> tuple[State, float]:
     """:func:`dead_reckon`'s arithmetic on floats (0 < t_s - t0_s): the state at ``t_s``, its
     heading wrapped to (-pi, pi], and the heading turned since ``t0_s``, unwrapped. In the
     order of operations of the numpy code it replaced (the same results, a third of the cost:
-    it runs every step)."""
+    it runs every step). ``rate_before_rad_s`` is flown until the first command takes effect."""
     cos, sin = math.cos, math.sin
     p0e, p0n, p0u, v0e, v0n, climb, th0 = state
     dt = t_s - t0_s
@@ -108,7 +109,7 @@ def _reckon(
 
     first = bisect.bisect_right(commands, t, key=in_force)
     last = bisect.bisect_left(commands, t_s, key=in_force)
-    w = commands[first - 1][1] if first > 0 else 0.0
+    w = commands[first - 1][1] if first > 0 else rate_before_rad_s
     bounds = [in_force(commands[k]) for k in range(first, last)] + [t_s]
     for i, t_next in enumerate(bounds):
         h = t_next - t
@@ -160,14 +161,17 @@ def reckon_ahead(
     t_s: float,
     commands: Sequence[tuple[float, float]],
     delay_s: float = 0.0,
+    rate_before_rad_s: float = 0.0,
 ) -> tuple[float, float, float, float]:
     """:func:`_dead_reckon_far`'s (e, n, u) position and heading, bit for bit, as floats: what
     the tracker reads of its forecasts a turn lag ahead (``turning_ahead``, ``delayed_ahead``),
-    every step, without a sample's arrays."""
+    every step, without a sample's arrays. Until the first command takes effect the vehicle
+    turns at ``rate_before_rad_s`` (the tracker's measured rate: after a re-engagement its
+    commands are forgotten, and the vehicle still flies the orbit it was on)."""
     state, t_prev, va = _state(sample), sample.t_s, sample.airspeed_m_s
     for t_k in _piece_ends(sample.t_s, t_s):
         if 0.0 < t_k - t_prev <= MAX_DEAD_RECKON_S:  # else dead_reckon keeps the sample
-            state, _ = _reckon(state, t_prev, va, t_k, commands, delay_s)
+            state, _ = _reckon(state, t_prev, va, t_k, commands, delay_s, rate_before_rad_s)
             t_prev = t_k
     return state[0], state[1], state[2], state[6]
 

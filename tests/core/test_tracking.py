@@ -252,6 +252,28 @@ def test_the_float_forecasts_are_the_samples_position_and_heading_bit_for_bit() 
             assert got == (*want.pos_enu_m.tolist(), want.heading_rad)
 
 
+def test_before_its_first_command_takes_effect_the_forecast_turns_at_the_rate_given() -> None:
+    """``rate_before_rad_s``: with no command in force yet (a re-engagement forgot them) the
+    forecast is the exact arc at that rate (``turning_ahead``), not a straight line; with
+    commands, it flies the rate until the first one takes effect, then the commands."""
+    from companion.vehicle_forecast import reckon_ahead, turning_ahead
+
+    t0, w, d = 20.0, 0.25, 0.5
+    s = VehicleSample(t0, np.array([5.0, -3.0, 90.0]), np.array([19.0, 4.0, 0.0]), 0.2, V, None)
+    arc = turning_ahead(s, t0 + d, w)
+    assert reckon_ahead(s, t0 + d, [], d, rate_before_rad_s=w) == (
+        *arc.pos_enu_m.tolist(),
+        arc.heading_rad,
+    )
+    straight = reckon_ahead(s, t0 + d, [], d)  # the default: 0, flown straight
+    assert straight[3] == pytest.approx(s.heading_rad, abs=1e-12)
+    # a command issued 0.3 s before the sample takes effect 0.2 s after it: w, then -w
+    got = reckon_ahead(s, t0 + d, [(t0 - 0.3, -w)], d, rate_before_rad_s=w)
+    assert got[3] == pytest.approx(s.heading_rad + w * 0.2 - w * 0.3, abs=1e-12)
+    old = reckon_ahead(s, t0 + d, [(t0 - 0.6, -w)], d, rate_before_rad_s=w)  # in force already
+    assert old == reckon_ahead(s, t0 + d, [(t0 - 0.6, -w)], d)
+
+
 def test_the_2d_laws_take_the_course_from_the_velocity_not_a_stale_attitude() -> None:
     """The position and its velocity are one message; the attitude may be from another time."""
     th_true = 0.7

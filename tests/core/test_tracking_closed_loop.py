@@ -14,7 +14,7 @@ import pytest
 
 from companion.config import Config, load_config, parse_config
 from companion.core import CompanionCore
-from companion.core_types import RateSetpoint
+from companion.core_types import AutopilotStatus, RateSetpoint
 from companion.estimation import TargetEstimator
 from companion.guidance.time_optimal import plan_to_circle
 from companion.radius import flyable_radius_m
@@ -407,3 +407,34 @@ def test_the_mean_only_forecasts_ahead_fly_what_full_forecasts_fly(
             for f in dataclasses.fields(a.setpoint):
                 x, y = getattr(a.setpoint, f.name), getattr(b.setpoint, f.name)
                 assert np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y, f.name
+
+
+def test_a_re_engagement_on_c_at_r_min_keeps_the_orbit() -> None:
+    """R = r_min round a still target, ArduPlane's roll loop (lag 0.5 s, 90 deg/s) led by 0.5 s:
+    the pilot leaves GUIDED for one step at 100 s and comes back (as the daemon does after a
+    1 s link loss). The re-engaged tracker has forgotten its commands; the slide law forecasts
+    the vehicle a lag ahead at its measured turn rate until its new commands take effect, so
+    it latches the hold at once. (It forecast a straight 0.5 s, 11.8 m off its own turning
+    circle, and replanned: a 13 s swing to 5-9 m outside on the e2e gauntlet.)"""
+    t_away = 100.0
+
+    def status(t: float) -> AutopilotStatus:
+        engaged = not t_away <= t < t_away + 0.04
+        return AutopilotStatus(t, True, "GUIDED" if engaged else "LOITER", engaged)
+
+    log = fly(
+        _lagged_cfg("min", 0.5), duration_s=140.0, start=(600.0, 300.0, 0.0), status=status,
+        turn_lag_s=0.5, roll_rate_max_rad_s=math.radians(90.0),
+    )  # fmt: skip
+    t, err = np.array(log.t_s), log.radial_error_m(85.0)
+    kinds = [
+        o.log_row["cmd_kind"] for o, ti in zip(log.outputs, t, strict=True) if ti > t_away + 0.04
+    ]
+    before = float(err[(t >= 80.0) & (t < t_away)].max())
+    after = float(err[t >= t_away].max())
+    print(f"\nre-engaged on C: max error 20 s before {before:.2f} m, after {after:.2f} m")
+    assert before <= 0.01 * 85.0  # it was holding C
+    assert kinds[0].endswith("circle-hold"), kinds[:5]  # unfixed: "rates:bang-bang", replanned
+    # The step away commands nothing (flown straight here, 50 ms): its own 1.2 m shift of the
+    # turning circle, which the slide law takes out within a lap.
+    assert after <= 0.02 * 85.0
