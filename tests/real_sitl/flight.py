@@ -13,8 +13,11 @@ import csv
 import itertools
 import math
 import os
+import select
+import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -165,6 +168,62 @@ def daemon(workdir: Path, cfg: dict[str, Any]) -> Iterator[subprocess.Popen[byte
     ]
     with process(cmd, REPO, workdir / "daemon.log") as proc:
         yield proc
+
+
+class LinkCut:
+    """A UDP relay on 127.0.0.1 between the autopilot (which sends to ``port``) and the daemon
+    that drops every datagram, both ways, while ``cut`` is set: a telemetry link's dropout.
+    ``dropped`` counts them."""
+
+    def __init__(self) -> None:
+        self._outer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._outer.bind(("127.0.0.1", 0))
+        self.port: int = self._outer.getsockname()[1]
+        self._inner = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # Non-blocking: a send can consume the ICMP error that made select call a socket
+        # readable, and a blocking read would then wait for ever.
+        self._outer.setblocking(False)
+        self._inner.setblocking(False)
+        self.cut = False
+        self.dropped = 0
+        self._autopilot: Any = None  # the autopilot's address, once it has sent
+        self._stop = threading.Event()
+
+    def setter(self, cut: bool) -> Callable[[], None]:
+        """An event for :func:`fly`: cut the link, or restore it."""
+        return lambda: setattr(self, "cut", cut)
+
+    @contextlib.contextmanager
+    def relaying(self, daemon_port: int) -> Iterator[LinkCut]:
+        """Relay to the daemon listening on ``daemon_port`` until exit, then close."""
+        self._inner.connect(("127.0.0.1", daemon_port))
+        thread = threading.Thread(target=self._run, daemon=True)
+        thread.start()
+        try:
+            yield self
+        finally:
+            self._stop.set()
+            thread.join(5.0)
+            self._outer.close()
+            self._inner.close()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            ready, _, _ = select.select([self._outer, self._inner], [], [], 0.1)
+            for sock in ready:
+                try:
+                    data, addr = sock.recvfrom(65536)
+                except OSError:  # nothing after all, or ICMP unreachable (no daemon yet)
+                    continue
+                if sock is self._outer:
+                    self._autopilot = addr
+                if self.cut:
+                    self.dropped += 1
+                elif sock is self._outer:
+                    with contextlib.suppress(OSError):
+                        self._inner.send(data)
+                elif self._autopilot is not None:
+                    self._outer.sendto(data, self._autopilot)
 
 
 def fly(

@@ -8,6 +8,7 @@ autopilot's own telemetry.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 import os
@@ -56,8 +57,11 @@ def _fly(
     law: str = "time-optimal",
     events: Callable[[Pilot], dict[float, Callable[[], None]]] | None = None,
     guidance: dict[str, Any] | None = None,
+    link_cut: flight.LinkCut | None = None,
     **over: dict[str, Any],
 ) -> tuple[flight.Record, Path, Pilot]:
+    """Fly ``target`` for ``duration_s`` after the engagement; ``link_cut``: the autopilot's
+    link runs through that relay (its events cut it)."""
     port, tport = free_udp_port(), free_udp_port()
     cfg = flight.daemon_config(
         config,
@@ -67,7 +71,12 @@ def _fly(
         guidance={"radius": radius, "law": law, **(guidance or {})},
         **over,
     )
-    with arduplane(tmp_path / "sitl", port, SPEEDUP) as (_proc, pilot):
+    with contextlib.ExitStack() as stack:
+        sitl_port = port
+        if link_cut is not None:
+            stack.enter_context(link_cut.relaying(port))
+            sitl_port = link_cut.port
+        _proc, pilot = stack.enter_context(arduplane(tmp_path / "sitl", sitl_port, SPEEDUP))
         takeoff_arduplane(pilot)
         with flight.daemon(tmp_path, cfg) as d:
             rec = flight.fly(
@@ -339,3 +348,45 @@ def test_a_stream_rate_arduplane_refuses_is_lowered_to_its_fastest(tmp_path: Pat
     assert lowered == 1 and [us for _, us in asked][:1] == [20_000.0]
     assert rate_before < 36.0  # it was refused: the old rate stayed until 40 Hz was asked
     assert span > 10.0 and 36.0 <= rate <= 41.0
+
+
+def test_a_link_dropout_mid_orbit_keeps_the_orbit(tmp_path: Path) -> None:
+    """The e2e gauntlet's first fault on the firmware: the link between ArduPlane and the daemon
+    drops every datagram for 1.5 s of flight mid-orbit (a UDP relay, ``flight.LinkCut``). With
+    the gauntlet's ``link.heartbeat_timeout_s`` of 1 s the daemon disengages on the stale
+    vehicle state and re-engages when it comes back, its commands forgotten; the plane flies
+    its last roll meanwhile (under GUIDED's timeout). It must pick the orbit up where it is,
+    not replan a detour (at R = r_min the forecast flew straight and replanned a 13 s swing to
+    9 m outside on the stub, tracking.py). R 100 m: at R = r_min this plane's hold already
+    swings 14 m (the xfail of test_rates), which would hide any detour."""
+    cut_s, back_s, radius = 120.0, 121.5, 100.0
+    relay = flight.LinkCut()
+    rec, log, _ = _fly(
+        tmp_path,
+        "ardupilot_hale_time_optimal_rates.yaml",
+        flight.still(),
+        200.0,
+        radius=radius,
+        events=lambda _pilot: {cut_s: relay.setter(True), back_s: relay.setter(False)},
+        link_cut=relay,
+        link={"heartbeat_timeout_s": 1.0},
+    )
+    assert rec.engaged_t_s is not None
+    t_cut = rec.engaged_t_s + cut_s
+    steps = [(float(s["t_s"]), s["state"], s["cmd_kind"]) for s in _steps(log)]
+    away = [t for t, state, _ in steps if t_cut <= t < t_cut + 10.0 and state != "TRACKING"]
+    assert away, "the daemon never disengaged over the dropout"
+    t_back, _, kind_back = next(s for s in steps if s[0] > away[-1] and s[1] == "TRACKING")
+    r = _radius(log)
+    t, pos, tgt = rec.arrays()
+    err = np.abs(np.hypot(pos[:, 0] - tgt[:, 0], pos[:, 1] - tgt[:, 1]) - r)
+    before = float(err[(t >= t_cut - 30.0) & (t < t_cut)].max())
+    after = float(err[(t >= t_back) & (t < t_back + 40.0)].max())
+    flight.report(
+        f"arduplane link dropout 1.5 s, R {r:.1f} m",
+        f"{relay.dropped} datagrams dropped; disengaged {away[0] - t_cut:.2f} s after the cut, "
+        f"TRACKING again {t_back - t_cut:.2f} s after it ({kind_back}); max radial error "
+        f"{before:.2f} m over the 30 s before, {after:.2f} m over the 40 s after",
+    )
+    assert relay.dropped > 0 and t_back - t_cut < 5.0
+    assert after <= max(before, 0.01 * r) + 0.02 * r  # no detour
