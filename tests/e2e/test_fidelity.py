@@ -56,7 +56,7 @@ SPEED = 8.0
 # flights (flight.fly engages on the HEARTBEAT it reads). 40 s leaves the daemon 5 s of wall
 # time at SPEED to start, stream (PX4's proof of life) and estimate the target.
 ENGAGE_S = 40.0
-FLY_S = 200.0  # simulated seconds after the engagement (the real flights: 240-300 s)
+FLY_S = 200.0  # simulated seconds after the engagement, unless the case says (real: 240-300 s)
 
 FIRMWARE = {
     "arduplane": "ArduPilot master fbb785859a36 (2024-05-12), --model plane, plane.parm",
@@ -80,6 +80,11 @@ class Case:
     # TRACKING step (the pilot's mode switch seen in HEARTBEAT); else the scenario time at which
     # the target starts (the DO_ORBIT baseline engages in HOLD before the target moves).
     target_start_s: float | None = None
+    # Simulated seconds flown after the engagement. A figure over "capture + steady_after_s to
+    # the end" is compared like for like only over the real flight's length: the hold's roll
+    # jitter is nearly all the target's U-turn (5.0 deg real, 5.6 deg stub in its 30 s, 0.2-0.5
+    # elsewhere), so over 200 s it read 3.0 deg against the 300 s real flight's 1.4-1.8.
+    fly_s: float = FLY_S
 
 
 CASES: dict[str, Case] = {
@@ -97,7 +102,7 @@ CASES: dict[str, Case] = {
     ),
     "ap_rates_u_turn": Case(
         "arduplane", "fidelity_ap_rates_u_turn.yaml", "ardupilot_hale_time_optimal_rates.yaml",
-        AP_VEHICLE, 200.0, flight.u_turn_road(6.0), 0.03, steady_after_s=30.0,
+        AP_VEHICLE, 200.0, flight.u_turn_road(6.0), 0.03, steady_after_s=30.0, fly_s=300.0,
     ),
     "ap_loiter_u_turn": Case(
         "arduplane", "fidelity_ap_loiter_u_turn.yaml", "ardupilot_hale_autopilot_loiter.yaml",
@@ -330,7 +335,7 @@ def fly(name: str, workdir: Path) -> dict[str, float]:
     port = free_udp_port()
     res = run_case(
         workdir, case.scenario, daemon_config(case, port), sim_port=port, speed=SPEED,
-        duration_s=ENGAGE_S + FLY_S,
+        duration_s=ENGAGE_S + case.fly_s,
     )  # fmt: skip
     if res.daemon_rc != 0 or res.sim_rc != 0 or "Traceback" in res.daemon_log:
         raise FlightError(

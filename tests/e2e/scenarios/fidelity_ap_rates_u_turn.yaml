@@ -9,7 +9,7 @@
 # hand from the tlog; test_fidelity.py checks both (the aircraft at the engagement within 3 m / 3
 # deg of REAL, the target on the tests.real_sitl.flight path within 0.5 m).
 name: fidelity_ap_rates_u_turn
-duration_s: 240
+duration_s: 340  # 40 s to the engagement + the real flight's 300 s
 seed: 24
 origin_lat_deg: -35.3632621
 origin_lon_deg: 149.1652374
