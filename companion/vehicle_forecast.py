@@ -42,11 +42,12 @@ def dead_reckon(
     t_s: float,
     commands: Sequence[tuple[float, float]],
     delay_s: float = 0.0,
+    rate_before_rad_s: float = 0.0,
 ) -> VehicleSample:
     """The vehicle at ``t_s`` from an older sample: exact Dubins arcs (eq. 2.1) through the air
     under the turn rates commanded since (``commands``: (time issued, turn rate), ascending;
-    each in force ``delay_s`` after it was issued), plus the sample's wind (ground minus air
-    velocity).
+    each in force ``delay_s`` after it was issued; ``rate_before_rad_s`` until the first is),
+    plus the sample's wind (ground minus air velocity).
 
     A position older than the step makes the hold chase a phantom offset of V (t - t_sample)
     along the heading; this removes it. Attitude matrices (lyapunov3d) are rotated about the
@@ -55,7 +56,7 @@ def dead_reckon(
     if not 0.0 < dt <= MAX_DEAD_RECKON_S:
         return sample
     (pe, pn, pu, ve, vn, climb, heading), turned = _reckon(
-        _state(sample), sample.t_s, sample.airspeed_m_s, t_s, commands, delay_s
+        _state(sample), sample.t_s, sample.airspeed_m_s, t_s, commands, delay_s, rate_before_rad_s
     )
     rot = sample.body_to_enu
     if rot is not None:
@@ -142,10 +143,11 @@ def _dead_reckon_far(
     t_s: float,
     commands: Sequence[tuple[float, float]],
     delay_s: float = 0.0,
+    rate_before_rad_s: float = 0.0,
 ) -> VehicleSample:
     """:func:`dead_reckon` out to ``t_s`` in steps of at most MAX_DEAD_RECKON_S."""
     for t_k in _piece_ends(sample.t_s, t_s):
-        sample = dead_reckon(sample, t_k, commands, delay_s)
+        sample = dead_reckon(sample, t_k, commands, delay_s, rate_before_rad_s)
     return sample
 
 
@@ -177,12 +179,17 @@ def reckon_ahead(
 
 
 def delayed_ahead(
-    sample: VehicleSample, t_s: float, commands: Sequence[tuple[float, float]], delay_s: float
+    sample: VehicleSample,
+    t_s: float,
+    commands: Sequence[tuple[float, float]],
+    delay_s: float,
+    rate_before_rad_s: float = 0.0,
 ) -> VehicleSample:
     """The vehicle at ``t_s`` if each command takes effect ``delay_s`` after it was sent (a
-    pure delay: :func:`dead_reckon` over the commands shifted by it). The tracker reads its
-    position and heading as floats (:func:`reckon_ahead`)."""
-    return _dead_reckon_far(sample, t_s, commands, delay_s)
+    pure delay: :func:`dead_reckon` over the commands shifted by it), turning at
+    ``rate_before_rad_s`` until the first does. The tracker reads its position and heading as
+    floats (:func:`reckon_ahead`)."""
+    return _dead_reckon_far(sample, t_s, commands, delay_s, rate_before_rad_s)
 
 
 def turn_rate_from_bank(sample: VehicleSample, turn_efficiency: float) -> float | None:

@@ -244,8 +244,10 @@ def test_the_float_forecasts_are_the_samples_position_and_heading_bit_for_bit() 
         span = [0.0, rng.uniform(0.001, 0.4), rng.uniform(0.5, 1.4), rng.uniform(-0.5, -0.001)]
         t_s = t0 + float(rng.choice(span))
         d = float(rng.uniform(0.0, 0.6))
+        b = float(rng.uniform(-0.3, 0.3))  # the rate before the first command takes effect
         for got, want in (
             (reckon_ahead(s, t_s, commands, d), delayed_ahead(s, t_s, commands, d)),
+            (reckon_ahead(s, t_s, commands, d, b), delayed_ahead(s, t_s, commands, d, b)),
             (reckon_ahead(s, t_s, [(t0, 0.2)]), turning_ahead(s, t_s, 0.2)),
             (reckon_now(s, t_s, commands), dead_reckon(s, t_s, commands)),
         ):
