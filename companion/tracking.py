@@ -348,17 +348,17 @@ class Tracker:
         target_vel = _floats3(predict(t)[1])
         v_c = (target_vel[0] - wind[0], target_vel[1] - wind[1])
         a_c = (0.0, 0.0)
-        # Rates: the turn lags the command by vehicle.turn_lag_s, so the bang-bang decisions
-        # (the plan, the slide law) are made from the state then (``turning_ahead``): switches
-        # and arrivals come that much early. The field hold, a smooth feedback law, needs none.
-        # The plan's forecast holds the measured turn rate (``turning_ahead``: from the commands
-        # the plan fed back on itself and flipped +-u_max every period on its straight arcs);
-        # the slide law's straight pieces, once per lap, are forecast from the commands
-        # (``delayed_ahead``: held from the measured rate it missed its own straight pieces
-        # and oscillated +-4 m on real ArduPlane SITL; from the commands, 0.5-0.9 m). Before
-        # the first remembered command takes effect it turns at the measured rate: after a
-        # re-engagement the empty history had it fly straight, 10 m off its turning circle,
-        # and replan a 13 s swing out of an orbit it was holding (e2e gauntlet, link 1 s).
+        # Rates: the turn lags the command by vehicle.turn_lag_s, so the decisions are made from
+        # the state then: switches and arrivals come that much early. The plan's forecast holds
+        # the measured turn rate (``turning_ahead``: from the commands the plan fed back on
+        # itself and flipped +-u_max every period on its straight arcs). The slide law and the
+        # field hold decide on a forecast from the commands (``delayed_ahead``: held from the
+        # measured rate the slide law missed its own straight pieces and oscillated +-4 m on
+        # real ArduPlane SITL, from the commands 0.5-0.9 m; without it the field hold's roll
+        # limit-cycled 14-18 deg there). Before the first remembered command takes effect that
+        # forecast turns at the measured rate: after a re-engagement the empty history had it
+        # fly straight, at R = r_min 10 m off its turning circle, and replan a 13 s swing out
+        # of an orbit it was holding (e2e gauntlet, link lost 1 s).
         # (Both as floats, ``reckon_ahead``: their positions and headings are all a step reads.)
         lead = self._plan_lead_s()
         ae, an, au = se, sn, su = _floats3(sample.pos_enu_m)
