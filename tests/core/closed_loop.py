@@ -100,8 +100,12 @@ def fly(
     turn_lag_s: float = 0.0,
     turn_gain: float = 1.0,
     roll_rate_max_rad_s: float | None = None,
+    hold_last_command: bool = False,
 ) -> Log:
-    """Run the core against the ideal vehicle; the autopilot is armed in its engage mode."""
+    """Run the core against the ideal vehicle; the autopilot is armed in its engage mode.
+    A step without a rate setpoint is flown straight, or with ``hold_last_command`` at the
+    last rate commanded (ArduPlane's GUIDED holds the last attitude target for 3 s,
+    ``ModeGuided::update``)."""
     rng = np.random.default_rng(seed)
     core = CompanionCore(config)
     veh = config.vehicle
@@ -115,7 +119,7 @@ def fly(
     )
     three_d = config.guidance.law == "lyapunov3d"
     log = Log()
-    w_flown = bank = 0.0
+    w_flown = bank = w_last = 0.0
     lag = 1.0 - math.exp(-dt / turn_lag_s) if turn_lag_s > 0.0 else 1.0
     next_target_t = 0.0
     n = round(duration_s / dt)
@@ -148,7 +152,10 @@ def fly(
                 pos = pos + v * dt / 10.0 * half[:, 0]
                 rot = rot @ exp_so3(u * dt / 10.0)
         else:
-            w = sp.turn_rate_rad_s if isinstance(sp, RateSetpoint) else 0.0
+            if isinstance(sp, RateSetpoint):
+                w = w_last = sp.turn_rate_rad_s
+            else:
+                w = w_last if hold_last_command else 0.0
             w = min(max(w, -u_max), u_max) * turn_gain  # an airframe turning tighter or wider
             if roll_rate_max_rad_s is not None:
                 x, y, th, bank = _roll_limited(

@@ -411,30 +411,28 @@ def test_the_mean_only_forecasts_ahead_fly_what_full_forecasts_fly(
 
 def test_a_re_engagement_on_c_at_r_min_keeps_the_orbit() -> None:
     """R = r_min round a still target, ArduPlane's roll loop (lag 0.5 s, 90 deg/s) led by 0.5 s:
-    the pilot leaves GUIDED for one step at 100 s and comes back (as the daemon does after a
-    1 s link loss). The re-engaged tracker has forgotten its commands; the slide law forecasts
-    the vehicle a lag ahead at its measured turn rate until its new commands take effect, so
-    it latches the hold at once. (It forecast a straight 0.5 s, 11.8 m off its own turning
-    circle, and replanned: a 13 s swing to 5-9 m outside on the e2e gauntlet.)"""
-    t_away = 100.0
+    the core is out of GUIDED for one step at 100 s and back (as after the daemon's dropout:
+    the e2e gauntlet's link lost 1 s), the airframe holding its last roll meanwhile as GUIDED
+    does. The re-engaged tracker has forgotten its commands; the slide law forecasts the
+    vehicle a lag ahead at its measured turn rate until its new commands take effect, so it
+    latches the hold at once and the orbit is untouched. (It forecast a straight 0.5 s, 11.8 m
+    off its own turning circle, and replanned: on the gauntlet a 13 s swing to 9 m outside.)"""
+    cfg = _lagged_cfg("min", 0.5)
+    t_away, period = 100.0, 1.0 / cfg.output.rate_hz
 
     def status(t: float) -> AutopilotStatus:
-        engaged = not t_away <= t < t_away + 0.04
+        engaged = not t_away <= t < t_away + 0.5 * period  # one step away
         return AutopilotStatus(t, True, "GUIDED" if engaged else "LOITER", engaged)
 
     log = fly(
-        _lagged_cfg("min", 0.5), duration_s=140.0, start=(600.0, 300.0, 0.0), status=status,
-        turn_lag_s=0.5, roll_rate_max_rad_s=math.radians(90.0),
+        cfg, duration_s=140.0, start=(600.0, 300.0, 0.0), status=status, turn_lag_s=0.5,
+        roll_rate_max_rad_s=math.radians(90.0), hold_last_command=True,
     )  # fmt: skip
     t, err = np.array(log.t_s), log.radial_error_m(85.0)
-    kinds = [
-        o.log_row["cmd_kind"] for o, ti in zip(log.outputs, t, strict=True) if ti > t_away + 0.04
-    ]
+    back = [o.log_row["cmd_kind"] for o, ti in zip(log.outputs, t, strict=True) if ti > t_away]
     before = float(err[(t >= 80.0) & (t < t_away)].max())
     after = float(err[t >= t_away].max())
     print(f"\nre-engaged on C: max error 20 s before {before:.2f} m, after {after:.2f} m")
     assert before <= 0.01 * 85.0  # it was holding C
-    assert kinds[0].endswith("circle-hold"), kinds[:5]  # unfixed: "rates:bang-bang", replanned
-    # The step away commands nothing (flown straight here, 50 ms): its own 1.2 m shift of the
-    # turning circle, which the slide law takes out within a lap.
-    assert after <= 0.02 * 85.0
+    assert back[0].endswith("circle-hold"), back[:5]  # unfixed: "rates:bang-bang", replanned
+    assert after <= 0.01 * 85.0
