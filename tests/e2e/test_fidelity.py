@@ -254,30 +254,37 @@ def daemon_config(case: Case, port: int) -> dict[str, Any]:
     return cfg
 
 
-def engagement_s(log_dir: Path, switch_s: float) -> float:
-    """The daemon's first TRACKING step (steps.csv), checked to be the engagement on the pilot's
-    switch: the daemon stepped before the switch (it had started) and took no disengaged step
-    from the next HEARTBEAT on (the stub's 1 Hz HEARTBEAT at ENGAGE_S carries the switch). A
-    stall of the loaded host delays the engagement without failing this: a stalled daemon takes
-    no step at all, and a stalled stub's HEARTBEAT arrives late, but before the next one."""
+def engagement_s(log_dir: Path, switch_s: float, within_s: float = 0.5) -> float:
+    """The daemon's first TRACKING step (steps.csv), checked to be the engagement on the
+    HEARTBEAT that carried the pilot's switch (the stub's 1 Hz HEARTBEAT at ceil(switch_s)):
+    the daemon stepped before the switch (it had started), and it engaged before the next
+    HEARTBEAT, or took no disengaged step more than ``within_s`` after the first. A stall of
+    the loaded host delays the engagement without failing this: a stalled daemon takes no step
+    at all; a stalled stub sends that HEARTBEAT late but before the next one, unless it stalls
+    longer than a second of flight (125 ms of wall time at 8 x). A daemon that misses the
+    switch keeps stepping disengaged up to the next HEARTBEAT or later, and fails."""
     with (log_dir / "steps.csv").open(newline="") as f:
         steps = [(float(r["t_s"]), r["state"]) for r in csv.DictReader(f)]
     tracking = next((t for t, state in steps if state == "TRACKING"), None)
     if tracking is None:
         raise FlightError("the daemon never engaged (no TRACKING step in steps.csv)")
+    if tracking <= switch_s:
+        raise FlightError(
+            f"the daemon engaged at {tracking:.2f} s, before the pilot switched at {switch_s:g} s"
+        )
     before = [t for t, _ in steps if t < tracking]
-    if not before or before[0] >= switch_s or tracking <= switch_s:
+    if not before or before[0] >= switch_s:
         raise FlightError(
             f"the daemon's first step at {steps[0][0]:.2f} s, its first TRACKING step at "
             f"{tracking:.2f} s: not stepping before the pilot switched at {switch_s:g} s "
             "(still starting? SPEED too high for this machine?)"
         )
-    next_heartbeat_s = ENGAGE_S + 1.0
-    if before[-1] >= next_heartbeat_s:
+    heartbeat_s = float(math.ceil(switch_s))
+    if tracking >= heartbeat_s + 1.0 and before[-1] > heartbeat_s + within_s:
         raise FlightError(
-            f"the pilot switched at {switch_s:g} s (the HEARTBEAT at {ENGAGE_S:g} s); the daemon "
-            f"still stepped disengaged at {before[-1]:.2f} s and engaged at {tracking:.2f} s: "
-            f"it missed the switch"
+            f"the pilot switched at {switch_s:g} s (the HEARTBEAT at {heartbeat_s:g} s); the "
+            f"daemon still stepped disengaged at {before[-1]:.2f} s and engaged at "
+            f"{tracking:.2f} s: it missed the switch"
         )
     return tracking
 
@@ -512,15 +519,25 @@ def test_engagement_on_the_switch_heartbeat_passes_also_after_a_host_stall(
     # The CI failure's shape: no step at all from 39.96 to 40.68 s, then TRACKING.
     stalled = _stepping(30.0, ENGAGE_S, "DISENGAGED") + _stepping(ENGAGE_S + 0.68, 60.0, "TRACKING")
     assert engagement_s(_steps_csv(tmp_path, stalled), switch) == pytest.approx(ENGAGE_S + 0.68)
+    # a stub stalled 0.7 s: the daemon steps on (disengaged) until the HEARTBEAT comes
+    late_hb = _stepping(30.0, ENGAGE_S + 0.7, "DISENGAGED") + _stepping(40.72, 60.0, "TRACKING")
+    assert engagement_s(_steps_csv(tmp_path, late_hb), switch) == pytest.approx(40.72)
+    # a daemon stalled 1.5 s: no step at all, then the engagement
+    long_stall = _stepping(30.0, ENGAGE_S, "DISENGAGED") + _stepping(41.5, 60.0, "TRACKING")
+    assert engagement_s(_steps_csv(tmp_path, long_stall), switch) == pytest.approx(41.5)
 
 
 def test_engagement_check_fails_a_missed_switch_and_a_late_start(tmp_path: Path) -> None:
     switch = ENGAGE_S - 0.05
-    missed = _stepping(30.0, ENGAGE_S + 1.2, "DISENGAGED") + _stepping(
-        ENGAGE_S + 1.2, 60, "TRACKING"
-    )
-    with pytest.raises(FlightError, match="missed the switch"):
-        engagement_s(_steps_csv(tmp_path, missed), switch)
+    for late_s in (1.0, 1.2, 2.0):  # engaged on the next HEARTBEAT, after it, a later one
+        missed = _stepping(30.0, ENGAGE_S + late_s - 0.01, "DISENGAGED") + _stepping(
+            ENGAGE_S + late_s, 60, "TRACKING"
+        )
+        with pytest.raises(FlightError, match="missed the switch"):
+            engagement_s(_steps_csv(tmp_path, missed), switch)
+    early = _stepping(30.0, 39.0, "DISENGAGED") + _stepping(39.0, 60.0, "TRACKING")
+    with pytest.raises(FlightError, match="before the pilot switched"):
+        engagement_s(_steps_csv(tmp_path, early), switch)
     late_start = _stepping(ENGAGE_S + 0.3, 60.0, "TRACKING")
     with pytest.raises(FlightError, match="still starting"):
         engagement_s(_steps_csv(tmp_path, late_start), switch)
