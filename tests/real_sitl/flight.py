@@ -186,7 +186,7 @@ class LinkCut:
         self._inner.setblocking(False)
         self.cut = False
         self.dropped = 0
-        self._autopilot: Any = None  # the autopilot's address, once it has sent
+        self._autopilot: tuple[str, int] | None = None  # its address, once it has sent
         self._stop = threading.Event()
 
     def setter(self, cut: bool) -> Callable[[], None]:
@@ -223,7 +223,8 @@ class LinkCut:
                     with contextlib.suppress(OSError):
                         self._inner.send(data)
                 elif self._autopilot is not None:
-                    self._outer.sendto(data, self._autopilot)
+                    with contextlib.suppress(OSError):  # a full buffer: lost, as on a radio
+                        self._outer.sendto(data, self._autopilot)
 
 
 def fly(

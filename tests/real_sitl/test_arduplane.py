@@ -356,9 +356,11 @@ def test_a_link_dropout_mid_orbit_keeps_the_orbit(tmp_path: Path) -> None:
     the gauntlet's ``link.heartbeat_timeout_s`` of 1 s the daemon disengages on the stale
     vehicle state and re-engages when it comes back, its commands forgotten; the plane flies
     its last roll meanwhile (under GUIDED's timeout). It must pick the orbit up where it is,
-    not replan a detour (at R = r_min the forecast flew straight and replanned a 13 s swing to
-    9 m outside on the stub, tracking.py). R 100 m: at R = r_min this plane's hold already
-    swings 14 m (the xfail of test_rates), which would hide any detour."""
+    not replan a detour. An end-to-end test of the dropout on the firmware; the guard of the
+    re-engagement's forecast (at R = r_min it flew straight and replanned a 13 s swing to 9 m
+    outside on the stub) is tests/core's test_a_re_engagement_on_c_at_r_min_keeps_the_orbit.
+    R 100 m: at R = r_min this plane's hold already swings 14 m (the xfail of test_rates),
+    which would hide any detour."""
     cut_s, back_s, radius = 120.0, 121.5, 100.0
     relay = flight.LinkCut()
     rec, log, _ = _fly(
@@ -376,7 +378,9 @@ def test_a_link_dropout_mid_orbit_keeps_the_orbit(tmp_path: Path) -> None:
     steps = [(float(s["t_s"]), s["state"], s["cmd_kind"]) for s in _steps(log)]
     away = [t for t, state, _ in steps if t_cut <= t < t_cut + 10.0 and state != "TRACKING"]
     assert away, "the daemon never disengaged over the dropout"
-    t_back, _, kind_back = next(s for s in steps if s[0] > away[-1] and s[1] == "TRACKING")
+    back = next((s for s in steps if s[0] > away[-1] and s[1] == "TRACKING"), None)
+    assert back is not None, f"no TRACKING step after the dropout (last away {away[-1]:.1f} s)"
+    t_back, _, kind_back = back
     r = _radius(log)
     t, pos, tgt = rec.arrays()
     err = np.abs(np.hypot(pos[:, 0] - tgt[:, 0], pos[:, 1] - tgt[:, 1]) - r)
