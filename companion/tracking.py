@@ -367,7 +367,7 @@ class Tracker:
             w_now = turn_rate_from_bank(sample, self._cfg.vehicle.turn_efficiency)
             if w_now is None:  # no attitude: the rate last commanded
                 w_now = self._prev_turn_rate if self._prev_turn_rate is not None else 0.0
-            ae, an, au, heading_ahead = reckon_ahead(sample, t + lead, [(sample.t_s, w_now)])
+            ae, an, au, heading_ahead = reckon_ahead(sample, t + lead, (), rate_before_rad_s=w_now)
             se, sn, su, heading_slid = reckon_ahead(
                 sample, t + lead, self._commands, lead, rate_before_rad_s=w_now
             )

@@ -209,7 +209,7 @@ def turning_ahead(sample: VehicleSample, t_s: float, turn_rate_rad_s: float) -> 
     measured rate, not from the commands, so a decision cannot feed back into its own forecast
     (from the commands, the bang-bang plan flipped +-u_max every control period). The tracker
     reads its position and heading as floats (:func:`reckon_ahead`)."""
-    return _dead_reckon_far(sample, t_s, [(sample.t_s, turn_rate_rad_s)])
+    return _dead_reckon_far(sample, t_s, (), rate_before_rad_s=turn_rate_rad_s)
 
 
 def course_from_velocity(
